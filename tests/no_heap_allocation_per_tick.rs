@@ -1,0 +1,78 @@
+//! The per-tick path allocates nothing after set-up: counted with a global
+//! allocator that tallies every allocation made by the current thread.
+
+mod common;
+
+use std::alloc::{GlobalAlloc, Layout, System};
+use std::cell::Cell;
+use std::sync::Arc;
+
+use faer::Mat;
+use hqp::model::{JacobianFrame, KinematicState};
+use nalgebra::Vector3;
+
+struct Counting;
+
+thread_local! {
+    static ALLOCATIONS: Cell<usize> = const { Cell::new(0) };
+}
+
+// SAFETY: forwards to the system allocator; only counts.
+unsafe impl GlobalAlloc for Counting {
+    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
+        ALLOCATIONS.with(|c| c.set(c.get() + 1));
+        unsafe { System.alloc(layout) }
+    }
+    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
+        unsafe { System.dealloc(ptr, layout) }
+    }
+    unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
+        ALLOCATIONS.with(|c| c.set(c.get() + 1));
+        unsafe { System.realloc(ptr, layout, new_size) }
+    }
+}
+
+#[global_allocator]
+static GLOBAL: Counting = Counting;
+
+fn allocations_in(f: impl FnOnce()) -> usize {
+    let before = ALLOCATIONS.with(|c| c.get());
+    f();
+    ALLOCATIONS.with(|c| c.get()) - before
+}
+
+#[test]
+fn counter_sees_allocations() {
+    // The counter itself works: a Vec allocates.
+    let n = allocations_in(|| drop(std::hint::black_box(vec![1u8; 16])));
+    assert_eq!(n, 1);
+}
+
+#[test]
+fn kinematics_update_and_queries_do_not_allocate() {
+    let model = Arc::new(common::vs050());
+    let flange = model.frame_id("flange").unwrap();
+    let mut state = KinematicState::new(model.clone());
+    let mut j6 = Mat::<f64>::zeros(6, 6);
+    let mut j3 = Mat::<f64>::zeros(3, 6);
+    let point = Vector3::new(0.0, 0.0, 0.3);
+    let n = allocations_in(|| {
+        for k in 0..100 {
+            let t = k as f64 * 0.01;
+            state.update(&[t, -t, 0.5 * t, 0.2, -0.3, t]).unwrap();
+            let _ = std::hint::black_box(state.frame_pose(flange).unwrap());
+            state
+                .frame_jacobian_into(flange, JacobianFrame::WorldAligned, j6.as_mut())
+                .unwrap();
+            state
+                .frame_jacobian_into(flange, JacobianFrame::Local, j6.as_mut())
+                .unwrap();
+            state
+                .point_jacobian_into(flange, &point, j3.as_mut())
+                .unwrap();
+            // The hot-path errors do not allocate either.
+            assert!(state.update(&[0.0; 5]).is_err());
+        }
+    });
+    assert_eq!(n, 0, "{n} heap allocations on the per-tick kinematics path");
+}
