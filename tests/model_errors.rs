@@ -199,7 +199,11 @@ fn model_exposes_names_and_limits_in_order() {
     );
     approx::assert_abs_diff_eq!(model.upper_limits()[2], 2.635447171);
     approx::assert_abs_diff_eq!(model.lower_limits()[3], -4.71238898);
-    approx::assert_abs_diff_eq!(model.velocity_limits()[5], 3.926990817 * 1.6, epsilon = 1e-9);
+    approx::assert_abs_diff_eq!(
+        model.velocity_limits()[5],
+        3.926990817 * 1.6,
+        epsilon = 1e-9
+    );
     assert_eq!(model.frame_name(model.tip()).unwrap(), "flange");
     assert_eq!(model.frame_name(model.base()).unwrap(), "world");
 }
