@@ -14,4 +14,7 @@
 pub use faer;
 pub use nalgebra;
 
+pub mod constraints;
 pub mod model;
+pub mod solver;
+pub mod tasks;

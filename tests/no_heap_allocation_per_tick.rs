@@ -76,3 +76,49 @@ fn kinematics_update_and_queries_do_not_allocate() {
     });
     assert_eq!(n, 0, "{n} heap allocations on the per-tick kinematics path");
 }
+
+#[test]
+fn full_hierarchy_tick_does_not_allocate() {
+    use hqp::constraints::{JointAccelerationLimit, JointPositionLimit, JointVelocityLimit};
+    use hqp::nalgebra::UnitQuaternion;
+    use hqp::solver::{Hqp, HqpSettings};
+    use hqp::tasks::{FrameOrientationTask, FramePositionTask, PostureTask};
+
+    let model = Arc::new(common::vs050());
+    let flange = model.frame_id("flange").unwrap();
+    let q0 = [0.0, 0.457, 1.375, 0.0, 0.611, -1.571];
+    let mut b = Hqp::builder(6);
+    let pos = b.task(
+        0,
+        FramePositionTask::new(flange, Vector3::new(0.45, 0.1, 0.4)).unwrap(),
+    );
+    b.task(
+        1,
+        FrameOrientationTask::new(flange, UnitQuaternion::identity(), 6),
+    );
+    b.task(2, PostureTask::new(&q0).unwrap());
+    b.constraint(0, JointPositionLimit::from_model(&model));
+    b.constraint(0, JointVelocityLimit::from_model(&model));
+    b.constraint(1, JointAccelerationLimit::new(&[50.0; 6]).unwrap());
+    let mut hqp = b.build(HqpSettings::default()).unwrap();
+    let mut state = KinematicState::new(model.clone());
+    let mut q = q0.to_vec();
+    let mut qdot = vec![0.0; 6];
+    let n = allocations_in(|| {
+        for k in 0..200 {
+            hqp.task_mut(pos)
+                .unwrap()
+                .set_target(Vector3::new(0.45, 0.1 + 1e-4 * k as f64, 0.4))
+                .unwrap();
+            state.update(&q).unwrap();
+            hqp.solve(&state, 0.002, &mut qdot).unwrap();
+            for (qi, vi) in q.iter_mut().zip(&qdot) {
+                *qi += vi * 0.002;
+            }
+        }
+    });
+    assert_eq!(
+        n, 0,
+        "{n} heap allocations in 200 ticks of a 3-level hierarchy"
+    );
+}

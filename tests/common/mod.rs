@@ -194,3 +194,107 @@ pub fn max_abs_diff(a: &Mat<f64>, b: &Mat<f64>) -> f64 {
     }
     m
 }
+
+/// A plain serial chain of `n` revolute joints (alternating z/y axes, 0.1 m
+/// links, limits +-2.5 rad, 2 rad/s): a model of any size for solver tests.
+pub fn serial_chain(n: usize) -> Model {
+    let mut xml = String::from("<robot name=\"chain\"><link name=\"l0\"/>");
+    for i in 0..n {
+        let axis = if i % 2 == 0 { "0 0 1" } else { "0 1 0" };
+        xml += &format!(
+            "<link name=\"l{}\"/><joint name=\"j{i}\" type=\"revolute\"><parent link=\"l{i}\"/><child link=\"l{}\"/><origin xyz=\"0 0 0.1\"/><axis xyz=\"{axis}\"/><limit lower=\"-2.5\" upper=\"2.5\" velocity=\"2\" effort=\"1\"/></joint>",
+            i + 1,
+            i + 1
+        );
+    }
+    xml += "</robot>";
+    Model::from_urdf_str(&xml).expect("serial chain")
+}
+
+/// A task with a fixed error and Jacobian (random problems for the solver).
+#[derive(Debug, Clone)]
+pub struct ConstantTask {
+    pub error: Vec<f64>,
+    pub jacobian: Mat<f64>,
+    pub gain: f64,
+    pub weight: f64,
+}
+
+impl ConstantTask {
+    pub fn new(error: Vec<f64>, jacobian: Mat<f64>) -> Self {
+        Self {
+            error,
+            jacobian,
+            gain: 1.0,
+            weight: 1.0,
+        }
+    }
+}
+
+impl hqp::tasks::Task for ConstantTask {
+    fn dim(&self) -> usize {
+        self.error.len()
+    }
+    fn evaluate(
+        &mut self,
+        _state: &KinematicState,
+        error: &mut [f64],
+        mut jacobian: faer::MatMut<'_, f64>,
+    ) -> Result<(), hqp::tasks::TaskError> {
+        error.copy_from_slice(&self.error);
+        jacobian.copy_from(self.jacobian.as_ref());
+        Ok(())
+    }
+    fn gain(&self) -> f64 {
+        self.gain
+    }
+    fn weight(&self) -> f64 {
+        self.weight
+    }
+    fn name(&self) -> &str {
+        "constant"
+    }
+}
+
+/// Constraint rows with fixed `A`, bounds and kind.
+#[derive(Debug, Clone)]
+pub struct ConstantRows {
+    pub a: Mat<f64>,
+    pub lower: Vec<f64>,
+    pub upper: Vec<f64>,
+    pub kind: hqp::constraints::ConstraintKind,
+}
+
+impl hqp::constraints::Constraint for ConstantRows {
+    fn dim(&self) -> usize {
+        self.lower.len()
+    }
+    fn evaluate(
+        &mut self,
+        _context: &hqp::constraints::ConstraintContext<'_>,
+        mut rows: hqp::constraints::ConstraintRows<'_>,
+    ) -> Result<(), hqp::tasks::TaskError> {
+        rows.a.copy_from(self.a.as_ref());
+        rows.lower.copy_from_slice(&self.lower);
+        rows.upper.copy_from_slice(&self.upper);
+        Ok(())
+    }
+    fn kind(&self) -> hqp::constraints::ConstraintKind {
+        self.kind
+    }
+    fn name(&self) -> &str {
+        "constant rows"
+    }
+}
+
+/// A random `rows x cols` matrix with entries in [-1, 1].
+pub fn random_matrix(rng: &mut Lcg, rows: usize, cols: usize) -> Mat<f64> {
+    Mat::from_fn(rows, cols, |_, _| rng.range(-1.0, 1.0))
+}
+
+/// `A x` for a dense matrix.
+pub fn mat_vec(a: &Mat<f64>, x: &[f64]) -> Vec<f64> {
+    (0..a.nrows())
+        .map(|i| (0..a.ncols()).map(|j| a[(i, j)] * x[j]).sum())
+        .collect()
+}

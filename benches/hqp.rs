@@ -1,0 +1,158 @@
+//! The hierarchy solve per tick: 1, 2 and 3 levels on the VS050, and random
+//! 7-, 12- and 30-DOF problems, for both QP backends.
+
+use std::hint::black_box;
+use std::sync::Arc;
+
+use criterion::{Criterion, criterion_group, criterion_main};
+use faer::{Mat, MatMut};
+use hqp::constraints::{JointPositionLimit, JointVelocityLimit};
+use hqp::model::{KinematicState, Model};
+use hqp::nalgebra::{UnitQuaternion, Vector3};
+use hqp::solver::{BackendKind, ClarabelSettings, Hqp, HqpSettings};
+use hqp::tasks::{FrameOrientationTask, FramePositionTask, PostureTask, Task, TaskError};
+
+const DT: f64 = 0.002;
+
+fn backends() -> [(&'static str, BackendKind); 2] {
+    [
+        ("dense", BackendKind::default()),
+        (
+            "clarabel",
+            BackendKind::Clarabel(ClarabelSettings::default()),
+        ),
+    ]
+}
+
+fn vs050(c: &mut Criterion) {
+    let model = Arc::new(
+        Model::from_urdf_file(concat!(env!("CARGO_MANIFEST_DIR"), "/data/vs050.urdf"))
+            .expect("VS050 model"),
+    );
+    let flange = model.frame_id("flange").expect("flange");
+    let q = [0.05, 0.5, 1.3, 0.1, 0.6, -1.5];
+    let mut state = KinematicState::new(model.clone());
+    state.update(&q).expect("valid q");
+    let mut group = c.benchmark_group("hqp/vs050");
+    for (name, backend) in backends() {
+        for levels in 1..=3 {
+            let mut b = Hqp::builder(6);
+            b.task(
+                0,
+                FramePositionTask::new(flange, Vector3::new(0.45, 0.1, 0.4)).expect("target"),
+            );
+            if levels >= 2 {
+                b.task(
+                    1,
+                    FrameOrientationTask::new(flange, UnitQuaternion::identity(), 6),
+                );
+            }
+            if levels >= 3 {
+                b.task(2, PostureTask::new(&q).expect("posture"));
+            }
+            b.constraint(0, JointPositionLimit::from_model(&model));
+            b.constraint(0, JointVelocityLimit::from_model(&model));
+            let settings = HqpSettings {
+                backend,
+                ..HqpSettings::default()
+            };
+            let mut hqp = b.build(settings).expect("hierarchy");
+            let mut qdot = vec![0.0; 6];
+            group.bench_function(format!("{name}/{levels}_levels"), |bench| {
+                bench.iter(|| {
+                    hqp.solve(black_box(&state), DT, &mut qdot).expect("solve");
+                })
+            });
+        }
+    }
+    group.finish();
+}
+
+/// A task with fixed random rows.
+#[derive(Debug)]
+struct Fixed {
+    error: Vec<f64>,
+    jacobian: Mat<f64>,
+}
+
+impl Task for Fixed {
+    fn dim(&self) -> usize {
+        self.error.len()
+    }
+    fn evaluate(
+        &mut self,
+        _: &KinematicState,
+        e: &mut [f64],
+        mut j: MatMut<'_, f64>,
+    ) -> Result<(), TaskError> {
+        e.copy_from_slice(&self.error);
+        j.copy_from(self.jacobian.as_ref());
+        Ok(())
+    }
+    fn gain(&self) -> f64 {
+        1.0
+    }
+    fn weight(&self) -> f64 {
+        1.0
+    }
+    fn name(&self) -> &str {
+        "fixed"
+    }
+}
+
+fn chain(n: usize) -> Model {
+    let mut xml = String::from("<robot name=\"chain\"><link name=\"l0\"/>");
+    for i in 0..n {
+        let axis = if i % 2 == 0 { "0 0 1" } else { "0 1 0" };
+        xml += &format!(
+            "<link name=\"l{}\"/><joint name=\"j{i}\" type=\"revolute\"><parent link=\"l{i}\"/><child link=\"l{}\"/><origin xyz=\"0 0 0.1\"/><axis xyz=\"{axis}\"/><limit lower=\"-2.5\" upper=\"2.5\" velocity=\"2\" effort=\"1\"/></joint>",
+            i + 1,
+            i + 1
+        );
+    }
+    Model::from_urdf_str(&(xml + "</robot>")).expect("chain")
+}
+
+fn random(c: &mut Criterion) {
+    let mut seed = 12345u64;
+    let mut rnd = move || {
+        seed = seed
+            .wrapping_mul(6364136223846793005)
+            .wrapping_add(1442695040888963407);
+        ((seed >> 11) as f64 / (1u64 << 53) as f64) * 2.0 - 1.0
+    };
+    let mut group = c.benchmark_group("hqp/random");
+    for n in [7usize, 12, 30] {
+        let model = Arc::new(chain(n));
+        let state = KinematicState::new(model.clone());
+        for (name, backend) in backends() {
+            for levels in [2usize, 4] {
+                let mut b = Hqp::builder(n);
+                for k in 0..levels {
+                    let m = (n / (levels + 1)).max(1);
+                    let error = (0..m).map(|_| rnd()).collect();
+                    let jacobian = Mat::from_fn(m, n, |_, _| rnd());
+                    b.task(k, Fixed { error, jacobian });
+                }
+                b.constraint(0, JointPositionLimit::from_model(&model));
+                b.constraint(0, JointVelocityLimit::from_model(&model));
+                let mut hqp = b
+                    .build(HqpSettings {
+                        backend,
+                        ..HqpSettings::default()
+                    })
+                    .expect("hierarchy");
+                let mut qdot = vec![0.0; n];
+                group.bench_function(format!("{name}/{n}dof_{levels}_levels"), |bench| {
+                    bench.iter(|| {
+                        hqp.solve(black_box(&state), DT, &mut qdot).expect("solve");
+                    })
+                });
+            }
+        }
+    }
+    group.finish();
+}
+
+criterion_group!(benches, vs050, random);
+criterion_main!(benches);

@@ -1,0 +1,219 @@
+// Index loops over joints and matrix entries read best as they are.
+#![allow(clippy::needless_range_loop)]
+
+use super::{Constraint, ConstraintContext, ConstraintKind, ConstraintRows};
+use crate::model::Model;
+use crate::tasks::TaskError;
+
+/// Joint position limits as velocity bounds, with slack (seed paper eq. 8):
+///
+/// `(q_min - q) / dt <= qdot <= (q_max - q) / dt`   [rad/s] or [m/s]
+///
+/// so that one explicit Euler step `q + qdot dt` stays inside the limits.
+/// Soft by default (slack weight 1, the paper's `1/2 ||w||^2`); see
+/// [`JointPositionLimit::hard`]. Continuous joints give infinite bounds.
+#[derive(Debug, Clone)]
+pub struct JointPositionLimit {
+    lower: Vec<f64>,
+    upper: Vec<f64>,
+    kind: ConstraintKind,
+}
+
+impl JointPositionLimit {
+    /// The model's position limits, soft with slack weight 1.
+    pub fn from_model(model: &Model) -> Self {
+        Self {
+            lower: model.lower_limits(),
+            upper: model.upper_limits(),
+            kind: ConstraintKind::Soft { weight: 1.0 },
+        }
+    }
+
+    /// Sets the slack weight of the soft rows.
+    ///
+    /// # Errors
+    /// [`TaskError::InvalidWeight`] unless finite and > 0.
+    pub fn with_slack_weight(mut self, weight: f64) -> Result<Self, TaskError> {
+        if !(weight.is_finite() && weight > 0.0) {
+            return Err(TaskError::InvalidWeight { value: weight });
+        }
+        self.kind = ConstraintKind::Soft { weight };
+        Ok(self)
+    }
+
+    /// Makes the rows hard (no slack).
+    pub fn hard(mut self) -> Self {
+        self.kind = ConstraintKind::Hard;
+        self
+    }
+}
+
+impl Constraint for JointPositionLimit {
+    fn dim(&self) -> usize {
+        self.lower.len()
+    }
+
+    fn evaluate(
+        &mut self,
+        context: &ConstraintContext<'_>,
+        mut rows: ConstraintRows<'_>,
+    ) -> Result<(), TaskError> {
+        let q = context.state.q();
+        check_len(q.len(), self.lower.len())?;
+        for i in 0..q.len() {
+            rows.a[(i, i)] = 1.0;
+            rows.lower[i] = (self.lower[i] - q[i]) / context.dt;
+            rows.upper[i] = (self.upper[i] - q[i]) / context.dt;
+        }
+        Ok(())
+    }
+
+    fn kind(&self) -> ConstraintKind {
+        self.kind
+    }
+
+    fn is_joint_bounds(&self) -> bool {
+        true
+    }
+
+    fn name(&self) -> &str {
+        "joint position limit"
+    }
+}
+
+/// Joint velocity limits, a hard box: `-v_max <= qdot <= v_max` [rad/s].
+#[derive(Debug, Clone)]
+pub struct JointVelocityLimit {
+    max: Vec<f64>,
+}
+
+impl JointVelocityLimit {
+    /// The model's velocity limits.
+    pub fn from_model(model: &Model) -> Self {
+        Self {
+            max: model.velocity_limits(),
+        }
+    }
+
+    /// The model's velocity limits scaled by `fraction` (0, 1].
+    ///
+    /// # Errors
+    /// [`TaskError::InvalidParameter`] outside (0, 1].
+    pub fn scaled(model: &Model, fraction: f64) -> Result<Self, TaskError> {
+        if !(fraction > 0.0 && fraction <= 1.0) {
+            return Err(TaskError::InvalidParameter {
+                name: "velocity limit fraction",
+                reason: "must be in (0, 1]",
+            });
+        }
+        let mut limit = Self::from_model(model);
+        limit.max.iter_mut().for_each(|v| *v *= fraction);
+        Ok(limit)
+    }
+
+    /// The velocity limits [rad/s] or [m/s].
+    pub fn max(&self) -> &[f64] {
+        &self.max
+    }
+}
+
+impl Constraint for JointVelocityLimit {
+    fn dim(&self) -> usize {
+        self.max.len()
+    }
+
+    fn evaluate(
+        &mut self,
+        context: &ConstraintContext<'_>,
+        mut rows: ConstraintRows<'_>,
+    ) -> Result<(), TaskError> {
+        check_len(context.state.dof(), self.max.len())?;
+        for i in 0..self.max.len() {
+            rows.a[(i, i)] = 1.0;
+            rows.lower[i] = -self.max[i];
+            rows.upper[i] = self.max[i];
+        }
+        Ok(())
+    }
+
+    fn kind(&self) -> ConstraintKind {
+        ConstraintKind::Hard
+    }
+
+    fn is_joint_bounds(&self) -> bool {
+        true
+    }
+
+    fn name(&self) -> &str {
+        "joint velocity limit"
+    }
+}
+
+/// Joint acceleration limits around the previous command, a hard box:
+/// `qdot_prev - a_max dt <= qdot <= qdot_prev + a_max dt` [rad/s], with
+/// `qdot_prev` the solver's previous output. Smooths the motion.
+#[derive(Debug, Clone)]
+pub struct JointAccelerationLimit {
+    max: Vec<f64>,
+}
+
+impl JointAccelerationLimit {
+    /// Acceleration limits [rad/s^2] or [m/s^2], one per joint.
+    ///
+    /// # Errors
+    /// [`TaskError::InvalidParameter`] unless every entry is finite and > 0.
+    pub fn new(max: &[f64]) -> Result<Self, TaskError> {
+        if !max.iter().all(|a| a.is_finite() && *a > 0.0) {
+            return Err(TaskError::InvalidParameter {
+                name: "acceleration limit",
+                reason: "must be finite and > 0",
+            });
+        }
+        Ok(Self { max: max.to_vec() })
+    }
+}
+
+impl Constraint for JointAccelerationLimit {
+    fn dim(&self) -> usize {
+        self.max.len()
+    }
+
+    fn evaluate(
+        &mut self,
+        context: &ConstraintContext<'_>,
+        mut rows: ConstraintRows<'_>,
+    ) -> Result<(), TaskError> {
+        check_len(context.previous_qdot.len(), self.max.len())?;
+        for i in 0..self.max.len() {
+            let step = self.max[i] * context.dt;
+            rows.a[(i, i)] = 1.0;
+            rows.lower[i] = context.previous_qdot[i] - step;
+            rows.upper[i] = context.previous_qdot[i] + step;
+        }
+        Ok(())
+    }
+
+    fn kind(&self) -> ConstraintKind {
+        ConstraintKind::Hard
+    }
+
+    fn is_joint_bounds(&self) -> bool {
+        true
+    }
+
+    fn name(&self) -> &str {
+        "joint acceleration limit"
+    }
+}
+
+fn check_len(dof: usize, len: usize) -> Result<(), TaskError> {
+    if dof == len {
+        Ok(())
+    } else {
+        Err(TaskError::WrongLength {
+            name: "joint limit vector",
+            expected: dof,
+            actual: len,
+        })
+    }
+}

@@ -1,0 +1,911 @@
+// Dense matrix loops over explicit indices read best here.
+#![allow(clippy::needless_range_loop)]
+
+//! The hierarchy: levels, handles, workspace and the per-tick cascade.
+
+use std::marker::PhantomData;
+use std::time::{Duration, Instant};
+
+use faer::dyn_stack::{MemBuffer, MemStack};
+use faer::linalg::matmul::matmul;
+use faer::linalg::svd::{ComputeSvdVectors, svd, svd_scratch};
+use faer::{Accum, Col, Mat, Par};
+
+use super::clarabel_backend::ClarabelBackend;
+use super::qp::{DenseActiveSetBackend, DenseQp, QpBackend, QpStatus};
+use super::{BackendKind, HqpSettings, SolveError};
+use crate::constraints::{Constraint, ConstraintContext, ConstraintKind, ConstraintRows};
+use crate::model::KinematicState;
+use crate::tasks::Task;
+
+/// Typed handle of a task owned by an [`Hqp`]: [`Hqp::task_mut`] returns
+/// `&mut T` for retargeting between ticks.
+#[derive(Debug)]
+pub struct TaskHandle<T> {
+    level: usize,
+    index: usize,
+    _type: PhantomData<fn() -> T>,
+}
+
+impl<T> Clone for TaskHandle<T> {
+    fn clone(&self) -> Self {
+        *self
+    }
+}
+impl<T> Copy for TaskHandle<T> {}
+
+/// Typed handle of a constraint owned by an [`Hqp`].
+#[derive(Debug)]
+pub struct ConstraintHandle<C> {
+    level: usize,
+    index: usize,
+    _type: PhantomData<fn() -> C>,
+}
+
+impl<C> Clone for ConstraintHandle<C> {
+    fn clone(&self) -> Self {
+        *self
+    }
+}
+impl<C> Copy for ConstraintHandle<C> {}
+
+#[derive(Debug, Default)]
+struct LevelSpec {
+    tasks: Vec<Box<dyn Task>>,
+    constraints: Vec<Box<dyn Constraint>>,
+}
+
+/// Collects the levels, tasks and constraints of a hierarchy; [`build`]
+/// sizes every buffer.
+///
+/// [`build`]: HqpBuilder::build
+#[derive(Debug)]
+pub struct HqpBuilder {
+    dof: usize,
+    levels: Vec<LevelSpec>,
+}
+
+impl HqpBuilder {
+    /// A hierarchy for a robot with `dof` joints.
+    pub fn new(dof: usize) -> Self {
+        Self {
+            dof,
+            levels: Vec::new(),
+        }
+    }
+
+    fn level_mut(&mut self, level: usize) -> &mut LevelSpec {
+        if self.levels.len() <= level {
+            self.levels.resize_with(level + 1, LevelSpec::default);
+        }
+        &mut self.levels[level]
+    }
+
+    /// Adds a task at `level` (0 = highest priority; levels are created as
+    /// needed).
+    pub fn task<T: Task>(&mut self, level: usize, task: T) -> TaskHandle<T> {
+        let tasks = &mut self.level_mut(level).tasks;
+        tasks.push(Box::new(task));
+        TaskHandle {
+            level,
+            index: tasks.len() - 1,
+            _type: PhantomData,
+        }
+    }
+
+    /// Adds a constraint that holds from `level` down to the lowest level.
+    pub fn constraint<C: Constraint>(
+        &mut self,
+        level: usize,
+        constraint: C,
+    ) -> ConstraintHandle<C> {
+        let constraints = &mut self.level_mut(level).constraints;
+        constraints.push(Box::new(constraint));
+        ConstraintHandle {
+            level,
+            index: constraints.len() - 1,
+            _type: PhantomData,
+        }
+    }
+
+    /// Sizes the workspace and prepares the QP backend. Everything the
+    /// per-tick [`Hqp::solve`] needs is allocated here.
+    ///
+    /// # Errors
+    /// [`SolveError::InvalidSettings`], [`SolveError::EmptyHierarchy`].
+    pub fn build(self, settings: HqpSettings) -> Result<Hqp, SolveError> {
+        settings.validate()?;
+        if self.levels.is_empty() {
+            return Err(SolveError::EmptyHierarchy);
+        }
+        Ok(Hqp::new(self.dof, self.levels, settings))
+    }
+}
+
+/// How a level's QP ended.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum LevelStatus {
+    /// Solved.
+    Optimal,
+    /// Solved to reduced accuracy.
+    ReducedAccuracy,
+    /// The hard rows introduced at this level were infeasible; they were
+    /// relaxed (and the relaxation is kept below).
+    InfeasibleRelaxed,
+    /// The iteration cap was hit; the level's best iterate was used.
+    IterationLimit,
+    /// The level could not be solved; it contributes nothing (`qdot` is the
+    /// one of the level above).
+    Failed,
+    /// Not solved yet.
+    NotSolved,
+}
+
+/// Diagnostics of one level after [`Hqp::solve`].
+#[derive(Debug, Clone)]
+pub struct LevelInfo {
+    /// Outcome.
+    pub status: LevelStatus,
+    /// `||A_k qdot - b_k||` with the final `qdot` (task units per second).
+    pub residual: f64,
+    /// Largest slack this level used [row units].
+    pub slack: f64,
+    /// Inner QP iterations (both solves when relaxed).
+    pub iterations: u32,
+    /// Wall time of the level (task evaluation excluded).
+    pub time: Duration,
+    /// Rank this level removed from the nullspace.
+    pub rank: usize,
+    active: Vec<bool>,
+}
+
+impl LevelInfo {
+    /// One flag per constraint row of the hierarchy (in order of level, then
+    /// constraint, then row): `true` when the row is at one of its bounds in
+    /// this level's solution. Rows not yet introduced are `false`.
+    pub fn active_rows(&self) -> &[bool] {
+        &self.active
+    }
+
+    /// Number of active rows.
+    pub fn active_count(&self) -> usize {
+        self.active.iter().filter(|a| **a).count()
+    }
+}
+
+/// One constraint row of the hierarchy.
+#[derive(Debug, Clone, Copy)]
+struct RowInfo {
+    /// Level that introduces the row.
+    level: usize,
+    /// Slack weight for soft rows.
+    soft: Option<f64>,
+}
+
+/// Per-level sizes and QP buffers.
+#[derive(Debug)]
+struct LevelWork {
+    rows: usize,
+    /// First task row of this level in the stacked task buffers.
+    a: Mat<f64>,
+    b: Vec<f64>,
+    error: Vec<f64>,
+    jac: Mat<f64>,
+    /// Rows active at this level (introduced at <= level).
+    active_rows: usize,
+    /// Rows introduced at this level, and the soft ones among them.
+    own_rows: usize,
+    own_soft: usize,
+}
+
+/// A hierarchical QP: owns its tasks, constraints, workspace and QP backend.
+/// Built by [`HqpBuilder`].
+#[derive(Debug)]
+pub struct Hqp {
+    dof: usize,
+    settings: HqpSettings,
+    levels: Vec<LevelSpec>,
+    work: Vec<LevelWork>,
+    info: Vec<LevelInfo>,
+    backend: Box<dyn QpBackend>,
+    // Constraint rows of all levels, stacked in level order.
+    row_info: Vec<RowInfo>,
+    c_all: Mat<f64>,
+    lo_all: Vec<f64>,
+    hi_all: Vec<f64>,
+    relax_lo: Vec<f64>,
+    relax_hi: Vec<f64>,
+    // Cascade state.
+    nullspace: Mat<f64>,
+    qdot: Vec<f64>,
+    previous_qdot: Vec<f64>,
+    m_k: Mat<f64>,
+    cn: Mat<f64>,
+    /// Task rows and active constraint rows of one level, projected.
+    stacked: Mat<f64>,
+    svd_s: Col<f64>,
+    svd_v: Mat<f64>,
+    svd_buffer: Scratch,
+    // QP buffers sized for the largest level problem.
+    qp_h: Vec<f64>,
+    qp_g: Vec<f64>,
+    qp_c: Vec<f64>,
+    qp_lo: Vec<f64>,
+    qp_hi: Vec<f64>,
+    qp_xlo: Vec<f64>,
+    qp_xhi: Vec<f64>,
+    qp_x: Vec<f64>,
+    residual_scratch: Vec<f64>,
+}
+
+impl Hqp {
+    /// Starts a hierarchy for `dof` joints (same as [`HqpBuilder::new`]).
+    pub fn builder(dof: usize) -> HqpBuilder {
+        HqpBuilder::new(dof)
+    }
+
+    fn new(dof: usize, levels: Vec<LevelSpec>, settings: HqpSettings) -> Self {
+        let n = dof;
+        let mut row_info = Vec::new();
+        for (k, level) in levels.iter().enumerate() {
+            for c in &level.constraints {
+                let soft = match c.kind() {
+                    ConstraintKind::Hard => None,
+                    ConstraintKind::Soft { weight } => Some(weight),
+                };
+                row_info.extend((0..c.dim()).map(|_| RowInfo { level: k, soft }));
+            }
+        }
+        let total_rows = row_info.len();
+        let mut backend: Box<dyn QpBackend> = match settings.backend {
+            BackendKind::Clarabel(s) => Box::new(ClarabelBackend::new(s)),
+            BackendKind::DenseActiveSet(s) => Box::new(DenseActiveSetBackend::new(s)),
+        };
+        let mut work = Vec::new();
+        let (mut max_nx, mut max_m, mut max_task_rows) = (n, 0, 0);
+        for (k, level) in levels.iter().enumerate() {
+            let rows: usize = level.tasks.iter().map(|t| t.dim()).sum();
+            let active_rows = row_info.iter().filter(|r| r.level <= k).count();
+            let own_rows = row_info.iter().filter(|r| r.level == k).count();
+            let own_soft = row_info
+                .iter()
+                .filter(|r| r.level == k && r.soft.is_some())
+                .count();
+            // Slot 2k: soft rows have slack; slot 2k + 1: every own row has.
+            backend.prepare(2 * k, n + own_soft, active_rows + own_soft);
+            backend.prepare(2 * k + 1, n + own_rows, active_rows + own_rows);
+            max_nx = max_nx.max(n + own_rows);
+            max_m = max_m.max(active_rows + own_rows);
+            max_task_rows = max_task_rows.max(rows);
+            work.push(LevelWork {
+                rows,
+                a: Mat::zeros(rows, n),
+                b: vec![0.0; rows],
+                error: vec![0.0; rows],
+                jac: Mat::zeros(rows, n),
+                active_rows,
+                own_rows,
+                own_soft,
+            });
+        }
+        let info = (0..levels.len())
+            .map(|_| LevelInfo {
+                status: LevelStatus::NotSolved,
+                residual: 0.0,
+                slack: 0.0,
+                iterations: 0,
+                time: Duration::ZERO,
+                rank: 0,
+                active: vec![false; total_rows],
+            })
+            .collect();
+        let svd_req = (1..=(max_task_rows + total_rows).max(1))
+            .map(|m| {
+                svd_scratch::<f64>(
+                    m,
+                    n,
+                    ComputeSvdVectors::No,
+                    ComputeSvdVectors::Full,
+                    Par::Seq,
+                    Default::default(),
+                )
+            })
+            .fold(faer::dyn_stack::StackReq::EMPTY, |a, b| a.or(b));
+        Self {
+            dof,
+            settings,
+            levels,
+            work,
+            info,
+            backend,
+            row_info,
+            c_all: Mat::zeros(total_rows, n),
+            lo_all: vec![0.0; total_rows],
+            hi_all: vec![0.0; total_rows],
+            relax_lo: vec![0.0; total_rows],
+            relax_hi: vec![0.0; total_rows],
+            nullspace: Mat::identity(n, n),
+            qdot: vec![0.0; n],
+            previous_qdot: vec![0.0; n],
+            m_k: Mat::zeros(max_task_rows, n),
+            cn: Mat::zeros(total_rows, n),
+            stacked: Mat::zeros(max_task_rows + total_rows, n),
+            svd_s: Col::zeros(n),
+            svd_v: Mat::zeros(n, n),
+            svd_buffer: Scratch(MemBuffer::new(svd_req)),
+            qp_h: vec![0.0; max_nx * max_nx],
+            qp_g: vec![0.0; max_nx],
+            qp_c: vec![0.0; max_m * max_nx],
+            qp_lo: vec![0.0; max_m],
+            qp_hi: vec![0.0; max_m],
+            qp_xlo: vec![0.0; max_nx],
+            qp_xhi: vec![0.0; max_nx],
+            qp_x: vec![0.0; max_nx],
+            residual_scratch: vec![0.0; max_task_rows],
+        }
+    }
+
+    /// Number of joints.
+    pub fn dof(&self) -> usize {
+        self.dof
+    }
+
+    /// Number of levels.
+    pub fn level_count(&self) -> usize {
+        self.levels.len()
+    }
+
+    /// The settings.
+    pub fn settings(&self) -> &HqpSettings {
+        &self.settings
+    }
+
+    /// Diagnostics of every level from the last [`solve`](Self::solve).
+    pub fn info(&self) -> &[LevelInfo] {
+        &self.info
+    }
+
+    /// The task behind `handle`, for retargeting between ticks.
+    pub fn task_mut<T: Task>(&mut self, handle: TaskHandle<T>) -> Option<&mut T> {
+        let task: &mut dyn Task = self
+            .levels
+            .get_mut(handle.level)?
+            .tasks
+            .get_mut(handle.index)?
+            .as_mut();
+        (task as &mut dyn std::any::Any).downcast_mut::<T>()
+    }
+
+    /// The task behind `handle`.
+    pub fn task<T: Task>(&self, handle: TaskHandle<T>) -> Option<&T> {
+        let task: &dyn Task = self
+            .levels
+            .get(handle.level)?
+            .tasks
+            .get(handle.index)?
+            .as_ref();
+        (task as &dyn std::any::Any).downcast_ref::<T>()
+    }
+
+    /// The constraint behind `handle`.
+    pub fn constraint_mut<C: Constraint>(&mut self, handle: ConstraintHandle<C>) -> Option<&mut C> {
+        let c: &mut dyn Constraint = self
+            .levels
+            .get_mut(handle.level)?
+            .constraints
+            .get_mut(handle.index)?
+            .as_mut();
+        (c as &mut dyn std::any::Any).downcast_mut::<C>()
+    }
+
+    /// Forgets the previous command (used by
+    /// [`JointAccelerationLimit`](crate::constraints::JointAccelerationLimit)).
+    pub fn reset_previous_qdot(&mut self, qdot: &[f64]) -> Result<(), SolveError> {
+        check_len(qdot.len(), self.dof)?;
+        self.previous_qdot.copy_from_slice(qdot);
+        Ok(())
+    }
+
+    /// Solves the hierarchy at `state` for a control period `dt` [s] and
+    /// writes the joint velocity [rad/s] into `qdot`. Does not allocate.
+    ///
+    /// A level that is infeasible or fails is reported in [`Hqp::info`]
+    /// with a best-effort `qdot`; `Err` only for misuse.
+    ///
+    /// # Errors
+    /// [`SolveError::DofMismatch`], [`SolveError::WrongLength`],
+    /// [`SolveError::InvalidDt`], [`SolveError::ShapeChanged`], task and
+    /// constraint failures ([`SolveError::Task`], [`SolveError::Constraint`],
+    /// [`SolveError::NonFiniteTask`], [`SolveError::InvalidConstraintRows`]).
+    pub fn solve(
+        &mut self,
+        state: &KinematicState,
+        dt: f64,
+        qdot: &mut [f64],
+    ) -> Result<&[LevelInfo], SolveError> {
+        let n = self.dof;
+        if state.dof() != n {
+            return Err(SolveError::DofMismatch {
+                expected: n,
+                actual: state.dof(),
+            });
+        }
+        check_len(qdot.len(), n)?;
+        if !(dt.is_finite() && dt > 0.0) {
+            return Err(SolveError::InvalidDt);
+        }
+        self.evaluate_constraints(state, dt)?;
+        for k in 0..self.levels.len() {
+            self.evaluate_tasks(k, state)?;
+        }
+        self.nullspace.fill(0.0);
+        for i in 0..n {
+            self.nullspace[(i, i)] = 1.0;
+        }
+        self.qdot.fill(0.0);
+        self.relax_lo.copy_from_slice(&self.lo_all);
+        self.relax_hi.copy_from_slice(&self.hi_all);
+        for k in 0..self.levels.len() {
+            let start = Instant::now();
+            self.solve_level(k);
+            self.info[k].time = start.elapsed();
+        }
+        for k in 0..self.levels.len() {
+            self.info[k].residual = self.residual(k);
+        }
+        qdot.copy_from_slice(&self.qdot);
+        self.previous_qdot.copy_from_slice(&self.qdot);
+        Ok(&self.info)
+    }
+
+    fn evaluate_constraints(&mut self, state: &KinematicState, dt: f64) -> Result<(), SolveError> {
+        let n = self.dof;
+        let mut row = 0;
+        let context = ConstraintContext {
+            state,
+            dt,
+            previous_qdot: &self.previous_qdot,
+        };
+        for (k, level) in self.levels.iter_mut().enumerate() {
+            for (index, c) in level.constraints.iter_mut().enumerate() {
+                let dim = c.dim();
+                if row + dim > self.row_info.len() || self.row_info[row].level != k {
+                    return Err(SolveError::ShapeChanged { level: k, index });
+                }
+                let mut a = self.c_all.as_mut().submatrix_mut(row, 0, dim, n);
+                a.fill(0.0);
+                let lower = &mut self.lo_all[row..row + dim];
+                let upper = &mut self.hi_all[row..row + dim];
+                lower.fill(f64::NEG_INFINITY);
+                upper.fill(f64::INFINITY);
+                c.evaluate(&context, ConstraintRows { a, lower, upper })
+                    .map_err(|source| SolveError::Constraint {
+                        level: k,
+                        index,
+                        source,
+                    })?;
+                let a = self.c_all.as_ref().submatrix(row, 0, dim, n);
+                let finite_rows = (0..n).all(|j| (0..dim).all(|i| a[(i, j)].is_finite()));
+                let bounds_ok = (row..row + dim).all(|i| {
+                    !self.lo_all[i].is_nan()
+                        && !self.hi_all[i].is_nan()
+                        && self.lo_all[i] <= self.hi_all[i]
+                });
+                if !(finite_rows && bounds_ok) {
+                    return Err(SolveError::InvalidConstraintRows { level: k, index });
+                }
+                row += dim;
+            }
+        }
+        if row != self.row_info.len() {
+            return Err(SolveError::ShapeChanged { level: 0, index: 0 });
+        }
+        Ok(())
+    }
+
+    fn evaluate_tasks(&mut self, k: usize, state: &KinematicState) -> Result<(), SolveError> {
+        let n = self.dof;
+        let w = &mut self.work[k];
+        let mut row = 0;
+        for (index, task) in self.levels[k].tasks.iter_mut().enumerate() {
+            let dim = task.dim();
+            if row + dim > w.rows {
+                return Err(SolveError::ShapeChanged { level: k, index });
+            }
+            let err = &mut w.error[row..row + dim];
+            let jac = w.jac.as_mut().submatrix_mut(row, 0, dim, n);
+            task.evaluate(state, err, jac)
+                .map_err(|source| SolveError::Task {
+                    level: k,
+                    index,
+                    source,
+                })?;
+            let jac = w.jac.as_ref().submatrix(row, 0, dim, n);
+            let finite = err.iter().all(|v| v.is_finite())
+                && (0..n).all(|j| (0..dim).all(|i| jac[(i, j)].is_finite()));
+            if !finite {
+                return Err(SolveError::NonFiniteTask { level: k, index });
+            }
+            let sw = task.weight().sqrt();
+            let gain = task.gain();
+            for i in 0..dim {
+                w.b[row + i] = -sw * gain * err[i];
+                for j in 0..n {
+                    w.a[(row + i, j)] = sw * jac[(i, j)];
+                }
+            }
+            row += dim;
+        }
+        if row != w.rows {
+            return Err(SolveError::ShapeChanged { level: k, index: 0 });
+        }
+        Ok(())
+    }
+
+    /// One level of the cascade: fills the QP, solves it (relaxing if
+    /// infeasible), accumulates qdot, keeps slack, shrinks the nullspace.
+    fn solve_level(&mut self, k: usize) {
+        let n = self.dof;
+        let rows = self.work[k].rows;
+        // M = A_k N_{k-1}
+        let m = self.m_k.as_mut().submatrix_mut(0, 0, rows, n);
+        matmul(
+            m,
+            Accum::Replace,
+            self.work[k].a.as_ref(),
+            self.nullspace.as_ref(),
+            1.0,
+            Par::Seq,
+        );
+        let m = self.m_k.as_ref().submatrix(0, 0, rows, n);
+        let norm2 = m.squared_norm_l2();
+        let scale = if norm2 > f64::MIN_POSITIVE {
+            1.0 / norm2
+        } else {
+            1.0
+        };
+        // residual at z = 0: r = A_k qdot_{k-1} - b_k
+        for i in 0..rows {
+            let mut r = -self.work[k].b[i];
+            for j in 0..n {
+                r += self.work[k].a[(i, j)] * self.qdot[j];
+            }
+            self.residual_scratch[i] = r;
+        }
+        // Constraint rows times N: CN = C N (only the active ones matter).
+        let active = self.work[k].active_rows;
+        matmul(
+            self.cn.as_mut().submatrix_mut(0, 0, active, n),
+            Accum::Replace,
+            self.c_all.as_ref().submatrix(0, 0, active, n),
+            self.nullspace.as_ref(),
+            1.0,
+            Par::Seq,
+        );
+
+        // No freedom left for this level's tasks (A_k N_{k-1} = 0 up to the
+        // rank tolerance): z = 0 is optimal, the QP is skipped.
+        let a_norm = self.work[k].a.as_ref().norm_l2();
+        let tol = self.settings.rank_tolerance * a_norm;
+        let no_freedom = norm2.sqrt() <= tol.max(self.settings.rank_floor);
+        if no_freedom {
+            // What is left of A_k N_{k-1} is rounding noise: scaling it up
+            // would turn noise into motion.
+            self.m_k.fill(0.0);
+            self.residual_scratch.fill(0.0);
+        }
+        let scale = if no_freedom { 1.0 } else { scale };
+        if no_freedom && self.work[k].own_rows == 0 {
+            let info = &mut self.info[k];
+            info.status = LevelStatus::Optimal;
+            info.iterations = 0;
+            info.slack = 0.0;
+            info.rank = 0;
+            info.active.fill(false);
+            return;
+        }
+        let mut iterations = 0;
+        let mut outcome = self.solve_qp(k, scale, false);
+        iterations += outcome.iterations;
+        let mut status = match outcome.status {
+            QpStatus::Optimal => LevelStatus::Optimal,
+            QpStatus::ReducedAccuracy => LevelStatus::ReducedAccuracy,
+            QpStatus::IterationLimit => LevelStatus::IterationLimit,
+            QpStatus::Infeasible | QpStatus::NumericalError => LevelStatus::Failed,
+        };
+        let mut relaxed = false;
+        if outcome.status == QpStatus::Infeasible && self.work[k].own_rows > 0 {
+            outcome = self.solve_qp(k, scale, true);
+            iterations += outcome.iterations;
+            relaxed = true;
+            status = match outcome.status {
+                QpStatus::Optimal | QpStatus::ReducedAccuracy | QpStatus::IterationLimit => {
+                    LevelStatus::InfeasibleRelaxed
+                }
+                QpStatus::Infeasible | QpStatus::NumericalError => LevelStatus::Failed,
+            };
+        }
+        let z_ok = status != LevelStatus::Failed;
+
+        // qdot_k = qdot_{k-1} + N z ; keep the slack as relaxed bounds.
+        let mut max_slack: f64 = 0.0;
+        if z_ok {
+            for i in 0..n {
+                let mut v = 0.0;
+                for j in 0..n {
+                    v += self.nullspace[(i, j)] * self.qp_x[j];
+                }
+                self.qdot[i] += v;
+            }
+            // Keep exactly the violation this level's solution has on the
+            // rows it introduced with a slack: lower levels see
+            // [min(lo, C qdot_k), max(hi, C qdot_k)] as hard bounds.
+            for r in 0..self.row_info.len() {
+                let info = self.row_info[r];
+                if info.level != k || !(relaxed || info.soft.is_some()) {
+                    continue;
+                }
+                let mut v = 0.0;
+                for j in 0..n {
+                    v += self.c_all[(r, j)] * self.qdot[j];
+                }
+                max_slack = max_slack.max(v - self.hi_all[r]).max(self.lo_all[r] - v);
+                self.relax_lo[r] = self.lo_all[r].min(v);
+                self.relax_hi[r] = self.hi_all[r].max(v);
+            }
+        }
+        let info = &mut self.info[k];
+        info.status = status;
+        info.iterations = iterations;
+        info.slack = max_slack;
+        // Active rows at this level's solution.
+        let tol = self.settings.active_tolerance;
+        for r in 0..self.row_info.len() {
+            info.active[r] = if r < active {
+                let mut v = 0.0;
+                for j in 0..n {
+                    v += self.c_all[(r, j)] * self.qdot[j];
+                }
+                let (lo, hi) = (self.relax_lo[r], self.relax_hi[r]);
+                v >= hi - tol * (1.0 + hi.abs()) || v <= lo + tol * (1.0 + lo.abs())
+            } else {
+                false
+            };
+        }
+        self.info[k].rank = self.shrink_nullspace(k);
+    }
+
+    /// Fills the level QP into the buffers and calls the backend. `elastic`
+    /// gives every row introduced at this level a slack.
+    fn solve_qp(&mut self, k: usize, scale: f64, elastic: bool) -> super::qp::QpOutcome {
+        let n = self.dof;
+        let rows = self.work[k].rows;
+        let active = self.work[k].active_rows;
+        let slacks = if elastic {
+            self.work[k].own_rows
+        } else {
+            self.work[k].own_soft
+        };
+        let nx = n + slacks;
+        let mq = active + slacks;
+        let m = self.m_k.as_ref().submatrix(0, 0, rows, n);
+        // H = [M^T M * scale + damping I, 0; 0, diag(rho * scale)]
+        let h = &mut self.qp_h[..nx * nx];
+        h.fill(0.0);
+        for j in 0..n {
+            for i in 0..=j {
+                let mut v = 0.0;
+                for r in 0..rows {
+                    v += m[(r, i)] * m[(r, j)];
+                }
+                v *= scale;
+                h[i + j * nx] = v;
+                h[j + i * nx] = v;
+            }
+            h[j + j * nx] += self.settings.damping;
+        }
+        // g = [M^T r * scale; 0]
+        let g = &mut self.qp_g[..nx];
+        g.fill(0.0);
+        for j in 0..n {
+            let mut v = 0.0;
+            for r in 0..rows {
+                v += m[(r, j)] * self.residual_scratch[r];
+            }
+            g[j] = v * scale;
+        }
+        let c = &mut self.qp_c[..mq * nx];
+        c.fill(0.0);
+        let (lo, hi) = (&mut self.qp_lo[..mq], &mut self.qp_hi[..mq]);
+        let (xlo, xhi) = (&mut self.qp_xlo[..nx], &mut self.qp_xhi[..nx]);
+        xlo[..n].fill(f64::NEG_INFINITY);
+        xhi[..n].fill(f64::INFINITY);
+        xlo[n..].fill(0.0);
+        xhi[n..].fill(f64::INFINITY);
+        let mut s = 0; // slack index
+        let mut own_row_infeasible = false;
+        for r in 0..active {
+            let info = self.row_info[r];
+            let (mut shift, mut c_norm2, mut cn_norm2) = (0.0, 0.0, 0.0);
+            for j in 0..n {
+                let cj = self.c_all[(r, j)];
+                shift += cj * self.qdot[j];
+                c_norm2 += cj * cj;
+                cn_norm2 += self.cn[(r, j)] * self.cn[(r, j)];
+            }
+            // A row whose normal lies in the span of the higher levels'
+            // Jacobians cannot be changed by this level.
+            let frozen = cn_norm2.sqrt() <= self.settings.rank_tolerance * c_norm2.sqrt();
+            if !frozen {
+                for j in 0..n {
+                    c[r + j * mq] = self.cn[(r, j)];
+                }
+            }
+            let has_slack = info.level == k && (elastic || info.soft.is_some());
+            if !has_slack {
+                let (mut l, mut h) = (self.relax_lo[r] - shift, self.relax_hi[r] - shift);
+                if info.level < k {
+                    // Inherited rows hold at z = 0 up to rounding: keep z = 0
+                    // feasible exactly.
+                    l = l.min(0.0);
+                    h = h.max(0.0);
+                }
+                if frozen {
+                    own_row_infeasible |= l > 0.0 || h < 0.0;
+                    l = f64::NEG_INFINITY;
+                    h = f64::INFINITY;
+                }
+                lo[r] = l;
+                hi[r] = h;
+                continue;
+            }
+            let weight = if elastic && info.soft.is_none() {
+                self.settings.relaxation_weight
+            } else {
+                info.soft.unwrap_or(1.0) * scale
+            };
+            let col = n + s;
+            h[col + col * nx] = weight;
+            // Row r: C N z - w <= hi - shift ; extra row: C N z + w >= lo - shift
+            let extra = active + s;
+            if !frozen {
+                for j in 0..n {
+                    c[extra + j * mq] = self.cn[(r, j)];
+                }
+            }
+            c[r + col * mq] = -1.0;
+            c[extra + col * mq] = 1.0;
+            lo[r] = f64::NEG_INFINITY;
+            hi[r] = self.hi_all[r] - shift;
+            lo[extra] = self.lo_all[r] - shift;
+            hi[extra] = f64::INFINITY;
+            s += 1;
+        }
+        debug_assert_eq!(s, slacks);
+        if own_row_infeasible {
+            return super::qp::QpOutcome {
+                status: QpStatus::Infeasible,
+                iterations: 0,
+            };
+        }
+        let qp = DenseQp {
+            n: nx,
+            m: mq,
+            h: &self.qp_h[..nx * nx],
+            g: &self.qp_g[..nx],
+            c: &self.qp_c[..mq * nx],
+            lo: &self.qp_lo[..mq],
+            hi: &self.qp_hi[..mq],
+            xlo: &self.qp_xlo[..nx],
+            xhi: &self.qp_xhi[..nx],
+        };
+        let slot = 2 * k + usize::from(elastic);
+        self.backend.solve(slot, &qp, &mut self.qp_x[..nx])
+    }
+
+    /// N_k = N_{k-1} - V V^T over the right singular vectors of
+    /// `[A_k N_{k-1}; C_act N_{k-1}]` above the rank tolerance, where `C_act`
+    /// are the constraint rows active in this level's solution (normalised to
+    /// unit length): lower levels keep this level's task rates and do not move
+    /// the constraints it pressed against (the strict HQP of Kanoun et al.
+    /// 2011, which also avoids degenerate, zero-width feasible sets below).
+    /// Returns the rank removed.
+    fn shrink_nullspace(&mut self, k: usize) -> usize {
+        let n = self.dof;
+        if k + 1 == self.levels.len() {
+            return 0;
+        }
+        let rows = self.work[k].rows;
+        let active = self.work[k].active_rows;
+        let mut stacked = 0;
+        for i in 0..rows {
+            for j in 0..n {
+                self.stacked[(i, j)] = self.m_k[(i, j)];
+            }
+            stacked += 1;
+        }
+        for r in 0..active {
+            if !self.info[k].active[r] {
+                continue;
+            }
+            let c_norm = (0..n)
+                .map(|j| self.c_all[(r, j)].powi(2))
+                .sum::<f64>()
+                .sqrt();
+            if c_norm == 0.0 {
+                continue;
+            }
+            for j in 0..n {
+                self.stacked[(stacked, j)] = self.cn[(r, j)] / c_norm;
+            }
+            stacked += 1;
+        }
+        if stacked == 0 {
+            return 0;
+        }
+        let m = self.stacked.as_ref().submatrix(0, 0, stacked, n);
+        let size = stacked.min(n);
+        let stack = MemStack::new(&mut self.svd_buffer.0);
+        let s = self.svd_s.as_mut().subrows_mut(0, size).as_diagonal_mut();
+        if svd(
+            m,
+            s,
+            None,
+            Some(self.svd_v.as_mut()),
+            Par::Seq,
+            stack,
+            Default::default(),
+        )
+        .is_err()
+        {
+            return 0;
+        }
+        let s = self.svd_s.as_ref();
+        let sigma_max = (0..size).map(|i| s[i]).fold(0.0, f64::max);
+        let threshold = (self.settings.rank_tolerance * sigma_max).max(self.settings.rank_floor);
+        let mut rank = 0;
+        for c in 0..size {
+            if s[c] <= threshold {
+                continue;
+            }
+            rank += 1;
+            for j in 0..n {
+                let vj = self.svd_v[(j, c)];
+                for i in 0..n {
+                    self.nullspace[(i, j)] -= self.svd_v[(i, c)] * vj;
+                }
+            }
+        }
+        rank
+    }
+
+    fn residual(&self, k: usize) -> f64 {
+        let w = &self.work[k];
+        let mut sum = 0.0;
+        for i in 0..w.rows {
+            let mut r = -w.b[i];
+            for j in 0..self.dof {
+                r += w.a[(i, j)] * self.qdot[j];
+            }
+            sum += r * r;
+        }
+        sum.sqrt()
+    }
+}
+
+/// The SVD's scratch memory.
+struct Scratch(MemBuffer);
+
+impl std::fmt::Debug for Scratch {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str("Scratch")
+    }
+}
+
+fn check_len(actual: usize, expected: usize) -> Result<(), SolveError> {
+    if actual == expected {
+        Ok(())
+    } else {
+        Err(SolveError::WrongLength { expected, actual })
+    }
+}

@@ -1,0 +1,227 @@
+//! The hierarchical QP solver: levels of tasks stacked by nullspace
+//! projection, with constraints at every level.
+//!
+//! # The cascade
+//!
+//! Level k (k = 1 is the highest priority) stacks its tasks into
+//! `A_k = [sqrt(w_i) J_i]`, `b_k = [-sqrt(w_i) gain_i e_i]` and solves, over
+//! `z` (dof) and the slacks `w` of its soft rows,
+//!
+//! ```text
+//! min  1/2 ||A_k (qdot_{k-1} + N_{k-1} z) - b_k||^2 + mu_k/2 ||z||^2 + sum_i rho_i/2 w_i^2
+//! s.t. every constraint row introduced at levels <= k, on qdot_{k-1} + N_{k-1} z
+//! ```
+//!
+//! then `qdot_k = qdot_{k-1} + N_{k-1} z*` and
+//! `N_k = N_{k-1} - V V^T`, with `V` the right singular vectors of
+//! `A_k N_{k-1}` whose singular value exceeds
+//! `max(rank_tolerance * sigma_max, rank_floor)`: `N_k` is the orthogonal
+//! projector onto the nullspace of `A_1 .. A_k`. Because every lower level
+//! moves inside that nullspace, `A_j qdot` of a higher level j is kept
+//! exactly: strict priority.
+//!
+//! * **Damping.** `mu_k = damping * ||A_k N_{k-1}||_F^2` (relative, so the
+//!   same setting works for tasks in metres and in pixels). It makes the
+//!   minimiser unique when `A_k N_{k-1}` is rank deficient (always the case
+//!   for an RCM task) and hence independent of the QP backend.
+//! * **Scaling.** Each level's objective is divided by
+//!   `||A_k N_{k-1}||_F^2` before it reaches the QP backend (the minimiser is
+//!   unchanged), so a task error of 1e-3 m is not lost under an interior-point
+//!   solver's tolerances.
+//! * **Slack.** See [`crate::constraints`]: soft rows get a slack at the level
+//!   that introduces them; the slack used there is kept as a relaxed hard
+//!   bound at every lower level, so no lower level can increase a violation.
+//! * **Infeasibility.** If the hard rows introduced at a level have no common
+//!   point with what the levels above fixed, the level is solved again with
+//!   every row it introduces relaxed by a slack of weight
+//!   `relaxation_weight` (in the level's normalised units); the status says
+//!   [`LevelStatus::InfeasibleRelaxed`] and the violation is kept, as above.
+
+mod clarabel_backend;
+pub mod dense_qp;
+mod hqp;
+mod qp;
+
+pub use clarabel_backend::{ClarabelBackend, ClarabelSettings};
+pub use dense_qp::DenseQpSettings;
+pub use hqp::{ConstraintHandle, Hqp, HqpBuilder, LevelInfo, LevelStatus, TaskHandle};
+pub use qp::{DenseActiveSetBackend, DenseQp, QpBackend, QpOutcome, QpStatus};
+
+use crate::tasks::TaskError;
+
+/// Which inner QP solver the hierarchy uses.
+#[derive(Debug, Clone, Copy, PartialEq)]
+#[non_exhaustive]
+pub enum BackendKind {
+    /// The dense Goldfarb-Idnani active-set solver (see
+    /// [`DenseActiveSetBackend`]): exact active sets, no allocation per
+    /// solve, warm-started from the previous tick. The default, with
+    /// `warm_start: true`.
+    DenseActiveSet(DenseQpSettings),
+    /// Clarabel's interior-point method (see [`ClarabelBackend`]): general
+    /// and robust; the oracle the dense backend is tested against. Allocates
+    /// once per solve.
+    Clarabel(ClarabelSettings),
+}
+
+impl Default for BackendKind {
+    fn default() -> Self {
+        BackendKind::DenseActiveSet(DenseQpSettings {
+            warm_start: true,
+            ..DenseQpSettings::default()
+        })
+    }
+}
+
+/// Settings of the hierarchy. Every default is listed with its field.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct HqpSettings {
+    /// Relative Tikhonov damping: `mu_k = damping * ||A_k N_{k-1}||_F^2`.
+    /// Default 1e-6.
+    pub damping: f64,
+    /// Relative rank tolerance of the nullspace update. Default 1e-9.
+    pub rank_tolerance: f64,
+    /// Absolute floor of the rank tolerance (singular values below it never
+    /// count). Default 1e-12.
+    pub rank_floor: f64,
+    /// Slack weight of rows relaxed after an infeasible level, in the level's
+    /// normalised units. Default 1e6.
+    pub relaxation_weight: f64,
+    /// Tolerance for reporting a row as active, relative to `1 + |bound|`.
+    /// Default 1e-7.
+    pub active_tolerance: f64,
+    /// The inner QP solver. Default: [`BackendKind::DenseActiveSet`] with
+    /// warm start.
+    pub backend: BackendKind,
+}
+
+impl Default for HqpSettings {
+    fn default() -> Self {
+        Self {
+            damping: 1e-6,
+            rank_tolerance: 1e-9,
+            rank_floor: 1e-12,
+            relaxation_weight: 1e6,
+            active_tolerance: 1e-7,
+            backend: BackendKind::default(),
+        }
+    }
+}
+
+impl HqpSettings {
+    fn validate(&self) -> Result<(), SolveError> {
+        let positive = |v: f64| v.is_finite() && v > 0.0;
+        if !positive(self.damping) {
+            return Err(SolveError::InvalidSettings {
+                field: "damping",
+                reason: "must be finite and > 0",
+            });
+        }
+        if !(positive(self.rank_tolerance) && self.rank_tolerance < 1.0) {
+            return Err(SolveError::InvalidSettings {
+                field: "rank_tolerance",
+                reason: "must be in (0, 1)",
+            });
+        }
+        if !(self.rank_floor.is_finite() && self.rank_floor >= 0.0) {
+            return Err(SolveError::InvalidSettings {
+                field: "rank_floor",
+                reason: "must be finite and >= 0",
+            });
+        }
+        if !positive(self.relaxation_weight) {
+            return Err(SolveError::InvalidSettings {
+                field: "relaxation_weight",
+                reason: "must be finite and > 0",
+            });
+        }
+        if !positive(self.active_tolerance) {
+            return Err(SolveError::InvalidSettings {
+                field: "active_tolerance",
+                reason: "must be finite and > 0",
+            });
+        }
+        Ok(())
+    }
+}
+
+/// Misuse of the solver. A level that cannot be solved is not an error: it
+/// is a [`LevelStatus`] with a best-effort `qdot`. No variant allocates.
+#[derive(Debug, Clone, Copy, PartialEq, thiserror::Error)]
+#[non_exhaustive]
+pub enum SolveError {
+    /// A settings value out of range.
+    #[error("invalid setting `{field}`: {reason}")]
+    InvalidSettings {
+        /// The field.
+        field: &'static str,
+        /// What is required.
+        reason: &'static str,
+    },
+    /// The hierarchy has no level.
+    #[error("the hierarchy has no level")]
+    EmptyHierarchy,
+    /// A task or constraint whose joint count differs from the hierarchy's.
+    #[error("the kinematic state has {actual} joints, the hierarchy {expected}")]
+    DofMismatch {
+        /// dof of the hierarchy.
+        expected: usize,
+        /// dof given.
+        actual: usize,
+    },
+    /// The output buffer has the wrong length.
+    #[error("qdot buffer has length {actual}, expected {expected}")]
+    WrongLength {
+        /// dof of the hierarchy.
+        expected: usize,
+        /// Length given.
+        actual: usize,
+    },
+    /// `dt` is not finite and > 0.
+    #[error("dt must be finite and > 0 [s]")]
+    InvalidDt,
+    /// A task or constraint changed its row count after the solver was built.
+    #[error("level {level}: item {index} changed its row count")]
+    ShapeChanged {
+        /// Level (0 = highest priority).
+        level: usize,
+        /// Index of the task or constraint in its level.
+        index: usize,
+    },
+    /// A task's evaluation failed.
+    #[error("level {level}, task {index}: {source}")]
+    Task {
+        /// Level (0 = highest priority).
+        level: usize,
+        /// Index of the task in its level.
+        index: usize,
+        /// The task's error.
+        source: TaskError,
+    },
+    /// A constraint's evaluation failed.
+    #[error("level {level}, constraint {index}: {source}")]
+    Constraint {
+        /// Level (0 = highest priority).
+        level: usize,
+        /// Index of the constraint in its level.
+        index: usize,
+        /// The constraint's error.
+        source: TaskError,
+    },
+    /// A task produced a non-finite error or Jacobian entry.
+    #[error("level {level}, task {index} produced a non-finite value")]
+    NonFiniteTask {
+        /// Level (0 = highest priority).
+        level: usize,
+        /// Index of the task in its level.
+        index: usize,
+    },
+    /// A constraint produced non-finite rows, NaN bounds or lower > upper.
+    #[error("level {level}, constraint {index} produced invalid rows or bounds")]
+    InvalidConstraintRows {
+        /// Level (0 = highest priority).
+        level: usize,
+        /// Index of the constraint in its level.
+        index: usize,
+    },
+}

@@ -1,0 +1,201 @@
+use faer::MatMut;
+use nalgebra::{Matrix3, UnitQuaternion, Vector3};
+
+use super::{Task, TaskError, TaskGains, check_finite3, gains_setters};
+use crate::model::{FrameId, JacobianFrame, KinematicState};
+
+/// Position of a point fixed on a frame.
+///
+/// * e(q) = p(q) - p_target   (3 rows) [m], base frame
+/// * J(q) = dp/dq             (3 x dof), the point Jacobian in base axes
+#[derive(Debug, Clone)]
+pub struct FramePositionTask {
+    frame: FrameId,
+    point: Vector3<f64>,
+    target: Vector3<f64>,
+    gains: TaskGains,
+}
+
+gains_setters!(FramePositionTask);
+
+impl FramePositionTask {
+    /// Drives the origin of `frame` to `target` [m] (base frame).
+    ///
+    /// # Errors
+    /// [`TaskError::InvalidParameter`] for a non-finite target.
+    pub fn new(frame: FrameId, target: Vector3<f64>) -> Result<Self, TaskError> {
+        check_finite3(&target, "position target")?;
+        Ok(Self {
+            frame,
+            point: Vector3::zeros(),
+            target,
+            gains: TaskGains::default(),
+        })
+    }
+
+    /// Uses a point fixed on the frame (given in frame coordinates [m])
+    /// instead of its origin.
+    ///
+    /// # Errors
+    /// [`TaskError::InvalidParameter`] for a non-finite point.
+    pub fn with_point(mut self, point_in_frame: Vector3<f64>) -> Result<Self, TaskError> {
+        check_finite3(&point_in_frame, "point on frame")?;
+        self.point = point_in_frame;
+        Ok(self)
+    }
+
+    /// The target [m], base frame.
+    pub fn target(&self) -> &Vector3<f64> {
+        &self.target
+    }
+
+    /// Sets the target [m], base frame.
+    ///
+    /// # Errors
+    /// [`TaskError::InvalidParameter`] for a non-finite target.
+    pub fn set_target(&mut self, target: Vector3<f64>) -> Result<(), TaskError> {
+        check_finite3(&target, "position target")?;
+        self.target = target;
+        Ok(())
+    }
+}
+
+impl Task for FramePositionTask {
+    fn dim(&self) -> usize {
+        3
+    }
+
+    fn evaluate(
+        &mut self,
+        state: &KinematicState,
+        error: &mut [f64],
+        jacobian: MatMut<'_, f64>,
+    ) -> Result<(), TaskError> {
+        let p = state.point_position(self.frame, &self.point)?;
+        for i in 0..3 {
+            error[i] = p[i] - self.target[i];
+        }
+        state.point_jacobian_into(self.frame, &self.point, jacobian)?;
+        Ok(())
+    }
+
+    fn gain(&self) -> f64 {
+        self.gains.gain()
+    }
+
+    fn weight(&self) -> f64 {
+        self.gains.weight()
+    }
+
+    fn name(&self) -> &str {
+        "frame position"
+    }
+}
+
+/// Orientation of a frame.
+///
+/// * e(q) = log(R(q) R_target^T)   (3 rows) [rad]: the rotation vector that
+///   takes the target orientation to the current one, in base axes.
+/// * J(q) = J_l^{-1}(e) J_w(q)     (3 x dof), with J_w the angular rows of the
+///   world-aligned frame Jacobian and J_l^{-1} the inverse left Jacobian of
+///   SO(3), so that J is the exact derivative of e (not only at e = 0).
+///
+/// The error is well defined for rotation angles below pi [rad]; at exactly
+/// pi the direction of the error is ambiguous.
+#[derive(Debug, Clone)]
+pub struct FrameOrientationTask {
+    frame: FrameId,
+    target: UnitQuaternion<f64>,
+    gains: TaskGains,
+    angular: Vec<f64>,
+}
+
+gains_setters!(FrameOrientationTask);
+
+impl FrameOrientationTask {
+    /// Drives the orientation of `frame` to `target` (`base_from_frame`
+    /// rotation). `dof` sizes the internal scratch buffer.
+    pub fn new(frame: FrameId, target: UnitQuaternion<f64>, dof: usize) -> Self {
+        Self {
+            frame,
+            target,
+            gains: TaskGains::default(),
+            angular: vec![0.0; 6 * dof],
+        }
+    }
+
+    /// The target orientation.
+    pub fn target(&self) -> &UnitQuaternion<f64> {
+        &self.target
+    }
+
+    /// Sets the target orientation.
+    pub fn set_target(&mut self, target: UnitQuaternion<f64>) {
+        self.target = target;
+    }
+}
+
+/// Inverse of the left Jacobian of SO(3) at the rotation vector `phi`.
+fn inverse_left_jacobian(phi: &Vector3<f64>) -> Matrix3<f64> {
+    let theta = phi.norm();
+    let k = phi.cross_matrix();
+    let c = if theta < 1e-4 {
+        // Series of 1/theta^2 - (1 + cos theta) / (2 theta sin theta).
+        1.0 / 12.0 + theta * theta / 720.0
+    } else {
+        1.0 / (theta * theta) - (1.0 + theta.cos()) / (2.0 * theta * theta.sin())
+    };
+    Matrix3::identity() - 0.5 * k + c * k * k
+}
+
+impl Task for FrameOrientationTask {
+    fn dim(&self) -> usize {
+        3
+    }
+
+    fn evaluate(
+        &mut self,
+        state: &KinematicState,
+        error: &mut [f64],
+        mut jacobian: MatMut<'_, f64>,
+    ) -> Result<(), TaskError> {
+        let n = state.dof();
+        if self.angular.len() != 6 * n {
+            return Err(TaskError::WrongLength {
+                name: "orientation task scratch (dof)",
+                expected: 6 * n,
+                actual: self.angular.len(),
+            });
+        }
+        let rotation = state.frame_pose(self.frame)?.rotation;
+        let e = (rotation * self.target.inverse()).scaled_axis();
+        error[..3].copy_from_slice(e.as_slice());
+        let full = faer::MatMut::from_column_major_slice_mut(&mut self.angular, 6, n);
+        state.frame_jacobian_into(self.frame, JacobianFrame::WorldAligned, full)?;
+        let inv = inverse_left_jacobian(&e);
+        for j in 0..n {
+            let w = Vector3::new(
+                self.angular[6 * j + 3],
+                self.angular[6 * j + 4],
+                self.angular[6 * j + 5],
+            );
+            let col = inv * w;
+            for r in 0..3 {
+                jacobian[(r, j)] = col[r];
+            }
+        }
+        Ok(())
+    }
+
+    fn gain(&self) -> f64 {
+        self.gains.gain()
+    }
+
+    fn weight(&self) -> f64 {
+        self.gains.weight()
+    }
+
+    fn name(&self) -> &str {
+        "frame orientation"
+    }
+}

@@ -1,0 +1,242 @@
+//! Tasks: what a level of the hierarchy tries to achieve.
+//!
+//! # Convention
+//!
+//! A task has a fixed number of rows `dim()`. Each tick it writes its **error**
+//! `e(q)` (`dim` values, in the task's unit) and its **Jacobian** `J(q) = de/dq`
+//! (`dim x dof`) into buffers owned by the solver. The solver then asks for
+//! the joint velocity `qdot` that best achieves the **desired task rate**
+//!
+//! ```text
+//! J(q) qdot = -gain * e(q)
+//! ```
+//!
+//! so that, when the task is achieved exactly, the error decays as
+//! `e(t) = e(0) exp(-gain t)`. `gain` is in [1/s]. Tasks in one level are
+//! stacked with their `weight` (the level minimises
+//! `sum_i weight_i ||J_i qdot + gain_i e_i||^2`); a zero weight switches a
+//! task off without changing the hierarchy's shape.
+
+mod frame;
+mod posture;
+
+pub use frame::{FrameOrientationTask, FramePositionTask};
+pub use posture::PostureTask;
+
+use faer::MatMut;
+
+use crate::model::{KinematicState, ModelError};
+
+/// Errors of tasks and constraints. No variant allocates, so they can be
+/// returned from the per-tick path.
+#[derive(Debug, Clone, Copy, PartialEq, thiserror::Error)]
+#[non_exhaustive]
+pub enum TaskError {
+    /// A gain that is negative or not finite.
+    #[error("gain {value} is invalid: it must be finite and >= 0 [1/s]")]
+    InvalidGain {
+        /// The value given.
+        value: f64,
+    },
+    /// A weight that is negative or not finite.
+    #[error("weight {value} is invalid: it must be finite and >= 0")]
+    InvalidWeight {
+        /// The value given.
+        value: f64,
+    },
+    /// A parameter that is out of range or not finite.
+    #[error("invalid {name}: {reason}")]
+    InvalidParameter {
+        /// The parameter.
+        name: &'static str,
+        /// What is required.
+        reason: &'static str,
+    },
+    /// A vector of the wrong length.
+    #[error("{name} has length {actual}, expected {expected}")]
+    WrongLength {
+        /// What was given.
+        name: &'static str,
+        /// Length required.
+        expected: usize,
+        /// Length given.
+        actual: usize,
+    },
+    /// The task is undefined at the current configuration (e.g. a zero-length
+    /// shaft, or a point behind the camera).
+    #[error("task is degenerate: {reason}")]
+    Degenerate {
+        /// What went wrong.
+        reason: &'static str,
+    },
+    /// A kinematic query failed.
+    #[error("kinematics: {0}")]
+    Model(ModelErrorKind),
+}
+
+/// The allocation-free part of a [`ModelError`], as seen from a task.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, thiserror::Error)]
+#[non_exhaustive]
+pub enum ModelErrorKind {
+    /// A frame id from another model.
+    #[error("frame index {0} is not in the model")]
+    InvalidFrameId(usize),
+    /// A buffer of the wrong shape.
+    #[error("buffer shape mismatch")]
+    Shape,
+    /// Any other model error.
+    #[error("model error")]
+    Other,
+}
+
+impl From<ModelError> for TaskError {
+    fn from(e: ModelError) -> Self {
+        TaskError::Model(match e {
+            ModelError::InvalidFrameId { index, .. } => ModelErrorKind::InvalidFrameId(index),
+            ModelError::OutputShape { .. } => ModelErrorKind::Shape,
+            _ => ModelErrorKind::Other,
+        })
+    }
+}
+
+/// A task of the hierarchy. Object safe: the solver stores `Box<dyn Task>`.
+///
+/// Implementations must not allocate in [`Task::evaluate`]; allocate any
+/// scratch space when the task is built.
+pub trait Task: std::fmt::Debug + Send + std::any::Any {
+    /// Number of rows; fixed for the task's lifetime.
+    fn dim(&self) -> usize;
+
+    /// Writes the error `e(q)` (`dim` entries) and the Jacobian `de/dq`
+    /// (`dim x dof`) at the configuration of `state`.
+    ///
+    /// # Errors
+    /// [`TaskError::Degenerate`] where the task is undefined; kinematic
+    /// errors as [`TaskError::Model`].
+    fn evaluate(
+        &mut self,
+        state: &KinematicState,
+        error: &mut [f64],
+        jacobian: MatMut<'_, f64>,
+    ) -> Result<(), TaskError>;
+
+    /// Gain [1/s]: desired task rate = `-gain * error`.
+    fn gain(&self) -> f64;
+
+    /// Weight of the task within its level (>= 0; 0 switches it off).
+    fn weight(&self) -> f64;
+
+    /// A short name for diagnostics.
+    fn name(&self) -> &str;
+}
+
+/// Gain and weight of a task, validated when set. Shared by the tasks of
+/// this crate; user tasks may use it too.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct TaskGains {
+    gain: f64,
+    weight: f64,
+}
+
+impl TaskGains {
+    /// Gain and weight, both validated.
+    ///
+    /// # Errors
+    /// [`TaskError::InvalidGain`], [`TaskError::InvalidWeight`].
+    pub fn new(gain: f64, weight: f64) -> Result<Self, TaskError> {
+        let mut g = Self::default();
+        g.set_gain(gain)?;
+        g.set_weight(weight)?;
+        Ok(g)
+    }
+
+    /// Gain [1/s].
+    pub fn gain(&self) -> f64 {
+        self.gain
+    }
+
+    /// Weight.
+    pub fn weight(&self) -> f64 {
+        self.weight
+    }
+
+    /// Sets the gain [1/s].
+    ///
+    /// # Errors
+    /// [`TaskError::InvalidGain`] for a negative or non-finite value.
+    pub fn set_gain(&mut self, gain: f64) -> Result<(), TaskError> {
+        if !(gain.is_finite() && gain >= 0.0) {
+            return Err(TaskError::InvalidGain { value: gain });
+        }
+        self.gain = gain;
+        Ok(())
+    }
+
+    /// Sets the weight.
+    ///
+    /// # Errors
+    /// [`TaskError::InvalidWeight`] for a negative or non-finite value.
+    pub fn set_weight(&mut self, weight: f64) -> Result<(), TaskError> {
+        if !(weight.is_finite() && weight >= 0.0) {
+            return Err(TaskError::InvalidWeight { value: weight });
+        }
+        self.weight = weight;
+        Ok(())
+    }
+}
+
+impl Default for TaskGains {
+    /// Gain 1 [1/s], weight 1.
+    fn default() -> Self {
+        Self {
+            gain: 1.0,
+            weight: 1.0,
+        }
+    }
+}
+
+/// Implements the gain/weight part of [`Task`] and the validated setters for
+/// a task struct with a `gains: TaskGains` field.
+macro_rules! gains_setters {
+    ($t:ty) => {
+        impl $t {
+            /// Sets the gain [1/s] (builder style).
+            ///
+            /// # Errors
+            /// [`TaskError::InvalidGain`](crate::tasks::TaskError::InvalidGain).
+            pub fn with_gain(mut self, gain: f64) -> Result<Self, crate::tasks::TaskError> {
+                self.gains.set_gain(gain)?;
+                Ok(self)
+            }
+
+            /// Sets the weight (builder style).
+            ///
+            /// # Errors
+            /// [`TaskError::InvalidWeight`](crate::tasks::TaskError::InvalidWeight).
+            pub fn with_weight(mut self, weight: f64) -> Result<Self, crate::tasks::TaskError> {
+                self.gains.set_weight(weight)?;
+                Ok(self)
+            }
+
+            /// Gain and weight, mutable (setters validate).
+            pub fn gains_mut(&mut self) -> &mut crate::tasks::TaskGains {
+                &mut self.gains
+            }
+        }
+    };
+}
+pub(crate) use gains_setters;
+
+pub(crate) fn check_finite3(
+    v: &nalgebra::Vector3<f64>,
+    name: &'static str,
+) -> Result<(), TaskError> {
+    if v.iter().all(|x| x.is_finite()) {
+        Ok(())
+    } else {
+        Err(TaskError::InvalidParameter {
+            name,
+            reason: "must be finite",
+        })
+    }
+}

@@ -1,0 +1,339 @@
+#![allow(clippy::needless_range_loop)]
+//! Properties of the HQP cascade on random problems: strict priority,
+//! constraint satisfaction, the damped least-squares closed form, graceful
+//! infeasibility and typed errors for misuse.
+
+mod common;
+
+use std::sync::Arc;
+
+use common::{ConstantRows, ConstantTask, Lcg};
+use faer::Mat;
+use faer::linalg::solvers::Solve;
+use hqp::constraints::ConstraintKind;
+use hqp::model::KinematicState;
+use hqp::solver::{Hqp, HqpSettings, LevelStatus, SolveError};
+use proptest::prelude::*;
+
+const DT: f64 = 0.002;
+
+/// A random hierarchy description: per level (rows, error, Jacobian).
+#[derive(Debug, Clone)]
+struct Problem {
+    n: usize,
+    levels: Vec<ConstantTask>,
+    /// Velocity box (hard) and general rows feasible at 0 (hard).
+    bound: f64,
+    rows: ConstantRows,
+}
+
+fn problem(seed: u64, n: usize, level_rows: &[usize]) -> Problem {
+    let mut rng = Lcg(seed);
+    let levels = level_rows
+        .iter()
+        .map(|&m| {
+            let error = (0..m).map(|_| rng.range(-1.0, 1.0)).collect();
+            ConstantTask::new(error, common::random_matrix(&mut rng, m, n))
+        })
+        .collect();
+    let g = 3;
+    let rows = ConstantRows {
+        a: common::random_matrix(&mut rng, g, n),
+        lower: (0..g).map(|_| rng.range(-1.0, -0.05)).collect(),
+        upper: (0..g).map(|_| rng.range(0.05, 1.0)).collect(),
+        kind: ConstraintKind::Hard,
+    };
+    Problem {
+        n,
+        levels,
+        bound: rng.range(0.2, 2.0),
+        rows,
+    }
+}
+
+fn velocity_box(n: usize, bound: f64) -> ConstantRows {
+    ConstantRows {
+        a: Mat::identity(n, n),
+        lower: vec![-bound; n],
+        upper: vec![bound; n],
+        kind: ConstraintKind::Hard,
+    }
+}
+
+/// Solves the first `levels` levels; returns qdot and per-level residuals.
+fn solve(p: &Problem, levels: usize, constrained: bool) -> (Vec<f64>, Vec<f64>, Vec<LevelStatus>) {
+    let model = Arc::new(common::serial_chain(p.n));
+    let state = KinematicState::new(model);
+    let mut b = Hqp::builder(p.n);
+    for (k, task) in p.levels.iter().take(levels).enumerate() {
+        b.task(k, task.clone());
+    }
+    if constrained {
+        b.constraint(0, velocity_box(p.n, p.bound));
+        b.constraint(0, p.rows.clone());
+    }
+    let mut hqp = b.build(HqpSettings::default()).unwrap();
+    let mut qdot = vec![0.0; p.n];
+    let info = hqp.solve(&state, DT, &mut qdot).unwrap();
+    (
+        qdot,
+        info.iter().map(|l| l.residual).collect(),
+        info.iter().map(|l| l.status).collect(),
+    )
+}
+
+proptest! {
+    #![proptest_config(common::config(48))]
+
+    /// (a) Level j's residual is the same with and without the levels below
+    /// it, and adding a lower level never worsens a higher one.
+    #[test]
+    fn higher_priority_residual_not_degraded(
+        seed in any::<u64>(),
+        n in prop::sample::select(vec![7usize, 12]),
+        rows in prop::collection::vec(1usize..5, 2..4),
+        constrained in any::<bool>(),
+    ) {
+        let p = problem(seed, n, &rows);
+        let (_, full, _) = solve(&p, rows.len(), constrained);
+        for j in 1..rows.len() {
+            let (_, partial, _) = solve(&p, j, constrained);
+            for i in 0..j {
+                let scale = 1.0 + partial[i];
+                prop_assert!((full[i] - partial[i]).abs() <= 1e-6 * scale,
+                    "level {i}: residual {} with all levels, {} with {j}", full[i], partial[i]);
+            }
+        }
+    }
+
+    /// (b) Feasible constraints hold to 1e-9 at the returned qdot.
+    #[test]
+    fn feasible_constraints_hold(
+        seed in any::<u64>(),
+        n in prop::sample::select(vec![7usize, 12]),
+        rows in prop::collection::vec(1usize..6, 1..4),
+    ) {
+        let p = problem(seed, n, &rows);
+        let (qdot, _, status) = solve(&p, rows.len(), true);
+        prop_assert!(status.iter().all(|s| matches!(s, LevelStatus::Optimal | LevelStatus::ReducedAccuracy)), "{status:?}");
+        for (i, v) in qdot.iter().enumerate() {
+            prop_assert!(v.abs() <= p.bound + 1e-9, "joint {i}: |{v}| > {}", p.bound);
+        }
+        let cq = common::mat_vec(&p.rows.a, &qdot);
+        for i in 0..cq.len() {
+            prop_assert!(cq[i] <= p.rows.upper[i] + 1e-9 && cq[i] >= p.rows.lower[i] - 1e-9,
+                "row {i}: {} not in [{}, {}]", cq[i], p.rows.lower[i], p.rows.upper[i]);
+        }
+    }
+
+    /// (c) One level without constraints is damped least squares:
+    /// qdot = (A^T A + mu I)^-1 A^T b, mu = 1e-6 ||A||_F^2, b = -gain e.
+    #[test]
+    fn single_level_equals_damped_least_squares(
+        seed in any::<u64>(),
+        n in prop::sample::select(vec![6usize, 7, 12]),
+        m in 1usize..8,
+        scale in prop::sample::select(vec![1e-3, 1.0, 1e3]),
+    ) {
+        let mut p = problem(seed, n, &[m]);
+        // Task errors from 1e-3 (metres) to 1e3 (pixels).
+        p.levels[0].error.iter_mut().for_each(|e| *e *= scale);
+        let (qdot, _, _) = solve(&p, 1, false);
+        let a = &p.levels[0].jacobian;
+        let b: Vec<f64> = p.levels[0].error.iter().map(|e| -e).collect();
+        let mu = 1e-6 * a.squared_norm_l2();
+        let h = a.transpose() * a + Mat::<f64>::identity(n, n) * faer::Scale(mu);
+        let rhs = Mat::from_fn(n, 1, |i, _| (0..m).map(|r| a[(r, i)] * b[r]).sum::<f64>());
+        let expected = h.full_piv_lu().solve(&rhs);
+        let norm = (0..n).map(|i| expected[(i, 0)].powi(2)).sum::<f64>().sqrt();
+        for i in 0..n {
+            prop_assert!((qdot[i] - expected[(i, 0)]).abs() <= 1e-6 * (1e-12 + norm),
+                "joint {i}: {} vs closed form {}", qdot[i], expected[(i, 0)]);
+        }
+    }
+
+    /// (d) An infeasible lower level returns a status and a finite qdot, and
+    /// the level above keeps its residual.
+    #[test]
+    fn infeasible_lower_level_is_a_status(seed in any::<u64>(), n in prop::sample::select(vec![7usize, 12])) {
+        let p = problem(seed, n, &[n, 2]);
+        let model = Arc::new(common::serial_chain(n));
+        let state = KinematicState::new(model);
+        let mut b = Hqp::builder(n);
+        b.task(0, p.levels[0].clone());
+        b.task(1, p.levels[1].clone());
+        // Level 1 fixes qdot completely (n rows of full rank); level 2 asks
+        // for a row value that level 1's answer does not have.
+        let (qdot1, res1, _) = solve(&p, 1, false);
+        let a = common::random_matrix(&mut Lcg(seed ^ 1), 1, n);
+        let v = common::mat_vec(&a, &qdot1)[0];
+        b.constraint(1, ConstantRows { a, lower: vec![v + 1.0], upper: vec![f64::INFINITY], kind: ConstraintKind::Hard });
+        let mut hqp = b.build(HqpSettings::default()).unwrap();
+        let mut qdot = vec![0.0; n];
+        let info = hqp.solve(&state, DT, &mut qdot).unwrap();
+        prop_assert_eq!(info[1].status, LevelStatus::InfeasibleRelaxed);
+        prop_assert!(qdot.iter().all(|v| v.is_finite()));
+        prop_assert!((info[0].residual - res1[0]).abs() <= 1e-6 * (1.0 + res1[0]), "{} vs {} {:?} {:?}", info[0].residual, res1[0], info[0], info[1]);
+    }
+}
+
+#[test]
+fn contradictory_hard_rows_are_relaxed_not_fatal() {
+    let n = 7;
+    let model = Arc::new(common::serial_chain(n));
+    let state = KinematicState::new(model);
+    let p = problem(3, n, &[2]);
+    let mut b = Hqp::builder(n);
+    b.task(0, p.levels[0].clone());
+    let mut e1 = Mat::zeros(1, n);
+    e1[(0, 0)] = 1.0;
+    b.constraint(
+        0,
+        ConstantRows {
+            a: e1.clone(),
+            lower: vec![1.0],
+            upper: vec![f64::INFINITY],
+            kind: ConstraintKind::Hard,
+        },
+    );
+    b.constraint(
+        0,
+        ConstantRows {
+            a: e1,
+            lower: vec![f64::NEG_INFINITY],
+            upper: vec![-1.0],
+            kind: ConstraintKind::Hard,
+        },
+    );
+    let mut hqp = b.build(HqpSettings::default()).unwrap();
+    let mut qdot = vec![0.0; n];
+    let info = hqp.solve(&state, DT, &mut qdot).unwrap();
+    assert_eq!(info[0].status, LevelStatus::InfeasibleRelaxed);
+    assert!(qdot.iter().all(|v| v.is_finite()));
+    // The relaxation splits the difference: qdot_0 near 0, slack near 1.
+    assert!(qdot[0].abs() < 1e-3, "qdot_0 = {}", qdot[0]);
+    assert!(
+        (info[0].slack - 1.0).abs() < 1e-3,
+        "slack {}",
+        info[0].slack
+    );
+}
+
+/// (e) Misuse returns the right error variant.
+#[test]
+fn misuse_returns_typed_errors() {
+    let n = 7;
+    let model = Arc::new(common::serial_chain(n));
+    let state = KinematicState::new(model);
+    let p = problem(5, n, &[3]);
+    let build = |task: ConstantTask, rows: Option<ConstantRows>| {
+        let mut b = Hqp::builder(n);
+        b.task(0, task);
+        if let Some(r) = rows {
+            b.constraint(0, r);
+        }
+        b.build(HqpSettings::default()).unwrap()
+    };
+    let mut hqp = build(p.levels[0].clone(), None);
+    let mut qdot = vec![0.0; n];
+    assert!(matches!(
+        hqp.solve(&state, DT, &mut qdot[..5]),
+        Err(SolveError::WrongLength {
+            expected: 7,
+            actual: 5
+        })
+    ));
+    assert!(matches!(
+        hqp.solve(&state, f64::NAN, &mut qdot),
+        Err(SolveError::InvalidDt)
+    ));
+    assert!(matches!(
+        hqp.solve(&state, 0.0, &mut qdot),
+        Err(SolveError::InvalidDt)
+    ));
+    let other = KinematicState::new(Arc::new(common::serial_chain(6)));
+    assert!(matches!(
+        hqp.solve(&other, DT, &mut qdot),
+        Err(SolveError::DofMismatch {
+            expected: 7,
+            actual: 6
+        })
+    ));
+
+    let mut nan_task = p.levels[0].clone();
+    nan_task.error[1] = f64::NAN;
+    let mut hqp = build(nan_task, None);
+    assert!(matches!(
+        hqp.solve(&state, DT, &mut qdot),
+        Err(SolveError::NonFiniteTask { level: 0, index: 0 })
+    ));
+
+    let mut nan_jac = p.levels[0].clone();
+    nan_jac.jacobian[(0, 3)] = f64::INFINITY;
+    let mut hqp = build(nan_jac, None);
+    assert!(matches!(
+        hqp.solve(&state, DT, &mut qdot),
+        Err(SolveError::NonFiniteTask { .. })
+    ));
+
+    let inverted = ConstantRows {
+        a: Mat::identity(n, n),
+        lower: vec![1.0; n],
+        upper: vec![-1.0; n],
+        kind: ConstraintKind::Hard,
+    };
+    let mut hqp = build(p.levels[0].clone(), Some(inverted));
+    assert!(matches!(
+        hqp.solve(&state, DT, &mut qdot),
+        Err(SolveError::InvalidConstraintRows { level: 0, index: 0 })
+    ));
+
+    assert!(matches!(
+        Hqp::builder(n).build(HqpSettings::default()),
+        Err(SolveError::EmptyHierarchy)
+    ));
+    let bad = HqpSettings {
+        damping: -1.0,
+        ..HqpSettings::default()
+    };
+    let mut b = Hqp::builder(n);
+    b.task(0, p.levels[0].clone());
+    assert!(matches!(
+        b.build(bad),
+        Err(SolveError::InvalidSettings {
+            field: "damping",
+            ..
+        })
+    ));
+}
+
+#[test]
+fn settings_defaults_are_the_documented_ones() {
+    let s = HqpSettings::default();
+    assert_eq!(s.damping, 1e-6);
+    assert_eq!(s.rank_tolerance, 1e-9);
+    assert_eq!(s.rank_floor, 1e-12);
+    assert_eq!(s.relaxation_weight, 1e6);
+    assert_eq!(s.active_tolerance, 1e-7);
+    let c = hqp::solver::ClarabelSettings::default();
+    assert_eq!(
+        (
+            c.max_iterations,
+            c.tolerance_gap,
+            c.tolerance_feasibility,
+            c.infinite_bound
+        ),
+        (100, 1e-9, 1e-9, 1e6)
+    );
+}
+
+#[test]
+fn task_handles_reach_the_tasks() {
+    let n = 7;
+    let p = problem(9, n, &[2]);
+    let mut b = Hqp::builder(n);
+    let h = b.task(0, p.levels[0].clone());
+    let mut hqp = b.build(HqpSettings::default()).unwrap();
+    hqp.task_mut(h).unwrap().gain = 3.0;
+    assert_eq!(hqp.task(h).unwrap().gain, 3.0);
+}
