@@ -12,7 +12,7 @@ use faer::Mat;
 use faer::linalg::solvers::Solve;
 use hqp::constraints::ConstraintKind;
 use hqp::model::KinematicState;
-use hqp::solver::{Hqp, HqpSettings, LevelStatus, SolveError};
+use hqp::solver::{BackendKind, ClarabelSettings, Hqp, HqpSettings, LevelStatus, SolveError};
 use proptest::prelude::*;
 
 const DT: f64 = 0.002;
@@ -62,6 +62,15 @@ fn velocity_box(n: usize, bound: f64) -> ConstantRows {
 
 /// Solves the first `levels` levels; returns qdot and per-level residuals.
 fn solve(p: &Problem, levels: usize, constrained: bool) -> (Vec<f64>, Vec<f64>, Vec<LevelStatus>) {
+    solve_with(p, levels, constrained, HqpSettings::default())
+}
+
+fn solve_with(
+    p: &Problem,
+    levels: usize,
+    constrained: bool,
+    settings: HqpSettings,
+) -> (Vec<f64>, Vec<f64>, Vec<LevelStatus>) {
     let model = Arc::new(common::serial_chain(p.n));
     let state = KinematicState::new(model);
     let mut b = Hqp::builder(p.n);
@@ -72,7 +81,7 @@ fn solve(p: &Problem, levels: usize, constrained: bool) -> (Vec<f64>, Vec<f64>, 
         b.constraint(0, velocity_box(p.n, p.bound));
         b.constraint(0, p.rows.clone());
     }
-    let mut hqp = b.build(HqpSettings::default()).unwrap();
+    let mut hqp = b.build(settings).unwrap();
     let mut qdot = vec![0.0; p.n];
     let info = hqp.solve(&state, DT, &mut qdot).unwrap();
     (
@@ -134,11 +143,18 @@ proptest! {
         n in prop::sample::select(vec![6usize, 7, 12]),
         m in 1usize..8,
         scale in prop::sample::select(vec![1e-3, 1.0, 1e3]),
+        clarabel in any::<bool>(),
     ) {
         let mut p = problem(seed, n, &[m]);
-        // Task errors from 1e-3 (metres) to 1e3 (pixels).
+        // Task errors from 1e-3 (metres) to 1e3 (pixels), on both backends:
+        // the per-level objective scaling keeps Clarabel accurate at 1e-3.
         p.levels[0].error.iter_mut().for_each(|e| *e *= scale);
-        let (qdot, _, _) = solve(&p, 1, false);
+        let settings = if clarabel {
+            HqpSettings { backend: BackendKind::Clarabel(ClarabelSettings::default()), ..HqpSettings::default() }
+        } else {
+            HqpSettings::default()
+        };
+        let (qdot, _, _) = solve_with(&p, 1, false, settings);
         let a = &p.levels[0].jacobian;
         let b: Vec<f64> = p.levels[0].error.iter().map(|e| -e).collect();
         let mu = 1e-6 * a.squared_norm_l2();

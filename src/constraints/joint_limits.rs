@@ -7,7 +7,7 @@ use crate::tasks::TaskError;
 
 /// Joint position limits as velocity bounds, with slack (seed paper eq. 8):
 ///
-/// `(q_min - q) / dt <= qdot <= (q_max - q) / dt`   [rad/s] or [m/s]
+/// `(q_min - q) / dt <= qdot <= (q_max - q) / dt`   \[rad/s\] or \[m/s\]
 ///
 /// so that one explicit Euler step `q + qdot dt` stays inside the limits.
 /// Soft by default (slack weight 1, the paper's `1/2 ||w||^2`); see
@@ -81,7 +81,7 @@ impl Constraint for JointPositionLimit {
     }
 }
 
-/// Joint velocity limits, a hard box: `-v_max <= qdot <= v_max` [rad/s].
+/// Joint velocity limits, a hard box: `-v_max <= qdot <= v_max` \[rad/s\].
 #[derive(Debug, Clone)]
 pub struct JointVelocityLimit {
     max: Vec<f64>,
@@ -111,7 +111,7 @@ impl JointVelocityLimit {
         Ok(limit)
     }
 
-    /// The velocity limits [rad/s] or [m/s].
+    /// The velocity limits \[rad/s\] or \[m/s\].
     pub fn max(&self) -> &[f64] {
         &self.max
     }
@@ -150,7 +150,7 @@ impl Constraint for JointVelocityLimit {
 }
 
 /// Joint acceleration limits around the previous command, a hard box:
-/// `qdot_prev - a_max dt <= qdot <= qdot_prev + a_max dt` [rad/s], with
+/// `qdot_prev - a_max dt <= qdot <= qdot_prev + a_max dt` \[rad/s\], with
 /// `qdot_prev` the solver's previous output. Smooths the motion.
 #[derive(Debug, Clone)]
 pub struct JointAccelerationLimit {
@@ -158,7 +158,7 @@ pub struct JointAccelerationLimit {
 }
 
 impl JointAccelerationLimit {
-    /// Acceleration limits [rad/s^2] or [m/s^2], one per joint.
+    /// Acceleration limits \[rad/s^2\] or \[m/s^2\], one per joint.
     ///
     /// # Errors
     /// [`TaskError::InvalidParameter`] unless every entry is finite and > 0.

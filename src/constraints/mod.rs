@@ -2,7 +2,7 @@
 //! are added to and at every level below it.
 //!
 //! A constraint writes `A` (`dim x dof`) and the bounds each tick from the
-//! kinematic state and the control period `dt` [s] (position limits become
+//! kinematic state and the control period `dt` \[s\] (position limits become
 //! velocity bounds). Use `-inf`/`+inf` for one-sided rows and
 //! `lower == upper` for equalities.
 //!
@@ -57,9 +57,9 @@ pub struct ConstraintRows<'a> {
 pub struct ConstraintContext<'a> {
     /// The kinematic state of this tick.
     pub state: &'a KinematicState,
-    /// Control period [s].
+    /// Control period \[s\].
     pub dt: f64,
-    /// The solver's previous output [rad/s] (zeros before the first solve).
+    /// The solver's previous output \[rad/s\] (zeros before the first solve).
     pub previous_qdot: &'a [f64],
 }
 

@@ -15,12 +15,12 @@
 //!   `base_from_frame`: it maps coordinates in the frame to coordinates in the
 //!   base frame.
 //! * A URDF joint places its child link at `parent * origin * motion(q)`, with
-//!   `motion` a rotation by `q` [rad] about `axis` (revolute, continuous) or a
-//!   translation by `q` [m] along `axis` (prismatic). Fixed joints are folded
+//!   `motion` a rotation by `q` \[rad\] about `axis` (revolute, continuous) or a
+//!   translation by `q` \[m\] along `axis` (prismatic). Fixed joints are folded
 //!   into constant transforms.
 //! * Jacobians are 6 x dof with the **linear rows first** (rows 0..3 the
-//!   velocity of the reference point [m/s], rows 3..6 the angular velocity
-//!   [rad/s], per unit joint velocity). [`JacobianFrame::WorldAligned`]
+//!   velocity of the reference point \[m/s\], rows 3..6 the angular velocity
+//!   \[rad/s\], per unit joint velocity). [`JacobianFrame::WorldAligned`]
 //!   expresses both in base-frame axes; [`JacobianFrame::Local`] expresses
 //!   both in the frame's own axes. The reference point is the frame origin.
 
@@ -36,11 +36,11 @@ use nalgebra::{Isometry3, Unit, Vector3};
 /// Kind of a movable joint.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum JointKind {
-    /// Rotation about the axis, with position limits [rad].
+    /// Rotation about the axis, with position limits \[rad\].
     Revolute,
-    /// Rotation about the axis without position limits [rad].
+    /// Rotation about the axis without position limits \[rad\].
     Continuous,
-    /// Translation along the axis [m].
+    /// Translation along the axis \[m\].
     Prismatic,
 }
 
@@ -53,11 +53,11 @@ pub struct Joint {
     pub kind: JointKind,
     /// Unit axis in the joint frame (the child link frame).
     pub axis: Unit<Vector3<f64>>,
-    /// Lower position limit [rad] or [m]; `-inf` for continuous joints.
+    /// Lower position limit \[rad\] or \[m\]; `-inf` for continuous joints.
     pub lower: f64,
-    /// Upper position limit [rad] or [m]; `+inf` for continuous joints.
+    /// Upper position limit \[rad\] or \[m\]; `+inf` for continuous joints.
     pub upper: f64,
-    /// Velocity limit (absolute value) [rad/s] or [m/s]; `+inf` when the URDF
+    /// Velocity limit (absolute value) \[rad/s\] or \[m/s\]; `+inf` when the URDF
     /// gives none for a continuous joint.
     pub velocity: f64,
 }
@@ -100,7 +100,7 @@ pub struct Model {
     pub(crate) joints: Vec<Joint>,
     pub(crate) frames: Vec<Frame>,
     pub(crate) tip: usize,
-    /// `frames[joint_frame[j]]` is the child frame of joint `j`.
+    /// `frames[joint_frame\[j\]]` is the child frame of joint `j`.
     pub(crate) joint_frame: Vec<usize>,
 }
 
@@ -126,17 +126,17 @@ impl Model {
         self.joints.iter().map(|j| j.name.as_str())
     }
 
-    /// Lower position limits in chain order [rad] or [m].
+    /// Lower position limits in chain order \[rad\] or \[m\].
     pub fn lower_limits(&self) -> Vec<f64> {
         self.joints.iter().map(|j| j.lower).collect()
     }
 
-    /// Upper position limits in chain order [rad] or [m].
+    /// Upper position limits in chain order \[rad\] or \[m\].
     pub fn upper_limits(&self) -> Vec<f64> {
         self.joints.iter().map(|j| j.upper).collect()
     }
 
-    /// Velocity limits in chain order [rad/s] or [m/s].
+    /// Velocity limits in chain order \[rad/s\] or \[m/s\].
     pub fn velocity_limits(&self) -> Vec<f64> {
         self.joints.iter().map(|j| j.velocity).collect()
     }

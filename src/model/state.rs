@@ -60,7 +60,7 @@ impl KinematicState {
         self.q.len()
     }
 
-    /// The configuration of the last [`update`](Self::update) [rad] or [m].
+    /// The configuration of the last [`update`](Self::update) \[rad\] or \[m\].
     pub fn q(&self) -> &[f64] {
         &self.q
     }
@@ -117,7 +117,7 @@ impl KinematicState {
         Ok(&self.poses[frame.0])
     }
 
-    /// Position in the base frame [m] of a point given in `frame` coordinates.
+    /// Position in the base frame \[m\] of a point given in `frame` coordinates.
     ///
     /// # Errors
     /// [`ModelError::InvalidFrameId`].
@@ -163,7 +163,7 @@ impl KinematicState {
         Ok(())
     }
 
-    /// Writes the 3 x dof Jacobian of the base-frame position [m] of a point
+    /// Writes the 3 x dof Jacobian of the base-frame position \[m\] of a point
     /// fixed on `frame` (given in `frame` coordinates), in base axes.
     ///
     /// # Errors

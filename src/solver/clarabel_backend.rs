@@ -20,7 +20,7 @@ pub struct ClarabelSettings {
     /// Bounds beyond `±infinite_bound` are clamped to it (Clarabel's
     /// presolve would otherwise drop such rows and change the problem's
     /// structure, which forbids refilling the solver). Default 1e6, far above
-    /// any joint velocity [rad/s] or task rate this crate produces.
+    /// any joint velocity \[rad/s\] or task rate this crate produces.
     pub infinite_bound: f64,
 }
 

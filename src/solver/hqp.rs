@@ -148,7 +148,7 @@ pub struct LevelInfo {
     pub status: LevelStatus,
     /// `||A_k qdot - b_k||` with the final `qdot` (task units per second).
     pub residual: f64,
-    /// Largest slack this level used [row units].
+    /// Largest slack this level used \[row units\].
     pub slack: f64,
     /// Inner QP iterations (both solves when relaxed).
     pub iterations: u32,
@@ -406,8 +406,8 @@ impl Hqp {
         Ok(())
     }
 
-    /// Solves the hierarchy at `state` for a control period `dt` [s] and
-    /// writes the joint velocity [rad/s] into `qdot`. Does not allocate.
+    /// Solves the hierarchy at `state` for a control period `dt` \[s\] and
+    /// writes the joint velocity \[rad/s\] into `qdot`. Does not allocate.
     ///
     /// A level that is infeasible or fails is reported in [`Hqp::info`]
     /// with a best-effort `qdot`; `Err` only for misuse.

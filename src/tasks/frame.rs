@@ -6,7 +6,7 @@ use crate::model::{FrameId, JacobianFrame, KinematicState};
 
 /// Position of a point fixed on a frame.
 ///
-/// * e(q) = p(q) - p_target   (3 rows) [m], base frame
+/// * e(q) = p(q) - p_target   (3 rows) \[m\], base frame
 /// * J(q) = dp/dq             (3 x dof), the point Jacobian in base axes
 #[derive(Debug, Clone)]
 pub struct FramePositionTask {
@@ -19,7 +19,7 @@ pub struct FramePositionTask {
 gains_setters!(FramePositionTask);
 
 impl FramePositionTask {
-    /// Drives the origin of `frame` to `target` [m] (base frame).
+    /// Drives the origin of `frame` to `target` \[m\] (base frame).
     ///
     /// # Errors
     /// [`TaskError::InvalidParameter`] for a non-finite target.
@@ -33,7 +33,7 @@ impl FramePositionTask {
         })
     }
 
-    /// Uses a point fixed on the frame (given in frame coordinates [m])
+    /// Uses a point fixed on the frame (given in frame coordinates \[m\])
     /// instead of its origin.
     ///
     /// # Errors
@@ -44,12 +44,12 @@ impl FramePositionTask {
         Ok(self)
     }
 
-    /// The target [m], base frame.
+    /// The target \[m\], base frame.
     pub fn target(&self) -> &Vector3<f64> {
         &self.target
     }
 
-    /// Sets the target [m], base frame.
+    /// Sets the target \[m\], base frame.
     ///
     /// # Errors
     /// [`TaskError::InvalidParameter`] for a non-finite target.
@@ -94,13 +94,13 @@ impl Task for FramePositionTask {
 
 /// Orientation of a frame.
 ///
-/// * e(q) = log(R(q) R_target^T)   (3 rows) [rad]: the rotation vector that
+/// * e(q) = log(R(q) R_target^T)   (3 rows) \[rad\]: the rotation vector that
 ///   takes the target orientation to the current one, in base axes.
 /// * J(q) = J_l^{-1}(e) J_w(q)     (3 x dof), with J_w the angular rows of the
 ///   world-aligned frame Jacobian and J_l^{-1} the inverse left Jacobian of
 ///   SO(3), so that J is the exact derivative of e (not only at e = 0).
 ///
-/// The error is well defined for rotation angles below pi [rad]; at exactly
+/// The error is well defined for rotation angles below pi \[rad\]; at exactly
 /// pi the direction of the error is ambiguous.
 #[derive(Debug, Clone)]
 pub struct FrameOrientationTask {

@@ -12,7 +12,7 @@
 //! ```
 //!
 //! so that, when the task is achieved exactly, the error decays as
-//! `e(t) = e(0) exp(-gain t)`. `gain` is in [1/s]. Tasks in one level are
+//! `e(t) = e(0) exp(-gain t)`. `gain` is in \[1/s\]. Tasks in one level are
 //! stacked with their `weight` (the level minimises
 //! `sum_i weight_i ||J_i qdot + gain_i e_i||^2`); a zero weight switches a
 //! task off without changing the hierarchy's shape.
@@ -150,7 +150,7 @@ impl TaskGains {
         Ok(g)
     }
 
-    /// Gain [1/s].
+    /// Gain \[1/s\].
     pub fn gain(&self) -> f64 {
         self.gain
     }
@@ -160,7 +160,7 @@ impl TaskGains {
         self.weight
     }
 
-    /// Sets the gain [1/s].
+    /// Sets the gain \[1/s\].
     ///
     /// # Errors
     /// [`TaskError::InvalidGain`] for a negative or non-finite value.
@@ -186,7 +186,7 @@ impl TaskGains {
 }
 
 impl Default for TaskGains {
-    /// Gain 1 [1/s], weight 1.
+    /// Gain 1 \[1/s\], weight 1.
     fn default() -> Self {
         Self {
             gain: 1.0,
@@ -200,7 +200,7 @@ impl Default for TaskGains {
 macro_rules! gains_setters {
     ($t:ty) => {
         impl $t {
-            /// Sets the gain [1/s] (builder style).
+            /// Sets the gain \[1/s\] (builder style).
             ///
             /// # Errors
             /// [`TaskError::InvalidGain`](crate::tasks::TaskError::InvalidGain).

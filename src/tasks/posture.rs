@@ -5,7 +5,7 @@ use crate::model::KinematicState;
 
 /// Joint-space posture: pull every joint towards a reference configuration.
 ///
-/// * e(q) = q - q_ref   (dof rows) [rad] or [m]
+/// * e(q) = q - q_ref   (dof rows) \[rad\] or \[m\]
 /// * J(q) = I           (dof x dof)
 ///
 /// Used at the lowest level to resolve the redundancy left by the tasks above
@@ -19,7 +19,7 @@ pub struct PostureTask {
 gains_setters!(PostureTask);
 
 impl PostureTask {
-    /// A posture task towards `target` (one entry per joint), gain 1 [1/s],
+    /// A posture task towards `target` (one entry per joint), gain 1 \[1/s\],
     /// weight 1.
     ///
     /// # Errors
