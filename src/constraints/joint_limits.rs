@@ -60,11 +60,12 @@ impl Constraint for JointPositionLimit {
     ) -> Result<(), TaskError> {
         let q = context.state.q();
         check_len(q.len(), self.lower.len())?;
-        for i in 0..q.len() {
-            rows.a[(i, i)] = 1.0;
-            rows.lower[i] = (self.lower[i] - q[i]) / context.dt;
-            rows.upper[i] = (self.upper[i] - q[i]) / context.dt;
-        }
+        write_box(&mut rows, |i| {
+            (
+                (self.lower[i] - q[i]) / context.dt,
+                (self.upper[i] - q[i]) / context.dt,
+            )
+        });
         Ok(())
     }
 
@@ -128,11 +129,7 @@ impl Constraint for JointVelocityLimit {
         mut rows: ConstraintRows<'_>,
     ) -> Result<(), TaskError> {
         check_len(context.state.dof(), self.max.len())?;
-        for i in 0..self.max.len() {
-            rows.a[(i, i)] = 1.0;
-            rows.lower[i] = -self.max[i];
-            rows.upper[i] = self.max[i];
-        }
+        write_box(&mut rows, |i| (-self.max[i], self.max[i]));
         Ok(())
     }
 
@@ -184,12 +181,13 @@ impl Constraint for JointAccelerationLimit {
         mut rows: ConstraintRows<'_>,
     ) -> Result<(), TaskError> {
         check_len(context.previous_qdot.len(), self.max.len())?;
-        for i in 0..self.max.len() {
+        write_box(&mut rows, |i| {
             let step = self.max[i] * context.dt;
-            rows.a[(i, i)] = 1.0;
-            rows.lower[i] = context.previous_qdot[i] - step;
-            rows.upper[i] = context.previous_qdot[i] + step;
-        }
+            (
+                context.previous_qdot[i] - step,
+                context.previous_qdot[i] + step,
+            )
+        });
         Ok(())
     }
 
@@ -203,6 +201,16 @@ impl Constraint for JointAccelerationLimit {
 
     fn name(&self) -> &str {
         "joint acceleration limit"
+    }
+}
+
+/// Writes per-joint bounds `lower_i <= qdot_i <= upper_i` (A = I).
+fn write_box(rows: &mut ConstraintRows<'_>, bounds: impl Fn(usize) -> (f64, f64)) {
+    for i in 0..rows.lower.len() {
+        let (lo, hi) = bounds(i);
+        rows.a[(i, i)] = 1.0;
+        rows.lower[i] = lo;
+        rows.upper[i] = hi;
     }
 }
 

@@ -566,11 +566,7 @@ impl Hqp {
         };
         // residual at z = 0: r = A_k qdot_{k-1} - b_k
         for i in 0..rows {
-            let mut r = -self.work[k].b[i];
-            for j in 0..n {
-                r += self.work[k].a[(i, j)] * self.qdot[j];
-            }
-            self.residual_scratch[i] = r;
+            self.residual_scratch[i] = self.task_row_residual(k, i);
         }
         // Constraint rows times N: CN = C N (only the active ones matter).
         let active = self.work[k].active_rows;
@@ -645,10 +641,7 @@ impl Hqp {
                 if info.level != k || !(relaxed || info.soft.is_some()) {
                     continue;
                 }
-                let mut v = 0.0;
-                for j in 0..n {
-                    v += self.c_all[(r, j)] * self.qdot[j];
-                }
+                let v = self.row_value(r);
                 max_slack = max_slack.max(v - self.hi_all[r]).max(self.lo_all[r] - v);
                 self.relax_lo[r] = self.lo_all[r].min(v);
                 self.relax_hi[r] = self.hi_all[r].max(v);
@@ -661,16 +654,12 @@ impl Hqp {
         // Active rows at this level's solution.
         let tol = self.settings.active_tolerance;
         for r in 0..self.row_info.len() {
-            info.active[r] = if r < active {
-                let mut v = 0.0;
-                for j in 0..n {
-                    v += self.c_all[(r, j)] * self.qdot[j];
-                }
+            let is_active = r < active && {
+                let v = self.row_value(r);
                 let (lo, hi) = (self.relax_lo[r], self.relax_hi[r]);
                 v >= hi - tol * (1.0 + hi.abs()) || v <= lo + tol * (1.0 + lo.abs())
-            } else {
-                false
             };
+            self.info[k].active[r] = is_active;
         }
         self.info[k].rank = self.shrink_nullspace(k);
     }
@@ -879,17 +868,28 @@ impl Hqp {
         rank
     }
 
+    /// `||A_k qdot - b_k||` at the current `qdot`.
     fn residual(&self, k: usize) -> f64 {
+        (0..self.work[k].rows)
+            .map(|i| self.task_row_residual(k, i).powi(2))
+            .sum::<f64>()
+            .sqrt()
+    }
+
+    /// Row `i` of `A_k qdot - b_k` at the current `qdot`.
+    fn task_row_residual(&self, k: usize, i: usize) -> f64 {
         let w = &self.work[k];
-        let mut sum = 0.0;
-        for i in 0..w.rows {
-            let mut r = -w.b[i];
-            for j in 0..self.dof {
-                r += w.a[(i, j)] * self.qdot[j];
-            }
-            sum += r * r;
-        }
-        sum.sqrt()
+        (0..self.dof)
+            .map(|j| w.a[(i, j)] * self.qdot[j])
+            .sum::<f64>()
+            - w.b[i]
+    }
+
+    /// Constraint row `r` times the current `qdot`.
+    fn row_value(&self, r: usize) -> f64 {
+        (0..self.dof)
+            .map(|j| self.c_all[(r, j)] * self.qdot[j])
+            .sum()
     }
 }
 
