@@ -14,6 +14,7 @@
 pub use faer;
 pub use nalgebra;
 
+pub mod bcap;
 pub mod constraints;
 pub mod model;
 pub mod solver;

@@ -1,0 +1,102 @@
+//! Runs the simulated RC8 + VS050 b-CAP controller standalone.
+//!
+//! ```text
+//! cargo run --example bcap_sim -- --listen 127.0.0.1:5007
+//! cargo run --example bcap_sim -- --listen 127.0.0.1:0 --duration 2     # CI short mode
+//! cargo run --example bcap_sim -- --listen 127.0.0.1:0 --max-clients 1
+//! ```
+//!
+//! Prints `listening tcp=ADDR udp=ADDR` once bound, then serves TCP and UDP
+//! until Ctrl-C, until `--duration S` seconds have passed, or until
+//! `--max-clients N` TCP clients have connected and left. Prints the final
+//! controller status on exit.
+
+use std::net::SocketAddr;
+use std::process::ExitCode;
+use std::time::{Duration, Instant};
+
+use hqp::bcap::sim::{SimController, SimSettings};
+
+struct Args {
+    listen: SocketAddr,
+    max_clients: Option<u64>,
+    duration: Option<Duration>,
+}
+
+const USAGE: &str = "usage: bcap_sim [--listen ADDR] [--max-clients N] [--duration SECONDS]";
+
+fn parse_args() -> Result<Args, String> {
+    let mut args = Args {
+        listen: SocketAddr::from(([127, 0, 0, 1], 5007)),
+        max_clients: None,
+        duration: None,
+    };
+    let mut it = std::env::args().skip(1);
+    while let Some(flag) = it.next() {
+        let mut value = || it.next().ok_or(format!("{flag} needs a value"));
+        match flag.as_str() {
+            "--listen" => args.listen = value()?.parse().map_err(|e| format!("--listen: {e}"))?,
+            "--max-clients" => {
+                args.max_clients = Some(
+                    value()?
+                        .parse()
+                        .map_err(|e| format!("--max-clients: {e}"))?,
+                )
+            }
+            "--duration" => {
+                let s: f64 = value()?.parse().map_err(|e| format!("--duration: {e}"))?;
+                if !(s.is_finite() && s >= 0.0) {
+                    return Err("--duration must be a non-negative number of seconds".into());
+                }
+                args.duration = Some(Duration::from_secs_f64(s));
+            }
+            "-h" | "--help" => return Err(USAGE.into()),
+            other => return Err(format!("unknown argument {other}\n{USAGE}")),
+        }
+    }
+    Ok(args)
+}
+
+/// True once the stop condition holds. Ctrl-C ends the process (no handler
+/// is installed: std has none, and the OS closes the sockets).
+fn done(sim: &SimController, args: &Args, started: Instant) -> bool {
+    if args.duration.is_some_and(|d| started.elapsed() >= d) {
+        return true;
+    }
+    if let Some(n) = args.max_clients {
+        return sim.status().tcp_connections_closed >= n;
+    }
+    false
+}
+
+fn main() -> ExitCode {
+    let args = match parse_args() {
+        Ok(a) => a,
+        Err(msg) => {
+            eprintln!("{msg}");
+            return ExitCode::from(2);
+        }
+    };
+    let sim = match SimController::start(args.listen, SimSettings::default()) {
+        Ok(sim) => sim,
+        Err(e) => {
+            eprintln!("cannot listen on {}: {e}", args.listen);
+            return ExitCode::FAILURE;
+        }
+    };
+    println!("listening tcp={} udp={}", sim.tcp_addr(), sim.udp_addr());
+    let started = Instant::now();
+    while !done(&sim, &args, started) {
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    let status = sim.status();
+    sim.shutdown();
+    println!(
+        "stopped after {:.1} s: {} TCP connection(s), {} request(s), joints [rad] {:?}",
+        started.elapsed().as_secs_f64(),
+        status.tcp_connections,
+        status.requests_executed,
+        status.joints
+    );
+    ExitCode::SUCCESS
+}

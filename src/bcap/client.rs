@@ -1,0 +1,659 @@
+//! Blocking b-CAP client over TCP or UDP.
+//!
+//! One request is in flight at a time. Each transmission gets a fresh serial
+//! (1..=65535, wrapping to 1, never 0), as Denso's C client does.
+//!
+//! Replies (protocol reference, sections 4, 7, 8):
+//! - a reply whose serial matches is the answer, except `S_EXECUTING`
+//!   heartbeats, which are dropped and restart the receive timeout (bounded
+//!   by [`ClientSettings::max_call_duration`]);
+//! - a reply to one of the last [`STALE_SERIAL_WINDOW`] serials this client
+//!   sent is a late answer to a timed-out call and is dropped;
+//! - any other serial is [`LinkError::UnexpectedSerial`].
+//!
+//! On UDP the `reserved` field carries the serial of the first transmission;
+//! on a receive timeout the same body is resent with a new serial and the
+//! same `reserved`, up to [`ClientSettings::udp_attempts`] transmissions in
+//! all. The socket is connected, so only the server's address and port are
+//! heard.
+//!
+//! On TCP a malformed frame, a peer close, a send failure or a timeout in
+//! the middle of a frame closes the client (the byte stream is out of step);
+//! a timeout between frames, a wrong serial or a controller error leave it
+//! usable. On UDP only a send failure is fatal.
+
+use std::io::{self, Read, Write};
+use std::net::{Ipv4Addr, Ipv6Addr, SocketAddr, TcpStream, UdpSocket};
+use std::time::{Duration, Instant};
+
+use super::codec::{self, Decoded, MAX_UDP_FRAME_LEN};
+use super::error::{BcapError, LinkError, Operation};
+use super::message::{FuncId, Hresult, Reply};
+use super::variant::Variant;
+
+/// How many recently used serials count as "late reply, drop it".
+pub const STALE_SERIAL_WINDOW: u16 = 1024;
+
+/// Largest datagram read from the socket; anything above
+/// [`MAX_UDP_FRAME_LEN`] is reported, not decoded \[bytes\].
+const UDP_RECV_BUF: usize = 2048;
+
+/// Timeouts and retry policy of a [`Client`].
+#[derive(Debug, Clone, PartialEq)]
+pub struct ClientSettings {
+    /// TCP connection timeout. Default 3 s (the ROS driver's 3000 ms).
+    pub connect_timeout: Duration,
+    /// Timeout for writing one request. Default 3 s.
+    pub send_timeout: Duration,
+    /// Timeout for a reply to one transmission; restarted by every
+    /// `S_EXECUTING` heartbeat. Default 3 s.
+    pub receive_timeout: Duration,
+    /// UDP transmissions per call, first try included, 1..=7 (Denso clamps
+    /// to this range). Ignored on TCP, which sends once. Default 5 (ROS).
+    pub udp_attempts: u8,
+    /// Longest a call may be kept alive by heartbeats. Default 180 s (the
+    /// server's default `InvokeTimeout`).
+    pub max_call_duration: Duration,
+}
+
+impl Default for ClientSettings {
+    fn default() -> Self {
+        ClientSettings {
+            connect_timeout: Duration::from_secs(3),
+            send_timeout: Duration::from_secs(3),
+            receive_timeout: Duration::from_secs(3),
+            udp_attempts: 5,
+            max_call_duration: Duration::from_secs(180),
+        }
+    }
+}
+
+impl ClientSettings {
+    /// Checks that every timeout is non-zero and `udp_attempts` is in 1..=7.
+    pub fn validate(&self) -> Result<(), BcapError> {
+        let invalid = |reason| Err(BcapError::InvalidSettings { reason });
+        if self.connect_timeout.is_zero()
+            || self.send_timeout.is_zero()
+            || self.receive_timeout.is_zero()
+            || self.max_call_duration.is_zero()
+        {
+            return invalid("timeouts must be greater than zero");
+        }
+        if !(1..=7).contains(&self.udp_attempts) {
+            return invalid("udp_attempts must be in 1..=7");
+        }
+        Ok(())
+    }
+}
+
+/// Which transport a [`Client`] speaks.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Transport {
+    /// One TCP connection; `reserved` = 0; no retries.
+    Tcp,
+    /// Connected UDP socket; one frame per datagram (≤ 503 bytes); retries.
+    Udp,
+}
+
+/// A controller object handle, as returned by Controller_Connect.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub struct ControllerHandle(pub i32);
+
+/// A robot object handle, as returned by Controller_GetRobot.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub struct RobotHandle(pub i32);
+
+enum Link {
+    Tcp(TcpStream),
+    Udp(UdpSocket),
+    Closed,
+}
+
+/// A blocking b-CAP client. See the module docs for the reply rules.
+pub struct Client {
+    link: Link,
+    transport: Transport,
+    peer: SocketAddr,
+    settings: ClientSettings,
+    last_serial: u16,
+    serials_issued: u64,
+    tx: Vec<u8>,
+    rx: Vec<u8>,
+}
+
+impl std::fmt::Debug for Client {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Client")
+            .field("transport", &self.transport)
+            .field("peer", &self.peer)
+            .field("connected", &self.is_connected())
+            .field("last_serial", &self.last_serial)
+            .finish()
+    }
+}
+
+fn io_error(op: Operation, e: &io::Error, after: Duration) -> LinkError {
+    match e.kind() {
+        io::ErrorKind::WouldBlock | io::ErrorKind::TimedOut => LinkError::Timeout { op, after },
+        kind => LinkError::Io { op, kind },
+    }
+}
+
+impl Client {
+    /// Opens a TCP connection to a b-CAP server (port 5007 by default on a controller).
+    pub fn connect_tcp(addr: SocketAddr, settings: ClientSettings) -> Result<Client, BcapError> {
+        settings.validate()?;
+        let op = Operation::Connect;
+        let stream = TcpStream::connect_timeout(&addr, settings.connect_timeout)
+            .map_err(|e| io_error(op, &e, settings.connect_timeout))?;
+        let setup = |e: io::Error| LinkError::Io { op, kind: e.kind() };
+        stream.set_nodelay(true).map_err(setup)?;
+        stream
+            .set_write_timeout(Some(settings.send_timeout))
+            .map_err(setup)?;
+        Ok(Client::new(
+            Link::Tcp(stream),
+            Transport::Tcp,
+            addr,
+            settings,
+        ))
+    }
+
+    /// Binds an ephemeral UDP socket and connects it to a b-CAP server.
+    pub fn connect_udp(addr: SocketAddr, settings: ClientSettings) -> Result<Client, BcapError> {
+        settings.validate()?;
+        let op = Operation::Connect;
+        let setup = |e: io::Error| LinkError::Io { op, kind: e.kind() };
+        let local: SocketAddr = match addr {
+            SocketAddr::V4(_) => (Ipv4Addr::UNSPECIFIED, 0).into(),
+            SocketAddr::V6(_) => (Ipv6Addr::UNSPECIFIED, 0).into(),
+        };
+        let socket = UdpSocket::bind(local).map_err(setup)?;
+        socket.connect(addr).map_err(setup)?;
+        socket
+            .set_write_timeout(Some(settings.send_timeout))
+            .map_err(setup)?;
+        Ok(Client::new(
+            Link::Udp(socket),
+            Transport::Udp,
+            addr,
+            settings,
+        ))
+    }
+
+    fn new(link: Link, transport: Transport, peer: SocketAddr, settings: ClientSettings) -> Client {
+        Client {
+            link,
+            transport,
+            peer,
+            settings,
+            last_serial: 0,
+            serials_issued: 0,
+            tx: Vec::with_capacity(256),
+            rx: Vec::with_capacity(UDP_RECV_BUF),
+        }
+    }
+
+    /// The transport in use.
+    pub fn transport(&self) -> Transport {
+        self.transport
+    }
+
+    /// The server's address.
+    pub fn peer_addr(&self) -> SocketAddr {
+        self.peer
+    }
+
+    /// False once the client was closed by the peer, a fatal error or [`Client::close`].
+    pub fn is_connected(&self) -> bool {
+        !matches!(self.link, Link::Closed)
+    }
+
+    /// The settings in force.
+    pub fn settings(&self) -> &ClientSettings {
+        &self.settings
+    }
+
+    /// Replaces the settings (e.g. the short slave-mode timeouts); the send
+    /// timeout applies from the next call.
+    pub fn set_settings(&mut self, settings: ClientSettings) -> Result<(), BcapError> {
+        settings.validate()?;
+        let timeout = Some(settings.send_timeout);
+        let result = match &self.link {
+            Link::Tcp(s) => s.set_write_timeout(timeout),
+            Link::Udp(s) => s.set_write_timeout(timeout),
+            Link::Closed => Ok(()),
+        };
+        result.map_err(|e| LinkError::Io {
+            op: Operation::Send,
+            kind: e.kind(),
+        })?;
+        self.settings = settings;
+        Ok(())
+    }
+
+    /// The serial of the last transmission (0 before the first).
+    pub fn last_serial(&self) -> u16 {
+        self.last_serial
+    }
+
+    /// Drops the connection. Later calls fail with [`LinkError::NotConnected`].
+    pub fn close(&mut self) {
+        if let Link::Tcp(s) = &self.link {
+            let _ = s.shutdown(std::net::Shutdown::Both);
+        }
+        self.link = Link::Closed;
+        self.rx.clear();
+    }
+
+    // ------------------------------------------------------------ typed calls
+
+    /// Service_Start with an option string such as `",WDT=400,InvokeTimeout=180000"`.
+    pub fn service_start(&mut self, option: &str) -> Result<(), BcapError> {
+        self.call(FuncId::ServiceStart, &[Variant::Bstr(option.into())])
+            .map(drop)
+    }
+
+    /// Service_Stop.
+    pub fn service_stop(&mut self) -> Result<(), BcapError> {
+        self.call(FuncId::ServiceStop, &[]).map(drop)
+    }
+
+    /// Controller_Connect(name, provider, machine, option), e.g.
+    /// `("", "CaoProv.DENSO.VRC", "localhost", "")` for an RC8.
+    pub fn controller_connect(
+        &mut self,
+        name: &str,
+        provider: &str,
+        machine: &str,
+        option: &str,
+    ) -> Result<ControllerHandle, BcapError> {
+        let args = [name, provider, machine, option].map(|s| Variant::Bstr(s.into()));
+        let reply = self.call(FuncId::ControllerConnect, &args)?;
+        handle_of(FuncId::ControllerConnect, &reply).map(ControllerHandle)
+    }
+
+    /// Controller_Disconnect.
+    pub fn controller_disconnect(&mut self, controller: ControllerHandle) -> Result<(), BcapError> {
+        self.call(FuncId::ControllerDisconnect, &[Variant::I4(controller.0)])
+            .map(drop)
+    }
+
+    /// Controller_GetRobot(controller, name, option); Denso's samples use name `"Arm"`.
+    pub fn controller_get_robot(
+        &mut self,
+        controller: ControllerHandle,
+        name: &str,
+        option: &str,
+    ) -> Result<RobotHandle, BcapError> {
+        let args = [
+            Variant::I4(controller.0),
+            Variant::Bstr(name.into()),
+            Variant::Bstr(option.into()),
+        ];
+        let reply = self.call(FuncId::ControllerGetRobot, &args)?;
+        handle_of(FuncId::ControllerGetRobot, &reply).map(RobotHandle)
+    }
+
+    /// Robot_Execute(robot, command, param). Returns the value, or
+    /// [`Variant::Empty`] when the reply carries none.
+    pub fn robot_execute(
+        &mut self,
+        robot: RobotHandle,
+        command: &str,
+        param: Variant,
+    ) -> Result<Variant, BcapError> {
+        let args = [Variant::I4(robot.0), Variant::Bstr(command.into()), param];
+        let mut reply = self.call(FuncId::RobotExecute, &args)?;
+        Ok(reply.args.pop().unwrap_or(Variant::Empty))
+    }
+
+    /// Robot_Release.
+    pub fn robot_release(&mut self, robot: RobotHandle) -> Result<(), BcapError> {
+        self.call(FuncId::RobotRelease, &[Variant::I4(robot.0)])
+            .map(drop)
+    }
+
+    /// Calls any function. A failure HRESULT becomes
+    /// [`BcapError::Controller`]; success codes other than `S_OK` (e.g.
+    /// `S_BUF_FULL`) are returned in the [`Reply`].
+    pub fn call(&mut self, func: FuncId, args: &[Variant]) -> Result<Reply, BcapError> {
+        let reply = match self.transport {
+            Transport::Tcp => self.call_tcp(func, args)?,
+            Transport::Udp => self.call_udp(func, args)?,
+        };
+        if reply.hresult.is_failure() {
+            return Err(BcapError::Controller {
+                func,
+                hresult: reply.hresult,
+            });
+        }
+        Ok(reply)
+    }
+
+    // ------------------------------------------------------------ serials
+
+    fn next_serial(&mut self) -> u16 {
+        self.last_serial = if self.last_serial == u16::MAX {
+            1
+        } else {
+            self.last_serial + 1
+        };
+        self.serials_issued += 1;
+        self.last_serial
+    }
+
+    /// True if `received` is one of the recent serials sent before `expected`.
+    fn is_stale(&self, expected: u16, received: u16) -> bool {
+        if received == 0 {
+            return false;
+        }
+        let distance = expected.wrapping_sub(received);
+        let sent_before = self.serials_issued.saturating_sub(1);
+        distance != 0 && u64::from(distance) <= sent_before.min(u64::from(STALE_SERIAL_WINDOW))
+    }
+
+    /// Classifies a decoded reply for the request with `serial`.
+    fn classify(&self, serial: u16, reply: Reply) -> Result<Option<Reply>, LinkError> {
+        if reply.serial == serial {
+            return Ok(Some(reply));
+        }
+        if self.is_stale(serial, reply.serial) {
+            return Ok(None);
+        }
+        Err(LinkError::UnexpectedSerial {
+            expected: serial,
+            received: reply.serial,
+        })
+    }
+
+    // ------------------------------------------------------------ TCP
+
+    fn call_tcp(&mut self, func: FuncId, args: &[Variant]) -> Result<Reply, LinkError> {
+        if !self.is_connected() {
+            return Err(LinkError::NotConnected);
+        }
+        let serial = self.next_serial();
+        self.tx.clear();
+        codec::encode_request_parts(serial, 0, func, args, &mut self.tx)?;
+        self.send_tcp()?;
+        let mut timer = ReplyTimer::start(&self.settings);
+        loop {
+            let reply = self.read_tcp_frame(timer.deadline)?;
+            match self.classify(serial, reply)? {
+                Some(r) if r.hresult == Hresult::S_EXECUTING => timer.heartbeat()?,
+                Some(r) => return Ok(r),
+                None => {}
+            }
+        }
+    }
+
+    fn send_tcp(&mut self) -> Result<(), LinkError> {
+        let Link::Tcp(stream) = &mut self.link else {
+            return Err(LinkError::NotConnected);
+        };
+        let result = stream.write_all(&self.tx);
+        if let Err(e) = result {
+            let err = io_error(Operation::Send, &e, self.settings.send_timeout);
+            self.close();
+            return Err(err);
+        }
+        Ok(())
+    }
+
+    /// Reads until one whole frame is buffered and decodes it.
+    fn read_tcp_frame(&mut self, deadline: Instant) -> Result<Reply, LinkError> {
+        let mut chunk = [0u8; 4096];
+        loop {
+            match codec::decode_reply(&self.rx) {
+                Ok(Decoded::Complete { message, consumed }) => {
+                    self.rx.drain(..consumed);
+                    return Ok(message);
+                }
+                Ok(Decoded::Incomplete { .. }) => {}
+                Err(e) => {
+                    self.close();
+                    return Err(LinkError::Decode(e));
+                }
+            }
+            let n = self.read_tcp_chunk(&mut chunk, deadline)?;
+            self.rx.extend_from_slice(&chunk[..n]);
+        }
+    }
+
+    fn read_tcp_chunk(&mut self, chunk: &mut [u8], deadline: Instant) -> Result<usize, LinkError> {
+        let after = self.settings.receive_timeout;
+        loop {
+            let Link::Tcp(stream) = &mut self.link else {
+                return Err(LinkError::NotConnected);
+            };
+            let Some(left) = deadline
+                .checked_duration_since(Instant::now())
+                .filter(|d| !d.is_zero())
+            else {
+                return Err(self.tcp_timeout(after));
+            };
+            let read = stream
+                .set_read_timeout(Some(left))
+                .and_then(|()| stream.read(chunk));
+            match read {
+                Ok(0) => {
+                    let buffered = self.rx.len();
+                    self.close();
+                    return Err(LinkError::Closed { buffered });
+                }
+                Ok(n) => return Ok(n),
+                Err(e) if e.kind() == io::ErrorKind::Interrupted => {}
+                Err(e) => {
+                    let err = io_error(Operation::Receive, &e, after);
+                    if matches!(err, LinkError::Timeout { .. }) {
+                        return Err(self.tcp_timeout(after));
+                    }
+                    self.close();
+                    return Err(err);
+                }
+            }
+        }
+    }
+
+    /// A timeout between frames leaves the stream in step; in the middle of
+    /// a frame it does not, so the client closes.
+    fn tcp_timeout(&mut self, after: Duration) -> LinkError {
+        if !self.rx.is_empty() {
+            let buffered = self.rx.len();
+            let needed = match codec::decode_reply(&self.rx) {
+                Ok(Decoded::Incomplete { needed }) => needed,
+                _ => 0,
+            };
+            self.close();
+            return LinkError::TruncatedFrame { buffered, needed };
+        }
+        LinkError::Timeout {
+            op: Operation::Receive,
+            after,
+        }
+    }
+
+    // ------------------------------------------------------------ UDP
+
+    fn call_udp(&mut self, func: FuncId, args: &[Variant]) -> Result<Reply, LinkError> {
+        if !self.is_connected() {
+            return Err(LinkError::NotConnected);
+        }
+        let first = self.next_serial();
+        self.tx.clear();
+        codec::encode_request_parts(first, first, func, args, &mut self.tx)?;
+        if self.tx.len() > MAX_UDP_FRAME_LEN {
+            return Err(LinkError::DatagramTooLong {
+                len: self.tx.len(),
+                max: MAX_UDP_FRAME_LEN,
+            });
+        }
+        let mut serial = first;
+        for attempt in 0..self.settings.udp_attempts {
+            if attempt > 0 {
+                serial = self.next_serial();
+                self.tx[5..7].copy_from_slice(&serial.to_le_bytes());
+            }
+            self.send_udp()?;
+            match self.await_udp(serial) {
+                Err(LinkError::Timeout { .. }) => continue,
+                other => return other,
+            }
+        }
+        Err(LinkError::Timeout {
+            op: Operation::Receive,
+            after: self.settings.receive_timeout * u32::from(self.settings.udp_attempts),
+        })
+    }
+
+    fn send_udp(&mut self) -> Result<(), LinkError> {
+        let Link::Udp(socket) = &self.link else {
+            return Err(LinkError::NotConnected);
+        };
+        if let Err(e) = socket.send(&self.tx) {
+            let err = io_error(Operation::Send, &e, self.settings.send_timeout);
+            self.close();
+            return Err(err);
+        }
+        Ok(())
+    }
+
+    /// Waits for the reply to one transmission.
+    fn await_udp(&mut self, serial: u16) -> Result<Reply, LinkError> {
+        let mut timer = ReplyTimer::start(&self.settings);
+        loop {
+            let reply = self.recv_udp_frame(timer.deadline)?;
+            match self.classify(serial, reply)? {
+                Some(r) if r.hresult == Hresult::S_EXECUTING => timer.heartbeat()?,
+                Some(r) => return Ok(r),
+                None => {}
+            }
+        }
+    }
+
+    fn recv_udp_frame(&mut self, deadline: Instant) -> Result<Reply, LinkError> {
+        let after = self.settings.receive_timeout;
+        let timeout = LinkError::Timeout {
+            op: Operation::Receive,
+            after,
+        };
+        let Link::Udp(socket) = &self.link else {
+            return Err(LinkError::NotConnected);
+        };
+        let mut buf = [0u8; UDP_RECV_BUF];
+        let n = loop {
+            let Some(left) = deadline
+                .checked_duration_since(Instant::now())
+                .filter(|d| !d.is_zero())
+            else {
+                return Err(timeout);
+            };
+            let read = socket
+                .set_read_timeout(Some(left))
+                .and_then(|()| socket.recv(&mut buf));
+            match read {
+                Ok(n) => break n,
+                Err(e) if e.kind() == io::ErrorKind::Interrupted => {}
+                Err(e) => return Err(io_error(Operation::Receive, &e, after)),
+            }
+        };
+        decode_datagram(&buf[..n])
+    }
+}
+
+/// Decodes a datagram that must hold exactly one frame.
+fn decode_datagram(datagram: &[u8]) -> Result<Reply, LinkError> {
+    let received = datagram.len();
+    if received > MAX_UDP_FRAME_LEN {
+        return Err(LinkError::DatagramTooLong {
+            len: received,
+            max: MAX_UDP_FRAME_LEN,
+        });
+    }
+    match codec::decode_reply(datagram)? {
+        Decoded::Complete { message, consumed } if consumed == received => Ok(message),
+        Decoded::Complete { consumed, .. } => Err(LinkError::DatagramSize {
+            received,
+            declared: consumed,
+        }),
+        Decoded::Incomplete { needed } => Err(LinkError::DatagramSize {
+            received,
+            declared: received + needed,
+        }),
+    }
+}
+
+/// The receive deadline of one transmission, pushed back by heartbeats.
+struct ReplyTimer {
+    deadline: Instant,
+    call_deadline: Instant,
+    receive_timeout: Duration,
+    max_call: Duration,
+}
+
+impl ReplyTimer {
+    fn start(settings: &ClientSettings) -> ReplyTimer {
+        let now = Instant::now();
+        ReplyTimer {
+            deadline: now + settings.receive_timeout,
+            call_deadline: now + settings.max_call_duration,
+            receive_timeout: settings.receive_timeout,
+            max_call: settings.max_call_duration,
+        }
+    }
+
+    /// An `S_EXECUTING` arrived: restart the receive timeout, within the call limit.
+    fn heartbeat(&mut self) -> Result<(), LinkError> {
+        let now = Instant::now();
+        if now >= self.call_deadline {
+            return Err(LinkError::Timeout {
+                op: Operation::Receive,
+                after: self.max_call,
+            });
+        }
+        self.deadline = (now + self.receive_timeout).min(self.call_deadline);
+        Ok(())
+    }
+}
+
+/// Extracts the VT_I4 handle a Connect/Get call returns.
+fn handle_of(func: FuncId, reply: &Reply) -> Result<i32, BcapError> {
+    reply
+        .value()
+        .and_then(Variant::as_i4)
+        .ok_or(BcapError::UnexpectedReply {
+            func,
+            expected: "one VT_I4 handle",
+        })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn default_settings_match_their_docs() {
+        let s = ClientSettings::default();
+        assert_eq!(s.connect_timeout, Duration::from_secs(3));
+        assert_eq!(s.send_timeout, Duration::from_secs(3));
+        assert_eq!(s.receive_timeout, Duration::from_secs(3));
+        assert_eq!(s.udp_attempts, 5);
+        assert_eq!(s.max_call_duration, Duration::from_secs(180));
+        assert!(s.validate().is_ok());
+    }
+
+    #[test]
+    fn settings_validation_rejects_zero_timeouts_and_bad_attempts() {
+        let zero = ClientSettings {
+            receive_timeout: Duration::ZERO,
+            ..ClientSettings::default()
+        };
+        assert!(zero.validate().is_err());
+        let attempts = ClientSettings {
+            udp_attempts: 8,
+            ..ClientSettings::default()
+        };
+        assert!(attempts.validate().is_err());
+    }
+}

@@ -1,0 +1,57 @@
+//! b-CAP: Denso's binary protocol to RC8 controllers, std only.
+//!
+//! Layers, from the wire up:
+//!
+//! - Data types: [`Variant`] (type codes in [`vt`]), [`Request`], [`Reply`],
+//!   [`FuncId`], [`Hresult`].
+//! - [`codec`]: sans-IO encode/decode with hard caps on frame and array
+//!   sizes.
+//! - [`Client`]: blocking b-CAP client over TCP or UDP (UDP with Denso's
+//!   retry/serial rules), typed calls and a generic [`Client::call`].
+//! - [`SlaveSession`]: the slave-mode streaming loop (API in \[rad\], wire in
+//!   \[deg\]) with joint position and step checks before anything is sent.
+//! - [`sim`]: a simulated RC8 + VS050 b-CAP server for tests and examples.
+//!
+//! Errors come in two layers: [`LinkError`] (I/O, timeouts, malformed frames)
+//! and [`BcapError::Controller`] (a controller's HRESULT, with the function
+//! that failed). Facts about the protocol come from
+//! `shared/reference/bcap-protocol.md`; where that reference marks a fact
+//! as uncertain, the choice made here is documented at the item.
+//!
+//! ```
+//! use hqp::bcap::sim::{SimController, SimSettings};
+//! use hqp::bcap::{Client, ClientSettings, SessionSettings, SlaveMode, SlaveSession};
+//!
+//! # fn main() -> Result<(), Box<dyn std::error::Error>> {
+//! let sim = SimController::start("127.0.0.1:0".parse()?, SimSettings::default())?;
+//! let mut client = Client::connect_udp(sim.udp_addr(), ClientSettings::default())?;
+//! client.service_start(",WDT=400,InvokeTimeout=180000")?;
+//! let ctrl = client.controller_connect("", "CaoProv.DENSO.VRC", "localhost", "")?;
+//! let robot = client.controller_get_robot(ctrl, "Arm", "")?;
+//! let settings = SessionSettings::vs050(SlaveMode::SyncWait);
+//! let mut session = SlaveSession::start(&mut client, robot, settings)?;
+//! let mut q = session.measured().to_vec(); // \[rad\]
+//! q[0] += 0.01; // within 3.93 rad/s × 8 ms
+//! let measured = session.command(&q)?; // \[rad\], one controller cycle later
+//! assert!((measured[0] - q[0]).abs() < 1e-9);
+//! session.finish()?; // slvChangeMode 0, GiveArm
+//! client.robot_release(robot)?;
+//! client.controller_disconnect(ctrl)?;
+//! client.service_stop()?;
+//! # Ok(())
+//! # }
+//! ```
+
+mod client;
+pub mod codec;
+mod error;
+mod message;
+mod session;
+pub mod sim;
+mod variant;
+
+pub use client::{Client, ClientSettings, ControllerHandle, RobotHandle, Transport};
+pub use error::{BcapError, DecodeError, EncodeError, LinkError, Operation, SessionError};
+pub use message::{Direction, FuncId, Hresult, Message, Reply, Request};
+pub use session::{ArmLimits, SessionSettings, SlaveMode, SlaveSession};
+pub use variant::{Variant, vt};
