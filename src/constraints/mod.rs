@@ -19,8 +19,10 @@
 //! are relaxed the same way (minimal violation first), and the level's status
 //! says so.
 
+mod insertion_depth;
 mod joint_limits;
 
+pub use insertion_depth::InsertionDepthConstraint;
 pub use joint_limits::{JointAccelerationLimit, JointPositionLimit, JointVelocityLimit};
 
 use faer::MatMut;

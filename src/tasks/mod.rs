@@ -17,11 +17,21 @@
 //! `sum_i weight_i ||J_i qdot + gain_i e_i||^2`); a zero weight switches a
 //! task off without changing the hierarchy's shape.
 
+mod camera;
 mod frame;
+mod image_point;
+mod insertion;
 mod posture;
+mod rcm;
+pub(crate) mod shaft;
 
+pub use camera::{PinholeCamera, Projection};
 pub use frame::{FrameOrientationTask, FramePositionTask};
+pub use image_point::{ImagePointTask, ImageTarget};
+pub use insertion::InsertionDepthTask;
 pub use posture::PostureTask;
+pub use rcm::{RcmForm, RcmTask};
+pub use shaft::{FramePoint, Shaft, ShaftGeometry};
 
 use faer::MatMut;
 
@@ -68,6 +78,22 @@ pub enum TaskError {
     Degenerate {
         /// What went wrong.
         reason: &'static str,
+    },
+    /// A shaft whose two points coincide (`p_pre == p_post`).
+    #[error("zero-length shaft: p_pre and p_post coincide")]
+    ZeroLengthShaft,
+    /// The trocar is not in front of the shaft base along the shaft
+    /// (`(p_trocar - p_pre) . s <= 0`), e.g. on the shaft's base point.
+    #[error("the trocar is not in front of the shaft base (lambda = {lambda} m)")]
+    TrocarNotAlongShaft {
+        /// `(p_trocar - p_pre) . s` \[m\].
+        lambda: f64,
+    },
+    /// A point at zero, negative or non-finite depth in the camera frame.
+    #[error("point is behind the camera or at invalid depth ({depth} m)")]
+    BehindCamera {
+        /// The depth `Z` in the camera frame \[m\].
+        depth: f64,
     },
     /// A kinematic query failed.
     #[error("kinematics: {0}")]

@@ -298,3 +298,94 @@ pub fn mat_vec(a: &Mat<f64>, x: &[f64]) -> Vec<f64> {
         .map(|i| (0..a.ncols()).map(|j| a[(i, j)] * x[j]).sum())
         .collect()
 }
+
+/// How the endoscope sits on the flange.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Mount {
+    /// The scenario's 0-degree scope: shaft along flange z, tip 0.3 m out.
+    Axial,
+    /// The paper group's real tool: 30 mm along flange z, then the shaft
+    /// along flange -y (frame rotated rpy (pi/2, 0, 0)), tip 0.3 m out.
+    Side,
+}
+
+/// The VS050 with an endoscope: model, shaft (flange side to tip) and the
+/// tip frame, whose axes are the camera's optical frame (z along the shaft).
+pub fn endoscope(mount: Mount) -> (Arc<Model>, hqp::tasks::Shaft, FrameId) {
+    use hqp::tasks::{FramePoint, Shaft};
+    use nalgebra::{Isometry3, Translation3, UnitQuaternion};
+    let mut model = vs050();
+    let flange = model.frame_id("flange").unwrap();
+    let (base, pre) = match mount {
+        Mount::Axial => (flange, FramePoint::origin(flange)),
+        Mount::Side => {
+            let scope = model
+                .attach_frame(
+                    "endoscope",
+                    flange,
+                    Isometry3::from_parts(
+                        Translation3::new(0.0, 0.0, 0.03),
+                        UnitQuaternion::from_euler_angles(std::f64::consts::FRAC_PI_2, 0.0, 0.0),
+                    ),
+                )
+                .unwrap();
+            (scope, FramePoint::origin(scope))
+        }
+    };
+    let tip = model
+        .attach_frame("tip", base, Isometry3::translation(0.0, 0.0, 0.3))
+        .unwrap();
+    (
+        Arc::new(model),
+        Shaft::new(pre, FramePoint::origin(tip)),
+        tip,
+    )
+}
+
+/// The paper trial's initial configuration (data/paper_trial.json `q0`).
+pub const Q0: [f64; 6] = [
+    0.0,
+    0.45726116569284003,
+    1.3747015624611048,
+    0.0,
+    0.6114982246381168,
+    -std::f64::consts::FRAC_PI_2,
+];
+
+/// The paper trial's trocar [m].
+pub const TROCAR: [f64; 3] = [0.565, 0.0, 0.268];
+
+/// Central finite-difference check of a task's Jacobian at `q`: returns the
+/// largest absolute difference between the analytic Jacobian and the
+/// differences of the task's error.
+pub fn task_fd_error(
+    task: &mut dyn hqp::tasks::Task,
+    model: &Arc<Model>,
+    q: &[f64],
+    h: f64,
+) -> f64 {
+    let n = q.len();
+    let m = task.dim();
+    let mut state = KinematicState::new(model.clone());
+    state.update(q).unwrap();
+    let mut e = vec![0.0; m];
+    let mut jac = Mat::zeros(m, n);
+    task.evaluate(&state, &mut e, jac.as_mut()).unwrap();
+    let mut fd = Mat::zeros(m, n);
+    let (mut ep, mut em) = (vec![0.0; m], vec![0.0; m]);
+    let mut scratch = Mat::zeros(m, n);
+    for j in 0..n {
+        let mut qp = q.to_vec();
+        qp[j] += h;
+        state.update(&qp).unwrap();
+        task.evaluate(&state, &mut ep, scratch.as_mut()).unwrap();
+        let mut qm = q.to_vec();
+        qm[j] -= h;
+        state.update(&qm).unwrap();
+        task.evaluate(&state, &mut em, scratch.as_mut()).unwrap();
+        for i in 0..m {
+            fd[(i, j)] = (ep[i] - em[i]) / (2.0 * h);
+        }
+    }
+    max_abs_diff(&jac, &fd)
+}
