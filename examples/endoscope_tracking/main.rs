@@ -1,0 +1,164 @@
+//! The seed paper's endoscope trial in simulation: a VS050 holds an
+//! endoscope through a trocar and visits three markers while the shaft
+//! pivots about the trocar.
+//!
+//! Run: `cargo run --release --example endoscope_tracking`
+//!
+//! Options:
+//! - `--formulation robust|paper`: `robust` (default) is vector RCM +
+//!   insertion-depth bounds, image point, posture, joint limits everywhere;
+//!   `paper` is the seed paper's two levels exactly (scalar RCM, image point,
+//!   slack joint limits, velocity clipping).
+//! - `--duration S`: stop after S seconds (default: the scenario's 20 s).
+//! - `--out DIR`: output folder (default `target/endoscope_tracking/`).
+//! - `--no-plots`: skip the SVG plots; `--quiet`: no summary on stdout.
+//!
+//! Prints a summary (target times, RCM error, insertion depth, joint-limit
+//! violations, per-tick solve time) and writes `summary.json`, `trace.csv`
+//! and four SVG plots (the paper's figures 5-7) into the output folder.
+
+mod plots;
+mod trial;
+
+use std::error::Error;
+use std::io::Write;
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+use trial::{Formulation, Outcome, Scenario, Trial};
+
+const USAGE: &str = "usage: endoscope_tracking [--formulation robust|paper] [--duration S] [--out DIR] [--no-plots] [--quiet]";
+
+struct Args {
+    formulation: Formulation,
+    duration: Option<f64>,
+    out: PathBuf,
+    plots: bool,
+    quiet: bool,
+}
+
+fn parse_args() -> Result<Option<Args>, String> {
+    let mut args = Args {
+        formulation: Formulation::Robust,
+        duration: None,
+        out: PathBuf::from(concat!(
+            env!("CARGO_MANIFEST_DIR"),
+            "/target/endoscope_tracking"
+        )),
+        plots: true,
+        quiet: false,
+    };
+    let mut it = std::env::args().skip(1);
+    while let Some(a) = it.next() {
+        let mut value = |name: &str| it.next().ok_or(format!("{name} needs a value\n{USAGE}"));
+        match a.as_str() {
+            "--formulation" => args.formulation = value("--formulation")?.parse()?,
+            "--duration" => {
+                let v = value("--duration")?;
+                let d: f64 = v
+                    .parse()
+                    .map_err(|_| format!("--duration `{v}` is not a number"))?;
+                if !(d.is_finite() && d > 0.0) {
+                    return Err(format!("--duration must be > 0, got {v}"));
+                }
+                args.duration = Some(d);
+            }
+            "--out" => args.out = PathBuf::from(value("--out")?),
+            "--no-plots" => args.plots = false,
+            "--quiet" => args.quiet = true,
+            "-h" | "--help" => {
+                println!("{USAGE}");
+                return Ok(None);
+            }
+            other => return Err(format!("unknown argument `{other}`\n{USAGE}")),
+        }
+    }
+    Ok(Some(args))
+}
+
+fn summary_json(o: &Outcome) -> serde_json::Value {
+    let (median, p99, max) = o.solve_time_us();
+    let (dmin, dmax) = o.insertion_depth_mm();
+    serde_json::json!({
+        "formulation": o.formulation.name(),
+        "completed": o.completed,
+        "targets": o.reached.iter().map(|(name, t)| serde_json::json!({"name": name, "reached_at_s": t})).collect::<Vec<_>>(),
+        "duration_s": o.duration_s,
+        "ticks": o.ticks(),
+        "rcm_error_mm": {"max": o.rcm_error_max_mm(), "mean": o.rcm_error_mean_mm()},
+        "insertion_depth_mm": {"min": dmin, "max": dmax},
+        "joint_limit_violations": o.joint_limit_violations,
+        "final_pixel_error_px": o.final_pixel_error_px,
+        "solve_time_us": {"median": median, "p99": p99, "max": max},
+    })
+}
+
+fn write_trace(o: &Outcome, path: &std::path::Path) -> Result<(), Box<dyn Error>> {
+    let mut f = std::io::BufWriter::new(std::fs::File::create(path)?);
+    write!(f, "t")?;
+    for i in 1..=6 {
+        write!(f, ",q{i}")?;
+    }
+    for i in 1..=6 {
+        write!(f, ",qdot{i}")?;
+    }
+    writeln!(
+        f,
+        ",rcm_error_m,pixel_error_px,insertion_depth_m,active_target,solve_time_us"
+    )?;
+    for t in &o.trace {
+        write!(f, "{:.3}", t.t)?;
+        for v in t.q.iter().chain(&t.qdot) {
+            write!(f, ",{v:.9e}")?;
+        }
+        let target = o.reached.get(t.target).map_or("-", |(n, _)| n.as_str());
+        writeln!(
+            f,
+            ",{:.6e},{:.4},{:.9},{target},{:.2}",
+            t.rcm_error_m, t.pixel_error_px, t.insertion_depth_m, t.solve_us
+        )?;
+    }
+    f.flush()?;
+    Ok(())
+}
+
+fn run(args: &Args) -> Result<(), Box<dyn Error>> {
+    std::fs::create_dir_all(&args.out)
+        .map_err(|e| format!("cannot create output folder {}: {e}", args.out.display()))?;
+    let scenario = Scenario::load(trial::SCENARIO)?;
+    let mut trial = Trial::new(scenario, args.formulation, Default::default())?;
+    let outcome = trial.run(args.duration, &mut trial::euler)?;
+    let summary = serde_json::to_string_pretty(&summary_json(&outcome))?;
+    let write = |name: &str, text: &str| {
+        let path = args.out.join(name);
+        std::fs::write(&path, text).map_err(|e| format!("cannot write {}: {e}", path.display()))
+    };
+    write("summary.json", &summary)?;
+    write_trace(&outcome, &args.out.join("trace.csv"))?;
+    if args.plots {
+        plots::all(&trial, &outcome, &args.out)?;
+    }
+    if !args.quiet {
+        trial::print_summary(&outcome);
+        println!("  wrote {}", args.out.display());
+    }
+    Ok(())
+}
+
+fn main() -> ExitCode {
+    let args = match parse_args() {
+        Ok(Some(a)) => a,
+        Ok(None) => return ExitCode::SUCCESS,
+        Err(msg) => {
+            eprintln!("{msg}");
+            return ExitCode::from(2);
+        }
+    };
+    match run(&args) {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("error: {e}");
+            ExitCode::FAILURE
+        }
+    }
+}
