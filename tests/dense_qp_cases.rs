@@ -529,3 +529,47 @@ fn tiny_relative_violations_are_corrected() {
     solver.solve(&p.qp(), &loose, &mut x).expect("valid");
     assert_eq!(x, vec![1.0, 1.0]);
 }
+
+/// Three rows whose only common point is the origin (`a x >= 0`,
+/// `b x >= 0`, `-(a + b) x >= 0`, with `a`, `b` random): a degenerate
+/// vertex. Rounding leaves the third row "violated" by ~1e-17 after the
+/// first two are active; the solver must report the origin as optimal, not
+/// the problem as infeasible.
+#[test]
+fn degenerate_vertex_is_optimal_not_infeasible() {
+    let mut rng = Rng::new(77);
+    let mut statuses = Vec::new();
+    for _ in 0..200 {
+        let a = [rng.normal(), rng.normal()];
+        let b = [rng.normal(), rng.normal()];
+        let c3 = [-(a[0] + b[0]), -(a[1] + b[1])];
+        // column-major 3 x 2
+        let c = [a[0], b[0], c3[0], a[1], b[1], c3[1]];
+        let g = [3.0 * rng.normal(), 3.0 * rng.normal()];
+        let h = [1.0, 0.0, 0.0, 1.0];
+        let qp = DenseQp {
+            n: 2,
+            m: 3,
+            h: &h,
+            g: &g,
+            c: &c,
+            lo: &[0.0; 3],
+            hi: &[INF; 3],
+            xlo: &[-INF; 2],
+            xhi: &[INF; 2],
+        };
+        let mut solver = DenseQpSolver::new(2, 3);
+        let mut x = [0.0; 2];
+        let info = solver
+            .solve(&qp, &DenseQpSettings::default(), &mut x)
+            .unwrap();
+        statuses.push(info.status);
+        if info.status == DenseQpStatus::Optimal {
+            assert!(norm(&x) < 1e-12, "x = {x:?}");
+        }
+    }
+    assert!(
+        statuses.iter().all(|s| *s == DenseQpStatus::Optimal),
+        "{statuses:?}"
+    );
+}

@@ -339,7 +339,7 @@ fn settings_defaults_are_the_documented_ones() {
             c.tolerance_feasibility,
             c.infinite_bound
         ),
-        (100, 1e-9, 1e-9, 1e6)
+        (100, 1e-9, 1e-9, 1e20)
     );
 }
 

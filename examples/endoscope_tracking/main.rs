@@ -9,6 +9,8 @@
 //!   insertion-depth bounds, image point, posture, joint limits everywhere;
 //!   `paper` is the seed paper's two levels exactly (scalar RCM, image point,
 //!   slack joint limits, velocity clipping).
+//! - `--backend dense|clarabel|osqp`: the inner QP solver (default dense;
+//!   `osqp` needs `--features osqp`).
 //! - `--duration S`: stop after S seconds (default: the scenario's 20 s).
 //! - `--out DIR`: output folder (default `target/endoscope_tracking/`).
 //! - `--no-plots`: skip the SVG plots; `--quiet`: no summary on stdout.
@@ -27,10 +29,11 @@ use std::process::ExitCode;
 
 use trial::{Formulation, Outcome, Scenario, Trial};
 
-const USAGE: &str = "usage: endoscope_tracking [--formulation robust|paper] [--duration S] [--out DIR] [--no-plots] [--quiet]";
+const USAGE: &str = "usage: endoscope_tracking [--formulation robust|paper] [--backend dense|clarabel|osqp] [--duration S] [--out DIR] [--no-plots] [--quiet]";
 
 struct Args {
     formulation: Formulation,
+    backend: hqp::solver::BackendKind,
     duration: Option<f64>,
     out: PathBuf,
     plots: bool,
@@ -40,6 +43,7 @@ struct Args {
 fn parse_args() -> Result<Option<Args>, String> {
     let mut args = Args {
         formulation: Formulation::Robust,
+        backend: Default::default(),
         duration: None,
         out: PathBuf::from(concat!(
             env!("CARGO_MANIFEST_DIR"),
@@ -53,6 +57,7 @@ fn parse_args() -> Result<Option<Args>, String> {
         let mut value = |name: &str| it.next().ok_or(format!("{name} needs a value\n{USAGE}"));
         match a.as_str() {
             "--formulation" => args.formulation = value("--formulation")?.parse()?,
+            "--backend" => args.backend = trial::backend(&value("--backend")?)?,
             "--duration" => {
                 let v = value("--duration")?;
                 let d: f64 = v
@@ -126,7 +131,7 @@ fn run(args: &Args) -> Result<(), Box<dyn Error>> {
     std::fs::create_dir_all(&args.out)
         .map_err(|e| format!("cannot create output folder {}: {e}", args.out.display()))?;
     let scenario = Scenario::load(trial::SCENARIO)?;
-    let mut trial = Trial::new(scenario, args.formulation, Default::default())?;
+    let mut trial = Trial::new(scenario, args.formulation, args.backend)?;
     let outcome = trial.run(args.duration, &mut trial::euler)?;
     let summary = serde_json::to_string_pretty(&summary_json(&outcome))?;
     let write = |name: &str, text: &str| {

@@ -157,6 +157,22 @@ impl Formulation {
     }
 }
 
+/// A QP backend by its command-line name: `dense`, `clarabel` or (with the
+/// `osqp` feature) `osqp`.
+pub fn backend(name: &str) -> Result<BackendKind, String> {
+    match name {
+        "dense" => Ok(BackendKind::default()),
+        "clarabel" => Ok(BackendKind::Clarabel(
+            hqp::solver::ClarabelSettings::default(),
+        )),
+        #[cfg(feature = "osqp")]
+        "osqp" => Ok(BackendKind::Osqp(hqp::solver::OsqpSettings::default())),
+        other => Err(format!(
+            "unknown backend `{other}` (expected dense, clarabel or, with --features osqp, osqp)"
+        )),
+    }
+}
+
 impl std::str::FromStr for Formulation {
     type Err = String;
     fn from_str(s: &str) -> Result<Self, String> {
@@ -530,6 +546,10 @@ pub fn print_summary(o: &Outcome) {
     println!(
         "  joint-limit violations: {} ticks",
         o.joint_limit_violations
+    );
+    println!(
+        "  levels not solved to optimality: {}",
+        o.non_optimal_levels
     );
     println!("  final pixel error: {:.2} px", o.final_pixel_error_px);
     println!(

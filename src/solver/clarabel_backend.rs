@@ -17,10 +17,8 @@ pub struct ClarabelSettings {
     pub tolerance_gap: f64,
     /// Feasibility tolerance. Default 1e-9.
     pub tolerance_feasibility: f64,
-    /// Bounds beyond `±infinite_bound` are clamped to it (Clarabel's
-    /// presolve would otherwise drop such rows and change the problem's
-    /// structure, which forbids refilling the solver). Default 1e6, far above
-    /// any joint velocity \[rad/s\] or task rate this crate produces.
+    /// Bounds at or beyond `±infinite_bound` count as infinite (no row).
+    /// Default 1e20, Clarabel's own threshold.
     pub infinite_bound: f64,
 }
 
@@ -30,16 +28,22 @@ impl Default for ClarabelSettings {
             max_iterations: 100,
             tolerance_gap: 1e-9,
             tolerance_feasibility: 1e-9,
-            infinite_bound: 1e6,
+            infinite_bound: 1e20,
         }
     }
 }
 
-/// One prepared Clarabel problem: dense sparsity patterns, refilled each tick.
+/// One prepared Clarabel problem: a dense pattern over the rows whose
+/// bound is finite, refilled each tick.
 struct Slot {
     n: usize,
     m: usize,
-    solver: DefaultSolver<f64>,
+    /// For each of the `2m + 2n` one-sided rows (`+C`, `-C`, `+I`, `-I`):
+    /// whether its bound is finite, i.e. whether the row is in the solver.
+    rows: Vec<bool>,
+    /// Scratch for the pattern of the current problem.
+    scratch: Vec<bool>,
+    solver: Option<DefaultSolver<f64>>,
     p_values: Vec<f64>,
     q: Vec<f64>,
     a_values: Vec<f64>,
@@ -51,6 +55,7 @@ impl std::fmt::Debug for Slot {
         f.debug_struct("Slot")
             .field("n", &self.n)
             .field("m", &self.m)
+            .field("rows", &self.rows.iter().filter(|r| **r).count())
             .finish_non_exhaustive()
     }
 }
@@ -58,10 +63,12 @@ impl std::fmt::Debug for Slot {
 /// Clarabel (interior point) for the inner QPs: general and robust; the
 /// oracle the faster backends are tested against.
 ///
-/// Each slot keeps one `DefaultSolver` with a fixed dense pattern and is
-/// refilled with `update_P/q/A/b` every tick (no rebuild). The rows are
-/// `C x <= hi`, `-C x <= -lo`, `x <= xhi`, `-x <= -xlo` in the nonnegative
-/// cone.
+/// Each slot keeps one `DefaultSolver` and refills it with
+/// `update_P/q/A/b` every tick. The rows are `C x <= hi`, `-C x <= -lo`,
+/// `x <= xhi`, `-x <= -xlo` in the nonnegative cone, restricted to the sides
+/// whose bound is finite (an infinite bound is no row at all: passing it as a
+/// huge number stalls the interior point method). The solver is rebuilt,
+/// allocating, only when that set of finite sides changes between ticks.
 #[derive(Debug)]
 pub struct ClarabelBackend {
     settings: ClarabelSettings,
@@ -103,19 +110,59 @@ fn dense_upper(n: usize) -> CscMatrix<f64> {
     CscMatrix::new(n, n, colptr, rowval, vec![1.0; nnz])
 }
 
-/// Dense pattern of the stacked `(2m + 2n) x n` row matrix.
-fn dense_rows(n: usize, m: usize) -> CscMatrix<f64> {
-    let rows = 2 * m + 2 * n;
+/// The row matrix over the rows flagged in `rows` (dense in the `C` part).
+fn row_pattern(n: usize, m: usize, rows: &[bool]) -> CscMatrix<f64> {
+    // Position of each kept row in the solver's row list.
+    let mut index = vec![usize::MAX; rows.len()];
+    let mut count = 0;
+    for (k, keep) in rows.iter().enumerate() {
+        if *keep {
+            index[k] = count;
+            count += 1;
+        }
+    }
     let mut colptr = vec![0usize];
     let mut rowval = Vec::new();
     for j in 0..n {
-        rowval.extend(0..2 * m);
-        rowval.push(2 * m + j);
-        rowval.push(2 * m + n + j);
+        rowval.extend((0..2 * m).filter(|&k| rows[k]).map(|k| index[k]));
+        for k in [2 * m + j, 2 * m + n + j] {
+            if rows[k] {
+                rowval.push(index[k]);
+            }
+        }
         colptr.push(rowval.len());
     }
     let nnz = rowval.len();
-    CscMatrix::new(rows, n, colptr, rowval, vec![1.0; nnz])
+    CscMatrix::new(count, n, colptr, rowval, vec![1.0; nnz])
+}
+
+/// The bound of one-sided row `k` of `qp` (`+inf` when there is none).
+fn row_bound(qp: &DenseQp<'_>, k: usize) -> f64 {
+    let (n, m) = (qp.n, qp.m);
+    if k < m {
+        qp.hi[k]
+    } else if k < 2 * m {
+        -qp.lo[k - m]
+    } else if k < 2 * m + n {
+        qp.xhi[k - 2 * m]
+    } else {
+        -qp.xlo[k - 2 * m - n]
+    }
+}
+
+impl Slot {
+    fn build(&mut self, settings: DefaultSettings<f64>) {
+        let (n, m) = (self.n, self.m);
+        let p = dense_upper(n);
+        let a = row_pattern(n, m, &self.rows);
+        let count = a.m;
+        self.b = vec![1.0; count];
+        self.p_values = p.nzval.clone();
+        self.a_values = a.nzval.clone();
+        let cones = [NonnegativeConeT(count)];
+        let cones: &[_] = if count > 0 { &cones } else { &[] };
+        self.solver = DefaultSolver::new(&p, &self.q, &a, &self.b, cones, settings).ok();
+    }
 }
 
 impl QpBackend for ClarabelBackend {
@@ -123,22 +170,21 @@ impl QpBackend for ClarabelBackend {
         if self.slots.len() <= slot {
             self.slots.resize_with(slot + 1, || None);
         }
-        let p = dense_upper(n);
-        let a = dense_rows(n, m);
-        let rows = 2 * m + 2 * n;
-        let q = vec![0.0; n];
-        let b = vec![1.0; rows];
-        let cones = [NonnegativeConeT(rows)];
-        let solver = DefaultSolver::new(&p, &q, &a, &b, &cones, self.clarabel_settings());
-        self.slots[slot] = solver.ok().map(|solver| Slot {
+        let mut s = Slot {
             n,
             m,
-            p_values: p.nzval.clone(),
-            a_values: a.nzval.clone(),
-            solver,
-            q,
-            b,
-        });
+            // Until the first problem shows which bounds are finite: the
+            // lower and upper bound of every general row.
+            rows: (0..2 * m + 2 * n).map(|k| k < 2 * m).collect(),
+            scratch: vec![false; 2 * m + 2 * n],
+            solver: None,
+            p_values: Vec::new(),
+            q: vec![0.0; n],
+            a_values: Vec::new(),
+            b: Vec::new(),
+        };
+        s.build(self.clarabel_settings());
+        self.slots[slot] = Some(s);
     }
 
     fn solve(&mut self, slot: usize, qp: &DenseQp<'_>, x: &mut [f64]) -> QpOutcome {
@@ -147,6 +193,7 @@ impl QpBackend for ClarabelBackend {
             status: QpStatus::NumericalError,
             iterations: 0,
         };
+        let settings = self.clarabel_settings();
         let Some(Some(s)) = self.slots.get_mut(slot) else {
             return failed;
         };
@@ -154,6 +201,16 @@ impl QpBackend for ClarabelBackend {
         if n != s.n || m != s.m {
             return failed;
         }
+        for k in 0..2 * m + 2 * n {
+            s.scratch[k] = row_bound(qp, k) < big;
+        }
+        if s.scratch != s.rows || s.solver.is_none() {
+            s.rows.copy_from_slice(&s.scratch);
+            s.build(settings);
+        }
+        let Some(solver) = s.solver.as_mut() else {
+            return failed;
+        };
         let mut k = 0;
         for j in 0..n {
             for i in 0..=j {
@@ -164,36 +221,36 @@ impl QpBackend for ClarabelBackend {
         s.q.copy_from_slice(qp.g);
         let mut k = 0;
         for j in 0..n {
-            for i in 0..m {
-                s.a_values[k] = qp.c[i + j * m];
-                k += 1;
+            for i in 0..2 * m {
+                if s.rows[i] {
+                    let c = qp.c[i % m + j * m];
+                    s.a_values[k] = if i < m { c } else { -c };
+                    k += 1;
+                }
             }
-            for i in 0..m {
-                s.a_values[k] = -qp.c[i + j * m];
-                k += 1;
+            for (row, sign) in [(2 * m + j, 1.0), (2 * m + n + j, -1.0)] {
+                if s.rows[row] {
+                    s.a_values[k] = sign;
+                    k += 1;
+                }
             }
-            s.a_values[k] = 1.0;
-            s.a_values[k + 1] = -1.0;
-            k += 2;
         }
-        // Column j holds rows 0..m (+C), m..2m (-C), then its two box rows.
-        for i in 0..m {
-            s.b[i] = qp.hi[i].min(big);
-            s.b[m + i] = -qp.lo[i].max(-big);
+        let mut r = 0;
+        for row in 0..2 * m + 2 * n {
+            if s.rows[row] {
+                s.b[r] = row_bound(qp, row);
+                r += 1;
+            }
         }
-        for j in 0..n {
-            s.b[2 * m + j] = qp.xhi[j].min(big);
-            s.b[2 * m + n + j] = -qp.xlo[j].max(-big);
-        }
-        let updated = s.solver.update_P(&s.p_values).is_ok()
-            && s.solver.update_q(&s.q).is_ok()
-            && s.solver.update_A(&s.a_values).is_ok()
-            && s.solver.update_b(&s.b).is_ok();
+        let updated = solver.update_P(&s.p_values).is_ok()
+            && solver.update_q(&s.q).is_ok()
+            && solver.update_A(&s.a_values).is_ok()
+            && solver.update_b(&s.b).is_ok();
         if !updated {
             return failed;
         }
-        s.solver.solve();
-        let solution = &s.solver.solution;
+        solver.solve();
+        let solution = &solver.solution;
         let status = match solution.status {
             SolverStatus::Solved => QpStatus::Optimal,
             SolverStatus::AlmostSolved => QpStatus::ReducedAccuracy,

@@ -35,6 +35,19 @@
 //!   constraint and repeats with the same `p`. When `z = 0` and no `r_j > 0`
 //!   the problem is infeasible.
 //!
+//! # Degenerate vertices
+//!
+//! When the constraint `p` being added depends on the working set and no
+//! working constraint can be dropped, the method declares the problem
+//! infeasible. At a degenerate vertex (several constraints whose common
+//! feasible set has zero width, such as projected joint limits pinning a
+//! direction to zero) rounding alone can make `p` look violated by ~1e-17.
+//! So before declaring infeasibility the solver checks `p`'s violation
+//! against `feasibility_tolerance * (|b_p| + ||c_p|| max(||x||, ||x_unc||))`,
+//! the rounding scale of this problem; below it, `p` is set aside as
+//! satisfied and the solve restarts without it. A genuinely infeasible
+//! problem violates its constraints by far more and is still reported.
+//!
 //! # Storage
 //!
 //! All matrices are dense and column-major, entry `(i, j)` of an
@@ -297,6 +310,12 @@ pub struct DenseQpSolver {
     q: usize,
     /// Membership flag per constraint (`m + n`).
     in_ws: Vec<bool>,
+    /// Constraints found to be degenerate in this solve (see
+    /// [`DenseQpSolver::solve`]): treated as satisfied.
+    skipped: Vec<bool>,
+    /// `||x_unc||`: the scale of this problem's solution, for the
+    /// degeneracy test.
+    x_scale: f64,
     /// Reported active set (`m + n`).
     active: Vec<i8>,
     /// Reported multipliers (`m + n`).
@@ -350,6 +369,8 @@ impl DenseQpSolver {
             ws_eq: vec![false; max_n],
             q: 0,
             in_ws: vec![false; nc],
+            skipped: vec![false; nc],
+            x_scale: 0.0,
             active: vec![0; nc],
             mult: vec![0.0; nc],
             cx: vec![0.0; max_m],
@@ -419,6 +440,8 @@ impl DenseQpSolver {
         self.n = n;
         self.m = m;
         self.compute_row_norms(qp);
+        self.x_scale = norm2(&self.x_unc[..n]);
+        self.skipped[..n + m].fill(false);
         let tol = settings.feasibility_tolerance;
         let limit = settings.iteration_limit(n, m);
 
@@ -459,7 +482,18 @@ impl DenseQpSolver {
                 return status;
             }
         }
-        self.dual_loop(qp, tol, limit, x, iterations)
+        loop {
+            match self.dual_loop(qp, tol, limit, x, iterations) {
+                LoopEnd::Done(status) => return status,
+                // A degenerate constraint was set aside: start over without it.
+                LoopEnd::Restart => {
+                    self.init_cold(x);
+                    if let Some(status) = self.add_equalities(qp, tol, limit, x, iterations) {
+                        return status;
+                    }
+                }
+            }
+        }
     }
 
     /// Checks capacities, slice lengths, finiteness and bound order.
@@ -954,7 +988,7 @@ impl DenseQpSolver {
         let mut best: Option<(usize, f64)> = None;
         let mut best_score = 0.0;
         for p in 0..m + n {
-            if self.in_ws[p] {
+            if self.in_ws[p] || self.skipped[p] {
                 continue;
             }
             let (v, lo, hi, norm) = if p < m {
@@ -993,18 +1027,18 @@ impl DenseQpSolver {
         limit: usize,
         x: &mut [f64],
         iterations: &mut usize,
-    ) -> DenseQpStatus {
+    ) -> LoopEnd {
         loop {
             // Step 1: choose a violated constraint p; none left means optimal.
             let Some((p, s)) = self.most_violated(qp, tol, x) else {
-                return DenseQpStatus::Optimal;
+                return LoopEnd::Done(DenseQpStatus::Optimal);
             };
             self.load_normal(qp, p, s);
             let eq = Self::is_equality(qp, p);
             let mut up = 0.0; // multiplier u_p of the constraint being added
             loop {
                 if *iterations >= limit {
-                    return DenseQpStatus::IterationLimit;
+                    return LoopEnd::Done(DenseQpStatus::IterationLimit);
                 }
                 *iterations += 1;
                 // Step 2(a): step directions.
@@ -1017,8 +1051,21 @@ impl DenseQpSolver {
                     (-self.slack(qp, p, s, x) / dir.d2sq).max(0.0)
                 };
                 if !t2.is_finite() && !t1.is_finite() {
-                    // z = 0 and no constraint can be dropped: infeasible.
-                    return DenseQpStatus::Infeasible;
+                    // z = 0 and no constraint can be dropped: infeasible,
+                    // unless p is violated only at the level of rounding
+                    // errors of this problem's own scale (a degenerate
+                    // vertex, e.g. two rows pinning x to a zero-width slab):
+                    // then p is set aside as satisfied and the solve starts
+                    // over.
+                    let viol = -self.slack(qp, p, s, x);
+                    let norm = if p < qp.m { self.row_norm[p] } else { 1.0 };
+                    let scale = self.x_scale.max(norm2(x));
+                    let b = Self::bound(qp, p, s);
+                    if viol <= tol * (b.abs() + norm * scale) {
+                        self.skipped[p] = true;
+                        return LoopEnd::Restart;
+                    }
+                    return LoopEnd::Done(DenseQpStatus::Infeasible);
                 }
                 if t2 <= t1 {
                     // Step 2(c), full step: x += t2 z, u += t2 (-r, 1), add p.
@@ -1061,6 +1108,14 @@ impl DenseQpSolver {
         self.prev_n = qp.n;
         self.prev_m = qp.m;
     }
+}
+
+/// How the main loop ended.
+enum LoopEnd {
+    /// With a final status.
+    Done(DenseQpStatus),
+    /// A degenerate constraint was set aside; solve again without it.
+    Restart,
 }
 
 /// Whether some bound can never be met (`lo = +inf` or `hi = -inf`).

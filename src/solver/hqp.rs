@@ -221,8 +221,6 @@ pub struct Hqp {
     previous_qdot: Vec<f64>,
     m_k: Mat<f64>,
     cn: Mat<f64>,
-    /// Task rows and active constraint rows of one level, projected.
-    stacked: Mat<f64>,
     svd_s: Col<f64>,
     svd_v: Mat<f64>,
     svd_buffer: Scratch,
@@ -260,6 +258,8 @@ impl Hqp {
         let mut backend: Box<dyn QpBackend> = match settings.backend {
             BackendKind::Clarabel(s) => Box::new(ClarabelBackend::new(s)),
             BackendKind::DenseActiveSet(s) => Box::new(DenseActiveSetBackend::new(s)),
+            #[cfg(feature = "osqp")]
+            BackendKind::Osqp(s) => Box::new(super::OsqpBackend::new(s)),
         };
         let mut work = Vec::new();
         let (mut max_nx, mut max_m, mut max_task_rows) = (n, 0, 0);
@@ -299,7 +299,7 @@ impl Hqp {
                 active: vec![false; total_rows],
             })
             .collect();
-        let svd_req = (1..=(max_task_rows + total_rows).max(1))
+        let svd_req = (1..=max_task_rows.max(1))
             .map(|m| {
                 svd_scratch::<f64>(
                     m,
@@ -329,7 +329,6 @@ impl Hqp {
             previous_qdot: vec![0.0; n],
             m_k: Mat::zeros(max_task_rows, n),
             cn: Mat::zeros(total_rows, n),
-            stacked: Mat::zeros(max_task_rows + total_rows, n),
             svd_s: Col::zeros(n),
             svd_v: Mat::zeros(n, n),
             svd_buffer: Scratch(MemBuffer::new(svd_req)),
@@ -793,47 +792,15 @@ impl Hqp {
     }
 
     /// N_k = N_{k-1} - V V^T over the right singular vectors of
-    /// `[A_k N_{k-1}; C_act N_{k-1}]` above the rank tolerance, where `C_act`
-    /// are the constraint rows active in this level's solution (normalised to
-    /// unit length): lower levels keep this level's task rates and do not move
-    /// the constraints it pressed against (the strict HQP of Kanoun et al.
-    /// 2011, which also avoids degenerate, zero-width feasible sets below).
-    /// Returns the rank removed.
+    /// `A_k N_{k-1}` above the rank tolerance. Returns the rank removed.
     fn shrink_nullspace(&mut self, k: usize) -> usize {
         let n = self.dof;
-        if k + 1 == self.levels.len() {
-            return 0;
-        }
         let rows = self.work[k].rows;
-        let active = self.work[k].active_rows;
-        let mut stacked = 0;
-        for i in 0..rows {
-            for j in 0..n {
-                self.stacked[(i, j)] = self.m_k[(i, j)];
-            }
-            stacked += 1;
-        }
-        for r in 0..active {
-            if !self.info[k].active[r] {
-                continue;
-            }
-            let c_norm = (0..n)
-                .map(|j| self.c_all[(r, j)].powi(2))
-                .sum::<f64>()
-                .sqrt();
-            if c_norm == 0.0 {
-                continue;
-            }
-            for j in 0..n {
-                self.stacked[(stacked, j)] = self.cn[(r, j)] / c_norm;
-            }
-            stacked += 1;
-        }
-        if stacked == 0 {
+        if rows == 0 || k + 1 == self.levels.len() {
             return 0;
         }
-        let m = self.stacked.as_ref().submatrix(0, 0, stacked, n);
-        let size = stacked.min(n);
+        let m = self.m_k.as_ref().submatrix(0, 0, rows, n);
+        let size = rows.min(n);
         let stack = MemStack::new(&mut self.svd_buffer.0);
         let s = self.svd_s.as_mut().subrows_mut(0, size).as_diagonal_mut();
         if svd(

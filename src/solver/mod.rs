@@ -40,11 +40,15 @@
 mod clarabel_backend;
 pub mod dense_qp;
 mod hqp;
+#[cfg(feature = "osqp")]
+mod osqp_backend;
 mod qp;
 
 pub use clarabel_backend::{ClarabelBackend, ClarabelSettings};
 pub use dense_qp::DenseQpSettings;
 pub use hqp::{ConstraintHandle, Hqp, HqpBuilder, LevelInfo, LevelStatus, TaskHandle};
+#[cfg(feature = "osqp")]
+pub use osqp_backend::{OsqpBackend, OsqpSettings};
 pub use qp::{DenseActiveSetBackend, DenseQp, QpBackend, QpOutcome, QpStatus};
 
 use crate::tasks::TaskError;
@@ -62,6 +66,10 @@ pub enum BackendKind {
     /// and robust; the oracle the dense backend is tested against. Allocates
     /// once per solve.
     Clarabel(ClarabelSettings),
+    /// OSQP (ADMM), the seed paper's solver (cargo feature `osqp`): for
+    /// comparisons on identical problems. See [`OsqpBackend`].
+    #[cfg(feature = "osqp")]
+    Osqp(OsqpSettings),
 }
 
 impl Default for BackendKind {
