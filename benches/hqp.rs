@@ -1,5 +1,10 @@
-//! The hierarchy solve per tick: 1, 2 and 3 levels on the VS050, and random
-//! 7-, 12- and 30-DOF problems, for both QP backends.
+//! The hierarchy solve per tick, for every QP backend: the full control tick
+//! of the paper trial in both formulations (kinematics update + every task,
+//! constraint and level), on states sampled along the trial; 1, 2 and 3
+//! levels on the VS050; 1 to 4 levels on random 7-, 12- and 30-DOF problems.
+
+#[path = "../examples/endoscope_tracking/trial.rs"]
+mod trial;
 
 use std::hint::black_box;
 use std::sync::Arc;
@@ -14,14 +19,57 @@ use hqp::tasks::{FrameOrientationTask, FramePositionTask, PostureTask, Task, Tas
 
 const DT: f64 = 0.002;
 
-fn backends() -> [(&'static str, BackendKind); 2] {
-    [
+fn backends() -> Vec<(&'static str, BackendKind)> {
+    vec![
         ("dense", BackendKind::default()),
         (
             "clarabel",
             BackendKind::Clarabel(ClarabelSettings::default()),
         ),
+        #[cfg(feature = "osqp")]
+        (
+            "osqp",
+            BackendKind::Osqp(hqp::solver::OsqpSettings::default()),
+        ),
     ]
+}
+
+/// The full tick of the paper trial: states (q, active target) sampled every
+/// 50 ticks along a dense-backend run, then one tick per iteration, cycling
+/// through the samples.
+fn paper_trial(c: &mut Criterion) {
+    let mut group = c.benchmark_group("hqp/trial");
+    for formulation in [trial::Formulation::Paper, trial::Formulation::Robust] {
+        let scenario = trial::Scenario::load(trial::SCENARIO).expect("scenario");
+        let mut reference =
+            trial::Trial::new(scenario.clone(), formulation, BackendKind::default())
+                .expect("trial");
+        let outcome = reference.run(None, &mut trial::euler).expect("trial run");
+        let samples: Vec<([f64; 6], Vector3<f64>)> = outcome
+            .trace
+            .iter()
+            .step_by(50)
+            .map(|t| {
+                let name = &scenario.targets[t.target.min(scenario.targets.len() - 1)];
+                (t.q, scenario.marker(name).expect("marker"))
+            })
+            .collect();
+        for (name, backend) in backends() {
+            let mut tr = trial::Trial::new(scenario.clone(), formulation, backend).expect("trial");
+            let mut state = KinematicState::new(tr.rig.model.clone());
+            let mut qdot = [0.0; 6];
+            let mut k = 0;
+            group.bench_function(format!("{}/{name}", formulation.name()), |bench| {
+                bench.iter(|| {
+                    let (q, target) = &samples[k % samples.len()];
+                    k += 1;
+                    state.update(black_box(q)).expect("valid q");
+                    tr.control(&state, *target, &mut qdot).expect("tick");
+                })
+            });
+        }
+    }
+    group.finish();
 }
 
 fn vs050(c: &mut Criterion) {
@@ -126,7 +174,7 @@ fn random(c: &mut Criterion) {
         let model = Arc::new(chain(n));
         let state = KinematicState::new(model.clone());
         for (name, backend) in backends() {
-            for levels in [2usize, 4] {
+            for levels in 1..=4usize {
                 let mut b = Hqp::builder(n);
                 for k in 0..levels {
                     let m = (n / (levels + 1)).max(1);
@@ -154,5 +202,5 @@ fn random(c: &mut Criterion) {
     group.finish();
 }
 
-criterion_group!(benches, vs050, random);
+criterion_group!(benches, paper_trial, vs050, random);
 criterion_main!(benches);

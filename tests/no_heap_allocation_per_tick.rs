@@ -2,6 +2,8 @@
 //! allocator that tallies every allocation made by the current thread.
 
 mod common;
+#[path = "../examples/endoscope_tracking/trial.rs"]
+mod trial;
 
 use std::alloc::{GlobalAlloc, Layout, System};
 use std::cell::Cell;
@@ -121,4 +123,30 @@ fn full_hierarchy_tick_does_not_allocate() {
         n, 0,
         "{n} heap allocations in 200 ticks of a 3-level hierarchy"
     );
+}
+
+/// A full control tick of the paper trial, both formulations: kinematics
+/// update, RCM / insertion / image / posture tasks and constraints, every
+/// level's QP, nullspace updates, velocity clipping.
+#[test]
+fn full_trial_tick_does_not_allocate() {
+    for formulation in [trial::Formulation::Robust, trial::Formulation::Paper] {
+        let scenario = trial::Scenario::load(trial::SCENARIO).unwrap();
+        let marker = scenario.marker("M1").unwrap();
+        let dt = scenario.control.dt;
+        let mut q = scenario.q0.clone();
+        let mut t = trial::Trial::new(scenario, formulation, Default::default()).unwrap();
+        let mut state = KinematicState::new(t.rig.model.clone());
+        let mut qdot = vec![0.0; 6];
+        let n = allocations_in(|| {
+            for _ in 0..500 {
+                state.update(&q).unwrap();
+                t.control(&state, marker, &mut qdot).unwrap();
+                for (qi, vi) in q.iter_mut().zip(&qdot) {
+                    *qi += vi * dt;
+                }
+            }
+        });
+        assert_eq!(n, 0, "{formulation:?}: {n} heap allocations in 500 ticks");
+    }
 }

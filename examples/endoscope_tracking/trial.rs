@@ -319,6 +319,7 @@ pub struct Trial {
     pub formulation: Formulation,
     hqp: Hqp,
     image: TaskHandle<ImagePointTask>,
+    velocity_limits: Vec<f64>,
     marker_names: Vec<String>,
     markers: Vec<Vector3<f64>>,
 }
@@ -390,6 +391,7 @@ impl Trial {
             ..HqpSettings::default()
         };
         let hqp = b.build(settings)?;
+        let velocity_limits = rig.model.velocity_limits();
         let marker_names: Vec<String> = scenario.markers.keys().cloned().collect();
         let markers = marker_names
             .iter()
@@ -401,6 +403,7 @@ impl Trial {
             formulation,
             hqp,
             image,
+            velocity_limits,
             marker_names,
             markers,
         })
@@ -411,6 +414,31 @@ impl Trial {
         &self.marker_names
     }
 
+    /// One control tick at `state` (already updated) towards `target`
+    /// [m]: retargets the image task, solves the hierarchy and, for the
+    /// paper formulation, clips qdot to the velocity limits. Returns how
+    /// many levels did not end `Optimal`. Allocates nothing.
+    pub fn control(
+        &mut self,
+        state: &KinematicState,
+        target: Vector3<f64>,
+        qdot: &mut [f64],
+    ) -> Result<usize, Box<dyn Error>> {
+        let image = self.hqp.task_mut(self.image).ok_or("image task handle")?;
+        image.set_target(ImageTarget::World(target))?;
+        let info = self.hqp.solve(state, self.scenario.control.dt, qdot)?;
+        let non_optimal = info
+            .iter()
+            .filter(|l| l.status != LevelStatus::Optimal)
+            .count();
+        if self.formulation == Formulation::Paper {
+            for (v, m) in qdot.iter_mut().zip(&self.velocity_limits) {
+                *v = v.clamp(-m, *m);
+            }
+        }
+        Ok(non_optimal)
+    }
+
     /// Runs for `duration` [s] (default: the scenario's `t_max`), stepping
     /// the robot with `plant`.
     pub fn run(
@@ -418,15 +446,11 @@ impl Trial {
         duration: Option<f64>,
         plant: &mut Plant<'_>,
     ) -> Result<Outcome, Box<dyn Error>> {
-        let sc = &self.scenario;
+        let sc = self.scenario.clone();
         let dt = sc.control.dt;
         let t_max = duration.unwrap_or(sc.control.t_max);
         let model = self.rig.model.clone();
-        let (lower, upper, vmax) = (
-            model.lower_limits(),
-            model.upper_limits(),
-            model.velocity_limits(),
-        );
+        let (lower, upper) = (model.lower_limits(), model.upper_limits());
         let mut state = KinematicState::new(model.clone());
         let mut q = sc.q0.clone();
         let mut qdot = vec![0.0; model.dof()];
@@ -461,19 +485,8 @@ impl Trial {
                 err = (pixel_error.pixel[0] - centre[0]).hypot(pixel_error.pixel[1] - centre[1]);
                 final_pixel_error = err;
             }
-            let image = self.hqp.task_mut(self.image).ok_or("image task handle")?;
-            image.set_target(ImageTarget::World(target))?;
             let start = Instant::now();
-            let info = self.hqp.solve(&state, dt, &mut qdot)?;
-            non_optimal += info
-                .iter()
-                .filter(|l| l.status != LevelStatus::Optimal)
-                .count();
-            if self.formulation == Formulation::Paper {
-                for (v, m) in qdot.iter_mut().zip(&vmax) {
-                    *v = v.clamp(-m, *m);
-                }
-            }
+            non_optimal += self.control(&state, target, &mut qdot)?;
             let solve_us = update_us + start.elapsed().as_secs_f64() * 1e6;
             let g = self.rig.shaft.geometry(&state, &self.rig.trocar)?;
             let marker_pixels = self

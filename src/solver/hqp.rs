@@ -180,6 +180,8 @@ struct RowInfo {
     level: usize,
     /// Slack weight for soft rows.
     soft: Option<f64>,
+    /// For rows of a plain joint-bound constraint (`A = I`): the joint.
+    joint: Option<usize>,
 }
 
 /// Per-level sizes and QP buffers.
@@ -217,6 +219,8 @@ pub struct Hqp {
     relax_hi: Vec<f64>,
     // Cascade state.
     nullspace: Mat<f64>,
+    /// `N` is still the identity (no level removed rank yet this tick).
+    identity_nullspace: bool,
     qdot: Vec<f64>,
     previous_qdot: Vec<f64>,
     m_k: Mat<f64>,
@@ -251,7 +255,12 @@ impl Hqp {
                     ConstraintKind::Hard => None,
                     ConstraintKind::Soft { weight } => Some(weight),
                 };
-                row_info.extend((0..c.dim()).map(|_| RowInfo { level: k, soft }));
+                let bounds = c.is_joint_bounds() && c.dim() == n;
+                row_info.extend((0..c.dim()).map(|i| RowInfo {
+                    level: k,
+                    soft,
+                    joint: bounds.then_some(i),
+                }));
             }
         }
         let total_rows = row_info.len();
@@ -271,9 +280,10 @@ impl Hqp {
                 .iter()
                 .filter(|r| r.level == k && r.soft.is_some())
                 .count();
-            // Slot 2k: soft rows have slack; slot 2k + 1: every own row has.
-            backend.prepare(2 * k, n + own_soft, active_rows + own_soft);
-            backend.prepare(2 * k + 1, n + own_rows, active_rows + own_rows);
+            for mode in [Mode::Hard, Mode::Soft, Mode::Elastic] {
+                let slacks = mode.slacks(own_soft, own_rows);
+                backend.prepare(mode.slot(k), n + slacks, active_rows + slacks);
+            }
             max_nx = max_nx.max(n + own_rows);
             max_m = max_m.max(active_rows + own_rows);
             max_task_rows = max_task_rows.max(rows);
@@ -325,6 +335,7 @@ impl Hqp {
             relax_lo: vec![0.0; total_rows],
             relax_hi: vec![0.0; total_rows],
             nullspace: Mat::identity(n, n),
+            identity_nullspace: true,
             qdot: vec![0.0; n],
             previous_qdot: vec![0.0; n],
             m_k: Mat::zeros(max_task_rows, n),
@@ -441,6 +452,7 @@ impl Hqp {
         for i in 0..n {
             self.nullspace[(i, i)] = 1.0;
         }
+        self.identity_nullspace = true;
         self.qdot.fill(0.0);
         self.relax_lo.copy_from_slice(&self.lo_all);
         self.relax_hi.copy_from_slice(&self.hi_all);
@@ -546,41 +558,45 @@ impl Hqp {
     fn solve_level(&mut self, k: usize) {
         let n = self.dof;
         let rows = self.work[k].rows;
-        // M = A_k N_{k-1}
-        let m = self.m_k.as_mut().submatrix_mut(0, 0, rows, n);
-        matmul(
-            m,
-            Accum::Replace,
-            self.work[k].a.as_ref(),
-            self.nullspace.as_ref(),
-            1.0,
-            Par::Seq,
-        );
-        let m = self.m_k.as_ref().submatrix(0, 0, rows, n);
-        let norm2 = m.squared_norm_l2();
-        let scale = if norm2 > f64::MIN_POSITIVE {
-            1.0 / norm2
+        let active = self.work[k].active_rows;
+        // M = A_k N_{k-1} and CN = C N_{k-1} (a copy while N is still I).
+        if self.identity_nullspace {
+            self.m_k
+                .as_mut()
+                .submatrix_mut(0, 0, rows, n)
+                .copy_from(self.work[k].a.as_ref());
+            self.cn
+                .as_mut()
+                .submatrix_mut(0, 0, active, n)
+                .copy_from(self.c_all.as_ref().submatrix(0, 0, active, n));
         } else {
-            1.0
-        };
+            matmul(
+                self.m_k.as_mut().submatrix_mut(0, 0, rows, n),
+                Accum::Replace,
+                self.work[k].a.as_ref(),
+                self.nullspace.as_ref(),
+                1.0,
+                Par::Seq,
+            );
+            matmul(
+                self.cn.as_mut().submatrix_mut(0, 0, active, n),
+                Accum::Replace,
+                self.c_all.as_ref().submatrix(0, 0, active, n),
+                self.nullspace.as_ref(),
+                1.0,
+                Par::Seq,
+            );
+        }
+        let norm2 = sum_of_squares(self.m_k.as_ref().submatrix(0, 0, rows, n));
+        let a_norm = sum_of_squares(self.work[k].a.as_ref()).sqrt();
         // residual at z = 0: r = A_k qdot_{k-1} - b_k
         for i in 0..rows {
             self.residual_scratch[i] = self.task_row_residual(k, i);
         }
-        // Constraint rows times N: CN = C N (only the active ones matter).
-        let active = self.work[k].active_rows;
-        matmul(
-            self.cn.as_mut().submatrix_mut(0, 0, active, n),
-            Accum::Replace,
-            self.c_all.as_ref().submatrix(0, 0, active, n),
-            self.nullspace.as_ref(),
-            1.0,
-            Par::Seq,
-        );
 
         // No freedom left for this level's tasks (A_k N_{k-1} = 0 up to the
-        // rank tolerance): z = 0 is optimal, the QP is skipped.
-        let a_norm = self.work[k].a.as_ref().norm_l2();
+        // rank tolerance): z = 0 is optimal unless the level's own rows need
+        // motion.
         let tol = self.settings.rank_tolerance * a_norm;
         let no_freedom = norm2.sqrt() <= tol.max(self.settings.rank_floor);
         if no_freedom {
@@ -589,7 +605,11 @@ impl Hqp {
             self.m_k.fill(0.0);
             self.residual_scratch.fill(0.0);
         }
-        let scale = if no_freedom { 1.0 } else { scale };
+        let scale = if no_freedom || norm2 <= f64::MIN_POSITIVE {
+            1.0
+        } else {
+            1.0 / norm2
+        };
         if no_freedom && self.work[k].own_rows == 0 {
             let info = &mut self.info[k];
             info.status = LevelStatus::Optimal;
@@ -599,20 +619,35 @@ impl Hqp {
             info.active.fill(false);
             return;
         }
+
+        // Soft rows first as hard rows: if none of them ends at a bound, that
+        // is also the soft problem's optimum (zero slack, zero multiplier);
+        // otherwise solve again with the slacks.
         let mut iterations = 0;
-        let mut outcome = self.solve_qp(k, scale, false);
+        let mut mode = Mode::Hard;
+        let mut outcome = self.solve_qp(k, scale, mode);
         iterations += outcome.iterations;
+        if self.work[k].own_soft > 0 {
+            let solved = matches!(
+                outcome.status,
+                QpStatus::Optimal | QpStatus::ReducedAccuracy
+            );
+            if !solved || self.soft_row_at_bound(k) {
+                mode = Mode::Soft;
+                outcome = self.solve_qp(k, scale, mode);
+                iterations += outcome.iterations;
+            }
+        }
         let mut status = match outcome.status {
             QpStatus::Optimal => LevelStatus::Optimal,
             QpStatus::ReducedAccuracy => LevelStatus::ReducedAccuracy,
             QpStatus::IterationLimit => LevelStatus::IterationLimit,
             QpStatus::Infeasible | QpStatus::NumericalError => LevelStatus::Failed,
         };
-        let mut relaxed = false;
         if outcome.status == QpStatus::Infeasible && self.work[k].own_rows > 0 {
-            outcome = self.solve_qp(k, scale, true);
+            mode = Mode::Elastic;
+            outcome = self.solve_qp(k, scale, mode);
             iterations += outcome.iterations;
-            relaxed = true;
             status = match outcome.status {
                 QpStatus::Optimal | QpStatus::ReducedAccuracy | QpStatus::IterationLimit => {
                     LevelStatus::InfeasibleRelaxed
@@ -620,24 +655,27 @@ impl Hqp {
                 QpStatus::Infeasible | QpStatus::NumericalError => LevelStatus::Failed,
             };
         }
-        let z_ok = status != LevelStatus::Failed;
 
         // qdot_k = qdot_{k-1} + N z ; keep the slack as relaxed bounds.
         let mut max_slack: f64 = 0.0;
-        if z_ok {
-            for i in 0..n {
-                let mut v = 0.0;
-                for j in 0..n {
-                    v += self.nullspace[(i, j)] * self.qp_x[j];
+        if status != LevelStatus::Failed {
+            if self.identity_nullspace {
+                for i in 0..n {
+                    self.qdot[i] += self.qp_x[i];
                 }
-                self.qdot[i] += v;
+            } else {
+                for i in 0..n {
+                    self.qdot[i] += (0..n)
+                        .map(|j| self.nullspace[(i, j)] * self.qp_x[j])
+                        .sum::<f64>();
+                }
             }
             // Keep exactly the violation this level's solution has on the
             // rows it introduced with a slack: lower levels see
             // [min(lo, C qdot_k), max(hi, C qdot_k)] as hard bounds.
             for r in 0..self.row_info.len() {
                 let info = self.row_info[r];
-                if info.level != k || !(relaxed || info.soft.is_some()) {
+                if info.level != k || !mode.has_slack(info.soft.is_some()) {
                     continue;
                 }
                 let v = self.row_value(r);
@@ -651,29 +689,42 @@ impl Hqp {
         info.iterations = iterations;
         info.slack = max_slack;
         // Active rows at this level's solution.
-        let tol = self.settings.active_tolerance;
         for r in 0..self.row_info.len() {
-            let is_active = r < active && {
-                let v = self.row_value(r);
-                let (lo, hi) = (self.relax_lo[r], self.relax_hi[r]);
-                v >= hi - tol * (1.0 + hi.abs()) || v <= lo + tol * (1.0 + lo.abs())
-            };
+            let is_active = r < active && self.at_bound(r, self.row_value(r));
             self.info[k].active[r] = is_active;
         }
         self.info[k].rank = self.shrink_nullspace(k);
     }
 
-    /// Fills the level QP into the buffers and calls the backend. `elastic`
-    /// gives every row introduced at this level a slack.
-    fn solve_qp(&mut self, k: usize, scale: f64, elastic: bool) -> super::qp::QpOutcome {
+    /// Whether row value `v` of row `r` sits at one of its (relaxed) bounds.
+    fn at_bound(&self, r: usize, v: f64) -> bool {
+        let tol = self.settings.active_tolerance;
+        let (lo, hi) = (self.relax_lo[r], self.relax_hi[r]);
+        v >= hi - tol * (1.0 + hi.abs()) || v <= lo + tol * (1.0 + lo.abs())
+    }
+
+    /// Whether a soft row introduced at level `k` is at a bound in the
+    /// candidate `qdot + N z` of the last (hard) solve.
+    fn soft_row_at_bound(&self, k: usize) -> bool {
+        let n = self.dof;
+        (0..self.work[k].active_rows).any(|r| {
+            let info = self.row_info[r];
+            if info.level != k || info.soft.is_none() {
+                return false;
+            }
+            let v: f64 = (0..n)
+                .map(|j| self.c_all[(r, j)] * self.qdot[j] + self.cn[(r, j)] * self.qp_x[j])
+                .sum();
+            self.at_bound(r, v)
+        })
+    }
+
+    /// Fills the level QP into the buffers and calls the backend.
+    fn solve_qp(&mut self, k: usize, scale: f64, mode: Mode) -> super::qp::QpOutcome {
         let n = self.dof;
         let rows = self.work[k].rows;
         let active = self.work[k].active_rows;
-        let slacks = if elastic {
-            self.work[k].own_rows
-        } else {
-            self.work[k].own_soft
-        };
+        let slacks = mode.slacks(self.work[k].own_soft, self.work[k].own_rows);
         let nx = n + slacks;
         let mq = active + slacks;
         let m = self.m_k.as_ref().submatrix(0, 0, rows, n);
@@ -682,11 +733,7 @@ impl Hqp {
         h.fill(0.0);
         for j in 0..n {
             for i in 0..=j {
-                let mut v = 0.0;
-                for r in 0..rows {
-                    v += m[(r, i)] * m[(r, j)];
-                }
-                v *= scale;
+                let v = scale * (0..rows).map(|r| m[(r, i)] * m[(r, j)]).sum::<f64>();
                 h[i + j * nx] = v;
                 h[j + i * nx] = v;
             }
@@ -696,11 +743,10 @@ impl Hqp {
         let g = &mut self.qp_g[..nx];
         g.fill(0.0);
         for j in 0..n {
-            let mut v = 0.0;
-            for r in 0..rows {
-                v += m[(r, j)] * self.residual_scratch[r];
-            }
-            g[j] = v * scale;
+            g[j] = scale
+                * (0..rows)
+                    .map(|r| m[(r, j)] * self.residual_scratch[r])
+                    .sum::<f64>();
         }
         let c = &mut self.qp_c[..mq * nx];
         c.fill(0.0);
@@ -724,30 +770,33 @@ impl Hqp {
             // A row whose normal lies in the span of the higher levels'
             // Jacobians cannot be changed by this level.
             let frozen = cn_norm2.sqrt() <= self.settings.rank_tolerance * c_norm2.sqrt();
-            if !frozen {
-                for j in 0..n {
-                    c[r + j * mq] = self.cn[(r, j)];
-                }
-            }
-            let has_slack = info.level == k && (elastic || info.soft.is_some());
+            let has_slack = info.level == k && mode.has_slack(info.soft.is_some());
             if !has_slack {
-                let (mut l, mut h) = (self.relax_lo[r] - shift, self.relax_hi[r] - shift);
+                let (mut l, mut u) = (self.relax_lo[r] - shift, self.relax_hi[r] - shift);
                 if info.level < k {
                     // Inherited rows hold at z = 0 up to rounding: keep z = 0
                     // feasible exactly.
                     l = l.min(0.0);
-                    h = h.max(0.0);
+                    u = u.max(0.0);
                 }
                 if frozen {
-                    own_row_infeasible |= l > 0.0 || h < 0.0;
-                    l = f64::NEG_INFINITY;
-                    h = f64::INFINITY;
+                    own_row_infeasible |= l > 0.0 || u < 0.0;
+                    (l, u) = (f64::NEG_INFINITY, f64::INFINITY);
+                } else if let (Some(i), true) = (info.joint, self.identity_nullspace) {
+                    // A plain joint bound while N = I: a box on z_i, no row.
+                    xlo[i] = xlo[i].max(l);
+                    xhi[i] = xhi[i].min(u);
+                    (l, u) = (f64::NEG_INFINITY, f64::INFINITY);
+                } else {
+                    for j in 0..n {
+                        c[r + j * mq] = self.cn[(r, j)];
+                    }
                 }
                 lo[r] = l;
-                hi[r] = h;
+                hi[r] = u;
                 continue;
             }
-            let weight = if elastic && info.soft.is_none() {
+            let weight = if mode == Mode::Elastic && info.soft.is_none() {
                 self.settings.relaxation_weight
             } else {
                 info.soft.unwrap_or(1.0) * scale
@@ -758,6 +807,7 @@ impl Hqp {
             let extra = active + s;
             if !frozen {
                 for j in 0..n {
+                    c[r + j * mq] = self.cn[(r, j)];
                     c[extra + j * mq] = self.cn[(r, j)];
                 }
             }
@@ -770,7 +820,7 @@ impl Hqp {
             s += 1;
         }
         debug_assert_eq!(s, slacks);
-        if own_row_infeasible {
+        if own_row_infeasible || (0..n).any(|i| xlo[i] > xhi[i]) {
             return super::qp::QpOutcome {
                 status: QpStatus::Infeasible,
                 iterations: 0,
@@ -787,8 +837,7 @@ impl Hqp {
             xlo: &self.qp_xlo[..nx],
             xhi: &self.qp_xhi[..nx],
         };
-        let slot = 2 * k + usize::from(elastic);
-        self.backend.solve(slot, &qp, &mut self.qp_x[..nx])
+        self.backend.solve(mode.slot(k), &qp, &mut self.qp_x[..nx])
     }
 
     /// N_k = N_{k-1} - V V^T over the right singular vectors of
@@ -825,6 +874,7 @@ impl Hqp {
                 continue;
             }
             rank += 1;
+            self.identity_nullspace = false;
             for j in 0..n {
                 let vj = self.svd_v[(j, c)];
                 for i in 0..n {
@@ -858,6 +908,57 @@ impl Hqp {
             .map(|j| self.c_all[(r, j)] * self.qdot[j])
             .sum()
     }
+}
+
+/// Which rows of a level's QP get a slack.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Mode {
+    /// None: soft rows are tried as hard rows first.
+    Hard,
+    /// The soft rows introduced at this level.
+    Soft,
+    /// Every row introduced at this level (after an infeasible solve).
+    Elastic,
+}
+
+impl Mode {
+    fn slacks(self, own_soft: usize, own_rows: usize) -> usize {
+        match self {
+            Mode::Hard => 0,
+            Mode::Soft => own_soft,
+            Mode::Elastic => own_rows,
+        }
+    }
+
+    fn has_slack(self, soft: bool) -> bool {
+        match self {
+            Mode::Hard => false,
+            Mode::Soft => soft,
+            Mode::Elastic => true,
+        }
+    }
+
+    /// The backend slot of this mode at level `k`.
+    fn slot(self, k: usize) -> usize {
+        3 * k
+            + match self {
+                Mode::Hard => 0,
+                Mode::Soft => 1,
+                Mode::Elastic => 2,
+            }
+    }
+}
+
+/// Sum of the squared entries (plain loop: faer's overflow-safe norms cost
+/// more than the rest of a small level).
+fn sum_of_squares(m: faer::MatRef<'_, f64>) -> f64 {
+    let mut s = 0.0;
+    for j in 0..m.ncols() {
+        for i in 0..m.nrows() {
+            s += m[(i, j)] * m[(i, j)];
+        }
+    }
+    s
 }
 
 /// The SVD's scratch memory.
