@@ -6,10 +6,8 @@
 use std::marker::PhantomData;
 use std::time::{Duration, Instant};
 
-use faer::dyn_stack::{MemBuffer, MemStack};
 use faer::linalg::matmul::matmul;
-use faer::linalg::svd::{ComputeSvdVectors, svd, svd_scratch};
-use faer::{Accum, Col, Mat, Par};
+use faer::{Accum, Mat, Par};
 
 use super::clarabel_backend::ClarabelBackend;
 use super::qp::{DenseActiveSetBackend, DenseQp, QpBackend, QpStatus};
@@ -225,9 +223,11 @@ pub struct Hqp {
     previous_qdot: Vec<f64>,
     m_k: Mat<f64>,
     cn: Mat<f64>,
-    svd_s: Col<f64>,
-    svd_v: Mat<f64>,
-    svd_buffer: Scratch,
+    /// Rows of `A_k N_{k-1}` being orthogonalised by the nullspace update.
+    gram: Mat<f64>,
+    gram_used: Vec<bool>,
+    /// Orthonormal basis of the row space removed by a level.
+    basis: Mat<f64>,
     // QP buffers sized for the largest level problem.
     qp_h: Vec<f64>,
     qp_g: Vec<f64>,
@@ -309,18 +309,6 @@ impl Hqp {
                 active: vec![false; total_rows],
             })
             .collect();
-        let svd_req = (1..=max_task_rows.max(1))
-            .map(|m| {
-                svd_scratch::<f64>(
-                    m,
-                    n,
-                    ComputeSvdVectors::No,
-                    ComputeSvdVectors::Full,
-                    Par::Seq,
-                    Default::default(),
-                )
-            })
-            .fold(faer::dyn_stack::StackReq::EMPTY, |a, b| a.or(b));
         Self {
             dof,
             settings,
@@ -340,9 +328,9 @@ impl Hqp {
             previous_qdot: vec![0.0; n],
             m_k: Mat::zeros(max_task_rows, n),
             cn: Mat::zeros(total_rows, n),
-            svd_s: Col::zeros(n),
-            svd_v: Mat::zeros(n, n),
-            svd_buffer: Scratch(MemBuffer::new(svd_req)),
+            gram: Mat::zeros(max_task_rows, n),
+            gram_used: vec![false; max_task_rows],
+            basis: Mat::zeros(max_task_rows.min(n), n),
             qp_h: vec![0.0; max_nx * max_nx],
             qp_g: vec![0.0; max_nx],
             qp_c: vec![0.0; max_m * max_nx],
@@ -840,47 +828,94 @@ impl Hqp {
         self.backend.solve(mode.slot(k), &qp, &mut self.qp_x[..nx])
     }
 
-    /// N_k = N_{k-1} - V V^T over the right singular vectors of
-    /// `A_k N_{k-1}` above the rank tolerance. Returns the rank removed.
+    /// N_k = N_{k-1} - U U^T, with `U` an orthonormal basis of the row space
+    /// of `M = A_k N_{k-1}` up to the rank tolerance. Returns the rank
+    /// removed.
+    ///
+    /// The basis comes from a row-pivoted Gram-Schmidt QR of `M` (the
+    /// Businger-Golub pivoting of a column-pivoted QR of `M^T`, with one
+    /// reorthogonalisation pass): at each step the remaining row of largest
+    /// norm is taken, and the factorisation stops once that norm falls to
+    /// `max(rank_tolerance * r_11, rank_floor)`, where `r_11` is the largest
+    /// row norm of `M`. The pivots estimate the singular values of `M`
+    /// within a factor `sqrt(rows)`; for the few rows of a level this costs
+    /// a fraction of an SVD. Rows of `M` lie in the range of `N_{k-1}`, so
+    /// `N_k` stays an orthogonal projector.
     fn shrink_nullspace(&mut self, k: usize) -> usize {
         let n = self.dof;
         let rows = self.work[k].rows;
         if rows == 0 || k + 1 == self.levels.len() {
             return 0;
         }
-        let m = self.m_k.as_ref().submatrix(0, 0, rows, n);
-        let size = rows.min(n);
-        let stack = MemStack::new(&mut self.svd_buffer.0);
-        let s = self.svd_s.as_mut().subrows_mut(0, size).as_diagonal_mut();
-        if svd(
-            m,
-            s,
-            None,
-            Some(self.svd_v.as_mut()),
-            Par::Seq,
-            stack,
-            Default::default(),
-        )
-        .is_err()
-        {
-            return 0;
-        }
-        let s = self.svd_s.as_ref();
-        let sigma_max = (0..size).map(|i| s[i]).fold(0.0, f64::max);
-        let threshold = (self.settings.rank_tolerance * sigma_max).max(self.settings.rank_floor);
-        let mut rank = 0;
-        for c in 0..size {
-            if s[c] <= threshold {
-                continue;
-            }
-            rank += 1;
-            self.identity_nullspace = false;
+        // W = M (remaining rows, orthogonalised in place); U in `basis`.
+        let w = &mut self.gram;
+        for i in 0..rows {
             for j in 0..n {
-                let vj = self.svd_v[(j, c)];
-                for i in 0..n {
-                    self.nullspace[(i, j)] -= self.svd_v[(i, c)] * vj;
+                w[(i, j)] = self.m_k[(i, j)];
+            }
+        }
+        let row_norm2 = |w: &Mat<f64>, i: usize| (0..n).map(|j| w[(i, j)] * w[(i, j)]).sum::<f64>();
+        let r11 = (0..rows)
+            .map(|i| row_norm2(w, i))
+            .fold(0.0, f64::max)
+            .sqrt();
+        let threshold = (self.settings.rank_tolerance * r11).max(self.settings.rank_floor);
+        let used = &mut self.gram_used;
+        used[..rows].fill(false);
+        let mut rank = 0;
+        for _ in 0..rows.min(n) {
+            // Pivot: the remaining row of largest norm.
+            let mut best = None;
+            let mut best_norm2 = 0.0;
+            for i in 0..rows {
+                if used[i] {
+                    continue;
+                }
+                let v = row_norm2(w, i);
+                if best.is_none() || v > best_norm2 {
+                    best = Some(i);
+                    best_norm2 = v;
                 }
             }
+            let Some(p) = best else { break };
+            if best_norm2.sqrt() <= threshold {
+                break;
+            }
+            used[p] = true;
+            // Second Gram-Schmidt pass against the basis so far.
+            for b in 0..rank {
+                let d: f64 = (0..n).map(|j| w[(p, j)] * self.basis[(b, j)]).sum();
+                for j in 0..n {
+                    w[(p, j)] -= d * self.basis[(b, j)];
+                }
+            }
+            let norm = row_norm2(w, p).sqrt();
+            if norm <= threshold {
+                continue;
+            }
+            for j in 0..n {
+                self.basis[(rank, j)] = w[(p, j)] / norm;
+            }
+            // Remove the new direction from the remaining rows.
+            for i in 0..rows {
+                if used[i] {
+                    continue;
+                }
+                let d: f64 = (0..n).map(|j| w[(i, j)] * self.basis[(rank, j)]).sum();
+                for j in 0..n {
+                    w[(i, j)] -= d * self.basis[(rank, j)];
+                }
+            }
+            for i in 0..n {
+                let ui = self.basis[(rank, i)];
+                for j in 0..n {
+                    self.nullspace[(i, j)] -= ui * self.basis[(rank, j)];
+                }
+            }
+            rank += 1;
+        }
+        if rank > 0 {
+            self.identity_nullspace = false;
         }
         rank
     }
@@ -959,15 +994,6 @@ fn sum_of_squares(m: faer::MatRef<'_, f64>) -> f64 {
         }
     }
     s
-}
-
-/// The SVD's scratch memory.
-struct Scratch(MemBuffer);
-
-impl std::fmt::Debug for Scratch {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.write_str("Scratch")
-    }
 }
 
 fn check_len(actual: usize, expected: usize) -> Result<(), SolveError> {

@@ -13,10 +13,14 @@
 //! ```
 //!
 //! then `qdot_k = qdot_{k-1} + N_{k-1} z*` and
-//! `N_k = N_{k-1} - V V^T`, with `V` the right singular vectors of
-//! `A_k N_{k-1}` whose singular value exceeds
-//! `max(rank_tolerance * sigma_max, rank_floor)`: `N_k` is the orthogonal
-//! projector onto the nullspace of `A_1 .. A_k`. Because every lower level
+//! `N_k = N_{k-1} - U U^T`, with `U` an orthonormal basis of the row space
+//! of `A_k N_{k-1}` from a rank-revealing (row-pivoted, reorthogonalised
+//! Gram-Schmidt) QR that stops when the next pivot falls to
+//! `max(rank_tolerance * r_11, rank_floor)`, `r_11` being the largest row
+//! norm: `N_k` is the orthogonal projector onto the nullspace of
+//! `A_1 .. A_k`. (The pivots estimate the singular values within a factor
+//! `sqrt(rows)`; for the few rows of a level this is several times cheaper
+//! than faer's SVD, which the first version used.) Because every lower level
 //! moves inside that nullspace, `A_j qdot` of a higher level j is kept
 //! exactly: strict priority.
 //!
@@ -87,10 +91,12 @@ pub struct HqpSettings {
     /// Relative Tikhonov damping: `mu_k = damping * ||A_k N_{k-1}||_F^2`.
     /// Default 1e-6.
     pub damping: f64,
-    /// Relative rank tolerance of the nullspace update. Default 1e-9.
+    /// Relative rank tolerance of the nullspace update (a pivot below
+    /// `rank_tolerance` times the largest row norm of `A_k N_{k-1}` ends the
+    /// rank). Default 1e-9.
     pub rank_tolerance: f64,
-    /// Absolute floor of the rank tolerance (singular values below it never
-    /// count). Default 1e-12.
+    /// Absolute floor of the rank tolerance (pivots below it never count).
+    /// Default 1e-12.
     pub rank_floor: f64,
     /// Slack weight of rows relaxed after an infeasible level, in the level's
     /// normalised units. Default 1e6.
