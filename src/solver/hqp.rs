@@ -219,6 +219,8 @@ pub struct Hqp {
     nullspace: Mat<f64>,
     /// `N` is still the identity (no level removed rank yet this tick).
     identity_nullspace: bool,
+    /// Per joint: the row of the level QP that carries its joint bounds.
+    joint_row: Vec<Option<usize>>,
     qdot: Vec<f64>,
     previous_qdot: Vec<f64>,
     m_k: Mat<f64>,
@@ -324,6 +326,7 @@ impl Hqp {
             relax_hi: vec![0.0; total_rows],
             nullspace: Mat::identity(n, n),
             identity_nullspace: true,
+            joint_row: vec![None; n],
             qdot: vec![0.0; n],
             previous_qdot: vec![0.0; n],
             m_k: Mat::zeros(max_task_rows, n),
@@ -746,6 +749,7 @@ impl Hqp {
         xhi[n..].fill(f64::INFINITY);
         let mut s = 0; // slack index
         let mut own_row_infeasible = false;
+        self.joint_row.fill(None);
         for r in 0..active {
             let info = self.row_info[r];
             let (mut shift, mut c_norm2, mut cn_norm2) = (0.0, 0.0, 0.0);
@@ -775,6 +779,23 @@ impl Hqp {
                     xlo[i] = xlo[i].max(l);
                     xhi[i] = xhi[i].min(u);
                     (l, u) = (f64::NEG_INFINITY, f64::INFINITY);
+                } else if let Some(i) = info.joint {
+                    // Rows of several joint-bound constraints on joint i are
+                    // the same row (N_{k-1} e_i): one row carries their
+                    // intersected bounds.
+                    match self.joint_row[i] {
+                        None => {
+                            self.joint_row[i] = Some(r);
+                            for j in 0..n {
+                                c[r + j * mq] = self.cn[(r, j)];
+                            }
+                        }
+                        Some(carrier) => {
+                            lo[carrier] = lo[carrier].max(l);
+                            hi[carrier] = hi[carrier].min(u);
+                            (l, u) = (f64::NEG_INFINITY, f64::INFINITY);
+                        }
+                    }
                 } else {
                     for j in 0..n {
                         c[r + j * mq] = self.cn[(r, j)];
@@ -808,7 +829,7 @@ impl Hqp {
             s += 1;
         }
         debug_assert_eq!(s, slacks);
-        if own_row_infeasible || (0..n).any(|i| xlo[i] > xhi[i]) {
+        if own_row_infeasible || (0..n).any(|i| xlo[i] > xhi[i]) || (0..mq).any(|r| lo[r] > hi[r]) {
             return super::qp::QpOutcome {
                 status: QpStatus::Infeasible,
                 iterations: 0,
