@@ -1,6 +1,7 @@
 #![allow(clippy::needless_range_loop)]
 //! The dense active-set backend and Clarabel solve the same level problems
-//! to the same optimum, and drive the whole paper trial identically.
+//! to the same optimum, and drive the whole paper trial identically (and so
+//! does OSQP, with `--features osqp`).
 
 #[path = "../examples/endoscope_tracking/trial.rs"]
 mod trial;
