@@ -68,7 +68,8 @@ impl std::fmt::Debug for Slot {
 /// `x <= xhi`, `-x <= -xlo` in the nonnegative cone, restricted to the sides
 /// whose bound is finite (an infinite bound is no row at all: passing it as a
 /// huge number stalls the interior point method). The solver is rebuilt,
-/// allocating, only when that set of finite sides changes between ticks.
+/// allocating, only when that set of finite sides or the problem's size
+/// changes between ticks.
 #[derive(Debug)]
 pub struct ClarabelBackend {
     settings: ClarabelSettings,
@@ -151,6 +152,22 @@ fn row_bound(qp: &DenseQp<'_>, k: usize) -> f64 {
 }
 
 impl Slot {
+    fn new(n: usize, m: usize) -> Self {
+        Slot {
+            n,
+            m,
+            // Until the first problem shows which bounds are finite: the
+            // lower and upper bound of every general row.
+            rows: (0..2 * m + 2 * n).map(|k| k < 2 * m).collect(),
+            scratch: vec![false; 2 * m + 2 * n],
+            solver: None,
+            p_values: Vec::new(),
+            q: vec![0.0; n],
+            a_values: Vec::new(),
+            b: Vec::new(),
+        }
+    }
+
     fn build(&mut self, settings: DefaultSettings<f64>) {
         let (n, m) = (self.n, self.m);
         let p = dense_upper(n);
@@ -170,19 +187,7 @@ impl QpBackend for ClarabelBackend {
         if self.slots.len() <= slot {
             self.slots.resize_with(slot + 1, || None);
         }
-        let mut s = Slot {
-            n,
-            m,
-            // Until the first problem shows which bounds are finite: the
-            // lower and upper bound of every general row.
-            rows: (0..2 * m + 2 * n).map(|k| k < 2 * m).collect(),
-            scratch: vec![false; 2 * m + 2 * n],
-            solver: None,
-            p_values: Vec::new(),
-            q: vec![0.0; n],
-            a_values: Vec::new(),
-            b: Vec::new(),
-        };
+        let mut s = Slot::new(n, m);
         s.build(self.clarabel_settings());
         self.slots[slot] = Some(s);
     }
@@ -199,7 +204,9 @@ impl QpBackend for ClarabelBackend {
         };
         let (n, m) = (qp.n, qp.m);
         if n != s.n || m != s.m {
-            return failed;
+            // A new shape (e.g. a level's nullspace shrank): start the slot
+            // over, allocating.
+            *s = Slot::new(n, m);
         }
         for k in 0..2 * m + 2 * n {
             s.scratch[k] = row_bound(qp, k) < big;

@@ -216,8 +216,12 @@ pub struct Hqp {
     relax_lo: Vec<f64>,
     relax_hi: Vec<f64>,
     // Cascade state.
+    /// Orthonormal basis `Z` of the nullspace of the levels solved so far:
+    /// its first `free` columns (`n x free`); `N = Z Z^T`.
     nullspace: Mat<f64>,
-    /// `N` is still the identity (no level removed rank yet this tick).
+    /// Dimension of the remaining freedom.
+    free: usize,
+    /// `Z` is still the identity (no level removed rank yet this tick).
     identity_nullspace: bool,
     /// Per joint: the row of the level QP that carries its joint bounds.
     joint_row: Vec<Option<usize>>,
@@ -225,11 +229,11 @@ pub struct Hqp {
     previous_qdot: Vec<f64>,
     m_k: Mat<f64>,
     cn: Mat<f64>,
-    /// Rows of `A_k N_{k-1}` being orthogonalised by the nullspace update.
-    gram: Mat<f64>,
-    gram_used: Vec<bool>,
-    /// Orthonormal basis of the row space removed by a level.
-    basis: Mat<f64>,
+    /// `(A_k Z)^T`, factorised in place by the nullspace update.
+    qr_w: Vec<f64>,
+    /// Householder vectors (`free` each) and their `2 / v^T v`.
+    qr_v: Vec<f64>,
+    qr_beta: Vec<f64>,
     // QP buffers sized for the largest level problem.
     qp_h: Vec<f64>,
     qp_g: Vec<f64>,
@@ -325,15 +329,16 @@ impl Hqp {
             relax_lo: vec![0.0; total_rows],
             relax_hi: vec![0.0; total_rows],
             nullspace: Mat::identity(n, n),
+            free: n,
             identity_nullspace: true,
             joint_row: vec![None; n],
             qdot: vec![0.0; n],
             previous_qdot: vec![0.0; n],
             m_k: Mat::zeros(max_task_rows, n),
             cn: Mat::zeros(total_rows, n),
-            gram: Mat::zeros(max_task_rows, n),
-            gram_used: vec![false; max_task_rows],
-            basis: Mat::zeros(max_task_rows.min(n), n),
+            qr_w: vec![0.0; max_task_rows * n],
+            qr_v: vec![0.0; n * n],
+            qr_beta: vec![0.0; n],
             qp_h: vec![0.0; max_nx * max_nx],
             qp_g: vec![0.0; max_nx],
             qp_c: vec![0.0; max_m * max_nx],
@@ -443,6 +448,7 @@ impl Hqp {
         for i in 0..n {
             self.nullspace[(i, i)] = 1.0;
         }
+        self.free = n;
         self.identity_nullspace = true;
         self.qdot.fill(0.0);
         self.relax_lo.copy_from_slice(&self.lo_all);
@@ -550,7 +556,8 @@ impl Hqp {
         let n = self.dof;
         let rows = self.work[k].rows;
         let active = self.work[k].active_rows;
-        // M = A_k N_{k-1} and CN = C N_{k-1} (a copy while N is still I).
+        let r = self.free;
+        // M = A_k Z and CZ = C Z (a copy while Z is still I).
         if self.identity_nullspace {
             self.m_k
                 .as_mut()
@@ -561,24 +568,25 @@ impl Hqp {
                 .submatrix_mut(0, 0, active, n)
                 .copy_from(self.c_all.as_ref().submatrix(0, 0, active, n));
         } else {
+            let z = self.nullspace.as_ref().submatrix(0, 0, n, r);
             matmul(
-                self.m_k.as_mut().submatrix_mut(0, 0, rows, n),
+                self.m_k.as_mut().submatrix_mut(0, 0, rows, r),
                 Accum::Replace,
                 self.work[k].a.as_ref(),
-                self.nullspace.as_ref(),
+                z,
                 1.0,
                 Par::Seq,
             );
             matmul(
-                self.cn.as_mut().submatrix_mut(0, 0, active, n),
+                self.cn.as_mut().submatrix_mut(0, 0, active, r),
                 Accum::Replace,
                 self.c_all.as_ref().submatrix(0, 0, active, n),
-                self.nullspace.as_ref(),
+                z,
                 1.0,
                 Par::Seq,
             );
         }
-        let norm2 = sum_of_squares(self.m_k.as_ref().submatrix(0, 0, rows, n));
+        let norm2 = sum_of_squares(self.m_k.as_ref().submatrix(0, 0, rows, r));
         let a_norm = sum_of_squares(self.work[k].a.as_ref()).sqrt();
         // residual at z = 0: r = A_k qdot_{k-1} - b_k
         for i in 0..rows {
@@ -601,11 +609,18 @@ impl Hqp {
         } else {
             1.0 / norm2
         };
-        if no_freedom && self.work[k].own_rows == 0 {
+        if r == 0 || (no_freedom && self.work[k].own_rows == 0) {
+            // Nothing can move: the level's own rows keep the value they
+            // have, violated or not.
+            let violation = self.keep_own_rows(k);
             let info = &mut self.info[k];
-            info.status = LevelStatus::Optimal;
+            info.status = if violation > 0.0 {
+                LevelStatus::InfeasibleRelaxed
+            } else {
+                LevelStatus::Optimal
+            };
             info.iterations = 0;
-            info.slack = 0.0;
+            info.slack = violation;
             info.rank = 0;
             info.active.fill(false);
             return;
@@ -650,15 +665,10 @@ impl Hqp {
         // qdot_k = qdot_{k-1} + N z ; keep the slack as relaxed bounds.
         let mut max_slack: f64 = 0.0;
         if status != LevelStatus::Failed {
-            if self.identity_nullspace {
+            for j in 0..r {
+                let zj = self.qp_x[j];
                 for i in 0..n {
-                    self.qdot[i] += self.qp_x[i];
-                }
-            } else {
-                for i in 0..n {
-                    self.qdot[i] += (0..n)
-                        .map(|j| self.nullspace[(i, j)] * self.qp_x[j])
-                        .sum::<f64>();
+                    self.qdot[i] += self.nullspace[(i, j)] * zj;
                 }
             }
             // Keep exactly the violation this level's solution has on the
@@ -697,15 +707,15 @@ impl Hqp {
     /// Whether a soft row introduced at level `k` is at a bound in the
     /// candidate `qdot + N z` of the last (hard) solve.
     fn soft_row_at_bound(&self, k: usize) -> bool {
-        let n = self.dof;
         (0..self.work[k].active_rows).any(|r| {
             let info = self.row_info[r];
             if info.level != k || info.soft.is_none() {
                 return false;
             }
-            let v: f64 = (0..n)
-                .map(|j| self.c_all[(r, j)] * self.qdot[j] + self.cn[(r, j)] * self.qp_x[j])
-                .sum();
+            let v = self.row_value(r)
+                + (0..self.free)
+                    .map(|j| self.cn[(r, j)] * self.qp_x[j])
+                    .sum::<f64>();
             self.at_bound(r, v)
         })
     }
@@ -713,16 +723,17 @@ impl Hqp {
     /// Fills the level QP into the buffers and calls the backend.
     fn solve_qp(&mut self, k: usize, scale: f64, mode: Mode) -> super::qp::QpOutcome {
         let n = self.dof;
+        let nz = self.free;
         let rows = self.work[k].rows;
         let active = self.work[k].active_rows;
         let slacks = mode.slacks(self.work[k].own_soft, self.work[k].own_rows);
-        let nx = n + slacks;
+        let nx = nz + slacks;
         let mq = active + slacks;
-        let m = self.m_k.as_ref().submatrix(0, 0, rows, n);
+        let m = self.m_k.as_ref().submatrix(0, 0, rows, nz);
         // H = [M^T M * scale + damping I, 0; 0, diag(rho * scale)]
         let h = &mut self.qp_h[..nx * nx];
         h.fill(0.0);
-        for j in 0..n {
+        for j in 0..nz {
             for i in 0..=j {
                 let v = scale * (0..rows).map(|r| m[(r, i)] * m[(r, j)]).sum::<f64>();
                 h[i + j * nx] = v;
@@ -733,7 +744,7 @@ impl Hqp {
         // g = [M^T r * scale; 0]
         let g = &mut self.qp_g[..nx];
         g.fill(0.0);
-        for j in 0..n {
+        for j in 0..nz {
             g[j] = scale
                 * (0..rows)
                     .map(|r| m[(r, j)] * self.residual_scratch[r])
@@ -743,10 +754,10 @@ impl Hqp {
         c.fill(0.0);
         let (lo, hi) = (&mut self.qp_lo[..mq], &mut self.qp_hi[..mq]);
         let (xlo, xhi) = (&mut self.qp_xlo[..nx], &mut self.qp_xhi[..nx]);
-        xlo[..n].fill(f64::NEG_INFINITY);
-        xhi[..n].fill(f64::INFINITY);
-        xlo[n..].fill(0.0);
-        xhi[n..].fill(f64::INFINITY);
+        xlo[..nz].fill(f64::NEG_INFINITY);
+        xhi[..nz].fill(f64::INFINITY);
+        xlo[nz..].fill(0.0);
+        xhi[nz..].fill(f64::INFINITY);
         let mut s = 0; // slack index
         let mut own_row_infeasible = false;
         self.joint_row.fill(None);
@@ -757,6 +768,8 @@ impl Hqp {
                 let cj = self.c_all[(r, j)];
                 shift += cj * self.qdot[j];
                 c_norm2 += cj * cj;
+            }
+            for j in 0..nz {
                 cn_norm2 += self.cn[(r, j)] * self.cn[(r, j)];
             }
             // A row whose normal lies in the span of the higher levels'
@@ -786,7 +799,7 @@ impl Hqp {
                     match self.joint_row[i] {
                         None => {
                             self.joint_row[i] = Some(r);
-                            for j in 0..n {
+                            for j in 0..nz {
                                 c[r + j * mq] = self.cn[(r, j)];
                             }
                         }
@@ -797,7 +810,7 @@ impl Hqp {
                         }
                     }
                 } else {
-                    for j in 0..n {
+                    for j in 0..nz {
                         c[r + j * mq] = self.cn[(r, j)];
                     }
                 }
@@ -810,12 +823,12 @@ impl Hqp {
             } else {
                 info.soft.unwrap_or(1.0) * scale
             };
-            let col = n + s;
+            let col = nz + s;
             h[col + col * nx] = weight;
             // Row r: C N z - w <= hi - shift ; extra row: C N z + w >= lo - shift
             let extra = active + s;
             if !frozen {
-                for j in 0..n {
+                for j in 0..nz {
                     c[r + j * mq] = self.cn[(r, j)];
                     c[extra + j * mq] = self.cn[(r, j)];
                 }
@@ -829,7 +842,8 @@ impl Hqp {
             s += 1;
         }
         debug_assert_eq!(s, slacks);
-        if own_row_infeasible || (0..n).any(|i| xlo[i] > xhi[i]) || (0..mq).any(|r| lo[r] > hi[r]) {
+        if own_row_infeasible || (0..nz).any(|i| xlo[i] > xhi[i]) || (0..mq).any(|r| lo[r] > hi[r])
+        {
             return super::qp::QpOutcome {
                 status: QpStatus::Infeasible,
                 iterations: 0,
@@ -849,95 +863,117 @@ impl Hqp {
         self.backend.solve(mode.slot(k), &qp, &mut self.qp_x[..nx])
     }
 
-    /// N_k = N_{k-1} - U U^T, with `U` an orthonormal basis of the row space
-    /// of `M = A_k N_{k-1}` up to the rank tolerance. Returns the rank
-    /// removed.
-    ///
-    /// The basis comes from a row-pivoted Gram-Schmidt QR of `M` (the
-    /// Businger-Golub pivoting of a column-pivoted QR of `M^T`, with one
-    /// reorthogonalisation pass): at each step the remaining row of largest
-    /// norm is taken, and the factorisation stops once that norm falls to
-    /// `max(rank_tolerance * r_11, rank_floor)`, where `r_11` is the largest
-    /// row norm of `M`. The pivots estimate the singular values of `M`
-    /// within a factor `sqrt(rows)`; for the few rows of a level this costs
-    /// a fraction of an SVD. Rows of `M` lie in the range of `N_{k-1}`, so
-    /// `N_k` stays an orthogonal projector.
-    fn shrink_nullspace(&mut self, k: usize) -> usize {
-        let n = self.dof;
-        let rows = self.work[k].rows;
-        if rows == 0 || k + 1 == self.levels.len() {
-            return 0;
-        }
-        // W = M (remaining rows, orthogonalised in place); U in `basis`.
-        let w = &mut self.gram;
-        for i in 0..rows {
-            for j in 0..n {
-                w[(i, j)] = self.m_k[(i, j)];
-            }
-        }
-        let row_norm2 = |w: &Mat<f64>, i: usize| (0..n).map(|j| w[(i, j)] * w[(i, j)]).sum::<f64>();
-        let r11 = (0..rows)
-            .map(|i| row_norm2(w, i))
-            .fold(0.0, f64::max)
-            .sqrt();
-        let threshold = (self.settings.rank_tolerance * r11).max(self.settings.rank_floor);
-        let used = &mut self.gram_used;
-        used[..rows].fill(false);
-        let mut rank = 0;
-        for _ in 0..rows.min(n) {
-            // Pivot: the remaining row of largest norm.
-            let mut best = None;
-            let mut best_norm2 = 0.0;
-            for i in 0..rows {
-                if used[i] {
-                    continue;
-                }
-                let v = row_norm2(w, i);
-                if best.is_none() || v > best_norm2 {
-                    best = Some(i);
-                    best_norm2 = v;
-                }
-            }
-            let Some(p) = best else { break };
-            if best_norm2.sqrt() <= threshold {
-                break;
-            }
-            used[p] = true;
-            // Second Gram-Schmidt pass against the basis so far.
-            for b in 0..rank {
-                let d: f64 = (0..n).map(|j| w[(p, j)] * self.basis[(b, j)]).sum();
-                for j in 0..n {
-                    w[(p, j)] -= d * self.basis[(b, j)];
-                }
-            }
-            let norm = row_norm2(w, p).sqrt();
-            if norm <= threshold {
+    /// Relaxes the rows introduced at level `k` to include their current
+    /// value (for a level that cannot move); returns the largest violation.
+    fn keep_own_rows(&mut self, k: usize) -> f64 {
+        let mut worst: f64 = 0.0;
+        for r in 0..self.row_info.len() {
+            if self.row_info[r].level != k {
                 continue;
             }
-            for j in 0..n {
-                self.basis[(rank, j)] = w[(p, j)] / norm;
+            let v = self.row_value(r);
+            worst = worst.max(v - self.hi_all[r]).max(self.lo_all[r] - v);
+            self.relax_lo[r] = self.lo_all[r].min(v);
+            self.relax_hi[r] = self.hi_all[r].max(v);
+        }
+        worst
+    }
+
+    /// Shrinks the nullspace basis: `Z_k = (Z_{k-1} Q)[:, rank..]`, with
+    /// `M^T = Q R` a Householder QR with column pivoting of
+    /// `M^T = (A_k Z_{k-1})^T` (`free x rows`): the last `free - rank`
+    /// columns of `Q` span the nullspace of `M` in the level's reduced
+    /// coordinates. Returns the rank removed.
+    ///
+    /// Rank-revealing by the pivots: at each step the remaining column of
+    /// largest norm is reduced, and the factorisation stops once that norm
+    /// falls to `max(rank_tolerance * |r_11|, rank_floor)`. The pivots
+    /// estimate the singular values of `M` within a small factor; for the
+    /// few rows of a level this is several times cheaper than an SVD.
+    fn shrink_nullspace(&mut self, k: usize) -> usize {
+        let (n, nz) = (self.dof, self.free);
+        let rows = self.work[k].rows;
+        if rows == 0 || nz == 0 || k + 1 == self.levels.len() {
+            return 0;
+        }
+        // W = M^T, column-major nz x rows.
+        let w = &mut self.qr_w;
+        for c in 0..rows {
+            for i in 0..nz {
+                w[i + c * nz] = self.m_k[(c, i)];
             }
-            // Remove the new direction from the remaining rows.
-            for i in 0..rows {
-                if used[i] {
-                    continue;
-                }
-                let d: f64 = (0..n).map(|j| w[(i, j)] * self.basis[(rank, j)]).sum();
-                for j in 0..n {
-                    w[(i, j)] -= d * self.basis[(rank, j)];
+        }
+        let col_norm2 = |w: &[f64], c: usize, from: usize| {
+            w[c * nz + from..(c + 1) * nz]
+                .iter()
+                .map(|v| v * v)
+                .sum::<f64>()
+        };
+        let mut rank = 0;
+        let mut threshold = self.settings.rank_floor;
+        for t in 0..rows.min(nz) {
+            // Pivot: the remaining column of largest norm (rows t..nz).
+            let (mut p, mut best) = (t, -1.0);
+            for c in t..rows {
+                let v = col_norm2(w, c, t);
+                if v > best {
+                    (p, best) = (c, v);
                 }
             }
-            for i in 0..n {
-                let ui = self.basis[(rank, i)];
-                for j in 0..n {
-                    self.nullspace[(i, j)] -= ui * self.basis[(rank, j)];
+            let norm = best.sqrt();
+            if t == 0 {
+                threshold = (self.settings.rank_tolerance * norm).max(self.settings.rank_floor);
+            }
+            if norm <= threshold {
+                break;
+            }
+            if p != t {
+                for i in 0..nz {
+                    w.swap(i + p * nz, i + t * nz);
+                }
+            }
+            // Householder v with (I - 2 v v^T / v^T v) w_t = -sign(w_tt) |w_t| e_t.
+            let v = &mut self.qr_v[rank * nz..(rank + 1) * nz];
+            v.fill(0.0);
+            v[t..].copy_from_slice(&w[t + t * nz..(t + 1) * nz]);
+            let alpha = if v[t] >= 0.0 { -norm } else { norm };
+            v[t] -= alpha;
+            let vtv: f64 = v[t..].iter().map(|x| x * x).sum();
+            self.qr_beta[rank] = if vtv > 0.0 { 2.0 / vtv } else { 0.0 };
+            let beta = self.qr_beta[rank];
+            // Apply to the remaining columns of W.
+            for c in t..rows {
+                let col = &mut w[c * nz..(c + 1) * nz];
+                let d: f64 = (t..nz).map(|i| v[i] * col[i]).sum();
+                for i in t..nz {
+                    col[i] -= beta * d * v[i];
                 }
             }
             rank += 1;
         }
-        if rank > 0 {
-            self.identity_nullspace = false;
+        if rank == 0 {
+            return 0;
         }
+        // Z <- Z H_1 ... H_rank (each H = I - beta v v^T, from the right).
+        for h in 0..rank {
+            let v = &self.qr_v[h * nz..(h + 1) * nz];
+            let beta = self.qr_beta[h];
+            for i in 0..n {
+                let d: f64 = (h..nz).map(|j| self.nullspace[(i, j)] * v[j]).sum();
+                for j in h..nz {
+                    self.nullspace[(i, j)] -= beta * d * v[j];
+                }
+            }
+        }
+        // Keep columns rank..nz.
+        let keep = nz - rank;
+        for c in 0..keep {
+            for i in 0..n {
+                self.nullspace[(i, c)] = self.nullspace[(i, c + rank)];
+            }
+        }
+        self.free = keep;
+        self.identity_nullspace = false;
         rank
     }
 

@@ -5,31 +5,34 @@
 //!
 //! Level k (k = 1 is the highest priority) stacks its tasks into
 //! `A_k = [sqrt(w_i) J_i]`, `b_k = [-sqrt(w_i) gain_i e_i]` and solves, over
-//! `z` (dof) and the slacks `w` of its soft rows,
+//! `z` and the slacks `w` of its soft rows,
 //!
 //! ```text
-//! min  1/2 ||A_k (qdot_{k-1} + N_{k-1} z) - b_k||^2 + mu_k/2 ||z||^2 + sum_i rho_i/2 w_i^2
-//! s.t. every constraint row introduced at levels <= k, on qdot_{k-1} + N_{k-1} z
+//! min  1/2 ||A_k (qdot_{k-1} + Z_{k-1} z) - b_k||^2 + mu_k/2 ||z||^2 + sum_i rho_i/2 w_i^2
+//! s.t. every constraint row introduced at levels <= k, on qdot_{k-1} + Z_{k-1} z
 //! ```
 //!
-//! then `qdot_k = qdot_{k-1} + N_{k-1} z*` and
-//! `N_k = N_{k-1} - U U^T`, with `U` an orthonormal basis of the row space
-//! of `A_k N_{k-1}` from a rank-revealing (row-pivoted, reorthogonalised
-//! Gram-Schmidt) QR that stops when the next pivot falls to
-//! `max(rank_tolerance * r_11, rank_floor)`, `r_11` being the largest row
-//! norm: `N_k` is the orthogonal projector onto the nullspace of
-//! `A_1 .. A_k`. (The pivots estimate the singular values within a factor
-//! `sqrt(rows)`; for the few rows of a level this is several times cheaper
-//! than faer's SVD, which the first version used.) Because every lower level
-//! moves inside that nullspace, `A_j qdot` of a higher level j is kept
-//! exactly: strict priority.
+//! then `qdot_k = qdot_{k-1} + Z_{k-1} z*`, where the columns of `Z_{k-1}`
+//! (`dof x free`) are an orthonormal basis of the nullspace of
+//! `A_1 .. A_{k-1}` (`Z_0 = I`; `N = Z Z^T` is the projector of the seed
+//! paper's eq. 16, and with the damping the two formulations have the same
+//! solution). Because every lower level moves inside that nullspace,
+//! `A_j qdot` of a higher level j is kept exactly: strict priority. A
+//! level's QP has only as many variables as there is freedom left.
 //!
-//! * **Damping.** `mu_k = damping * ||A_k N_{k-1}||_F^2` (relative, so the
+//! `Z_k` comes from a Householder QR with column pivoting of
+//! `(A_k Z_{k-1})^T`: the pivots reveal the rank (a pivot at or below
+//! `max(rank_tolerance * |r_11|, rank_floor)` ends it), and the remaining
+//! columns of `Q` span the new nullspace. (Pivoted QR estimates the
+//! singular values within a small factor and, for the few rows of a level,
+//! costs a fraction of faer's SVD, which the first version used.)
+//!
+//! * **Damping.** `mu_k = damping * ||A_k Z_{k-1}||_F^2` (relative, so the
 //!   same setting works for tasks in metres and in pixels). It makes the
-//!   minimiser unique when `A_k N_{k-1}` is rank deficient (always the case
+//!   minimiser unique when `A_k Z_{k-1}` is rank deficient (always the case
 //!   for an RCM task) and hence independent of the QP backend.
 //! * **Scaling.** Each level's objective is divided by
-//!   `||A_k N_{k-1}||_F^2` before it reaches the QP backend (the minimiser is
+//!   `||A_k Z_{k-1}||_F^2` before it reaches the QP backend (the minimiser is
 //!   unchanged), so a task error of 1e-3 m is not lost under an interior-point
 //!   solver's tolerances.
 //! * **Slack.** See [`crate::constraints`]: soft rows get a slack at the level
@@ -88,12 +91,11 @@ impl Default for BackendKind {
 /// Settings of the hierarchy. Every default is listed with its field.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct HqpSettings {
-    /// Relative Tikhonov damping: `mu_k = damping * ||A_k N_{k-1}||_F^2`.
+    /// Relative Tikhonov damping: `mu_k = damping * ||A_k Z_{k-1}||_F^2`.
     /// Default 1e-6.
     pub damping: f64,
-    /// Relative rank tolerance of the nullspace update (a pivot below
-    /// `rank_tolerance` times the largest row norm of `A_k N_{k-1}` ends the
-    /// rank). Default 1e-9.
+    /// Relative rank tolerance of the nullspace update (a QR pivot at or
+    /// below `rank_tolerance * |r_11|` ends the rank). Default 1e-9.
     pub rank_tolerance: f64,
     /// Absolute floor of the rank tolerance (pivots below it never count).
     /// Default 1e-12.

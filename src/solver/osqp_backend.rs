@@ -358,36 +358,31 @@ impl QpBackend for OsqpBackend {
         self.slots[slot] = Some(s);
     }
 
-    /// # Panics
-    ///
-    /// If `slot` was not prepared, or if `qp`'s dimensions or slice lengths do not match
-    /// the slot or `x`.
+    /// A slot that was not prepared, or a problem of another size than the
+    /// slot's, (re)builds the slot's OSQP instance first (allocating).
+    /// Slices whose lengths do not match `qp.n`/`qp.m` give
+    /// [`QpStatus::NumericalError`].
     fn solve(&mut self, slot: usize, qp: &DenseQp<'_>, x: &mut [f64]) -> QpOutcome {
         let inf = self.settings.infinite_bound;
-        let s = self
-            .slots
-            .get_mut(slot)
-            .and_then(Option::as_mut)
-            .unwrap_or_else(|| panic!("OsqpBackend: slot {slot} was not prepared"));
-        let (n, m) = (s.n, s.m);
-        assert!(
-            qp.n == n && qp.m == m,
-            "OsqpBackend: slot {slot} prepared for n={n}, m={m}, got n={}, m={}",
-            qp.n,
-            qp.m
-        );
-        assert_eq!(x.len(), n, "OsqpBackend: x has wrong length");
-        assert_eq!(qp.h.len(), n * n, "OsqpBackend: h has wrong length");
-        assert_eq!(qp.g.len(), n, "OsqpBackend: g has wrong length");
-        assert_eq!(qp.c.len(), m * n, "OsqpBackend: c has wrong length");
-        assert!(
-            qp.lo.len() == m && qp.hi.len() == m,
-            "OsqpBackend: lo/hi have wrong length"
-        );
-        assert!(
-            qp.xlo.len() == n && qp.xhi.len() == n,
-            "OsqpBackend: xlo/xhi have wrong length"
-        );
+        let (n, m) = (qp.n, qp.m);
+        let lengths_ok = x.len() == n
+            && qp.h.len() == n * n
+            && qp.g.len() == n
+            && qp.c.len() == m * n
+            && qp.lo.len() == m
+            && qp.hi.len() == m
+            && qp.xlo.len() == n
+            && qp.xhi.len() == n;
+        if !lengths_ok {
+            return outcome(QpStatus::NumericalError, 0);
+        }
+        let fits = matches!(self.slots.get(slot), Some(Some(s)) if s.n == n && s.m == m);
+        if !fits {
+            self.prepare(slot, n, m);
+        }
+        let Some(Some(s)) = self.slots.get_mut(slot) else {
+            return outcome(QpStatus::NumericalError, 0);
+        };
 
         x.fill(0.0);
         if !s.fill(qp, inf) {

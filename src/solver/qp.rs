@@ -29,9 +29,12 @@ pub struct QpOutcome {
 /// A solver for the inner QP of one level.
 ///
 /// The hierarchy calls [`QpBackend::prepare`] once per problem slot at
-/// set-up with the slot's fixed shape, then [`QpBackend::solve`] every tick
-/// with the same shape. `solve` writes the solution (or its best effort) into
-/// `x` and should not allocate.
+/// set-up with the slot's largest shape, then [`QpBackend::solve`] every
+/// tick with a problem of at most that shape (a level's variables shrink
+/// with the nullspace of the levels above it). `solve` writes the solution
+/// (or its best effort) into `x`. The dense backend never allocates in
+/// `solve`; the others may rebuild a slot, allocating, when its shape
+/// changes.
 pub trait QpBackend: std::fmt::Debug + Send {
     /// Sets a slot up for problems of `n` variables and `m` general rows.
     fn prepare(&mut self, slot: usize, n: usize, m: usize);
