@@ -313,6 +313,8 @@ pub struct DenseQpSolver {
     /// Constraints found to be degenerate in this solve (see
     /// [`DenseQpSolver::solve`]): treated as satisfied.
     skipped: Vec<bool>,
+    /// Whether `j` holds `L^{-T}` (or its updates) for this solve.
+    j_ready: bool,
     /// `||x_unc||`: the scale of this problem's solution, for the
     /// degeneracy test.
     x_scale: f64,
@@ -370,6 +372,7 @@ impl DenseQpSolver {
             q: 0,
             in_ws: vec![false; nc],
             skipped: vec![false; nc],
+            j_ready: false,
             x_scale: 0.0,
             active: vec![0; nc],
             mult: vec![0.0; nc],
@@ -629,8 +632,22 @@ impl DenseQpSolver {
         }
     }
 
-    /// Empty working set: `J = L^{-T}`, `q = 0`, `x = x_unc`.
+    /// Empty working set: `q = 0`, `x = x_unc` (`J` is formed lazily).
     fn init_cold(&mut self, x: &mut [f64]) {
+        // J = L^{-T} is formed only when the first constraint is added
+        // (`ensure_j`): an unconstrained optimum needs no more than x_unc.
+        self.j_ready = false;
+        self.q = 0;
+        self.in_ws[..self.n + self.m].fill(false);
+        x.copy_from_slice(&self.x_unc[..self.n]);
+    }
+
+    /// Forms `J = L^{-T}` for the empty working set, if not done yet.
+    fn ensure_j(&mut self) {
+        if self.j_ready {
+            return;
+        }
+        debug_assert_eq!(self.q, 0, "J is formed before any constraint is added");
         let n = self.n;
         let l = &self.l[..n * n];
         // Y = L^{-1} column by column (forward substitution in axpy form, so
@@ -656,9 +673,7 @@ impl DenseQpSolver {
                 j[i + k * n] = y[k + i * n];
             }
         }
-        self.q = 0;
-        self.in_ws[..n + self.m].fill(false);
-        x.copy_from_slice(&self.x_unc[..n]);
+        self.j_ready = true;
     }
 
     /// Bound `b` of constraint `p` on side `s` (`+1` lower, `-1` upper).
@@ -715,6 +730,7 @@ impl DenseQpSolver {
 
     /// Step 2(a) of the paper: `d = J^T n_p`, `z = J_2 d_2`, `r = R^{-1} d_1`.
     fn directions(&mut self, p: usize, s: f64) -> Directions {
+        self.ensure_j();
         let (n, q) = (self.n, self.q);
         let j = &self.j[..n * n];
         let d = &mut self.d[..n];
@@ -892,6 +908,7 @@ impl DenseQpSolver {
         if self.prev_n != qp.n || self.prev_m != qp.m {
             return false;
         }
+        self.ensure_j();
         let mut added = 0;
         for k in 0..self.prev_len {
             let (p, s) = (self.prev_con[k], self.prev_sign[k]);
