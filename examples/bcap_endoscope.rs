@@ -51,16 +51,7 @@ fn parse_args() -> Result<Option<Args>, String> {
         let mut value = |name: &str| it.next().ok_or(format!("{name} needs a value\n{USAGE}"));
         match a.as_str() {
             "--formulation" => args.formulation = value("--formulation")?.parse()?,
-            "--duration" => {
-                let v = value("--duration")?;
-                let d: f64 = v
-                    .parse()
-                    .map_err(|_| format!("--duration `{v}` is not a number"))?;
-                if !(d.is_finite() && d > 0.0) {
-                    return Err(format!("--duration must be > 0, got {v}"));
-                }
-                args.duration = Some(d);
-            }
+            "--duration" => args.duration = Some(trial::parse_duration(&value("--duration")?)?),
             "--udp" => args.udp = true,
             "--check" => args.check = true,
             "--controller" => {
@@ -205,19 +196,5 @@ fn run(args: &Args) -> Result<(), Box<dyn Error>> {
 }
 
 fn main() -> ExitCode {
-    let args = match parse_args() {
-        Ok(Some(a)) => a,
-        Ok(None) => return ExitCode::SUCCESS,
-        Err(msg) => {
-            eprintln!("{msg}");
-            return ExitCode::from(2);
-        }
-    };
-    match run(&args) {
-        Ok(()) => ExitCode::SUCCESS,
-        Err(e) => {
-            eprintln!("error: {e}");
-            ExitCode::FAILURE
-        }
-    }
+    trial::run_main(parse_args(), run)
 }

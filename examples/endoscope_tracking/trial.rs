@@ -569,3 +569,38 @@ pub fn print_summary(o: &Outcome) {
         "  per-tick solve time (kinematics + HQP): median {median:.1} us, p99 {p99:.1} us, max {max:.1} us"
     );
 }
+
+/// `--duration S` [s]: a finite number > 0.
+pub fn parse_duration(v: &str) -> Result<f64, String> {
+    let d: f64 = v
+        .parse()
+        .map_err(|_| format!("--duration `{v}` is not a number"))?;
+    if !(d.is_finite() && d > 0.0) {
+        return Err(format!("--duration must be > 0, got {v}"));
+    }
+    Ok(d)
+}
+
+/// Runs an example's `main`: exit code 2 with the message for a bad
+/// command line (`Err`), 0 for `--help` (`Ok(None)`), 1 for a failed run.
+pub fn run_main<A>(
+    args: Result<Option<A>, String>,
+    run: impl FnOnce(&A) -> Result<(), Box<dyn Error>>,
+) -> std::process::ExitCode {
+    use std::process::ExitCode;
+    let args = match args {
+        Ok(Some(a)) => a,
+        Ok(None) => return ExitCode::SUCCESS,
+        Err(msg) => {
+            eprintln!("{msg}");
+            return ExitCode::from(2);
+        }
+    };
+    match run(&args) {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("error: {e}");
+            ExitCode::FAILURE
+        }
+    }
+}

@@ -413,7 +413,7 @@ impl QpBackend for OsqpBackend {
             return outcome(QpStatus::NumericalError, 0);
         }
         let Some(problem) = s.problem.as_mut() else {
-            unreachable!("the problem was just built")
+            return outcome(QpStatus::NumericalError, 0);
         };
 
         let result = problem.solve();

@@ -79,13 +79,7 @@ impl Task for FramePositionTask {
         Ok(())
     }
 
-    fn gain(&self) -> f64 {
-        self.gains.gain()
-    }
-
-    fn weight(&self) -> f64 {
-        self.gains.weight()
-    }
+    super::task_gains!();
 
     fn name(&self) -> &str {
         "frame position"
@@ -187,13 +181,7 @@ impl Task for FrameOrientationTask {
         Ok(())
     }
 
-    fn gain(&self) -> f64 {
-        self.gains.gain()
-    }
-
-    fn weight(&self) -> f64 {
-        self.gains.weight()
-    }
+    super::task_gains!();
 
     fn name(&self) -> &str {
         "frame orientation"

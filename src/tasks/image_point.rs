@@ -209,13 +209,7 @@ impl Task for ImagePointTask {
         Ok(())
     }
 
-    fn gain(&self) -> f64 {
-        self.gains.gain()
-    }
-
-    fn weight(&self) -> f64 {
-        self.gains.weight()
-    }
+    super::task_gains!();
 
     fn name(&self) -> &str {
         "image point"

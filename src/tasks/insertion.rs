@@ -76,13 +76,7 @@ impl Task for InsertionDepthTask {
         Ok(())
     }
 
-    fn gain(&self) -> f64 {
-        self.gains.gain()
-    }
-
-    fn weight(&self) -> f64 {
-        self.gains.weight()
-    }
+    super::task_gains!();
 
     fn name(&self) -> &str {
         "insertion depth"

@@ -253,6 +253,21 @@ macro_rules! gains_setters {
 }
 pub(crate) use gains_setters;
 
+/// The `gain` and `weight` methods of [`Task`] for a struct with a
+/// `gains: TaskGains` field (use inside the `impl Task`).
+macro_rules! task_gains {
+    () => {
+        fn gain(&self) -> f64 {
+            self.gains.gain()
+        }
+
+        fn weight(&self) -> f64 {
+            self.gains.weight()
+        }
+    };
+}
+pub(crate) use task_gains;
+
 pub(crate) fn check_finite3(
     v: &nalgebra::Vector3<f64>,
     name: &'static str,

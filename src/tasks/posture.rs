@@ -95,13 +95,7 @@ impl Task for PostureTask {
         Ok(())
     }
 
-    fn gain(&self) -> f64 {
-        self.gains.gain()
-    }
-
-    fn weight(&self) -> f64 {
-        self.gains.weight()
-    }
+    super::task_gains!();
 
     fn name(&self) -> &str {
         "posture"

@@ -236,13 +236,7 @@ impl Task for RcmTask {
         Ok(())
     }
 
-    fn gain(&self) -> f64 {
-        self.gains.gain()
-    }
-
-    fn weight(&self) -> f64 {
-        self.gains.weight()
-    }
+    super::task_gains!();
 
     fn name(&self) -> &str {
         "rcm"
