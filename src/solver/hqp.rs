@@ -215,6 +215,11 @@ pub struct Hqp {
     hi_all: Vec<f64>,
     relax_lo: Vec<f64>,
     relax_hi: Vec<f64>,
+    /// Per row: `||C_r||^2` (this tick), `C_r qdot_{k-1}` and `||C_r Z||^2`
+    /// (this level).
+    row_c2: Vec<f64>,
+    row_shift: Vec<f64>,
+    row_cz2: Vec<f64>,
     // Cascade state.
     /// Orthonormal basis `Z` of the nullspace of the levels solved so far:
     /// its first `free` columns (`n x free`); `N = Z Z^T`.
@@ -328,6 +333,9 @@ impl Hqp {
             hi_all: vec![0.0; total_rows],
             relax_lo: vec![0.0; total_rows],
             relax_hi: vec![0.0; total_rows],
+            row_c2: vec![0.0; total_rows],
+            row_shift: vec![0.0; total_rows],
+            row_cz2: vec![0.0; total_rows],
             nullspace: Mat::identity(n, n),
             free: n,
             identity_nullspace: true,
@@ -508,6 +516,12 @@ impl Hqp {
         if row != self.row_info.len() {
             return Err(SolveError::ShapeChanged { level: 0, index: 0 });
         }
+        self.row_c2.fill(0.0);
+        for j in 0..n {
+            for (s, c) in self.row_c2.iter_mut().zip(self.c_all.col_as_slice(j)) {
+                *s += c * c;
+            }
+        }
         Ok(())
     }
 
@@ -585,6 +599,21 @@ impl Hqp {
                 1.0,
                 Par::Seq,
             );
+        }
+        // Per row: C qdot_{k-1} and ||C_r Z||^2 (column by column: contiguous).
+        let (shift, cz2) = (&mut self.row_shift[..active], &mut self.row_cz2[..active]);
+        shift.fill(0.0);
+        cz2.fill(0.0);
+        for j in 0..n {
+            let qj = self.qdot[j];
+            for (s, c) in shift.iter_mut().zip(&self.c_all.col_as_slice(j)[..active]) {
+                *s += c * qj;
+            }
+        }
+        for j in 0..r {
+            for (s, c) in cz2.iter_mut().zip(&self.cn.col_as_slice(j)[..active]) {
+                *s += c * c;
+            }
         }
         let norm2 = sum_of_squares(self.m_k.as_ref().submatrix(0, 0, rows, r));
         let a_norm = sum_of_squares(self.work[k].a.as_ref()).sqrt();
@@ -712,7 +741,7 @@ impl Hqp {
             if info.level != k || info.soft.is_none() {
                 return false;
             }
-            let v = self.row_value(r)
+            let v = self.row_shift[r]
                 + (0..self.free)
                     .map(|j| self.cn[(r, j)] * self.qp_x[j])
                     .sum::<f64>();
@@ -722,33 +751,28 @@ impl Hqp {
 
     /// Fills the level QP into the buffers and calls the backend.
     fn solve_qp(&mut self, k: usize, scale: f64, mode: Mode) -> super::qp::QpOutcome {
-        let n = self.dof;
         let nz = self.free;
         let rows = self.work[k].rows;
         let active = self.work[k].active_rows;
         let slacks = mode.slacks(self.work[k].own_soft, self.work[k].own_rows);
         let nx = nz + slacks;
         let mq = active + slacks;
-        let m = self.m_k.as_ref().submatrix(0, 0, rows, nz);
         // H = [M^T M * scale + damping I, 0; 0, diag(rho * scale)]
         let h = &mut self.qp_h[..nx * nx];
         h.fill(0.0);
+        let res = &self.residual_scratch[..rows];
+        let g = &mut self.qp_g[..nx];
+        g.fill(0.0);
         for j in 0..nz {
+            let mj = &self.m_k.col_as_slice(j)[..rows];
             for i in 0..=j {
-                let v = scale * (0..rows).map(|r| m[(r, i)] * m[(r, j)]).sum::<f64>();
+                let v = scale * dot(&self.m_k.col_as_slice(i)[..rows], mj);
                 h[i + j * nx] = v;
                 h[j + i * nx] = v;
             }
             h[j + j * nx] += self.settings.damping;
-        }
-        // g = [M^T r * scale; 0]
-        let g = &mut self.qp_g[..nx];
-        g.fill(0.0);
-        for j in 0..nz {
-            g[j] = scale
-                * (0..rows)
-                    .map(|r| m[(r, j)] * self.residual_scratch[r])
-                    .sum::<f64>();
+            // g = [M^T r * scale; 0]
+            g[j] = scale * dot(mj, res);
         }
         let c = &mut self.qp_c[..mq * nx];
         c.fill(0.0);
@@ -763,18 +787,11 @@ impl Hqp {
         self.joint_row.fill(None);
         for r in 0..active {
             let info = self.row_info[r];
-            let (mut shift, mut c_norm2, mut cn_norm2) = (0.0, 0.0, 0.0);
-            for j in 0..n {
-                let cj = self.c_all[(r, j)];
-                shift += cj * self.qdot[j];
-                c_norm2 += cj * cj;
-            }
-            for j in 0..nz {
-                cn_norm2 += self.cn[(r, j)] * self.cn[(r, j)];
-            }
+            let shift = self.row_shift[r];
             // A row whose normal lies in the span of the higher levels'
             // Jacobians cannot be changed by this level.
-            let frozen = cn_norm2.sqrt() <= self.settings.rank_tolerance * c_norm2.sqrt();
+            let frozen =
+                self.row_cz2[r].sqrt() <= self.settings.rank_tolerance * self.row_c2[r].sqrt();
             let has_slack = info.level == k && mode.has_slack(info.soft.is_some());
             if !has_slack {
                 let (mut l, mut u) = (self.relax_lo[r] - shift, self.relax_hi[r] - shift);
@@ -1039,6 +1056,10 @@ impl Mode {
                 Mode::Elastic => 2,
             }
     }
+}
+
+fn dot(a: &[f64], b: &[f64]) -> f64 {
+    a.iter().zip(b).map(|(x, y)| x * y).sum()
 }
 
 /// Sum of the squared entries (plain loop: faer's overflow-safe norms cost
