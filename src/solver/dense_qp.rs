@@ -908,7 +908,7 @@ impl DenseQpSolver {
         if self.prev_n != qp.n || self.prev_m != qp.m {
             return false;
         }
-        self.ensure_j();
+        // `directions` forms J when the first constraint is re-added.
         let mut added = 0;
         for k in 0..self.prev_len {
             let (p, s) = (self.prev_con[k], self.prev_sign[k]);
