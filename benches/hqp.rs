@@ -19,24 +19,32 @@ use hqp::tasks::{FrameOrientationTask, FramePositionTask, PostureTask, Task, Tas
 
 const DT: f64 = 0.002;
 
-fn backends() -> Vec<(&'static str, BackendKind)> {
+/// The configurations compared: name, backend and whether the active-set
+/// shortcut is on. `dense` is the crate's default; `dense-qp`, `clarabel`
+/// and `osqp` solve every level's QP with their backend, so that they
+/// compare the QP solvers on identical problems.
+fn backends() -> Vec<(&'static str, BackendKind, bool)> {
     vec![
-        ("dense", BackendKind::default()),
+        ("dense", BackendKind::default(), true),
+        ("dense-qp", BackendKind::default(), false),
         (
             "clarabel",
             BackendKind::Clarabel(ClarabelSettings::default()),
+            false,
         ),
         #[cfg(feature = "osqp")]
         (
             "osqp",
             BackendKind::Osqp(hqp::solver::OsqpSettings::default()),
+            false,
         ),
     ]
 }
 
-/// The full tick of the paper trial: states (q, active target) sampled every
-/// 50 ticks along a dense-backend run, then one tick per iteration, cycling
-/// through the samples.
+/// The full tick of the paper trial: the states (q, active target) of every
+/// tick of a dense-backend run, replayed in order, one tick per iteration
+/// (as in the control loop, each tick follows the one before it, which is
+/// what the warm starts see).
 fn paper_trial(c: &mut Criterion) {
     let mut group = c.benchmark_group("hqp/trial");
     for formulation in [trial::Formulation::Paper, trial::Formulation::Robust] {
@@ -48,14 +56,15 @@ fn paper_trial(c: &mut Criterion) {
         let samples: Vec<([f64; 6], Vector3<f64>)> = outcome
             .trace
             .iter()
-            .step_by(50)
             .map(|t| {
                 let name = &scenario.targets[t.target.min(scenario.targets.len() - 1)];
                 (t.q, scenario.marker(name).expect("marker"))
             })
             .collect();
-        for (name, backend) in backends() {
-            let mut tr = trial::Trial::new(scenario.clone(), formulation, backend).expect("trial");
+        for (name, backend, shortcut) in backends() {
+            let mut tr =
+                trial::Trial::with_shortcut(scenario.clone(), formulation, backend, shortcut)
+                    .expect("trial");
             let mut state = KinematicState::new(tr.rig.model.clone());
             let mut qdot = [0.0; 6];
             let mut k = 0;
@@ -82,7 +91,7 @@ fn vs050(c: &mut Criterion) {
     let mut state = KinematicState::new(model.clone());
     state.update(&q).expect("valid q");
     let mut group = c.benchmark_group("hqp/vs050");
-    for (name, backend) in backends() {
+    for (name, backend, shortcut) in backends() {
         for levels in 1..=3 {
             let mut b = Hqp::builder(6);
             b.task(
@@ -102,6 +111,7 @@ fn vs050(c: &mut Criterion) {
             b.constraint(0, JointVelocityLimit::from_model(&model));
             let settings = HqpSettings {
                 backend,
+                active_set_shortcut: shortcut,
                 ..HqpSettings::default()
             };
             let mut hqp = b.build(settings).expect("hierarchy");
@@ -173,7 +183,7 @@ fn random(c: &mut Criterion) {
     for n in [7usize, 12, 30] {
         let model = Arc::new(chain(n));
         let state = KinematicState::new(model.clone());
-        for (name, backend) in backends() {
+        for (name, backend, shortcut) in backends() {
             for levels in 1..=4usize {
                 let mut b = Hqp::builder(n);
                 for k in 0..levels {
@@ -187,6 +197,7 @@ fn random(c: &mut Criterion) {
                 let mut hqp = b
                     .build(HqpSettings {
                         backend,
+                        active_set_shortcut: shortcut,
                         ..HqpSettings::default()
                     })
                     .expect("hierarchy");

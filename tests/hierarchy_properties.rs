@@ -1,7 +1,7 @@
 #![allow(clippy::needless_range_loop)]
 //! Properties of the HQP cascade on random problems: strict priority,
 //! constraint satisfaction, the damped least-squares closed form, graceful
-//! infeasibility and typed errors for misuse.
+//! infeasibility, the unconstrained shortcut and typed errors for misuse.
 
 mod common;
 
@@ -65,6 +65,15 @@ fn solve(p: &Problem, levels: usize, constrained: bool) -> (Vec<f64>, Vec<f64>, 
     solve_with(p, levels, constrained, HqpSettings::default())
 }
 
+/// The default settings, with or without the unconstrained shortcut (so
+/// that the properties are checked on both paths of a level).
+fn dense(shortcut: bool) -> HqpSettings {
+    HqpSettings {
+        active_set_shortcut: shortcut,
+        ..HqpSettings::default()
+    }
+}
+
 fn solve_with(
     p: &Problem,
     levels: usize,
@@ -102,11 +111,12 @@ proptest! {
         n in prop::sample::select(vec![7usize, 12]),
         rows in prop::collection::vec(1usize..5, 2..4),
         constrained in any::<bool>(),
+        shortcut in any::<bool>(),
     ) {
         let p = problem(seed, n, &rows);
-        let (_, full, _) = solve(&p, rows.len(), constrained);
+        let (_, full, _) = solve_with(&p, rows.len(), constrained, dense(shortcut));
         for j in 1..rows.len() {
-            let (_, partial, _) = solve(&p, j, constrained);
+            let (_, partial, _) = solve_with(&p, j, constrained, dense(shortcut));
             for i in 0..j {
                 let scale = 1.0 + partial[i];
                 prop_assert!((full[i] - partial[i]).abs() <= 1e-6 * scale,
@@ -121,9 +131,10 @@ proptest! {
         seed in any::<u64>(),
         n in prop::sample::select(vec![7usize, 12]),
         rows in prop::collection::vec(1usize..6, 1..4),
+        shortcut in any::<bool>(),
     ) {
         let p = problem(seed, n, &rows);
-        let (qdot, _, status) = solve(&p, rows.len(), true);
+        let (qdot, _, status) = solve_with(&p, rows.len(), true, dense(shortcut));
         prop_assert!(status.iter().all(|s| matches!(s, LevelStatus::Optimal | LevelStatus::ReducedAccuracy)), "{status:?}");
         for (i, v) in qdot.iter().enumerate() {
             prop_assert!(v.abs() <= p.bound + 1e-9, "joint {i}: |{v}| > {}", p.bound);
@@ -144,15 +155,16 @@ proptest! {
         m in 1usize..8,
         scale in prop::sample::select(vec![1e-3, 1.0, 1e3]),
         clarabel in any::<bool>(),
+        shortcut in any::<bool>(),
     ) {
         let mut p = problem(seed, n, &[m]);
         // Task errors from 1e-3 (metres) to 1e3 (pixels), on both backends:
         // the per-level objective scaling keeps Clarabel accurate at 1e-3.
         p.levels[0].error.iter_mut().for_each(|e| *e *= scale);
         let settings = if clarabel {
-            HqpSettings { backend: BackendKind::Clarabel(ClarabelSettings::default()), ..HqpSettings::default() }
+            HqpSettings { backend: BackendKind::Clarabel(ClarabelSettings::default()), ..dense(shortcut) }
         } else {
-            HqpSettings::default()
+            dense(shortcut)
         };
         let (qdot, _, _) = solve_with(&p, 1, false, settings);
         let a = &p.levels[0].jacobian;
@@ -165,6 +177,78 @@ proptest! {
         for i in 0..n {
             prop_assert!((qdot[i] - expected[(i, 0)]).abs() <= 1e-6 * (1e-12 + norm),
                 "joint {i}: {} vs closed form {}", qdot[i], expected[(i, 0)]);
+        }
+    }
+
+    /// (f) The unconstrained shortcut changes nothing: with and without it
+    /// the dense backend returns the same qdot and statuses, on problems
+    /// where the constraints are sometimes at their bounds and sometimes
+    /// not (the bound is scaled from tight to loose).
+    #[test]
+    fn shortcut_gives_the_qp_solution(
+        seed in any::<u64>(),
+        n in prop::sample::select(vec![6usize, 7, 12]),
+        rows in prop::collection::vec(1usize..6, 1..4),
+        tightness in prop::sample::select(vec![0.05, 0.3, 1.0, 10.0]),
+    ) {
+        let mut p = problem(seed, n, &rows);
+        p.bound *= tightness;
+        let (with, _, status_with) = solve_with(&p, rows.len(), true, dense(true));
+        let (without, _, status_without) = solve_with(&p, rows.len(), true, dense(false));
+        prop_assert_eq!(&status_with, &status_without);
+        let norm = without.iter().map(|v| v * v).sum::<f64>().sqrt();
+        for i in 0..n {
+            prop_assert!((with[i] - without[i]).abs() <= 1e-9 * (1.0 + norm),
+                "joint {i}: {} with the shortcut, {} without", with[i], without[i]);
+        }
+    }
+
+    /// (g) Over several ticks, where the previous tick's working set is
+    /// sometimes right and sometimes wrong (the task errors change sign and
+    /// size), the shortcut and the QP agree tick by tick; with soft rows.
+    #[test]
+    fn working_set_guesses_give_the_qp_solution(
+        seed in any::<u64>(),
+        n in prop::sample::select(vec![6usize, 7, 12]),
+        rows in prop::collection::vec(1usize..6, 1..4),
+        tightness in prop::sample::select(vec![0.05, 0.3, 1.0]),
+    ) {
+        let mut p = problem(seed, n, &rows);
+        p.bound *= tightness;
+        let soft = ConstantRows {
+            kind: ConstraintKind::Soft { weight: 10.0 },
+            ..velocity_box(n, 0.5 * p.bound)
+        };
+        let model = Arc::new(common::serial_chain(n));
+        let state = KinematicState::new(model);
+        let build = |shortcut: bool| {
+            let mut b = Hqp::builder(n);
+            let handles: Vec<_> = p.levels.iter().enumerate().map(|(k, t)| b.task(k, t.clone())).collect();
+            b.constraint(0, velocity_box(n, p.bound));
+            b.constraint(0, soft.clone());
+            b.constraint(rows.len() - 1, p.rows.clone());
+            (b.build(dense(shortcut)).unwrap(), handles)
+        };
+        let (mut with, handles) = build(true);
+        let (mut without, _) = build(false);
+        for factor in [1.0, 1.0, 0.8, 1.5, 1.5, -0.7, 0.1, 0.1] {
+            let (mut q1, mut q2) = (vec![0.0; n], vec![0.0; n]);
+            for (k, h) in handles.iter().enumerate() {
+                for hqp in [&mut with, &mut without] {
+                    let task = hqp.task_mut(*h).unwrap();
+                    for (e, e0) in task.error.iter_mut().zip(&p.levels[k].error) {
+                        *e = factor * e0;
+                    }
+                }
+            }
+            let s1: Vec<_> = with.solve(&state, DT, &mut q1).unwrap().iter().map(|l| l.status).collect();
+            let s2: Vec<_> = without.solve(&state, DT, &mut q2).unwrap().iter().map(|l| l.status).collect();
+            prop_assert_eq!(&s1, &s2, "factor {}", factor);
+            let norm = q2.iter().map(|v| v * v).sum::<f64>().sqrt();
+            for i in 0..n {
+                prop_assert!((q1[i] - q2[i]).abs() <= 1e-9 * (1.0 + norm),
+                    "factor {factor}, joint {i}: {} with the shortcut, {} without", q1[i], q2[i]);
+            }
         }
     }
 

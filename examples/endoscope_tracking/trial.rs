@@ -317,7 +317,7 @@ pub struct Trial {
     pub scenario: Scenario,
     pub rig: Rig,
     pub formulation: Formulation,
-    hqp: Hqp,
+    pub hqp: Hqp,
     image: TaskHandle<ImagePointTask>,
     velocity_limits: Vec<f64>,
     marker_names: Vec<String>,
@@ -325,11 +325,24 @@ pub struct Trial {
 }
 
 impl Trial {
-    /// Sets up the rig and the hierarchy of `formulation`.
+    /// Sets up the rig and the hierarchy of `formulation`. The dense backend
+    /// runs with the active-set shortcut (the crate default); Clarabel and
+    /// OSQP solve every level's QP, so that comparisons cover every tick.
     pub fn new(
         scenario: Scenario,
         formulation: Formulation,
         backend: BackendKind,
+    ) -> Result<Self, Box<dyn Error>> {
+        let shortcut = matches!(backend, BackendKind::DenseActiveSet(_));
+        Self::with_shortcut(scenario, formulation, backend, shortcut)
+    }
+
+    /// [`Trial::new`] with [`HqpSettings::active_set_shortcut`] chosen.
+    pub fn with_shortcut(
+        scenario: Scenario,
+        formulation: Formulation,
+        backend: BackendKind,
+        shortcut: bool,
     ) -> Result<Self, Box<dyn Error>> {
         let dir = Path::new(SCENARIO)
             .parent()
@@ -388,6 +401,7 @@ impl Trial {
         let settings = HqpSettings {
             damping: scenario.formulations.paper.reg,
             backend,
+            active_set_shortcut: shortcut,
             ..HqpSettings::default()
         };
         let hqp = b.build(settings)?;

@@ -66,6 +66,8 @@
 
 use std::fmt;
 
+use super::kernels::{axpy, cholesky, dot, norm2};
+
 /// Smallest relative threshold for "the new normal is linearly dependent on
 /// the working set": `||J_2^T n_p|| <= tol * ||J^T n_p||`. The tolerance used
 /// is `max(DEPENDENCY_TOL_MIN, DEPENDENCY_TOL_FACTOR * eps * kappa_L)` where
@@ -567,29 +569,10 @@ impl DenseQpSolver {
     fn factorize(&mut self, qp: &DenseQp<'_>) -> Result<(), DenseQpError> {
         let n = qp.n;
         let l = &mut self.l[..n * n];
-        l.fill(0.0);
-        // Left-looking, column by column: L[j.., j] = H[j.., j] - sum_k L[j, k] L[j.., k].
         for jc in 0..n {
-            let (done, rest) = l.split_at_mut(jc * n);
-            let col = &mut rest[jc..n];
-            col.copy_from_slice(&qp.h[jc + jc * n..(jc + 1) * n]);
-            for k in 0..jc {
-                let ljk = done[jc + k * n];
-                if ljk != 0.0 {
-                    axpy(-ljk, &done[jc + k * n..(k + 1) * n], col);
-                }
-            }
-            let (hjj, djj) = (qp.h[jc + jc * n], col[0]);
-            if !(hjj > 0.0 && djj > PIVOT_TOL * hjj) {
-                return Err(DenseQpError::NotPositiveDefinite { column: jc });
-            }
-            let ljj = djj.sqrt();
-            col[0] = ljj;
-            let inv = 1.0 / ljj;
-            for v in &mut col[1..] {
-                *v *= inv;
-            }
+            l[jc + jc * n..(jc + 1) * n].copy_from_slice(&qp.h[jc + jc * n..(jc + 1) * n]);
         }
+        cholesky(l, n, PIVOT_TOL).map_err(|column| DenseQpError::NotPositiveDefinite { column })?;
         let (mut dmin, mut dmax) = (f64::INFINITY, 0.0f64);
         for i in 0..n {
             dmin = dmin.min(l[i + i * n]);
@@ -1179,35 +1162,6 @@ fn rotate_columns(a: &mut [f64], n: usize, k: usize, c: f64, s: f64) {
         *va = c * pa + s * pb;
         *vb = -s * pa + c * pb;
     }
-}
-
-/// Dot product of two equally long slices (four partial sums, so that the
-/// compiler can vectorise).
-fn dot(a: &[f64], b: &[f64]) -> f64 {
-    let len = a.len().min(b.len());
-    let (a, b) = (&a[..len], &b[..len]);
-    let mut acc = [0.0f64; 4];
-    let (ca, cb) = (a.chunks_exact(4), b.chunks_exact(4));
-    let (ra, rb) = (ca.remainder(), cb.remainder());
-    for (x, y) in ca.zip(cb) {
-        for t in 0..4 {
-            acc[t] += x[t] * y[t];
-        }
-    }
-    let tail: f64 = ra.iter().zip(rb).map(|(x, y)| x * y).sum();
-    (acc[0] + acc[2]) + (acc[1] + acc[3]) + tail
-}
-
-/// `y <- y + alpha x`.
-fn axpy(alpha: f64, x: &[f64], y: &mut [f64]) {
-    for (yi, xi) in y.iter_mut().zip(x) {
-        *yi += alpha * xi;
-    }
-}
-
-/// Euclidean norm.
-fn norm2(x: &[f64]) -> f64 {
-    dot(x, x).sqrt()
 }
 
 #[cfg(test)]

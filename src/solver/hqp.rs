@@ -7,9 +7,10 @@ use std::marker::PhantomData;
 use std::time::{Duration, Instant};
 
 use faer::linalg::matmul::matmul;
-use faer::{Accum, Mat, Par};
+use faer::{Accum, Mat, MatRef, Par};
 
 use super::clarabel_backend::ClarabelBackend;
+use super::kernels::{axpy, cholesky, cholesky_solve, dot, norm2};
 use super::qp::{DenseActiveSetBackend, DenseQp, QpBackend, QpStatus};
 use super::{BackendKind, HqpSettings, SolveError};
 use crate::constraints::{Constraint, ConstraintContext, ConstraintKind, ConstraintRows};
@@ -196,6 +197,9 @@ struct LevelWork {
     /// Rows introduced at this level, and the soft ones among them.
     own_rows: usize,
     own_soft: usize,
+    /// Rows at a bound in this level's last solution, with their side
+    /// (`+1` lower, `-1` upper): the working set tried first next tick.
+    guess: Vec<(usize, f64)>,
 }
 
 /// A hierarchical QP: owns its tasks, constraints, workspace and QP backend.
@@ -215,15 +219,21 @@ pub struct Hqp {
     hi_all: Vec<f64>,
     relax_lo: Vec<f64>,
     relax_hi: Vec<f64>,
-    /// Per row: `||C_r||^2` (this tick), `C_r qdot_{k-1}` and `||C_r Z||^2`
-    /// (this level).
+    /// The rows that are not plain joint bounds, and their coefficients
+    /// copied row-major (`c_rows[r * n..(r + 1) * n]` is row `r`; joint-bound
+    /// rows are `e_i^T` and are never stored).
+    general_rows: Vec<usize>,
+    c_rows: Vec<f64>,
+    /// Per row: `||C_r||^2` (this tick), `C_r qdot` at the current `qdot`,
+    /// and `||C_r Z||^2` (this level, QP path only).
     row_c2: Vec<f64>,
-    row_shift: Vec<f64>,
+    row_val: Vec<f64>,
     row_cz2: Vec<f64>,
     // Cascade state.
-    /// Orthonormal basis `Z` of the nullspace of the levels solved so far:
-    /// its first `free` columns (`n x free`); `N = Z Z^T`.
-    nullspace: Mat<f64>,
+    /// Orthonormal basis `Z` of the nullspace of the levels solved so far,
+    /// column-major `n x n`: its first `free` columns (`n x free`);
+    /// `N = Z Z^T`.
+    nullspace: Vec<f64>,
     /// Dimension of the remaining freedom.
     free: usize,
     /// `Z` is still the identity (no level removed rank yet this tick).
@@ -232,6 +242,27 @@ pub struct Hqp {
     joint_row: Vec<Option<usize>>,
     qdot: Vec<f64>,
     previous_qdot: Vec<f64>,
+    /// This level's joint step `Z z` (length `n`) and a scratch vector.
+    step: Vec<f64>,
+    scratch: Vec<f64>,
+    /// Factor of the level's small Gram matrix (see `factor_level`), a
+    /// right-hand side for it, and the level's `mu`.
+    gram: Vec<f64>,
+    gram_rhs: Vec<f64>,
+    level_mu: f64,
+    /// The level's unconstrained minimiser `z_u`.
+    qp_z: Vec<f64>,
+    /// Working-set check: normals `c_i` (`free` each), `U = H^{-1} C^T`,
+    /// `S = C U` and the right-hand side / multipliers.
+    kkt_c: Vec<f64>,
+    kkt_u: Vec<f64>,
+    kkt_s: Vec<f64>,
+    kkt_rhs: Vec<f64>,
+    /// Working-set check: the targets and the refinement residual.
+    kkt_t: Vec<f64>,
+    kkt_e: Vec<f64>,
+    /// `||A_k||_F` per level (this tick).
+    a_norm: Vec<f64>,
     m_k: Mat<f64>,
     cn: Mat<f64>,
     /// `(A_k Z)^T`, factorised in place by the nullspace update.
@@ -248,7 +279,21 @@ pub struct Hqp {
     qp_xlo: Vec<f64>,
     qp_xhi: Vec<f64>,
     qp_x: Vec<f64>,
+    /// Which hierarchy row each QP row comes from.
+    qp_rows: Vec<QpRow>,
     residual_scratch: Vec<f64>,
+}
+
+/// One general row of a level's QP.
+#[derive(Debug, Clone, Copy, Default)]
+struct QpRow {
+    /// The hierarchy row it is built from.
+    source: usize,
+    /// Slack column and its coefficient, for a relaxed row.
+    slack: Option<(usize, f64)>,
+    /// The row's normal has no component in the remaining freedom (only the
+    /// slack enters).
+    frozen: bool,
 }
 
 impl Hqp {
@@ -275,6 +320,10 @@ impl Hqp {
             }
         }
         let total_rows = row_info.len();
+        let level_count = levels.len();
+        let general_rows = (0..total_rows)
+            .filter(|&r| row_info[r].joint.is_none())
+            .collect();
         let mut backend: Box<dyn QpBackend> = match settings.backend {
             BackendKind::Clarabel(s) => Box::new(ClarabelBackend::new(s)),
             BackendKind::DenseActiveSet(s) => Box::new(DenseActiveSetBackend::new(s)),
@@ -307,6 +356,7 @@ impl Hqp {
                 active_rows,
                 own_rows,
                 own_soft,
+                guess: Vec::with_capacity(n),
             });
         }
         let info = (0..levels.len())
@@ -333,15 +383,30 @@ impl Hqp {
             hi_all: vec![0.0; total_rows],
             relax_lo: vec![0.0; total_rows],
             relax_hi: vec![0.0; total_rows],
+            general_rows,
+            c_rows: vec![0.0; total_rows * n],
             row_c2: vec![0.0; total_rows],
-            row_shift: vec![0.0; total_rows],
+            row_val: vec![0.0; total_rows],
             row_cz2: vec![0.0; total_rows],
-            nullspace: Mat::identity(n, n),
+            nullspace: vec![0.0; n * n],
             free: n,
             identity_nullspace: true,
             joint_row: vec![None; n],
             qdot: vec![0.0; n],
             previous_qdot: vec![0.0; n],
+            step: vec![0.0; n],
+            scratch: vec![0.0; n],
+            gram: vec![0.0; max_task_rows.max(n).pow(2)],
+            gram_rhs: vec![0.0; max_task_rows.max(n)],
+            level_mu: 0.0,
+            qp_z: vec![0.0; n],
+            kkt_c: vec![0.0; n * n],
+            kkt_u: vec![0.0; n * n],
+            kkt_s: vec![0.0; n * n],
+            kkt_rhs: vec![0.0; n],
+            kkt_t: vec![0.0; n],
+            kkt_e: vec![0.0; n],
+            a_norm: vec![0.0; level_count],
             m_k: Mat::zeros(max_task_rows, n),
             cn: Mat::zeros(total_rows, n),
             qr_w: vec![0.0; max_task_rows * n],
@@ -355,6 +420,7 @@ impl Hqp {
             qp_xlo: vec![0.0; max_nx],
             qp_xhi: vec![0.0; max_nx],
             qp_x: vec![0.0; max_nx],
+            qp_rows: vec![QpRow::default(); max_m],
             residual_scratch: vec![0.0; max_task_rows],
         }
     }
@@ -454,11 +520,12 @@ impl Hqp {
         }
         self.nullspace.fill(0.0);
         for i in 0..n {
-            self.nullspace[(i, i)] = 1.0;
+            self.nullspace[i + i * n] = 1.0;
         }
         self.free = n;
         self.identity_nullspace = true;
         self.qdot.fill(0.0);
+        self.row_val.fill(0.0);
         self.relax_lo.copy_from_slice(&self.lo_all);
         self.relax_hi.copy_from_slice(&self.hi_all);
         for k in 0..self.levels.len() {
@@ -467,7 +534,8 @@ impl Hqp {
             self.info[k].time = start.elapsed();
         }
         for k in 0..self.levels.len() {
-            self.info[k].residual = self.residual(k);
+            let residual = self.residual(k);
+            self.info[k].residual = residual;
         }
         qdot.copy_from_slice(&self.qdot);
         self.previous_qdot.copy_from_slice(&self.qdot);
@@ -500,8 +568,11 @@ impl Hqp {
                         index,
                         source,
                     })?;
-                let a = self.c_all.as_ref().submatrix(row, 0, dim, n);
-                let finite_rows = (0..n).all(|j| (0..dim).all(|i| a[(i, j)].is_finite()));
+                let finite_rows = (0..n).all(|j| {
+                    self.c_all.col_as_slice(j)[row..row + dim]
+                        .iter()
+                        .all(|v| v.is_finite())
+                });
                 let bounds_ok = (row..row + dim).all(|i| {
                     !self.lo_all[i].is_nan()
                         && !self.hi_all[i].is_nan()
@@ -518,8 +589,12 @@ impl Hqp {
         }
         self.row_c2.fill(0.0);
         for j in 0..n {
-            for (s, c) in self.row_c2.iter_mut().zip(self.c_all.col_as_slice(j)) {
+            let col = self.c_all.col_as_slice(j);
+            for (s, c) in self.row_c2.iter_mut().zip(col) {
                 *s += c * c;
+            }
+            for &r in &self.general_rows {
+                self.c_rows[r * n + j] = col[r];
             }
         }
         Ok(())
@@ -542,9 +617,12 @@ impl Hqp {
                     index,
                     source,
                 })?;
-            let jac = w.jac.as_ref().submatrix(row, 0, dim, n);
             let finite = err.iter().all(|v| v.is_finite())
-                && (0..n).all(|j| (0..dim).all(|i| jac[(i, j)].is_finite()));
+                && (0..n).all(|j| {
+                    w.jac.col_as_slice(j)[row..row + dim]
+                        .iter()
+                        .all(|v| v.is_finite())
+                });
             if !finite {
                 return Err(SolveError::NonFiniteTask { level: k, index });
             }
@@ -552,8 +630,11 @@ impl Hqp {
             let gain = task.gain();
             for i in 0..dim {
                 w.b[row + i] = -sw * gain * err[i];
-                for j in 0..n {
-                    w.a[(row + i, j)] = sw * jac[(i, j)];
+            }
+            for j in 0..n {
+                let (src, dst) = (w.jac.col_as_slice(j), w.a.col_as_slice_mut(j));
+                for i in row..row + dim {
+                    dst[i] = sw * src[i];
                 }
             }
             row += dim;
@@ -561,71 +642,49 @@ impl Hqp {
         if row != w.rows {
             return Err(SolveError::ShapeChanged { level: k, index: 0 });
         }
+        self.a_norm[k] = (0..n)
+            .map(|j| dot(w.a.col_as_slice(j), w.a.col_as_slice(j)))
+            .sum::<f64>()
+            .sqrt();
         Ok(())
     }
 
-    /// One level of the cascade: fills the QP, solves it (relaxing if
-    /// infeasible), accumulates qdot, keeps slack, shrinks the nullspace.
+    /// One level of the cascade: the unconstrained step if it satisfies
+    /// every row, otherwise the level QP (relaxed if infeasible); then
+    /// accumulates qdot, keeps slack and shrinks the nullspace.
     fn solve_level(&mut self, k: usize) {
         let n = self.dof;
         let rows = self.work[k].rows;
-        let active = self.work[k].active_rows;
-        let r = self.free;
-        // M = A_k Z and CZ = C Z (a copy while Z is still I).
+        let nz = self.free;
+        // M = A_k Z (a copy while Z is still I).
         if self.identity_nullspace {
             self.m_k
                 .as_mut()
                 .submatrix_mut(0, 0, rows, n)
                 .copy_from(self.work[k].a.as_ref());
-            self.cn
-                .as_mut()
-                .submatrix_mut(0, 0, active, n)
-                .copy_from(self.c_all.as_ref().submatrix(0, 0, active, n));
         } else {
-            let z = self.nullspace.as_ref().submatrix(0, 0, n, r);
             matmul(
-                self.m_k.as_mut().submatrix_mut(0, 0, rows, r),
+                self.m_k.as_mut().submatrix_mut(0, 0, rows, nz),
                 Accum::Replace,
                 self.work[k].a.as_ref(),
-                z,
-                1.0,
-                Par::Seq,
-            );
-            matmul(
-                self.cn.as_mut().submatrix_mut(0, 0, active, r),
-                Accum::Replace,
-                self.c_all.as_ref().submatrix(0, 0, active, n),
-                z,
+                MatRef::from_column_major_slice(&self.nullspace[..n * nz], n, nz),
                 1.0,
                 Par::Seq,
             );
         }
-        // Per row: C qdot_{k-1} and ||C_r Z||^2 (column by column: contiguous).
-        let (shift, cz2) = (&mut self.row_shift[..active], &mut self.row_cz2[..active]);
-        shift.fill(0.0);
-        cz2.fill(0.0);
-        for j in 0..n {
-            let qj = self.qdot[j];
-            for (s, c) in shift.iter_mut().zip(&self.c_all.col_as_slice(j)[..active]) {
-                *s += c * qj;
-            }
-        }
-        for j in 0..r {
-            for (s, c) in cz2.iter_mut().zip(&self.cn.col_as_slice(j)[..active]) {
-                *s += c * c;
-            }
-        }
-        let norm2 = sum_of_squares(self.m_k.as_ref().submatrix(0, 0, rows, r));
-        let a_norm = sum_of_squares(self.work[k].a.as_ref()).sqrt();
-        // residual at z = 0: r = A_k qdot_{k-1} - b_k
-        for i in 0..rows {
-            self.residual_scratch[i] = self.task_row_residual(k, i);
-        }
+        let norm2: f64 = (0..nz)
+            .map(|j| {
+                let c = &self.m_k.col_as_slice(j)[..rows];
+                dot(c, c)
+            })
+            .sum();
+        // Residual at z = 0: r = A_k qdot_{k-1} - b_k.
+        self.task_residual(k);
 
         // No freedom left for this level's tasks (A_k N_{k-1} = 0 up to the
         // rank tolerance): z = 0 is optimal unless the level's own rows need
         // motion.
-        let tol = self.settings.rank_tolerance * a_norm;
+        let tol = self.settings.rank_tolerance * self.a_norm[k];
         let no_freedom = norm2.sqrt() <= tol.max(self.settings.rank_floor);
         if no_freedom {
             // What is left of A_k N_{k-1} is rounding noise: scaling it up
@@ -638,7 +697,7 @@ impl Hqp {
         } else {
             1.0 / norm2
         };
-        if r == 0 || (no_freedom && self.work[k].own_rows == 0) {
+        if nz == 0 || (no_freedom && self.work[k].own_rows == 0) {
             // Nothing can move: the level's own rows keep the value they
             // have, violated or not.
             let violation = self.keep_own_rows(k);
@@ -655,6 +714,327 @@ impl Hqp {
             return;
         }
 
+        let (mode, status, iterations) =
+            if self.settings.active_set_shortcut && self.shortcut(k, scale) {
+                (Mode::Hard, LevelStatus::Optimal, 0)
+            } else {
+                self.solve_level_qp(k, scale)
+            };
+
+        // qdot_k = qdot_{k-1} + Z z ; keep the slack as relaxed bounds.
+        let mut max_slack: f64 = 0.0;
+        if status != LevelStatus::Failed {
+            for (q, s) in self.qdot.iter_mut().zip(&self.step) {
+                *q += s;
+            }
+            self.update_row_values();
+            // Keep exactly the violation this level's solution has on the
+            // rows it introduced with a slack: lower levels see
+            // [min(lo, C qdot_k), max(hi, C qdot_k)] as hard bounds.
+            for r in 0..self.row_info.len() {
+                let info = self.row_info[r];
+                if info.level != k || !mode.has_slack(info.soft.is_some()) {
+                    continue;
+                }
+                let v = self.row_val[r];
+                max_slack = max_slack.max(v - self.hi_all[r]).max(self.lo_all[r] - v);
+                self.relax_lo[r] = self.lo_all[r].min(v);
+                self.relax_hi[r] = self.hi_all[r].max(v);
+            }
+        }
+        let info = &mut self.info[k];
+        info.status = status;
+        info.iterations = iterations;
+        info.slack = max_slack;
+        // Active rows at this level's solution.
+        let active = self.work[k].active_rows;
+        for r in 0..self.row_info.len() {
+            let is_active = r < active && self.at_bound(r, self.row_val[r]);
+            self.info[k].active[r] = is_active;
+        }
+        self.remember_working_set(k, nz);
+        self.info[k].rank = self.shrink_nullspace(k);
+    }
+
+    /// Tries to solve level `k` without the QP backend. The level's QP
+    /// (hard mode) is strictly convex, so a point that satisfies its KKT
+    /// conditions is its optimum. Two working sets are tried: the empty one
+    /// (the unconstrained minimiser) and the rows that were at a bound at
+    /// this level on the previous tick. For a working set the
+    /// equality-constrained minimiser and its multipliers come from the
+    /// level's small factorisation ([`Self::factor_level`]); they are
+    /// accepted when every multiplier has the right sign and every other row
+    /// holds (strictly: inherited rows no worse than they are). Leaves the
+    /// step in `step` on success.
+    fn shortcut(&mut self, k: usize, scale: f64) -> bool {
+        if !self.factor_level(k, scale) {
+            return false;
+        }
+        if self.check_working_set(k, 0) {
+            return true;
+        }
+        let w = self.work[k].guess.len();
+        w > 0 && self.check_working_set(k, w)
+    }
+
+    /// Factorises the level's Hessian `H = M^T M + mu I` (`M = A_k Z`,
+    /// `mu = damping / scale`: the level QP's Hessian divided by `scale`) in
+    /// the smaller of its two forms, and computes the unconstrained
+    /// minimiser `z_u = -H^{-1} M^T r` into `qp_z`:
+    /// * `rows <= free`: `G = M M^T + mu I` (`rows x rows`), and
+    ///   `z_u = -M^T G^{-1} r`;
+    /// * otherwise `G = H` itself (`free x free`).
+    fn factor_level(&mut self, k: usize, scale: f64) -> bool {
+        let nz = self.free;
+        let rows = self.work[k].rows;
+        let mu = self.settings.damping / scale;
+        let res = &self.residual_scratch[..rows];
+        let z = &mut self.qp_z[..nz];
+        if rows <= nz {
+            // Lower triangle of G, column b += M_bj M[b.., j].
+            let g = &mut self.gram[..rows * rows];
+            g.fill(0.0);
+            for j in 0..nz {
+                let col = &self.m_k.col_as_slice(j)[..rows];
+                for b in 0..rows {
+                    if col[b] != 0.0 {
+                        axpy(col[b], &col[b..], &mut g[b + b * rows..(b + 1) * rows]);
+                    }
+                }
+            }
+            for a in 0..rows {
+                g[a + a * rows] += mu;
+            }
+            if cholesky(g, rows, PIVOT_TOL).is_err() {
+                return false;
+            }
+            let y = &mut self.gram_rhs[..rows];
+            for (y, r) in y.iter_mut().zip(res) {
+                *y = -r;
+            }
+            cholesky_solve(g, rows, y);
+            for (j, zj) in z.iter_mut().enumerate() {
+                *zj = dot(&self.m_k.col_as_slice(j)[..rows], y);
+            }
+        } else {
+            let g = &mut self.gram[..nz * nz];
+            for b in 0..nz {
+                let cb = &self.m_k.col_as_slice(b)[..rows];
+                for a in b..nz {
+                    g[a + b * nz] = dot(&self.m_k.col_as_slice(a)[..rows], cb);
+                }
+                g[b + b * nz] += mu;
+                z[b] = -dot(cb, res);
+            }
+            if cholesky(g, nz, PIVOT_TOL).is_err() {
+                return false;
+            }
+            cholesky_solve(g, nz, z);
+        }
+        self.level_mu = mu;
+        true
+    }
+
+    /// The bounds row `r` has at level `k` on `C_r qdot`: its relaxed
+    /// bounds, widened to include the current value for rows inherited from
+    /// a higher level (they hold there up to rounding).
+    fn level_bounds(&self, k: usize, r: usize) -> (f64, f64) {
+        let (lo, hi) = (self.relax_lo[r], self.relax_hi[r]);
+        if self.row_info[r].level < k {
+            let now = self.row_val[r];
+            (lo.min(now), hi.max(now))
+        } else {
+            (lo, hi)
+        }
+    }
+
+    /// Checks the first `w` rows of level `k`'s guessed working set (each
+    /// held at the bound of its side) by the KKT conditions, see
+    /// [`Self::shortcut`]. With the normals `c_i = Z^T C_i^T` of the set,
+    /// `U = H^{-1} [c_i]` and `S = [c_i]^T U`, the minimiser on the set is
+    /// `z = z_u + U nu` with `S nu = t - [c_i]^T z_u` (`t` the targets
+    /// relative to the current row values); `nu_i` is the multiplier times
+    /// the side (`+1` lower, `-1` upper, `0` equality).
+    fn check_working_set(&mut self, k: usize, w: usize) -> bool {
+        let (n, nz) = (self.dof, self.free);
+        let rows = self.work[k].rows;
+        for i in 0..w {
+            let (r, side) = self.work[k].guess[i];
+            let (lo, hi) = self.level_bounds(k, r);
+            let target = if side > 0.0 || lo == hi { lo } else { hi };
+            if !target.is_finite()
+                || (self.row_info[r].level == k && self.row_info[r].soft.is_some())
+            {
+                return false;
+            }
+            self.kkt_t[i] = target - self.row_val[r];
+            self.kkt_rhs[i] = self.kkt_t[i];
+        }
+        // Normals in the level's coordinates, and the right-hand side.
+        for i in 0..w {
+            let r = self.work[k].guess[i].0;
+            let c = &mut self.kkt_c[i * nz..(i + 1) * nz];
+            match self.row_info[r].joint {
+                Some(j) => {
+                    for (col, cc) in c.iter_mut().enumerate() {
+                        *cc = self.nullspace[j + col * n];
+                    }
+                }
+                None => {
+                    let row = &self.c_rows[r * n..(r + 1) * n];
+                    for (col, cc) in c.iter_mut().enumerate() {
+                        *cc = dot(row, &self.nullspace[col * n..(col + 1) * n]);
+                    }
+                }
+            }
+            self.kkt_rhs[i] -= dot(c, &self.qp_z[..nz]);
+        }
+        // U = H^{-1} C_W^T, S = C_W U (lower triangle), nu = S^{-1} rhs.
+        self.kkt_u[..w * nz].copy_from_slice(&self.kkt_c[..w * nz]);
+        for i in 0..w {
+            h_inverse(
+                &self.m_k,
+                &self.gram,
+                self.level_mu,
+                rows,
+                &mut self.gram_rhs,
+                &mut self.kkt_u[i * nz..(i + 1) * nz],
+            );
+        }
+        let s = &mut self.kkt_s[..w * w];
+        for b in 0..w {
+            for a in b..w {
+                s[a + b * w] = dot(
+                    &self.kkt_c[a * nz..(a + 1) * nz],
+                    &self.kkt_u[b * nz..(b + 1) * nz],
+                );
+            }
+        }
+        if cholesky(s, w, PIVOT_TOL).is_err() {
+            return false;
+        }
+        let nu = &mut self.kkt_rhs[..w];
+        cholesky_solve(s, w, nu);
+        let x = &mut self.qp_x[..nz];
+        x.copy_from_slice(&self.qp_z[..nz]);
+        for (i, &nui) in nu.iter().enumerate() {
+            axpy(nui, &self.kkt_u[i * nz..(i + 1) * nz], x);
+        }
+        if w > 0 {
+            // One step of iterative refinement on the working rows: with
+            // `mu` small, `U` is large along the nullspace of `M`, and the
+            // first solve meets the targets only to about `eps / mu`.
+            let e = &mut self.kkt_e[..w];
+            for (i, ei) in e.iter_mut().enumerate() {
+                *ei = self.kkt_t[i] - dot(&self.kkt_c[i * nz..(i + 1) * nz], x);
+            }
+            cholesky_solve(s, w, e);
+            for (i, &ei) in e.iter().enumerate() {
+                nu[i] += ei;
+                axpy(ei, &self.kkt_u[i * nz..(i + 1) * nz], x);
+            }
+        }
+        let wrong_sign = |i: usize| {
+            let lambda = self.work[k].guess[i].1 * nu[i];
+            lambda < 0.0 || lambda.is_nan()
+        };
+        if (0..w).any(wrong_sign) {
+            return false;
+        }
+        // The working rows must sit at their bounds (to rounding), every
+        // other row must hold.
+        self.set_step_from_qp_x();
+        let step_norm = norm2(&self.step);
+        let set = &self.work[k].guess[..w];
+        for r in 0..self.work[k].active_rows {
+            let d = match self.row_info[r].joint {
+                Some(i) => self.step[i],
+                None => dot(&self.c_rows[r * n..(r + 1) * n], &self.step),
+            };
+            let (lo, hi) = self.level_bounds(k, r);
+            let v = self.row_val[r] + d;
+            let slack = if set.iter().any(|&(s, _)| s == r) {
+                let b = if lo.is_finite() { lo.abs() } else { 0.0 }.max(if hi.is_finite() {
+                    hi.abs()
+                } else {
+                    0.0
+                });
+                WORKING_ROW_TOL * (b + self.row_c2[r].sqrt() * step_norm)
+            } else {
+                0.0
+            };
+            if !(v >= lo - slack && v <= hi + slack) {
+                return false;
+            }
+        }
+        true
+    }
+
+    /// Remembers the rows at a bound in level `k`'s solution (at most `nz`,
+    /// one per joint, no own soft rows) as the next tick's working-set
+    /// guess.
+    fn remember_working_set(&mut self, k: usize, nz: usize) {
+        let mut guess = std::mem::take(&mut self.work[k].guess);
+        guess.clear();
+        self.joint_row.fill(None);
+        let tol = self.settings.active_tolerance;
+        for r in 0..self.work[k].active_rows {
+            if guess.len() == nz.min(guess.capacity()) {
+                break;
+            }
+            let info = self.row_info[r];
+            let v = self.row_val[r];
+            if (info.level == k && info.soft.is_some()) || !self.at_bound(r, v) {
+                continue;
+            }
+            if let Some(i) = info.joint {
+                if self.joint_row[i].is_some() {
+                    continue;
+                }
+                self.joint_row[i] = Some(r);
+            }
+            let hi = self.relax_hi[r];
+            let side = if v >= hi - tol * (1.0 + hi.abs()) {
+                -1.0
+            } else {
+                1.0
+            };
+            guess.push((r, side));
+        }
+        self.work[k].guess = guess;
+    }
+
+    /// `step = Z z` with `z = qp_x[..free]`.
+    fn set_step_from_qp_x(&mut self) {
+        let (n, nz) = (self.dof, self.free);
+        let z = &self.qp_x[..nz];
+        if self.identity_nullspace {
+            self.step.copy_from_slice(z);
+        } else {
+            self.step.fill(0.0);
+            for (j, &zj) in z.iter().enumerate() {
+                axpy(zj, &self.nullspace[j * n..(j + 1) * n], &mut self.step);
+            }
+        }
+    }
+
+    /// `row_val = C qdot` for every row.
+    fn update_row_values(&mut self) {
+        let n = self.dof;
+        for (r, info) in self.row_info.iter().enumerate() {
+            self.row_val[r] = match info.joint {
+                Some(i) => self.qdot[i],
+                None => dot(&self.c_rows[r * n..(r + 1) * n], &self.qdot),
+            };
+        }
+    }
+
+    /// Level `k` through the QP backend: soft rows first as hard rows, then
+    /// with slacks if one ends at a bound, then elastic if infeasible.
+    /// Leaves the step in `step`; returns the mode of the final solve, the
+    /// level's status and the iterations.
+    fn solve_level_qp(&mut self, k: usize, scale: f64) -> (Mode, LevelStatus, u32) {
+        self.project_rows(k);
         // Soft rows first as hard rows: if none of them ends at a bound, that
         // is also the soft problem's optimum (zero slack, zero multiplier);
         // otherwise solve again with the slacks.
@@ -690,40 +1070,34 @@ impl Hqp {
                 QpStatus::Infeasible | QpStatus::NumericalError => LevelStatus::Failed,
             };
         }
-
-        // qdot_k = qdot_{k-1} + N z ; keep the slack as relaxed bounds.
-        let mut max_slack: f64 = 0.0;
         if status != LevelStatus::Failed {
-            for j in 0..r {
-                let zj = self.qp_x[j];
-                for i in 0..n {
-                    self.qdot[i] += self.nullspace[(i, j)] * zj;
-                }
-            }
-            // Keep exactly the violation this level's solution has on the
-            // rows it introduced with a slack: lower levels see
-            // [min(lo, C qdot_k), max(hi, C qdot_k)] as hard bounds.
-            for r in 0..self.row_info.len() {
-                let info = self.row_info[r];
-                if info.level != k || !mode.has_slack(info.soft.is_some()) {
-                    continue;
-                }
-                let v = self.row_value(r);
-                max_slack = max_slack.max(v - self.hi_all[r]).max(self.lo_all[r] - v);
-                self.relax_lo[r] = self.lo_all[r].min(v);
-                self.relax_hi[r] = self.hi_all[r].max(v);
+            self.set_step_from_qp_x();
+        }
+        (mode, status, iterations)
+    }
+
+    /// `C Z` for the rows active at level `k` (joint-bound rows are rows of
+    /// `Z`) and their squared norms.
+    fn project_rows(&mut self, k: usize) {
+        let (n, nz) = (self.dof, self.free);
+        let active = self.work[k].active_rows;
+        for j in 0..nz {
+            let zc = &self.nullspace[j * n..(j + 1) * n];
+            let out = &mut self.cn.col_as_slice_mut(j)[..active];
+            for (r, o) in out.iter_mut().enumerate() {
+                *o = match self.row_info[r].joint {
+                    Some(i) => zc[i],
+                    None => dot(&self.c_rows[r * n..(r + 1) * n], zc),
+                };
             }
         }
-        let info = &mut self.info[k];
-        info.status = status;
-        info.iterations = iterations;
-        info.slack = max_slack;
-        // Active rows at this level's solution.
-        for r in 0..self.row_info.len() {
-            let is_active = r < active && self.at_bound(r, self.row_value(r));
-            self.info[k].active[r] = is_active;
+        let cz2 = &mut self.row_cz2[..active];
+        cz2.fill(0.0);
+        for j in 0..nz {
+            for (s, c) in cz2.iter_mut().zip(&self.cn.col_as_slice(j)[..active]) {
+                *s += c * c;
+            }
         }
-        self.info[k].rank = self.shrink_nullspace(k);
     }
 
     /// Whether row value `v` of row `r` sits at one of its (relaxed) bounds.
@@ -741,7 +1115,7 @@ impl Hqp {
             if info.level != k || info.soft.is_none() {
                 return false;
             }
-            let v = self.row_shift[r]
+            let v = self.row_val[r]
                 + (0..self.free)
                     .map(|j| self.cn[(r, j)] * self.qp_x[j])
                     .sum::<f64>();
@@ -750,13 +1124,18 @@ impl Hqp {
     }
 
     /// Fills the level QP into the buffers and calls the backend.
+    ///
+    /// Only rows that constrain `z` become QP rows: a plain joint bound is a
+    /// box on `z_i` while `Z = I`; several joint-bound rows on the same joint
+    /// share one row; a row with no finite bound, or whose normal has no
+    /// component in the remaining freedom, is left out (after checking that
+    /// it holds).
     fn solve_qp(&mut self, k: usize, scale: f64, mode: Mode) -> super::qp::QpOutcome {
         let nz = self.free;
         let rows = self.work[k].rows;
         let active = self.work[k].active_rows;
         let slacks = mode.slacks(self.work[k].own_soft, self.work[k].own_rows);
         let nx = nz + slacks;
-        let mq = active + slacks;
         // H = [M^T M * scale + damping I, 0; 0, diag(rho * scale)]
         let h = &mut self.qp_h[..nx * nx];
         h.fill(0.0);
@@ -774,20 +1153,19 @@ impl Hqp {
             // g = [M^T r * scale; 0]
             g[j] = scale * dot(mj, res);
         }
-        let c = &mut self.qp_c[..mq * nx];
-        c.fill(0.0);
-        let (lo, hi) = (&mut self.qp_lo[..mq], &mut self.qp_hi[..mq]);
         let (xlo, xhi) = (&mut self.qp_xlo[..nx], &mut self.qp_xhi[..nx]);
         xlo[..nz].fill(f64::NEG_INFINITY);
         xhi[..nz].fill(f64::INFINITY);
         xlo[nz..].fill(0.0);
         xhi[nz..].fill(f64::INFINITY);
+        // Pass 1: which rows, with which bounds.
+        let mut mq = 0;
         let mut s = 0; // slack index
         let mut own_row_infeasible = false;
         self.joint_row.fill(None);
         for r in 0..active {
             let info = self.row_info[r];
-            let shift = self.row_shift[r];
+            let shift = self.row_val[r];
             // A row whose normal lies in the span of the higher levels'
             // Jacobians cannot be changed by this level.
             let frozen =
@@ -803,36 +1181,31 @@ impl Hqp {
                 }
                 if frozen {
                     own_row_infeasible |= l > 0.0 || u < 0.0;
-                    (l, u) = (f64::NEG_INFINITY, f64::INFINITY);
                 } else if let (Some(i), true) = (info.joint, self.identity_nullspace) {
-                    // A plain joint bound while N = I: a box on z_i, no row.
+                    // A plain joint bound while Z = I: a box on z_i, no row.
                     xlo[i] = xlo[i].max(l);
                     xhi[i] = xhi[i].min(u);
-                    (l, u) = (f64::NEG_INFINITY, f64::INFINITY);
-                } else if let Some(i) = info.joint {
+                } else if l == f64::NEG_INFINITY && u == f64::INFINITY {
+                    // Nothing to hold.
+                } else if let Some(carrier) = info.joint.and_then(|i| self.joint_row[i]) {
                     // Rows of several joint-bound constraints on joint i are
-                    // the same row (N_{k-1} e_i): one row carries their
+                    // the same row (Z^T e_i): one row carries their
                     // intersected bounds.
-                    match self.joint_row[i] {
-                        None => {
-                            self.joint_row[i] = Some(r);
-                            for j in 0..nz {
-                                c[r + j * mq] = self.cn[(r, j)];
-                            }
-                        }
-                        Some(carrier) => {
-                            lo[carrier] = lo[carrier].max(l);
-                            hi[carrier] = hi[carrier].min(u);
-                            (l, u) = (f64::NEG_INFINITY, f64::INFINITY);
-                        }
-                    }
+                    self.qp_lo[carrier] = self.qp_lo[carrier].max(l);
+                    self.qp_hi[carrier] = self.qp_hi[carrier].min(u);
                 } else {
-                    for j in 0..nz {
-                        c[r + j * mq] = self.cn[(r, j)];
+                    if let Some(i) = info.joint {
+                        self.joint_row[i] = Some(mq);
                     }
+                    self.qp_rows[mq] = QpRow {
+                        source: r,
+                        slack: None,
+                        frozen: false,
+                    };
+                    self.qp_lo[mq] = l;
+                    self.qp_hi[mq] = u;
+                    mq += 1;
                 }
-                lo[r] = l;
-                hi[r] = u;
                 continue;
             }
             let weight = if mode == Mode::Elastic && info.soft.is_none() {
@@ -842,29 +1215,53 @@ impl Hqp {
             };
             let col = nz + s;
             h[col + col * nx] = weight;
-            // Row r: C N z - w <= hi - shift ; extra row: C N z + w >= lo - shift
-            let extra = active + s;
-            if !frozen {
-                for j in 0..nz {
-                    c[r + j * mq] = self.cn[(r, j)];
-                    c[extra + j * mq] = self.cn[(r, j)];
-                }
+            // C Z z - w <= hi - shift ; C Z z + w >= lo - shift
+            let (l, u) = (self.lo_all[r] - shift, self.hi_all[r] - shift);
+            if u < f64::INFINITY {
+                self.qp_rows[mq] = QpRow {
+                    source: r,
+                    slack: Some((col, -1.0)),
+                    frozen,
+                };
+                (self.qp_lo[mq], self.qp_hi[mq]) = (f64::NEG_INFINITY, u);
+                mq += 1;
             }
-            c[r + col * mq] = -1.0;
-            c[extra + col * mq] = 1.0;
-            lo[r] = f64::NEG_INFINITY;
-            hi[r] = self.hi_all[r] - shift;
-            lo[extra] = self.lo_all[r] - shift;
-            hi[extra] = f64::INFINITY;
+            if l > f64::NEG_INFINITY {
+                self.qp_rows[mq] = QpRow {
+                    source: r,
+                    slack: Some((col, 1.0)),
+                    frozen,
+                };
+                (self.qp_lo[mq], self.qp_hi[mq]) = (l, f64::INFINITY);
+                mq += 1;
+            }
             s += 1;
         }
         debug_assert_eq!(s, slacks);
+        let (lo, hi) = (&self.qp_lo[..mq], &self.qp_hi[..mq]);
         if own_row_infeasible || (0..nz).any(|i| xlo[i] > xhi[i]) || (0..mq).any(|r| lo[r] > hi[r])
         {
             return super::qp::QpOutcome {
                 status: QpStatus::Infeasible,
                 iterations: 0,
             };
+        }
+        // Pass 2: the rows' coefficients, column-major mq x nx.
+        let c = &mut self.qp_c[..mq * nx];
+        c.fill(0.0);
+        for j in 0..nz {
+            let cn = self.cn.col_as_slice(j);
+            let out = &mut c[j * mq..(j + 1) * mq];
+            for (o, row) in out.iter_mut().zip(&self.qp_rows[..mq]) {
+                if !row.frozen {
+                    *o = cn[row.source];
+                }
+            }
+        }
+        for (q, row) in self.qp_rows[..mq].iter().enumerate() {
+            if let Some((col, coefficient)) = row.slack {
+                c[q + col * mq] = coefficient;
+            }
         }
         let qp = DenseQp {
             n: nx,
@@ -888,7 +1285,7 @@ impl Hqp {
             if self.row_info[r].level != k {
                 continue;
             }
-            let v = self.row_value(r);
+            let v = self.row_val[r];
             worst = worst.max(v - self.hi_all[r]).max(self.lo_all[r] - v);
             self.relax_lo[r] = self.lo_all[r].min(v);
             self.relax_hi[r] = self.hi_all[r].max(v);
@@ -915,24 +1312,20 @@ impl Hqp {
         }
         // W = M^T, column-major nz x rows.
         let w = &mut self.qr_w;
-        for c in 0..rows {
-            for i in 0..nz {
-                w[i + c * nz] = self.m_k[(c, i)];
+        for i in 0..nz {
+            let col = self.m_k.col_as_slice(i);
+            for c in 0..rows {
+                w[i + c * nz] = col[c];
             }
         }
-        let col_norm2 = |w: &[f64], c: usize, from: usize| {
-            w[c * nz + from..(c + 1) * nz]
-                .iter()
-                .map(|v| v * v)
-                .sum::<f64>()
-        };
         let mut rank = 0;
         let mut threshold = self.settings.rank_floor;
         for t in 0..rows.min(nz) {
             // Pivot: the remaining column of largest norm (rows t..nz).
             let (mut p, mut best) = (t, -1.0);
             for c in t..rows {
-                let v = col_norm2(w, c, t);
+                let tail = &w[c * nz + t..(c + 1) * nz];
+                let v = dot(tail, tail);
                 if v > best {
                     (p, best) = (c, v);
                 }
@@ -955,67 +1348,59 @@ impl Hqp {
             v[t..].copy_from_slice(&w[t + t * nz..(t + 1) * nz]);
             let alpha = if v[t] >= 0.0 { -norm } else { norm };
             v[t] -= alpha;
-            let vtv: f64 = v[t..].iter().map(|x| x * x).sum();
+            let vtv = dot(&v[t..], &v[t..]);
             self.qr_beta[rank] = if vtv > 0.0 { 2.0 / vtv } else { 0.0 };
             let beta = self.qr_beta[rank];
             // Apply to the remaining columns of W.
             for c in t..rows {
-                let col = &mut w[c * nz..(c + 1) * nz];
-                let d: f64 = (t..nz).map(|i| v[i] * col[i]).sum();
-                for i in t..nz {
-                    col[i] -= beta * d * v[i];
-                }
+                let col = &mut w[c * nz + t..(c + 1) * nz];
+                let d = dot(&v[t..], col);
+                axpy(-beta * d, &v[t..], col);
             }
             rank += 1;
         }
         if rank == 0 {
             return 0;
         }
-        // Z <- Z H_1 ... H_rank (each H = I - beta v v^T, from the right).
+        // Z <- Z H_1 ... H_rank, each H = I - beta v v^T from the right:
+        // u = Z v, then Z_j -= beta v_j u (column operations only).
+        let z = &mut self.nullspace;
         for h in 0..rank {
             let v = &self.qr_v[h * nz..(h + 1) * nz];
             let beta = self.qr_beta[h];
-            for i in 0..n {
-                let d: f64 = (h..nz).map(|j| self.nullspace[(i, j)] * v[j]).sum();
-                for j in h..nz {
-                    self.nullspace[(i, j)] -= beta * d * v[j];
-                }
+            let u = &mut self.scratch;
+            u.fill(0.0);
+            for j in h..nz {
+                axpy(v[j], &z[j * n..(j + 1) * n], u);
+            }
+            for j in h..nz {
+                axpy(-beta * v[j], u, &mut z[j * n..(j + 1) * n]);
             }
         }
         // Keep columns rank..nz.
         let keep = nz - rank;
-        for c in 0..keep {
-            for i in 0..n {
-                self.nullspace[(i, c)] = self.nullspace[(i, c + rank)];
-            }
-        }
+        z.copy_within(rank * n..nz * n, 0);
         self.free = keep;
         self.identity_nullspace = false;
         rank
     }
 
-    /// `||A_k qdot - b_k||` at the current `qdot`.
-    fn residual(&self, k: usize) -> f64 {
-        (0..self.work[k].rows)
-            .map(|i| self.task_row_residual(k, i).powi(2))
-            .sum::<f64>()
-            .sqrt()
-    }
-
-    /// Row `i` of `A_k qdot - b_k` at the current `qdot`.
-    fn task_row_residual(&self, k: usize, i: usize) -> f64 {
+    /// `residual_scratch = A_k qdot - b_k` at the current `qdot`.
+    fn task_residual(&mut self, k: usize) {
         let w = &self.work[k];
-        (0..self.dof)
-            .map(|j| w.a[(i, j)] * self.qdot[j])
-            .sum::<f64>()
-            - w.b[i]
+        let res = &mut self.residual_scratch[..w.rows];
+        for (r, b) in res.iter_mut().zip(&w.b) {
+            *r = -b;
+        }
+        for j in 0..self.dof {
+            axpy(self.qdot[j], w.a.col_as_slice(j), res);
+        }
     }
 
-    /// Constraint row `r` times the current `qdot`.
-    fn row_value(&self, r: usize) -> f64 {
-        (0..self.dof)
-            .map(|j| self.c_all[(r, j)] * self.qdot[j])
-            .sum()
+    /// `||A_k qdot - b_k||` at the current `qdot`.
+    fn residual(&mut self, k: usize) -> f64 {
+        self.task_residual(k);
+        norm2(&self.residual_scratch[..self.work[k].rows])
     }
 }
 
@@ -1058,20 +1443,34 @@ impl Mode {
     }
 }
 
-fn dot(a: &[f64], b: &[f64]) -> f64 {
-    a.iter().zip(b).map(|(x, y)| x * y).sum()
-}
+/// A Cholesky pivot must exceed this times its diagonal entry.
+const PIVOT_TOL: f64 = 4.0 * f64::EPSILON;
 
-/// Sum of the squared entries (plain loop: faer's overflow-safe norms cost
-/// more than the rest of a small level).
-fn sum_of_squares(m: faer::MatRef<'_, f64>) -> f64 {
-    let mut s = 0.0;
-    for j in 0..m.ncols() {
-        for i in 0..m.nrows() {
-            s += m[(i, j)] * m[(i, j)];
+/// How far (relative to the bound and `||C_r|| ||step||`) a row of a
+/// guessed working set may miss its bound in the shortcut's solution before
+/// the level is handed to the QP (which meets its rows to its own,
+/// looser, feasibility tolerance).
+const WORKING_ROW_TOL: f64 = 1e-12;
+
+/// `v <- H^{-1} v` with the factor `gram` of [`Hqp::factor_level`]; in the
+/// `rows <= len(v)` form by the Woodbury identity
+/// `H^{-1} = (I - M^T G^{-1} M) / mu`.
+fn h_inverse(m: &Mat<f64>, gram: &[f64], mu: f64, rows: usize, t: &mut [f64], v: &mut [f64]) {
+    let nz = v.len();
+    if rows <= nz {
+        let t = &mut t[..rows];
+        t.fill(0.0);
+        for (j, &vj) in v.iter().enumerate() {
+            axpy(vj, &m.col_as_slice(j)[..rows], t);
         }
+        cholesky_solve(&gram[..rows * rows], rows, t);
+        let inv_mu = 1.0 / mu;
+        for (j, vj) in v.iter_mut().enumerate() {
+            *vj = (*vj - dot(&m.col_as_slice(j)[..rows], t)) * inv_mu;
+        }
+    } else {
+        cholesky_solve(&gram[..nz * nz], nz, v);
     }
-    s
 }
 
 fn check_len(actual: usize, expected: usize) -> Result<(), SolveError> {

@@ -38,6 +38,20 @@
 //! * **Slack.** See [`crate::constraints`]: soft rows get a slack at the level
 //!   that introduces them; the slack used there is kept as a relaxed hard
 //!   bound at every lower level, so no lower level can increase a violation.
+//! * **Working-set shortcut.** Most ticks of a control loop have the same
+//!   rows at a bound as the tick before (often none). Each level therefore
+//!   first factorises its Hessian `M^T M + mu I` (`M = A_k Z_{k-1}`) in its
+//!   small form, `M M^T + mu I` when the level has fewer rows than freedom,
+//!   and checks two working sets by the KKT conditions: the empty one (the
+//!   unconstrained minimiser) and the rows that were at a bound at this
+//!   level on the previous tick. A set whose equality-constrained minimiser
+//!   has multipliers of the right sign and satisfies every other row
+//!   (strictly; inherited rows no worse than they are) is the level QP's
+//!   optimum, since the QP is strictly convex; then no QP is formed.
+//!   Otherwise the level goes to the QP backend. Soft rows of the level
+//!   itself never enter a guessed set (with a slack they might prefer to be
+//!   violated), so such levels go to the backend whenever a soft row is at
+//!   its bound. [`HqpSettings::active_set_shortcut`] turns this off.
 //! * **Infeasibility.** If the hard rows introduced at a level have no common
 //!   point with what the levels above fixed, the level is solved again with
 //!   every row it introduces relaxed by a slack of weight
@@ -47,6 +61,7 @@
 mod clarabel_backend;
 pub mod dense_qp;
 mod hqp;
+mod kernels;
 #[cfg(feature = "osqp")]
 mod osqp_backend;
 mod qp;
@@ -109,6 +124,12 @@ pub struct HqpSettings {
     /// The inner QP solver. Default: [`BackendKind::DenseActiveSet`] with
     /// warm start.
     pub backend: BackendKind,
+    /// Check each level's unconstrained minimiser and its previous working
+    /// set by the KKT conditions before calling the QP backend (see the
+    /// module docs). The answer is the same either way, up to rounding;
+    /// turn it off to have the backend solve every level, e.g. to compare
+    /// backends on the QPs themselves. Default `true`.
+    pub active_set_shortcut: bool,
 }
 
 impl Default for HqpSettings {
@@ -120,6 +141,7 @@ impl Default for HqpSettings {
             relaxation_weight: 1e6,
             active_tolerance: 1e-7,
             backend: BackendKind::default(),
+            active_set_shortcut: true,
         }
     }
 }

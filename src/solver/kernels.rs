@@ -1,0 +1,125 @@
+//! Small dense kernels on column-major slices, shared by the hierarchy and
+//! the dense QP solver. Written as plain slice loops: for the few rows and
+//! columns of an arm-sized problem, the bounds-checked element indexing of a
+//! general matrix type costs more than the arithmetic.
+
+/// Dot product of two equally long slices (four partial sums, so that the
+/// compiler can vectorise).
+pub(crate) fn dot(a: &[f64], b: &[f64]) -> f64 {
+    let len = a.len().min(b.len());
+    let (a, b) = (&a[..len], &b[..len]);
+    let mut acc = [0.0f64; 4];
+    let (ca, cb) = (a.chunks_exact(4), b.chunks_exact(4));
+    let (ra, rb) = (ca.remainder(), cb.remainder());
+    for (x, y) in ca.zip(cb) {
+        for t in 0..4 {
+            acc[t] += x[t] * y[t];
+        }
+    }
+    let tail: f64 = ra.iter().zip(rb).map(|(x, y)| x * y).sum();
+    (acc[0] + acc[2]) + (acc[1] + acc[3]) + tail
+}
+
+/// `y <- y + alpha x`.
+pub(crate) fn axpy(alpha: f64, x: &[f64], y: &mut [f64]) {
+    for (yi, xi) in y.iter_mut().zip(x) {
+        *yi += alpha * xi;
+    }
+}
+
+/// Euclidean norm (plain: the values here are far from overflow).
+pub(crate) fn norm2(x: &[f64]) -> f64 {
+    dot(x, x).sqrt()
+}
+
+/// In-place Cholesky `A = L L^T` of the `n x n` column-major `a` (lower
+/// triangle read and overwritten with `L`; the strict upper triangle is left
+/// alone). Fails with the column `j` whose pivot `d_j` is not above
+/// `pivot_tol * A_jj`, i.e. when `A` is not (numerically) positive definite.
+pub(crate) fn cholesky(a: &mut [f64], n: usize, pivot_tol: f64) -> Result<(), usize> {
+    // Left-looking, column by column: L[j.., j] = A[j.., j] - sum_k L[j, k] L[j.., k].
+    for jc in 0..n {
+        let (done, rest) = a.split_at_mut(jc * n);
+        let col = &mut rest[jc..n];
+        let ajj = col[0];
+        for k in 0..jc {
+            let ljk = done[jc + k * n];
+            if ljk != 0.0 {
+                axpy(-ljk, &done[jc + k * n..(k + 1) * n], col);
+            }
+        }
+        let djj = col[0];
+        if !(ajj > 0.0 && djj > pivot_tol * ajj) {
+            return Err(jc);
+        }
+        let ljj = djj.sqrt();
+        col[0] = ljj;
+        let inv = 1.0 / ljj;
+        for v in &mut col[1..] {
+            *v *= inv;
+        }
+    }
+    Ok(())
+}
+
+/// Solves `L L^T x = b` in place (`b` becomes `x`), with `l` from
+/// [`cholesky`].
+pub(crate) fn cholesky_solve(l: &[f64], n: usize, b: &mut [f64]) {
+    // Forward: L y = b (column-oriented).
+    for k in 0..n {
+        b[k] /= l[k + k * n];
+        let (head, tail) = b.split_at_mut(k + 1);
+        axpy(
+            -head[k],
+            &l[k + 1 + k * n..(k + 1) * n],
+            &mut tail[..n - k - 1],
+        );
+    }
+    // Backward: L^T x = y (row-oriented on L^T = column-oriented dots on L).
+    for i in (0..n).rev() {
+        let s = b[i] - dot(&l[i + 1 + i * n..(i + 1) * n], &b[i + 1..n]);
+        b[i] = s / l[i + i * n];
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn cholesky_solves_a_small_spd_system() {
+        // A = [4 2 0; 2 5 1; 0 1 3], x = [1, -2, 3] -> b = A x.
+        let a0 = [4.0, 2.0, 0.0, 2.0, 5.0, 1.0, 0.0, 1.0, 3.0];
+        let x = [1.0, -2.0, 3.0];
+        let mut b = [0.0; 3];
+        for i in 0..3 {
+            for j in 0..3 {
+                b[i] += a0[i + 3 * j] * x[j];
+            }
+        }
+        let mut a = a0;
+        assert_eq!(cholesky(&mut a, 3, 1e-15), Ok(()));
+        cholesky_solve(&a, 3, &mut b);
+        for i in 0..3 {
+            assert!((b[i] - x[i]).abs() < 1e-14, "{b:?}");
+        }
+    }
+
+    #[test]
+    fn cholesky_rejects_indefinite_matrices() {
+        let mut a = [1.0, 2.0, 2.0, 1.0];
+        assert_eq!(cholesky(&mut a, 2, 1e-15), Err(1));
+        let mut z = [0.0; 4];
+        assert_eq!(cholesky(&mut z, 2, 1e-15), Err(0));
+    }
+
+    #[test]
+    fn dot_and_axpy_cover_the_unrolled_tail() {
+        let a: Vec<f64> = (0..7).map(f64::from).collect();
+        assert_eq!(dot(&a, &a), 91.0);
+        let mut y = vec![1.0; 7];
+        axpy(2.0, &a, &mut y);
+        assert_eq!(y[6], 13.0);
+        assert_eq!(norm2(&[3.0, 4.0]), 5.0);
+    }
+}
