@@ -144,7 +144,7 @@ impl KinematicState {
         self.check_shape(&out, 6)?;
         let pose = &self.poses[frame.0];
         let p = pose.translation.vector;
-        let to_local = pose.rotation.inverse();
+        let to_local = pose.rotation.inverse().to_rotation_matrix();
         for j in 0..self.dof() {
             let (mut lin, mut ang) = if j < f.joints_before {
                 self.column(j, &p)
@@ -155,9 +155,9 @@ impl KinematicState {
                 lin = to_local * lin;
                 ang = to_local * ang;
             }
-            for r in 0..3 {
-                out[(r, j)] = lin[r];
-                out[(r + 3, j)] = ang[r];
+            let values = [lin.x, lin.y, lin.z, ang.x, ang.y, ang.z];
+            for (o, v) in out.as_mut().col_mut(j).iter_mut().zip(values) {
+                *o = v;
             }
         }
         Ok(())
@@ -183,9 +183,38 @@ impl KinematicState {
             } else {
                 Vector3::zeros()
             };
-            for r in 0..3 {
-                out[(r, j)] = lin[r];
+            for (o, v) in out.as_mut().col_mut(j).iter_mut().zip(lin.iter()) {
+                *o = *v;
             }
+        }
+        Ok(())
+    }
+
+    /// [`point_jacobian_into`](Self::point_jacobian_into) as one vector per
+    /// joint column (for the tasks' own scratch; `out.len()` must be the
+    /// number of joints).
+    pub(crate) fn point_jacobian_columns(
+        &self,
+        frame: FrameId,
+        point_in_frame: &Vector3<f64>,
+        out: &mut [Vector3<f64>],
+    ) -> Result<(), ModelError> {
+        let f = self.model.frame(frame)?;
+        if out.len() != self.dof() {
+            return Err(ModelError::OutputShape {
+                expected_rows: 3,
+                expected_cols: self.dof(),
+                rows: 3,
+                cols: out.len(),
+            });
+        }
+        let p = (self.poses[frame.0] * Point3::from(*point_in_frame)).coords;
+        for (j, col) in out.iter_mut().enumerate() {
+            *col = if j < f.joints_before {
+                self.column(j, &p).0
+            } else {
+                Vector3::zeros()
+            };
         }
         Ok(())
     }

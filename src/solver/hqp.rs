@@ -528,10 +528,13 @@ impl Hqp {
         self.row_val.fill(0.0);
         self.relax_lo.copy_from_slice(&self.lo_all);
         self.relax_hi.copy_from_slice(&self.hi_all);
+        // One clock reading per level boundary.
+        let mut start = Instant::now();
         for k in 0..self.levels.len() {
-            let start = Instant::now();
             self.solve_level(k);
-            self.info[k].time = start.elapsed();
+            let end = Instant::now();
+            self.info[k].time = end.duration_since(start);
+            start = end;
         }
         for k in 0..self.levels.len() {
             let residual = self.residual(k);
@@ -838,6 +841,7 @@ impl Hqp {
     /// The bounds row `r` has at level `k` on `C_r qdot`: its relaxed
     /// bounds, widened to include the current value for rows inherited from
     /// a higher level (they hold there up to rounding).
+    #[inline]
     fn level_bounds(&self, k: usize, r: usize) -> (f64, f64) {
         let (lo, hi) = (self.relax_lo[r], self.relax_hi[r]);
         if self.row_info[r].level < k {
@@ -984,7 +988,7 @@ impl Hqp {
             }
             let info = self.row_info[r];
             let v = self.row_val[r];
-            if (info.level == k && info.soft.is_some()) || !self.at_bound(r, v) {
+            if (info.level == k && info.soft.is_some()) || !self.info[k].active[r] {
                 continue;
             }
             if let Some(i) = info.joint {
@@ -1101,6 +1105,7 @@ impl Hqp {
     }
 
     /// Whether row value `v` of row `r` sits at one of its (relaxed) bounds.
+    #[inline]
     fn at_bound(&self, r: usize, v: f64) -> bool {
         let tol = self.settings.active_tolerance;
         let (lo, hi) = (self.relax_lo[r], self.relax_hi[r]);

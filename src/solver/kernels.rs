@@ -3,11 +3,20 @@
 //! columns of an arm-sized problem, the bounds-checked element indexing of a
 //! general matrix type costs more than the arithmetic.
 
-/// Dot product of two equally long slices (four partial sums, so that the
+/// Dot product of two equally long slices: a plain loop for the short
+/// vectors of an arm (up to 8), four partial sums beyond (so that the
 /// compiler can vectorise).
+#[inline]
 pub(crate) fn dot(a: &[f64], b: &[f64]) -> f64 {
     let len = a.len().min(b.len());
     let (a, b) = (&a[..len], &b[..len]);
+    if len <= 8 {
+        let mut s = 0.0;
+        for i in 0..len {
+            s += a[i] * b[i];
+        }
+        return s;
+    }
     let mut acc = [0.0f64; 4];
     let (ca, cb) = (a.chunks_exact(4), b.chunks_exact(4));
     let (ra, rb) = (ca.remainder(), cb.remainder());
@@ -21,6 +30,7 @@ pub(crate) fn dot(a: &[f64], b: &[f64]) -> f64 {
 }
 
 /// `y <- y + alpha x`.
+#[inline]
 pub(crate) fn axpy(alpha: f64, x: &[f64], y: &mut [f64]) {
     for (yi, xi) in y.iter_mut().zip(x) {
         *yi += alpha * xi;
@@ -28,6 +38,7 @@ pub(crate) fn axpy(alpha: f64, x: &[f64], y: &mut [f64]) {
 }
 
 /// Euclidean norm (plain: the values here are far from overflow).
+#[inline]
 pub(crate) fn norm2(x: &[f64]) -> f64 {
     dot(x, x).sqrt()
 }
@@ -64,6 +75,7 @@ pub(crate) fn cholesky(a: &mut [f64], n: usize, pivot_tol: f64) -> Result<(), us
 
 /// Solves `L L^T x = b` in place (`b` becomes `x`), with `l` from
 /// [`cholesky`].
+#[inline]
 pub(crate) fn cholesky_solve(l: &[f64], n: usize, b: &mut [f64]) {
     // Forward: L y = b (column-oriented).
     for k in 0..n {

@@ -1,7 +1,7 @@
-use faer::{Mat, MatMut};
+use faer::MatMut;
 use nalgebra::Vector3;
 
-use super::shaft::{ShaftJacobians, check_trocar, column};
+use super::shaft::{ShaftJacobians, check_trocar};
 use super::{Shaft, ShaftGeometry, Task, TaskError, TaskGains, gains_setters};
 use crate::model::{KinematicState, Model};
 
@@ -49,8 +49,8 @@ pub struct RcmTask {
     form: RcmForm,
     gains: TaskGains,
     jac: ShaftJacobians,
-    /// `dp_rcm/dq`, 3 x dof.
-    drcm: Mat<f64>,
+    /// `dp_rcm/dq`, one column per joint.
+    drcm: Vec<Vector3<f64>>,
     /// Last error direction of the scalar form.
     last_direction: Option<Vector3<f64>>,
     /// Reference axis of the orthogonal form.
@@ -78,7 +78,7 @@ impl RcmTask {
             form,
             gains: TaskGains::default(),
             jac: ShaftJacobians::new(model.dof()),
-            drcm: Mat::zeros(3, model.dof()),
+            drcm: vec![Vector3::zeros(); model.dof()],
             last_direction: None,
             reference: None,
         })
@@ -177,11 +177,8 @@ impl Task for RcmTask {
         let s = g.direction;
         let n = state.dof();
         // dp_rcm/dq = (I - s s^T) J_pre + (s p_r^T + lambda I) ds/dq
-        for j in 0..n {
-            let a = column(&self.jac.pre, j);
-            let d = column(&self.jac.ds, j);
-            let v = a - s * s.dot(&a) + s * g.to_trocar.dot(&d) + d * g.lambda;
-            super::shaft::set_column(&mut self.drcm, j, &v);
+        for ((v, a), d) in self.drcm.iter_mut().zip(&self.jac.pre).zip(&self.jac.ds) {
+            *v = a - s * s.dot(a) + s * g.to_trocar.dot(d) + d * g.lambda;
         }
         let e_v = g.rcm_error;
         match self.form {
@@ -189,7 +186,7 @@ impl Task for RcmTask {
                 error[..3].copy_from_slice(e_v.as_slice());
                 for j in 0..n {
                     for r in 0..3 {
-                        jacobian[(r, j)] = self.drcm[(r, j)];
+                        jacobian[(r, j)] = self.drcm[j][r];
                     }
                 }
             }
@@ -210,7 +207,7 @@ impl Task for RcmTask {
                 self.last_direction = Some(p_e);
                 error[0] = e;
                 for j in 0..n {
-                    jacobian[(0, j)] = p_e.dot(&column(&self.drcm, j));
+                    jacobian[(0, j)] = p_e.dot(&self.drcm[j]);
                 }
             }
             RcmForm::Orthogonal => {
@@ -222,12 +219,12 @@ impl Task for RcmTask {
                 error[0] = u1.dot(&e_v);
                 error[1] = u2.dot(&e_v);
                 for j in 0..n {
-                    let ds = column(&self.jac.ds, j);
+                    let ds = self.jac.ds[j];
                     // dv = -(s w^T + (s.w) I) ds ; du1 = (I - u1 u1^T) dv / |v|
                     let dv = -(s * w.dot(&ds) + ds * s.dot(&w));
                     let du1 = (dv - u1 * u1.dot(&dv)) / v_norm;
                     let du2 = ds.cross(&u1) + s.cross(&du1);
-                    let de = column(&self.drcm, j);
+                    let de = self.drcm[j];
                     jacobian[(0, j)] = u1.dot(&de) + e_v.dot(&du1);
                     jacobian[(1, j)] = u2.dot(&de) + e_v.dot(&du2);
                 }

@@ -21,7 +21,6 @@
 //! * `dp_rcm/dq = (I - s s^T) J_pre + (s p_r^T + lambda I) ds/dq` (eq. 2);
 //! * `dd_ins/dq = s^T J_post + (p_post - p_trocar)^T ds/dq`.
 
-use faer::Mat;
 use nalgebra::Vector3;
 
 use super::{TaskError, check_finite3};
@@ -133,20 +132,20 @@ impl Shaft {
 }
 
 /// Scratch Jacobians of a shaft: `J_pre`, `J_post` and `ds/dq` (3 x dof
-/// each), allocated once.
+/// each, one vector per joint column), allocated once.
 #[derive(Debug, Clone)]
 pub(crate) struct ShaftJacobians {
-    pub(crate) pre: Mat<f64>,
-    pub(crate) post: Mat<f64>,
-    pub(crate) ds: Mat<f64>,
+    pub(crate) pre: Vec<Vector3<f64>>,
+    pub(crate) post: Vec<Vector3<f64>>,
+    pub(crate) ds: Vec<Vector3<f64>>,
 }
 
 impl ShaftJacobians {
     pub(crate) fn new(dof: usize) -> Self {
         Self {
-            pre: Mat::zeros(3, dof),
-            post: Mat::zeros(3, dof),
-            ds: Mat::zeros(3, dof),
+            pre: vec![Vector3::zeros(); dof],
+            post: vec![Vector3::zeros(); dof],
+            ds: vec![Vector3::zeros(); dof],
         }
     }
 
@@ -157,33 +156,22 @@ impl ShaftJacobians {
         shaft: &Shaft,
         trocar: &Vector3<f64>,
     ) -> Result<ShaftGeometry, TaskError> {
-        if self.pre.ncols() != state.dof() {
+        if self.pre.len() != state.dof() {
             return Err(TaskError::WrongLength {
                 name: "shaft scratch (dof)",
                 expected: state.dof(),
-                actual: self.pre.ncols(),
+                actual: self.pre.len(),
             });
         }
         let g = shaft.geometry(state, trocar)?;
-        state.point_jacobian_into(shaft.pre.frame, &shaft.pre.point, self.pre.as_mut())?;
-        state.point_jacobian_into(shaft.post.frame, &shaft.post.point, self.post.as_mut())?;
+        state.point_jacobian_columns(shaft.pre.frame, &shaft.pre.point, &mut self.pre)?;
+        state.point_jacobian_columns(shaft.post.frame, &shaft.post.point, &mut self.post)?;
         let s = g.direction;
-        for j in 0..state.dof() {
-            let d = column(&self.post, j) - column(&self.pre, j);
-            let ds = (d - s * s.dot(&d)) / g.length;
-            set_column(&mut self.ds, j, &ds);
+        for ((ds, post), pre) in self.ds.iter_mut().zip(&self.post).zip(&self.pre) {
+            let d = post - pre;
+            *ds = (d - s * s.dot(&d)) / g.length;
         }
         Ok(g)
-    }
-}
-
-pub(crate) fn column(m: &Mat<f64>, j: usize) -> Vector3<f64> {
-    Vector3::new(m[(0, j)], m[(1, j)], m[(2, j)])
-}
-
-pub(crate) fn set_column(m: &mut Mat<f64>, j: usize, v: &Vector3<f64>) {
-    for r in 0..3 {
-        m[(r, j)] = v[r];
     }
 }
 
@@ -199,6 +187,6 @@ impl ShaftJacobians {
         trocar: &Vector3<f64>,
         j: usize,
     ) -> f64 {
-        g.direction.dot(&column(&self.post, j)) + (g.post - trocar).dot(&column(&self.ds, j))
+        g.direction.dot(&self.post[j]) + (g.post - trocar).dot(&self.ds[j])
     }
 }
