@@ -7,7 +7,7 @@ use std::marker::PhantomData;
 use std::time::{Duration, Instant};
 
 use faer::linalg::matmul::matmul;
-use faer::{Accum, Mat, MatRef, Par};
+use faer::{Accum, Mat, MatMut, MatRef, Par};
 
 use super::clarabel_backend::ClarabelBackend;
 use super::kernels::{axpy, cholesky, cholesky_solve, dot, norm2};
@@ -242,9 +242,8 @@ pub struct Hqp {
     joint_row: Vec<Option<usize>>,
     qdot: Vec<f64>,
     previous_qdot: Vec<f64>,
-    /// This level's joint step `Z z` (length `n`) and a scratch vector.
+    /// This level's joint step `Z z` (length `n`).
     step: Vec<f64>,
-    scratch: Vec<f64>,
     /// Factor of the level's small Gram matrix (see `factor_level`), a
     /// right-hand side for it, and the level's `mu`.
     gram: Vec<f64>,
@@ -270,6 +269,10 @@ pub struct Hqp {
     /// Householder vectors (`free` each) and their `2 / v^T v`.
     qr_v: Vec<f64>,
     qr_beta: Vec<f64>,
+    /// `Q_2`, the columns of `Q` that span the new nullspace, and the
+    /// product `Z Q_2`.
+    qr_q: Vec<f64>,
+    qr_z: Vec<f64>,
     // QP buffers sized for the largest level problem.
     qp_h: Vec<f64>,
     qp_g: Vec<f64>,
@@ -395,7 +398,6 @@ impl Hqp {
             qdot: vec![0.0; n],
             previous_qdot: vec![0.0; n],
             step: vec![0.0; n],
-            scratch: vec![0.0; n],
             gram: vec![0.0; max_task_rows.max(n).pow(2)],
             gram_rhs: vec![0.0; max_task_rows.max(n)],
             level_mu: 0.0,
@@ -412,6 +414,8 @@ impl Hqp {
             qr_w: vec![0.0; max_task_rows * n],
             qr_v: vec![0.0; n * n],
             qr_beta: vec![0.0; n],
+            qr_q: vec![0.0; n * n],
+            qr_z: vec![0.0; n * n],
             qp_h: vec![0.0; max_nx * max_nx],
             qp_g: vec![0.0; max_nx],
             qp_c: vec![0.0; max_m * max_nx],
@@ -773,11 +777,10 @@ impl Hqp {
         if !self.factor_level(k, scale) {
             return false;
         }
-        if self.check_working_set(k, 0) {
-            return true;
-        }
+        // Last tick's set first: a level that pressed against a row usually
+        // still does.
         let w = self.work[k].guess.len();
-        w > 0 && self.check_working_set(k, w)
+        (w > 0 && self.check_working_set(k, w)) || self.check_working_set(k, 0)
     }
 
     /// Factorises the level's Hessian `H = M^T M + mu I` (`M = A_k Z`,
@@ -1367,24 +1370,34 @@ impl Hqp {
         if rank == 0 {
             return 0;
         }
-        // Z <- Z H_1 ... H_rank, each H = I - beta v v^T from the right:
-        // u = Z v, then Z_j -= beta v_j u (column operations only).
-        let z = &mut self.nullspace;
-        for h in 0..rank {
-            let v = &self.qr_v[h * nz..(h + 1) * nz];
+        // Q_2 = H_1 ... H_rank [0; I]: the last nz - rank columns of Q,
+        // by applying the reflectors to [0; I] in reverse order (each
+        // H = I - beta v v^T, v zero above its own index).
+        let keep = nz - rank;
+        let q2 = &mut self.qr_q[..nz * keep];
+        q2.fill(0.0);
+        for c in 0..keep {
+            q2[rank + c + c * nz] = 1.0;
+        }
+        for h in (0..rank).rev() {
+            let v = &self.qr_v[h * nz + h..(h + 1) * nz];
             let beta = self.qr_beta[h];
-            let u = &mut self.scratch;
-            u.fill(0.0);
-            for j in h..nz {
-                axpy(v[j], &z[j * n..(j + 1) * n], u);
-            }
-            for j in h..nz {
-                axpy(-beta * v[j], u, &mut z[j * n..(j + 1) * n]);
+            for c in 0..keep {
+                let col = &mut q2[c * nz + h..(c + 1) * nz];
+                let d = dot(v, col);
+                axpy(-beta * d, v, col);
             }
         }
-        // Keep columns rank..nz.
-        let keep = nz - rank;
-        z.copy_within(rank * n..nz * n, 0);
+        // Z <- Z Q_2 (n x keep), through a scratch product.
+        matmul(
+            MatMut::from_column_major_slice_mut(&mut self.qr_z[..n * keep], n, keep),
+            Accum::Replace,
+            MatRef::from_column_major_slice(&self.nullspace[..n * nz], n, nz),
+            MatRef::from_column_major_slice(&self.qr_q[..nz * keep], nz, keep),
+            1.0,
+            Par::Seq,
+        );
+        self.nullspace[..n * keep].copy_from_slice(&self.qr_z[..n * keep]);
         self.free = keep;
         self.identity_nullspace = false;
         rank
