@@ -171,20 +171,31 @@ fn chain(n: usize) -> Model {
     Model::from_urdf_str(&(xml + "</robot>")).expect("chain")
 }
 
+/// Random hierarchies: `levels` levels of `n / (levels + 1)` rows each, with
+/// joint position and velocity limits. The problem depends only on `n` and
+/// `levels`, so every backend solves the same one. At the model's velocity
+/// limits (`hqp/random`) no limit binds; at a tenth of them
+/// (`hqp/random-limited`) many do, from a few rows at 7 DOF to dozens of
+/// active rows in the lowest levels at 30 DOF.
 fn random(c: &mut Criterion) {
-    let mut seed = 12345u64;
-    let mut rnd = move || {
-        seed = seed
-            .wrapping_mul(6364136223846793005)
-            .wrapping_add(1442695040888963407);
-        ((seed >> 11) as f64 / (1u64 << 53) as f64) * 2.0 - 1.0
-    };
-    let mut group = c.benchmark_group("hqp/random");
+    random_group(c, "hqp/random", 1.0);
+    random_group(c, "hqp/random-limited", 0.1);
+}
+
+fn random_group(c: &mut Criterion, name: &str, velocity_fraction: f64) {
+    let mut group = c.benchmark_group(name);
     for n in [7usize, 12, 30] {
         let model = Arc::new(chain(n));
         let state = KinematicState::new(model.clone());
         for (name, backend, shortcut) in backends() {
             for levels in 1..=4usize {
+                let mut seed = 12345u64 + 1000 * n as u64 + levels as u64;
+                let mut rnd = move || {
+                    seed = seed
+                        .wrapping_mul(6364136223846793005)
+                        .wrapping_add(1442695040888963407);
+                    ((seed >> 11) as f64 / (1u64 << 53) as f64) * 2.0 - 1.0
+                };
                 let mut b = Hqp::builder(n);
                 for k in 0..levels {
                     let m = (n / (levels + 1)).max(1);
@@ -193,7 +204,10 @@ fn random(c: &mut Criterion) {
                     b.task(k, Fixed { error, jacobian });
                 }
                 b.constraint(0, JointPositionLimit::from_model(&model));
-                b.constraint(0, JointVelocityLimit::from_model(&model));
+                b.constraint(
+                    0,
+                    JointVelocityLimit::scaled(&model, velocity_fraction).expect("fraction"),
+                );
                 let mut hqp = b
                     .build(HqpSettings {
                         backend,

@@ -127,15 +127,23 @@ fn full_hierarchy_tick_does_not_allocate() {
 
 /// A full control tick of the paper trial, both formulations: kinematics
 /// update, RCM / insertion / image / posture tasks and constraints, every
-/// level's QP, nullspace updates, velocity clipping.
+/// level (with the active-set shortcut, the default, and with the dense QP
+/// on every level), nullspace updates, velocity clipping.
 #[test]
 fn full_trial_tick_does_not_allocate() {
-    for formulation in [trial::Formulation::Robust, trial::Formulation::Paper] {
+    for (formulation, shortcut) in [
+        (trial::Formulation::Robust, true),
+        (trial::Formulation::Paper, true),
+        (trial::Formulation::Robust, false),
+        (trial::Formulation::Paper, false),
+    ] {
         let scenario = trial::Scenario::load(trial::SCENARIO).unwrap();
         let marker = scenario.marker("M1").unwrap();
         let dt = scenario.control.dt;
         let mut q = scenario.q0.clone();
-        let mut t = trial::Trial::new(scenario, formulation, Default::default()).unwrap();
+        let mut t =
+            trial::Trial::with_shortcut(scenario, formulation, Default::default(), shortcut)
+                .unwrap();
         let mut state = KinematicState::new(t.rig.model.clone());
         let mut qdot = vec![0.0; 6];
         let n = allocations_in(|| {
@@ -147,6 +155,9 @@ fn full_trial_tick_does_not_allocate() {
                 }
             }
         });
-        assert_eq!(n, 0, "{formulation:?}: {n} heap allocations in 500 ticks");
+        assert_eq!(
+            n, 0,
+            "{formulation:?} (shortcut {shortcut}): {n} heap allocations in 500 ticks"
+        );
     }
 }

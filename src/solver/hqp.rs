@@ -282,8 +282,10 @@ pub struct Hqp {
     qp_xlo: Vec<f64>,
     qp_xhi: Vec<f64>,
     qp_x: Vec<f64>,
-    /// Which hierarchy row each QP row comes from.
+    /// Which hierarchy row each QP row comes from, and the shape (rows,
+    /// variables) of the last QP passed to the backend.
     qp_rows: Vec<QpRow>,
+    last_qp_shape: (usize, usize),
     residual_scratch: Vec<f64>,
 }
 
@@ -425,6 +427,7 @@ impl Hqp {
             qp_xhi: vec![0.0; max_nx],
             qp_x: vec![0.0; max_nx],
             qp_rows: vec![QpRow::default(); max_m],
+            last_qp_shape: (0, 0),
             residual_scratch: vec![0.0; max_task_rows],
         }
     }
@@ -721,12 +724,12 @@ impl Hqp {
             return;
         }
 
-        let (mode, status, iterations) =
-            if self.settings.active_set_shortcut && self.shortcut(k, scale) {
-                (Mode::Hard, LevelStatus::Optimal, 0)
-            } else {
-                self.solve_level_qp(k, scale)
-            };
+        let shortcut = self.settings.active_set_shortcut && self.shortcut(k, scale);
+        let (mode, status, iterations) = if shortcut {
+            (Mode::Hard, LevelStatus::Optimal, 0)
+        } else {
+            self.solve_level_qp(k, scale)
+        };
 
         // qdot_k = qdot_{k-1} + Z z ; keep the slack as relaxed bounds.
         let mut max_slack: f64 = 0.0;
@@ -759,7 +762,8 @@ impl Hqp {
             let is_active = r < active && self.at_bound(r, self.row_val[r]);
             self.info[k].active[r] = is_active;
         }
-        self.remember_working_set(k, nz);
+        let from_qp = !shortcut && mode == Mode::Hard && status != LevelStatus::Failed;
+        self.remember_working_set(k, nz, from_qp);
         self.info[k].rank = self.shrink_nullspace(k);
     }
 
@@ -980,9 +984,54 @@ impl Hqp {
     /// Remembers the rows at a bound in level `k`'s solution (at most `nz`,
     /// one per joint, no own soft rows) as the next tick's working-set
     /// guess.
-    fn remember_working_set(&mut self, k: usize, nz: usize) {
+    ///
+    /// After a hard-mode QP solve whose backend reports its working set
+    /// (`from_qp`), that set is used: at a degenerate vertex more rows touch
+    /// their bounds than the set holds, and the rows at a bound would be a
+    /// wrong guess.
+    fn remember_working_set(&mut self, k: usize, nz: usize, from_qp: bool) {
         let mut guess = std::mem::take(&mut self.work[k].guess);
         guess.clear();
+        let (mq, nx) = self.last_qp_shape;
+        let reported = if from_qp {
+            self.backend
+                .working_set(Mode::Hard.slot(k))
+                .filter(|set| set.len() == mq + nx && nx == nz)
+        } else {
+            None
+        };
+        if let Some(set) = reported {
+            let cap = nz.min(guess.capacity());
+            // A joint's QP row (or box entry, while Z = I) carries the
+            // intersected bounds of all its joint-bound rows: the one of
+            // them at its bound is the row to guess.
+            let at_bound_row = |joint: usize| {
+                (0..self.work[k].active_rows)
+                    .find(|&r| self.row_info[r].joint == Some(joint) && self.info[k].active[r])
+            };
+            for (q, &a) in set.iter().enumerate() {
+                if a == 0 || guess.len() >= cap {
+                    continue;
+                }
+                let row = if q < mq {
+                    let row = self.qp_rows[q];
+                    if row.slack.is_some() {
+                        continue;
+                    }
+                    match self.row_info[row.source].joint {
+                        Some(j) => at_bound_row(j),
+                        None => Some(row.source),
+                    }
+                } else {
+                    at_bound_row(q - mq)
+                };
+                if let Some(r) = row {
+                    guess.push((r, if a < 0 { 1.0 } else { -1.0 }));
+                }
+            }
+            self.work[k].guess = guess;
+            return;
+        }
         self.joint_row.fill(None);
         let tol = self.settings.active_tolerance;
         for r in 0..self.work[k].active_rows {
@@ -1271,6 +1320,7 @@ impl Hqp {
                 c[q + col * mq] = coefficient;
             }
         }
+        self.last_qp_shape = (mq, nx);
         let qp = DenseQp {
             n: nx,
             m: mq,

@@ -41,6 +41,18 @@ pub trait QpBackend: std::fmt::Debug + Send {
 
     /// Solves `qp` in `slot`; `x` has length `qp.n`.
     fn solve(&mut self, slot: usize, qp: &DenseQp<'_>, x: &mut [f64]) -> QpOutcome;
+
+    /// The final working set of the last solve in `slot`, if the backend
+    /// keeps one: `m + n` entries, general rows then variables, `-1` at the
+    /// lower bound, `+1` at the upper bound, `0` free (the layout of
+    /// [`DenseQpSolver::active_rows`](super::dense_qp::DenseQpSolver::active_rows)).
+    /// The hierarchy uses it as the next tick's working-set guess (see
+    /// [`HqpSettings::active_set_shortcut`](super::HqpSettings::active_set_shortcut));
+    /// with `None`, the default, it guesses from the rows at a bound.
+    fn working_set(&self, slot: usize) -> Option<&[i8]> {
+        let _ = slot;
+        None
+    }
 }
 
 /// The dense Goldfarb-Idnani active-set backend (see [`super::dense_qp`]):
@@ -92,5 +104,9 @@ impl QpBackend for DenseActiveSetBackend {
                 iterations: 0,
             },
         }
+    }
+
+    fn working_set(&self, slot: usize) -> Option<&[i8]> {
+        self.slots.get(slot)?.as_ref().map(|s| s.active_rows())
     }
 }
