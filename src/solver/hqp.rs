@@ -769,9 +769,9 @@ impl Hqp {
 
     /// Tries to solve level `k` without the QP backend. The level's QP
     /// (hard mode) is strictly convex, so a point that satisfies its KKT
-    /// conditions is its optimum. Two working sets are tried: the empty one
-    /// (the unconstrained minimiser) and the rows that were at a bound at
-    /// this level on the previous tick. For a working set the
+    /// conditions is its optimum. Two working sets are tried: this level's
+    /// set of the previous tick (see [`Self::remember_working_set`]) and the
+    /// empty one (the unconstrained minimiser). For a working set the
     /// equality-constrained minimiser and its multipliers come from the
     /// level's small factorisation ([`Self::factor_level`]); they are
     /// accepted when every multiplier has the right sign and every other row

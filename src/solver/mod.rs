@@ -42,12 +42,15 @@
 //!   rows at a bound as the tick before (often none). Each level therefore
 //!   first factorises its Hessian `M^T M + mu I` (`M = A_k Z_{k-1}`) in its
 //!   small form, `M M^T + mu I` when the level has fewer rows than freedom,
-//!   and checks two working sets by the KKT conditions: the empty one (the
-//!   unconstrained minimiser) and the rows that were at a bound at this
-//!   level on the previous tick. A set whose equality-constrained minimiser
-//!   has multipliers of the right sign and satisfies every other row
-//!   (strictly; inherited rows no worse than they are) is the level QP's
-//!   optimum, since the QP is strictly convex; then no QP is formed.
+//!   and checks two working sets by the KKT conditions: the previous tick's
+//!   (the backend's final working set if the level went to the QP, see
+//!   [`QpBackend::working_set`], else the rows that ended at a bound) and
+//!   the empty one (the unconstrained minimiser). A set whose
+//!   equality-constrained minimiser has multipliers of the right sign and
+//!   satisfies every other row (strictly; inherited rows no worse than they
+//!   are; the set's own rows to 1e-12 after one step of iterative
+//!   refinement) is the level QP's optimum, since the QP is strictly
+//!   convex; then no QP is formed.
 //!   Otherwise the level goes to the QP backend. Soft rows of the level
 //!   itself never enter a guessed set (with a slack they might prefer to be
 //!   violated), so such levels go to the backend whenever a soft row is at
