@@ -90,19 +90,20 @@ impl KinematicState {
                 Some(j) => {
                     let joint = &model.joints[j];
                     let q = self.q[j];
-                    self.axes[j] = joint_pose.rotation * joint.axis.into_inner();
+                    let axis = joint_pose.rotation * joint.axis.into_inner();
+                    self.axes[j] = axis;
                     self.anchors[j] = joint_pose.translation.vector;
-                    let motion = match joint.kind {
+                    // joint_pose * motion, with the motion's zero part left out.
+                    match joint.kind {
                         JointKind::Revolute | JointKind::Continuous => Isometry3::from_parts(
-                            Translation3::identity(),
-                            UnitQuaternion::from_axis_angle(&joint.axis, q),
+                            joint_pose.translation,
+                            joint_pose.rotation * UnitQuaternion::from_axis_angle(&joint.axis, q),
                         ),
                         JointKind::Prismatic => Isometry3::from_parts(
-                            Translation3::from(joint.axis.into_inner() * q),
-                            UnitQuaternion::identity(),
+                            Translation3::from(joint_pose.translation.vector + axis * q),
+                            joint_pose.rotation,
                         ),
-                    };
-                    joint_pose * motion
+                    }
                 }
             };
         }

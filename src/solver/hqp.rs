@@ -1453,15 +1453,19 @@ impl Hqp {
         rank
     }
 
-    /// `residual_scratch = A_k qdot - b_k` at the current `qdot`.
+    /// `residual_scratch = A_k qdot - b_k` at the current `qdot` (row by
+    /// row: a level has few rows, and one short axpy per joint costs more).
     fn task_residual(&mut self, k: usize) {
         let w = &self.work[k];
         let res = &mut self.residual_scratch[..w.rows];
-        for (r, b) in res.iter_mut().zip(&w.b) {
-            *r = -b;
+        res.fill(0.0);
+        for (j, &qj) in self.qdot.iter().enumerate() {
+            if qj != 0.0 {
+                axpy(qj, w.a.col_as_slice(j), res);
+            }
         }
-        for j in 0..self.dof {
-            axpy(self.qdot[j], w.a.col_as_slice(j), res);
+        for (r, b) in res.iter_mut().zip(&w.b) {
+            *r -= b;
         }
     }
 

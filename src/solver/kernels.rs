@@ -48,6 +48,15 @@ pub(crate) fn norm2(x: &[f64]) -> f64 {
 /// alone). Fails with the column `j` whose pivot `d_j` is not above
 /// `pivot_tol * A_jj`, i.e. when `A` is not (numerically) positive definite.
 pub(crate) fn cholesky(a: &mut [f64], n: usize, pivot_tol: f64) -> Result<(), usize> {
+    if n == 1 {
+        // The common case of a one-row working set.
+        let d = a[0];
+        if !(d > 0.0 && d > pivot_tol * d) {
+            return Err(0);
+        }
+        a[0] = d.sqrt();
+        return Ok(());
+    }
     // Left-looking, column by column: L[j.., j] = A[j.., j] - sum_k L[j, k] L[j.., k].
     for jc in 0..n {
         let (done, rest) = a.split_at_mut(jc * n);
@@ -77,6 +86,10 @@ pub(crate) fn cholesky(a: &mut [f64], n: usize, pivot_tol: f64) -> Result<(), us
 /// [`cholesky`].
 #[inline]
 pub(crate) fn cholesky_solve(l: &[f64], n: usize, b: &mut [f64]) {
+    if n == 1 {
+        b[0] /= l[0] * l[0];
+        return;
+    }
     // Forward: L y = b (column-oriented).
     for k in 0..n {
         b[k] /= l[k + k * n];
@@ -115,6 +128,18 @@ mod tests {
         for i in 0..3 {
             assert!((b[i] - x[i]).abs() < 1e-14, "{b:?}");
         }
+    }
+
+    #[test]
+    fn one_by_one_systems_take_the_short_path() {
+        let mut a = [4.0];
+        assert_eq!(cholesky(&mut a, 1, 1e-15), Ok(()));
+        assert_eq!(a[0], 2.0);
+        let mut b = [2.0];
+        cholesky_solve(&a, 1, &mut b);
+        assert_eq!(b[0], 0.5);
+        assert_eq!(cholesky(&mut [0.0], 1, 1e-15), Err(0));
+        assert_eq!(cholesky(&mut [f64::NAN], 1, 1e-15), Err(0));
     }
 
     #[test]
