@@ -191,7 +191,6 @@ struct LevelWork {
     a: Mat<f64>,
     b: Vec<f64>,
     error: Vec<f64>,
-    jac: Mat<f64>,
     /// Rows active at this level (introduced at <= level).
     active_rows: usize,
     /// Rows introduced at this level, and the soft ones among them.
@@ -219,10 +218,9 @@ pub struct Hqp {
     hi_all: Vec<f64>,
     relax_lo: Vec<f64>,
     relax_hi: Vec<f64>,
-    /// The rows that are not plain joint bounds, and their coefficients
-    /// copied row-major (`c_rows[r * n..(r + 1) * n]` is row `r`; joint-bound
-    /// rows are `e_i^T` and are never stored).
-    general_rows: Vec<usize>,
+    /// The coefficients of the rows that are not plain joint bounds, copied
+    /// row-major (`c_rows[r * n..(r + 1) * n]` is row `r`; joint-bound rows
+    /// are `e_i^T` and are never stored).
     c_rows: Vec<f64>,
     /// Per row: `||C_r||^2` (this tick), `C_r qdot` at the current `qdot`,
     /// and `||C_r Z||^2` (this level, QP path only).
@@ -326,9 +324,6 @@ impl Hqp {
         }
         let total_rows = row_info.len();
         let level_count = levels.len();
-        let general_rows = (0..total_rows)
-            .filter(|&r| row_info[r].joint.is_none())
-            .collect();
         let mut backend: Box<dyn QpBackend> = match settings.backend {
             BackendKind::Clarabel(s) => Box::new(ClarabelBackend::new(s)),
             BackendKind::DenseActiveSet(s) => Box::new(DenseActiveSetBackend::new(s)),
@@ -357,7 +352,6 @@ impl Hqp {
                 a: Mat::zeros(rows, n),
                 b: vec![0.0; rows],
                 error: vec![0.0; rows],
-                jac: Mat::zeros(rows, n),
                 active_rows,
                 own_rows,
                 own_soft,
@@ -388,7 +382,6 @@ impl Hqp {
             hi_all: vec![0.0; total_rows],
             relax_lo: vec![0.0; total_rows],
             relax_hi: vec![0.0; total_rows],
-            general_rows,
             c_rows: vec![0.0; total_rows * n],
             row_c2: vec![0.0; total_rows],
             row_val: vec![0.0; total_rows],
@@ -578,11 +571,23 @@ impl Hqp {
                         index,
                         source,
                     })?;
-                let finite_rows = (0..n).all(|j| {
-                    self.c_all.col_as_slice(j)[row..row + dim]
-                        .iter()
-                        .all(|v| v.is_finite())
-                });
+                // One pass over the rows: finite, ||C_r||^2, and the
+                // row-major copy of the general rows.
+                // (A constraint's rows are all plain joint bounds or none.)
+                let general = self.row_info[row].joint.is_none();
+                let mut finite_rows = true;
+                let c2 = &mut self.row_c2[row..row + dim];
+                c2.fill(0.0);
+                for j in 0..n {
+                    let col = &self.c_all.col_as_slice(j)[row..row + dim];
+                    for (i, (&v, s)) in col.iter().zip(c2.iter_mut()).enumerate() {
+                        finite_rows &= v.is_finite();
+                        *s += v * v;
+                        if general {
+                            self.c_rows[(row + i) * n + j] = v;
+                        }
+                    }
+                }
                 let bounds_ok = (row..row + dim).all(|i| {
                     !self.lo_all[i].is_nan()
                         && !self.hi_all[i].is_nan()
@@ -597,16 +602,6 @@ impl Hqp {
         if row != self.row_info.len() {
             return Err(SolveError::ShapeChanged { level: 0, index: 0 });
         }
-        self.row_c2.fill(0.0);
-        for j in 0..n {
-            let col = self.c_all.col_as_slice(j);
-            for (s, c) in self.row_c2.iter_mut().zip(col) {
-                *s += c * c;
-            }
-            for &r in &self.general_rows {
-                self.c_rows[r * n + j] = col[r];
-            }
-        }
         Ok(())
     }
 
@@ -614,48 +609,44 @@ impl Hqp {
         let n = self.dof;
         let w = &mut self.work[k];
         let mut row = 0;
+        let mut norm2 = 0.0;
         for (index, task) in self.levels[k].tasks.iter_mut().enumerate() {
             let dim = task.dim();
             if row + dim > w.rows {
                 return Err(SolveError::ShapeChanged { level: k, index });
             }
+            // The task writes its Jacobian straight into A_k's rows, which
+            // are then checked, weighted and summed up in one pass.
             let err = &mut w.error[row..row + dim];
-            let jac = w.jac.as_mut().submatrix_mut(row, 0, dim, n);
+            let jac = w.a.as_mut().submatrix_mut(row, 0, dim, n);
             task.evaluate(state, err, jac)
                 .map_err(|source| SolveError::Task {
                     level: k,
                     index,
                     source,
                 })?;
-            let finite = err.iter().all(|v| v.is_finite())
-                && (0..n).all(|j| {
-                    w.jac.col_as_slice(j)[row..row + dim]
-                        .iter()
-                        .all(|v| v.is_finite())
-                });
+            let sw = task.weight().sqrt();
+            let gain = task.gain();
+            let mut finite = err.iter().all(|v| v.is_finite());
+            for j in 0..n {
+                for v in &mut w.a.col_as_slice_mut(j)[row..row + dim] {
+                    finite &= v.is_finite();
+                    *v *= sw;
+                    norm2 += *v * *v;
+                }
+            }
             if !finite {
                 return Err(SolveError::NonFiniteTask { level: k, index });
             }
-            let sw = task.weight().sqrt();
-            let gain = task.gain();
             for i in 0..dim {
                 w.b[row + i] = -sw * gain * err[i];
-            }
-            for j in 0..n {
-                let (src, dst) = (w.jac.col_as_slice(j), w.a.col_as_slice_mut(j));
-                for i in row..row + dim {
-                    dst[i] = sw * src[i];
-                }
             }
             row += dim;
         }
         if row != w.rows {
             return Err(SolveError::ShapeChanged { level: k, index: 0 });
         }
-        self.a_norm[k] = (0..n)
-            .map(|j| dot(w.a.col_as_slice(j), w.a.col_as_slice(j)))
-            .sum::<f64>()
-            .sqrt();
+        self.a_norm[k] = norm2.sqrt();
         Ok(())
     }
 
