@@ -753,8 +753,10 @@ impl Hqp {
             let is_active = r < active && self.at_bound(r, self.row_val[r]);
             self.info[k].active[r] = is_active;
         }
-        let from_qp = !shortcut && mode == Mode::Hard && status != LevelStatus::Failed;
-        self.remember_working_set(k, nz, from_qp);
+        if !shortcut {
+            let from_qp = mode == Mode::Hard && status != LevelStatus::Failed;
+            self.remember_working_set(k, nz, from_qp);
+        }
         self.info[k].rank = self.shrink_nullspace(k);
     }
 
@@ -768,6 +770,9 @@ impl Hqp {
     /// accepted when every multiplier has the right sign and every other row
     /// holds (strictly: inherited rows no worse than they are). Leaves the
     /// step in `step` on success.
+    ///
+    /// The set that passed becomes the next tick's guess (it is the level's
+    /// optimal working set).
     fn shortcut(&mut self, k: usize, scale: f64) -> bool {
         if !self.factor_level(k, scale) {
             return false;
@@ -775,7 +780,14 @@ impl Hqp {
         // Last tick's set first: a level that pressed against a row usually
         // still does.
         let w = self.work[k].guess.len();
-        (w > 0 && self.check_working_set(k, w)) || self.check_working_set(k, 0)
+        if w > 0 && self.check_working_set(k, w) {
+            return true;
+        }
+        if self.check_working_set(k, 0) {
+            self.work[k].guess.clear();
+            return true;
+        }
+        false
     }
 
     /// Factorises the level's Hessian `H = M^T M + mu I` (`M = A_k Z`,
