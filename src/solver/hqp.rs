@@ -650,9 +650,9 @@ impl Hqp {
         Ok(())
     }
 
-    /// One level of the cascade: the unconstrained step if it satisfies
-    /// every row, otherwise the level QP (relaxed if infeasible); then
-    /// accumulates qdot, keeps slack and shrinks the nullspace.
+    /// One level of the cascade: the active-set shortcut if a guessed
+    /// working set passes, otherwise the level QP (relaxed if infeasible);
+    /// then accumulates qdot, keeps slack and shrinks the nullspace.
     fn solve_level(&mut self, k: usize) {
         let n = self.dof;
         let rows = self.work[k].rows;
