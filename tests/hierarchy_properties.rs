@@ -437,3 +437,58 @@ fn task_handles_reach_the_tasks() {
     hqp.task_mut(h).unwrap().gain = 3.0;
     assert_eq!(hqp.task(h).unwrap().gain, 3.0);
 }
+
+/// A task that writes only some Jacobian entries, and different ones on
+/// different ticks: the hierarchy zeroes the Jacobian before each call, so
+/// an entry written once does not linger (scaled again by the weight on
+/// every later tick).
+#[derive(Debug)]
+struct SparseWriter {
+    tick: usize,
+}
+
+impl hqp::tasks::Task for SparseWriter {
+    fn dim(&self) -> usize {
+        1
+    }
+    fn evaluate(
+        &mut self,
+        _: &KinematicState,
+        error: &mut [f64],
+        mut jacobian: faer::MatMut<'_, f64>,
+    ) -> Result<(), hqp::tasks::TaskError> {
+        error[0] = 1.0;
+        jacobian[(0, 0)] = 1.0;
+        if self.tick == 0 {
+            jacobian[(0, 1)] = 1.0;
+        }
+        self.tick += 1;
+        Ok(())
+    }
+    fn gain(&self) -> f64 {
+        1.0
+    }
+    fn weight(&self) -> f64 {
+        4.0
+    }
+    fn name(&self) -> &str {
+        "sparse writer"
+    }
+}
+
+#[test]
+fn jacobian_entries_are_zeroed_between_ticks() {
+    let n = 6;
+    let state = KinematicState::new(Arc::new(common::serial_chain(n)));
+    let mut b = Hqp::builder(n);
+    b.task(0, SparseWriter { tick: 0 });
+    let mut hqp = b.build(HqpSettings::default()).unwrap();
+    let mut qdot = vec![0.0; n];
+    hqp.solve(&state, DT, &mut qdot).unwrap();
+    assert!(qdot[1].abs() > 0.1, "tick 0 moves joint 1: {qdot:?}");
+    for _ in 0..3 {
+        hqp.solve(&state, DT, &mut qdot).unwrap();
+        assert_eq!(qdot[1], 0.0, "joint 1 left in the Jacobian: {qdot:?}");
+        assert!((qdot[0] + 1.0).abs() < 1e-5, "{qdot:?}");
+    }
+}

@@ -618,7 +618,8 @@ impl Hqp {
             // The task writes its Jacobian straight into A_k's rows, which
             // are then checked, weighted and summed up in one pass.
             let err = &mut w.error[row..row + dim];
-            let jac = w.a.as_mut().submatrix_mut(row, 0, dim, n);
+            let mut jac = w.a.as_mut().submatrix_mut(row, 0, dim, n);
+            jac.fill(0.0);
             task.evaluate(state, err, jac)
                 .map_err(|source| SolveError::Task {
                     level: k,

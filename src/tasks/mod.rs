@@ -134,7 +134,8 @@ pub trait Task: std::fmt::Debug + Send + std::any::Any {
     fn dim(&self) -> usize;
 
     /// Writes the error `e(q)` (`dim` entries) and the Jacobian `de/dq`
-    /// (`dim x dof`) at the configuration of `state`.
+    /// (`dim x dof`) at the configuration of `state`. The hierarchy passes
+    /// a zeroed Jacobian, so writing its nonzero entries is enough.
     ///
     /// # Errors
     /// [`TaskError::Degenerate`] where the task is undefined; kinematic
