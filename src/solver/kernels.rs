@@ -3,20 +3,15 @@
 //! columns of an arm-sized problem, the bounds-checked element indexing of a
 //! general matrix type costs more than the arithmetic.
 
-/// Dot product of two equally long slices: a plain loop for the short
-/// vectors of an arm (up to 8), four partial sums beyond (so that the
-/// compiler can vectorise).
+/// Dot product of two equally long slices (four partial sums, so that the
+/// compiler can vectorise; a plain running sum for short vectors was tried
+/// and cost as much, with rounding that left one random QP of
+/// `tests/dense_qp_kkt.rs` just outside its feasibility tolerance).
 #[inline]
 pub(crate) fn dot(a: &[f64], b: &[f64]) -> f64 {
     let len = a.len().min(b.len());
     let (a, b) = (&a[..len], &b[..len]);
-    if len <= 8 {
-        let mut s = 0.0;
-        for i in 0..len {
-            s += a[i] * b[i];
-        }
-        return s;
-    }
+
     let mut acc = [0.0f64; 4];
     let (ca, cb) = (a.chunks_exact(4), b.chunks_exact(4));
     let (ra, rb) = (ca.remainder(), cb.remainder());
