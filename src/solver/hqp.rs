@@ -854,13 +854,12 @@ impl Hqp {
     /// a higher level (they hold there up to rounding).
     #[inline]
     fn level_bounds(&self, k: usize, r: usize) -> (f64, f64) {
-        let (lo, hi) = (self.relax_lo[r], self.relax_hi[r]);
-        if self.row_info[r].level < k {
-            let now = self.row_val[r];
-            (lo.min(now), hi.max(now))
-        } else {
-            (lo, hi)
-        }
+        widen_inherited(
+            self.relax_lo[r],
+            self.relax_hi[r],
+            self.row_val[r],
+            self.row_info[r].level < k,
+        )
     }
 
     /// Checks the first `w` rows of level `k`'s guessed working set (each
@@ -889,18 +888,9 @@ impl Hqp {
         for i in 0..w {
             let r = self.work[k].guess[i].0;
             let c = &mut self.kkt_c[i * nz..(i + 1) * nz];
-            match self.row_info[r].joint {
-                Some(j) => {
-                    for (col, cc) in c.iter_mut().enumerate() {
-                        *cc = self.nullspace[j + col * n];
-                    }
-                }
-                None => {
-                    let row = &self.c_rows[r * n..(r + 1) * n];
-                    for (col, cc) in c.iter_mut().enumerate() {
-                        *cc = dot(row, &self.nullspace[col * n..(col + 1) * n]);
-                    }
-                }
+            for (col, cc) in c.iter_mut().enumerate() {
+                let zc = &self.nullspace[col * n..(col + 1) * n];
+                *cc = row_times(&self.row_info, &self.c_rows, n, r, zc);
             }
             self.kkt_rhs[i] -= dot(c, &self.qp_z[..nz]);
         }
@@ -962,10 +952,7 @@ impl Hqp {
         let step_norm = norm2(&self.step);
         let set = &self.work[k].guess[..w];
         for r in 0..self.work[k].active_rows {
-            let d = match self.row_info[r].joint {
-                Some(i) => self.step[i],
-                None => dot(&self.c_rows[r * n..(r + 1) * n], &self.step),
-            };
+            let d = row_times(&self.row_info, &self.c_rows, n, r, &self.step);
             let (lo, hi) = self.level_bounds(k, r);
             let v = self.row_val[r] + d;
             let slack = if set.iter().any(|&(s, _)| s == r) {
@@ -1037,7 +1024,6 @@ impl Hqp {
             return;
         }
         self.joint_row.fill(None);
-        let tol = self.settings.active_tolerance;
         for r in 0..self.work[k].active_rows {
             if guess.len() == nz.min(guess.capacity()) {
                 break;
@@ -1053,12 +1039,7 @@ impl Hqp {
                 }
                 self.joint_row[i] = Some(r);
             }
-            let hi = self.relax_hi[r];
-            let side = if v >= hi - tol * (1.0 + hi.abs()) {
-                -1.0
-            } else {
-                1.0
-            };
+            let side = if self.at_upper_bound(r, v) { -1.0 } else { 1.0 };
             guess.push((r, side));
         }
         self.work[k].guess = guess;
@@ -1081,11 +1062,8 @@ impl Hqp {
     /// `row_val = C qdot` for every row.
     fn update_row_values(&mut self) {
         let n = self.dof;
-        for (r, info) in self.row_info.iter().enumerate() {
-            self.row_val[r] = match info.joint {
-                Some(i) => self.qdot[i],
-                None => dot(&self.c_rows[r * n..(r + 1) * n], &self.qdot),
-            };
+        for r in 0..self.row_info.len() {
+            self.row_val[r] = row_times(&self.row_info, &self.c_rows, n, r, &self.qdot);
         }
     }
 
@@ -1145,10 +1123,7 @@ impl Hqp {
             let zc = &self.nullspace[j * n..(j + 1) * n];
             let out = &mut self.cn.col_as_slice_mut(j)[..active];
             for (r, o) in out.iter_mut().enumerate() {
-                *o = match self.row_info[r].joint {
-                    Some(i) => zc[i],
-                    None => dot(&self.c_rows[r * n..(r + 1) * n], zc),
-                };
+                *o = row_times(&self.row_info, &self.c_rows, n, r, zc);
             }
         }
         let cz2 = &mut self.row_cz2[..active];
@@ -1164,8 +1139,16 @@ impl Hqp {
     #[inline]
     fn at_bound(&self, r: usize, v: f64) -> bool {
         let tol = self.settings.active_tolerance;
-        let (lo, hi) = (self.relax_lo[r], self.relax_hi[r]);
-        v >= hi - tol * (1.0 + hi.abs()) || v <= lo + tol * (1.0 + lo.abs())
+        let lo = self.relax_lo[r];
+        self.at_upper_bound(r, v) || v <= lo + tol * (1.0 + lo.abs())
+    }
+
+    /// Whether row value `v` of row `r` sits at its (relaxed) upper bound.
+    #[inline]
+    fn at_upper_bound(&self, r: usize, v: f64) -> bool {
+        let tol = self.settings.active_tolerance;
+        let hi = self.relax_hi[r];
+        v >= hi - tol * (1.0 + hi.abs())
     }
 
     /// Whether a soft row introduced at level `k` is at a bound in the
@@ -1233,13 +1216,11 @@ impl Hqp {
                 self.row_cz2[r].sqrt() <= self.settings.rank_tolerance * self.row_c2[r].sqrt();
             let has_slack = info.level == k && mode.has_slack(info.soft.is_some());
             if !has_slack {
-                let (mut l, mut u) = (self.relax_lo[r] - shift, self.relax_hi[r] - shift);
-                if info.level < k {
-                    // Inherited rows hold at z = 0 up to rounding: keep z = 0
-                    // feasible exactly.
-                    l = l.min(0.0);
-                    u = u.max(0.0);
-                }
+                // Inherited rows hold at z = 0 up to rounding: keep z = 0
+                // feasible exactly.
+                let (lo, hi) =
+                    widen_inherited(self.relax_lo[r], self.relax_hi[r], shift, info.level < k);
+                let (l, u) = (lo - shift, hi - shift);
                 if frozen {
                     own_row_infeasible |= l > 0.0 || u < 0.0;
                 } else if let (Some(i), true) = (info.joint, self.identity_nullspace) {
@@ -1516,6 +1497,27 @@ impl Mode {
                 Mode::Soft => 1,
                 Mode::Elastic => 2,
             }
+    }
+}
+
+/// `C_r v` for row `r`: `v_i` for a plain bound on joint `i`, else the
+/// row's coefficients (row-major in `c_rows`) times `v`.
+#[inline]
+fn row_times(rows: &[RowInfo], c_rows: &[f64], n: usize, r: usize, v: &[f64]) -> f64 {
+    match rows[r].joint {
+        Some(i) => v[i],
+        None => dot(&c_rows[r * n..(r + 1) * n], v),
+    }
+}
+
+/// Bounds `[lo, hi]` of a row whose value is `now`, widened to include
+/// `now` for a row inherited from a higher level.
+#[inline]
+fn widen_inherited(lo: f64, hi: f64, now: f64, inherited: bool) -> (f64, f64) {
+    if inherited {
+        (lo.min(now), hi.max(now))
+    } else {
+        (lo, hi)
     }
 }
 

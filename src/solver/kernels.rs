@@ -4,9 +4,7 @@
 //! general matrix type costs more than the arithmetic.
 
 /// Dot product of two equally long slices (four partial sums, so that the
-/// compiler can vectorise; a plain running sum for short vectors was tried
-/// and cost as much, with rounding that left one random QP of
-/// `tests/dense_qp_kkt.rs` just outside its feasibility tolerance).
+/// compiler can vectorise).
 #[inline]
 pub(crate) fn dot(a: &[f64], b: &[f64]) -> f64 {
     let len = a.len().min(b.len());
