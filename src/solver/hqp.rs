@@ -10,7 +10,7 @@ use faer::linalg::matmul::matmul;
 use faer::{Accum, Mat, MatMut, MatRef, Par};
 
 use super::clarabel_backend::ClarabelBackend;
-use super::kernels::{axpy, cholesky, cholesky_solve, dot, norm2};
+use super::kernels::{axpy, cholesky, cholesky_solve, dot, norm2, zeros_padded};
 use super::qp::{DenseActiveSetBackend, DenseQp, QpBackend, QpStatus};
 use super::{BackendKind, HqpSettings, SolveError};
 use crate::constraints::{Constraint, ConstraintContext, ConstraintKind, ConstraintRows};
@@ -349,7 +349,7 @@ impl Hqp {
             max_task_rows = max_task_rows.max(rows);
             work.push(LevelWork {
                 rows,
-                a: Mat::zeros(rows, n),
+                a: zeros_padded(rows, n),
                 b: vec![0.0; rows],
                 error: vec![0.0; rows],
                 active_rows,
@@ -377,7 +377,7 @@ impl Hqp {
             info,
             backend,
             row_info,
-            c_all: Mat::zeros(total_rows, n),
+            c_all: zeros_padded(total_rows, n),
             lo_all: vec![0.0; total_rows],
             hi_all: vec![0.0; total_rows],
             relax_lo: vec![0.0; total_rows],
@@ -404,8 +404,8 @@ impl Hqp {
             kkt_t: vec![0.0; n],
             kkt_e: vec![0.0; n],
             a_norm: vec![0.0; level_count],
-            m_k: Mat::zeros(max_task_rows, n),
-            cn: Mat::zeros(total_rows, n),
+            m_k: zeros_padded(max_task_rows, n),
+            cn: zeros_padded(total_rows, n),
             qr_w: vec![0.0; max_task_rows * n],
             qr_v: vec![0.0; n * n],
             qr_beta: vec![0.0; n],
@@ -1423,6 +1423,13 @@ impl Hqp {
                 axpy(-beta * d, v, col);
             }
         }
+        self.free = keep;
+        if self.identity_nullspace {
+            // Z = I: the new basis is Q_2 itself.
+            self.nullspace[..n * keep].copy_from_slice(&self.qr_q[..n * keep]);
+            self.identity_nullspace = false;
+            return rank;
+        }
         // Z <- Z Q_2 (n x keep), through a scratch product.
         matmul(
             MatMut::from_column_major_slice_mut(&mut self.qr_z[..n * keep], n, keep),
@@ -1433,8 +1440,6 @@ impl Hqp {
             Par::Seq,
         );
         self.nullspace[..n * keep].copy_from_slice(&self.qr_z[..n * keep]);
-        self.free = keep;
-        self.identity_nullspace = false;
         rank
     }
 

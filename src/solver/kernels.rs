@@ -3,6 +3,8 @@
 //! columns of an arm-sized problem, the bounds-checked element indexing of a
 //! general matrix type costs more than the arithmetic.
 
+use faer::Mat;
+
 /// Dot product of two equally long slices (four partial sums, so that the
 /// compiler can vectorise).
 #[inline]
@@ -19,6 +21,25 @@ pub(crate) fn dot(a: &[f64], b: &[f64]) -> f64 {
     }
     let tail: f64 = ra.iter().zip(rb).map(|(x, y)| x * y).sum();
     (acc[0] + acc[2]) + (acc[1] + acc[3]) + tail
+}
+
+/// A `rows x cols` zero matrix whose column padding is zero too.
+///
+/// faer rounds a matrix's column stride up for alignment and leaves the
+/// padding rows uninitialised. Its large-size matmul kernel (used once
+/// `m n k > 4096`) computes on the padding of the left operand's columns
+/// and discards those lanes. Freed heap memory often holds integers and
+/// pointers, which read as subnormal `f64`s, and arithmetic on subnormals
+/// takes microcode assists. In the 30-DOF benchmark this made `A_k Z`
+/// (`6 x 30` times `30 x 24`) take 37 us instead of 0.6 us, depending on
+/// what the heap had held before; with the padding zeroed, or with
+/// flush-to-zero set, the slowdown was gone. Every matrix that is a matmul
+/// operand is built here.
+pub(crate) fn zeros_padded(rows: usize, cols: usize) -> Mat<f64> {
+    let stride = Mat::<f64>::zeros(rows, 1).col_stride().unsigned_abs();
+    let mut m = Mat::zeros(stride.max(rows), cols);
+    m.truncate(rows, cols);
+    m
 }
 
 /// `y <- y + alpha x`.
