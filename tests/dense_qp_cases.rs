@@ -573,3 +573,80 @@ fn degenerate_vertex_is_optimal_not_infeasible() {
         "{statuses:?}"
     );
 }
+
+#[test]
+fn parallel_rows_pinning_x_to_zero_do_not_cycle() {
+    // A 1-variable level QP of `hierarchy_properties` (projected velocity
+    // boxes with their bounds at 0): rows 6 and 9 are parallel, both say
+    // x <= 0, and the unconstrained minimiser is x = 0.053. The solver once
+    // swapped them until the iteration cap, each swap leaving an x a little
+    // smaller but never 0 (6.9e-18, 7.7e-34, ...).
+    let p = Problem {
+        n: 1,
+        m: 15,
+        h: vec![1.000001],
+        g: vec![-0.05314943870824377],
+        c: vec![
+            0.014233624253216214,
+            -0.040610845930547645,
+            -0.6095302787603424,
+            0.28321145229580075,
+            0.5545997905052957,
+            0.4887037426373447,
+            0.014233624253216214,
+            -0.040610845930547645,
+            -0.6095302787603424,
+            0.28321145229580075,
+            0.5545997905052957,
+            0.4887037426373447,
+            -0.04672237360009823,
+            -0.4740566259649471,
+            -0.1930549100842841,
+        ],
+        lo: vec![
+            -0.051214769668253016,
+            -0.05118554927121789,
+            -0.05235682788483363,
+            -0.05235682788483067,
+            0.0,
+            -0.05235682788482694,
+            -0.03812556269704534,
+            -0.038096342300010216,
+            -0.039267620913625956,
+            -0.039267620913622986,
+            0.0,
+            -0.03926762091361927,
+            -0.8924391366086843,
+            -0.202608861765695,
+            -0.778908715454924,
+        ],
+        hi: vec![
+            0.001142058216577698,
+            0.001171278613612825,
+            0.0,
+            4.85722573273506e-17,
+            0.052356827884834256,
+            3.771288836773579e-15,
+            0.0,
+            2.0816681711721685e-17,
+            0.0,
+            0.0,
+            0.03926762091362658,
+            3.681083216022785e-15,
+            0.7446524708130045,
+            0.9265169357900317,
+            0.8825455037956508,
+        ],
+        xlo: vec![-INF],
+        xhi: vec![INF],
+    };
+    let (x, info, _) = solve_default(&p);
+    assert_eq!(info.status, DenseQpStatus::Optimal);
+    assert!(info.iterations <= 4, "{} iterations", info.iterations);
+    // The feasible set is x in [0, 1.7e-16] up to the rows' rounding.
+    assert!(x[0].abs() <= 1e-15, "x = {}", x[0]);
+    for i in 0..p.m {
+        let v = p.c[i] * x[0];
+        assert!(v >= p.lo[i] - 1e-15 && v <= p.hi[i] + 1e-15, "row {i}: {v}");
+    }
+}

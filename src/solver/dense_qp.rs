@@ -78,6 +78,14 @@ const DEPENDENCY_TOL_FACTOR: f64 = 1e3;
 /// A Cholesky pivot `d_j` must exceed `PIVOT_TOL * H_jj` (otherwise `H` is
 /// reported as not positive definite).
 const PIVOT_TOL: f64 = 4.0 * f64::EPSILON;
+/// A violated constraint whose normal depends on the working set (the set
+/// pins it already) counts as satisfied when its violation is below
+/// `PINNED_TOL * (|b| + ||c|| max(||x||, ||x_unc||))`: rounding, about
+/// 4500 eps. Without this, two parallel rows with bound 0 that pin `x` to
+/// 0 trade places in the working set, each leaving an `x` a little smaller
+/// but never 0, until the iteration cap (a case `hierarchy_properties`
+/// found).
+const PINNED_TOL: f64 = 1e-12;
 
 /// A strictly convex QP in dense column-major storage.
 ///
@@ -315,6 +323,10 @@ pub struct DenseQpSolver {
     /// Constraints found to be degenerate in this solve (see
     /// [`DenseQpSolver::solve`]): treated as satisfied.
     skipped: Vec<bool>,
+    /// Constraints pinned by the working set and violated only at the
+    /// rounding level (see [`PINNED_TOL`]): treated as satisfied while
+    /// they stay so.
+    pinned: Vec<bool>,
     /// Whether `j` holds `L^{-T}` (or its updates) for this solve.
     j_ready: bool,
     /// `||x_unc||`: the scale of this problem's solution, for the
@@ -374,6 +386,7 @@ impl DenseQpSolver {
             q: 0,
             in_ws: vec![false; nc],
             skipped: vec![false; nc],
+            pinned: vec![false; nc],
             j_ready: false,
             x_scale: 0.0,
             active: vec![0; nc],
@@ -447,6 +460,7 @@ impl DenseQpSolver {
         self.compute_row_norms(qp);
         self.x_scale = norm2(&self.x_unc[..n]);
         self.skipped[..n + m].fill(false);
+        self.pinned[..n + m].fill(false);
         let tol = settings.feasibility_tolerance;
         let limit = settings.iteration_limit(n, m);
 
@@ -685,6 +699,41 @@ impl DenseQpSolver {
     fn abs_tol(&self, p: usize, b: f64, tol: f64, xnorm: f64) -> f64 {
         let norm = if p < self.m { self.row_norm[p] } else { 1.0 };
         tol * (b.abs() + norm * xnorm)
+    }
+
+    /// The rounding level of a constraint `p` that the working set pins
+    /// (see [`Self::dual_loop`]), with bound `b` at a point of norm `xnorm`:
+    /// `PINNED_TOL * (|b| + ||c_p|| * max(xnorm, ||x_unc||))`. The iterates
+    /// are `x_unc` plus steps, so their rounding errors scale with the larger
+    /// norm.
+    fn pinned_tol(&self, p: usize, b: f64, xnorm: f64) -> f64 {
+        self.abs_tol(p, b, PINNED_TOL, xnorm.max(self.x_scale))
+    }
+
+    /// Takes back every constraint set aside as pinned that is violated
+    /// beyond its rounding level at `x` (the working set that pinned it has
+    /// changed since). Returns whether there was one.
+    fn take_back_pinned(&mut self, qp: &DenseQp<'_>, x: &[f64]) -> bool {
+        let xnorm = norm2(x);
+        let mut any = false;
+        for p in 0..qp.m + qp.n {
+            if !self.pinned[p] {
+                continue;
+            }
+            let (v, lo, hi) = if p < qp.m {
+                let row = (0..qp.n).map(|j| qp.c[p + j * qp.m] * x[j]).sum::<f64>();
+                (row, qp.lo[p], qp.hi[p])
+            } else {
+                (x[p - qp.m], qp.xlo[p - qp.m], qp.xhi[p - qp.m])
+            };
+            let violated = (v < lo && lo - v > self.pinned_tol(p, lo, xnorm))
+                || (v > hi && v - hi > self.pinned_tol(p, hi, xnorm));
+            if violated {
+                self.pinned[p] = false;
+                any = true;
+            }
+        }
+        any
     }
 
     /// Stores `n_p = s c_p` densely when `p` is a general row.
@@ -988,7 +1037,7 @@ impl DenseQpSolver {
         let mut best: Option<(usize, f64)> = None;
         let mut best_score = 0.0;
         for p in 0..m + n {
-            if self.in_ws[p] || self.skipped[p] {
+            if self.in_ws[p] || self.skipped[p] || self.pinned[p] {
                 continue;
             }
             let (v, lo, hi, norm) = if p < m {
@@ -1031,6 +1080,9 @@ impl DenseQpSolver {
         loop {
             // Step 1: choose a violated constraint p; none left means optimal.
             let Some((p, s)) = self.most_violated(qp, tol, x) else {
+                if self.take_back_pinned(qp, x) {
+                    continue;
+                }
                 return LoopEnd::Done(DenseQpStatus::Optimal);
             };
             self.load_normal(qp, p, s);
@@ -1043,6 +1095,18 @@ impl DenseQpSolver {
                 *iterations += 1;
                 // Step 2(a): step directions.
                 let dir = self.directions(p, s);
+                if dir.dependent && up == 0.0 {
+                    // p's normal lies in the span of the working set's: the
+                    // set pins p already, and a violation at the rounding
+                    // level is rounding (see PINNED_TOL). Set p aside before
+                    // any step for it.
+                    let viol = -self.slack(qp, p, s, x);
+                    let b = Self::bound(qp, p, s);
+                    if viol <= self.pinned_tol(p, b, norm2(x)) {
+                        self.pinned[p] = true;
+                        break;
+                    }
+                }
                 // Step 2(b): partial (dual) and full (primal) step lengths.
                 let (t1, blocking) = self.dual_step_length();
                 let t2 = if dir.dependent {
