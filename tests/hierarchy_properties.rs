@@ -252,6 +252,33 @@ proptest! {
         }
     }
 
+    /// (h) A repeated tick (same state, same tasks) gives the same qdot and
+    /// statuses, whether the shortcut certifies last tick's working set or
+    /// hands the level to the QP again (it may, at an ill-conditioned
+    /// vertex). Tight boxes put many joints at their velocity limits, so
+    /// rows outside the working set often touch their bounds too.
+    #[test]
+    fn a_repeated_tick_gives_the_same_answer(
+        seed in any::<u64>(),
+        n in prop::sample::select(vec![6usize, 7, 12]),
+        rows in prop::collection::vec(1usize..6, 1..4),
+        tightness in prop::sample::select(vec![0.05, 0.3, 1.0]),
+    ) {
+        let mut p = problem(seed, n, &rows);
+        p.bound *= tightness;
+        let mut hqp = repeated_tick_hierarchy(&p);
+        let state = KinematicState::new(Arc::new(common::serial_chain(n)));
+        let (mut first, mut second) = (vec![0.0; n], vec![0.0; n]);
+        let s1: Vec<_> = hqp.solve(&state, DT, &mut first).unwrap().iter().map(|l| l.status).collect();
+        let s2: Vec<_> = hqp.solve(&state, DT, &mut second).unwrap().iter().map(|l| l.status).collect();
+        prop_assert_eq!(&s1, &s2);
+        let norm = first.iter().map(|v| v * v).sum::<f64>().sqrt();
+        for i in 0..n {
+            prop_assert!((first[i] - second[i]).abs() <= 1e-9 * (1.0 + norm),
+                "joint {i}: {} first, {} second", first[i], second[i]);
+        }
+    }
+
     /// (d) An infeasible lower level returns a status and a finite qdot, and
     /// the level above keeps its residual.
     #[test]
@@ -490,5 +517,60 @@ fn jacobian_entries_are_zeroed_between_ticks() {
         hqp.solve(&state, DT, &mut qdot).unwrap();
         assert_eq!(qdot[1], 0.0, "joint 1 left in the Jacobian: {qdot:?}");
         assert!((qdot[0] + 1.0).abs() < 1e-5, "{qdot:?}");
+    }
+}
+
+/// The hierarchy of property (h): the levels of `p`, its velocity box and
+/// its general rows, all hard, with the shortcut on.
+fn repeated_tick_hierarchy(p: &Problem) -> Hqp {
+    let mut b = Hqp::builder(p.n);
+    for (k, task) in p.levels.iter().enumerate() {
+        b.task(k, task.clone());
+    }
+    b.constraint(0, velocity_box(p.n, p.bound));
+    b.constraint(0, p.rows.clone());
+    b.build(dense(true)).unwrap()
+}
+
+/// At a degenerate vertex (more rows at their bounds than the working set
+/// holds) the rows outside the set meet their bounds only to rounding; the
+/// shortcut must still accept last tick's set on a repeated tick instead of
+/// solving the QP again. In these three cases (velocity boxes at 5% of
+/// their random bound) it did not while it required rows outside the set to
+/// hold exactly.
+#[test]
+fn a_degenerate_vertex_is_reused_on_the_next_tick() {
+    for (seed, n, rows) in [
+        (9, 7, vec![2, 2]),
+        (9, 6, vec![2, 1, 3]),
+        (14, 12, vec![4, 3]),
+    ] {
+        let mut p = problem(seed, n, &rows);
+        p.bound *= 0.05;
+        let mut hqp = repeated_tick_hierarchy(&p);
+        let state = KinematicState::new(Arc::new(common::serial_chain(n)));
+        let (mut first, mut second) = (vec![0.0; n], vec![0.0; n]);
+        let info = hqp.solve(&state, DT, &mut first).unwrap();
+        assert!(info.iter().all(|l| l.status == LevelStatus::Optimal));
+        assert!(
+            info.iter().any(|l| l.used_backend),
+            "seed {seed}: the first tick needs a QP"
+        );
+        let info = hqp.solve(&state, DT, &mut second).unwrap();
+        for (k, level) in info.iter().enumerate() {
+            assert!(
+                !level.used_backend,
+                "seed {seed}, level {k}: solved by QP again"
+            );
+        }
+        let norm = first.iter().map(|v| v * v).sum::<f64>().sqrt();
+        for i in 0..n {
+            assert!(
+                (first[i] - second[i]).abs() <= 1e-9 * (1.0 + norm),
+                "seed {seed}, joint {i}: {} first, {} second",
+                first[i],
+                second[i]
+            );
+        }
     }
 }

@@ -12,7 +12,7 @@ use faer::{Accum, Mat, MatMut, MatRef, Par};
 use super::clarabel_backend::ClarabelBackend;
 use super::kernels::{axpy, cholesky, cholesky_solve, dot, norm2, zeros_padded};
 use super::qp::{DenseActiveSetBackend, DenseQp, QpBackend, QpStatus};
-use super::{BackendKind, HqpSettings, SolveError};
+use super::{BackendKind, DenseQpSettings, HqpSettings, SolveError};
 use crate::constraints::{Constraint, ConstraintContext, ConstraintKind, ConstraintRows};
 use crate::model::KinematicState;
 use crate::tasks::Task;
@@ -151,6 +151,10 @@ pub struct LevelInfo {
     pub slack: f64,
     /// Inner QP iterations (both solves when relaxed).
     pub iterations: u32,
+    /// The level's QP went to the backend. `false` when the active-set
+    /// shortcut ([`HqpSettings::active_set_shortcut`]) found its optimum or
+    /// the level had no freedom left to use.
+    pub used_backend: bool,
     /// Wall time of the level (task evaluation excluded).
     pub time: Duration,
     /// Rank this level removed from the nullspace.
@@ -285,6 +289,9 @@ pub struct Hqp {
     qp_rows: Vec<QpRow>,
     last_qp_shape: (usize, usize),
     residual_scratch: Vec<f64>,
+    /// The shortcut's relative feasibility tolerance for rows outside the
+    /// working set: the dense backend's (its default for other backends).
+    feasibility_tolerance: f64,
 }
 
 /// One general row of a level's QP.
@@ -324,6 +331,10 @@ impl Hqp {
         }
         let total_rows = row_info.len();
         let level_count = levels.len();
+        let feasibility_tolerance = match &settings.backend {
+            BackendKind::DenseActiveSet(s) => s.feasibility_tolerance,
+            _ => DenseQpSettings::DEFAULT_FEASIBILITY_TOLERANCE,
+        };
         let mut backend: Box<dyn QpBackend> = match settings.backend {
             BackendKind::Clarabel(s) => Box::new(ClarabelBackend::new(s)),
             BackendKind::DenseActiveSet(s) => Box::new(DenseActiveSetBackend::new(s)),
@@ -364,6 +375,7 @@ impl Hqp {
                 residual: 0.0,
                 slack: 0.0,
                 iterations: 0,
+                used_backend: false,
                 time: Duration::ZERO,
                 rank: 0,
                 active: vec![false; total_rows],
@@ -422,6 +434,7 @@ impl Hqp {
             qp_rows: vec![QpRow::default(); max_m],
             last_qp_shape: (0, 0),
             residual_scratch: vec![0.0; max_task_rows],
+            feasibility_tolerance,
         }
     }
 
@@ -710,6 +723,7 @@ impl Hqp {
                 LevelStatus::Optimal
             };
             info.iterations = 0;
+            info.used_backend = false;
             info.slack = violation;
             info.rank = 0;
             info.active.fill(false);
@@ -747,6 +761,7 @@ impl Hqp {
         let info = &mut self.info[k];
         info.status = status;
         info.iterations = iterations;
+        info.used_backend = !shortcut;
         info.slack = max_slack;
         // Active rows at this level's solution.
         let active = self.work[k].active_rows;
@@ -768,8 +783,9 @@ impl Hqp {
     /// empty one (the unconstrained minimiser). For a working set the
     /// equality-constrained minimiser and its multipliers come from the
     /// level's small factorisation ([`Self::factor_level`]); they are
-    /// accepted when every multiplier has the right sign and every other row
-    /// holds (strictly: inherited rows no worse than they are). Leaves the
+    /// accepted when every multiplier has the right sign, the set's rows sit
+    /// at their bounds and every other row holds (inherited rows no worse
+    /// than they are), all to rounding ([`WORKING_ROW_TOL`]). Leaves the
     /// step in `step` on success.
     ///
     /// The set that passed becomes the next tick's guess (it is the level's
@@ -946,8 +962,10 @@ impl Hqp {
         if (0..w).any(wrong_sign) {
             return false;
         }
-        // The working rows must sit at their bounds (to rounding), every
-        // other row must hold.
+        // The working rows must sit at their bounds to rounding; every other
+        // row must hold to the dense QP's feasibility tolerance (at a
+        // degenerate vertex rows outside the set touch their bounds too).
+        // Both relative to the row's bound and `||C_r|| ||step||`.
         self.set_step_from_qp_x();
         let step_norm = norm2(&self.step);
         let set = &self.work[k].guess[..w];
@@ -955,16 +973,14 @@ impl Hqp {
             let d = row_times(&self.row_info, &self.c_rows, n, r, &self.step);
             let (lo, hi) = self.level_bounds(k, r);
             let v = self.row_val[r] + d;
-            let slack = if set.iter().any(|&(s, _)| s == r) {
-                let b = if lo.is_finite() { lo.abs() } else { 0.0 }.max(if hi.is_finite() {
-                    hi.abs()
-                } else {
-                    0.0
-                });
-                WORKING_ROW_TOL * (b + self.row_c2[r].sqrt() * step_norm)
+            let finite_abs = |b: f64| if b.is_finite() { b.abs() } else { 0.0 };
+            let tol = if set.iter().any(|&(s, _)| s == r) {
+                WORKING_ROW_TOL
             } else {
-                0.0
+                self.feasibility_tolerance
             };
+            let slack =
+                tol * (finite_abs(lo).max(finite_abs(hi)) + self.row_c2[r].sqrt() * step_norm);
             if !(v >= lo - slack && v <= hi + slack) {
                 return false;
             }
@@ -1529,10 +1545,9 @@ fn widen_inherited(lo: f64, hi: f64, now: f64, inherited: bool) -> (f64, f64) {
 /// A Cholesky pivot must exceed this times its diagonal entry.
 const PIVOT_TOL: f64 = 4.0 * f64::EPSILON;
 
-/// How far (relative to the bound and `||C_r|| ||step||`) a row of a
-/// guessed working set may miss its bound in the shortcut's solution before
-/// the level is handed to the QP (which meets its rows to its own,
-/// looser, feasibility tolerance).
+/// How far (relative to the bound and `||C_r|| ||step||`) a row may miss
+/// its bound in the shortcut's solution before the level is handed to the
+/// QP (which meets its rows to its own, looser, feasibility tolerance).
 const WORKING_ROW_TOL: f64 = 1e-12;
 
 /// `v <- H^{-1} v` with the factor `gram` of [`Hqp::factor_level`]; in the
