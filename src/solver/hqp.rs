@@ -973,6 +973,9 @@ impl Hqp {
             let d = row_times(&self.row_info, &self.c_rows, n, r, &self.step);
             let (lo, hi) = self.level_bounds(k, r);
             let v = self.row_val[r] + d;
+            if v >= lo && v <= hi {
+                continue;
+            }
             let finite_abs = |b: f64| if b.is_finite() { b.abs() } else { 0.0 };
             let tol = if set.iter().any(|&(s, _)| s == r) {
                 WORKING_ROW_TOL
