@@ -191,7 +191,8 @@ struct RowInfo {
 #[derive(Debug)]
 struct LevelWork {
     rows: usize,
-    /// First task row of this level in the stacked task buffers.
+    /// `A_k`: the level's task Jacobians, weighted (`rows x n`), with
+    /// `b_k` (`-sqrt(w) gain e`) and the tasks' errors `e`.
     a: Mat<f64>,
     b: Vec<f64>,
     error: Vec<f64>,
