@@ -785,8 +785,9 @@ impl Hqp {
     /// equality-constrained minimiser and its multipliers come from the
     /// level's small factorisation ([`Self::factor_level`]); they are
     /// accepted when every multiplier has the right sign, the set's rows sit
-    /// at their bounds and every other row holds (inherited rows no worse
-    /// than they are), all to rounding ([`WORKING_ROW_TOL`]). Leaves the
+    /// at their bounds to rounding ([`WORKING_ROW_TOL`]) and every other row
+    /// holds (inherited rows no worse than they are) to the dense QP's
+    /// feasibility tolerance, as the QP itself would accept it. Leaves the
     /// step in `step` on success.
     ///
     /// The set that passed becomes the next tick's guess (it is the level's
@@ -1549,9 +1550,11 @@ fn widen_inherited(lo: f64, hi: f64, now: f64, inherited: bool) -> (f64, f64) {
 /// A Cholesky pivot must exceed this times its diagonal entry.
 const PIVOT_TOL: f64 = 4.0 * f64::EPSILON;
 
-/// How far (relative to the bound and `||C_r|| ||step||`) a row may miss
-/// its bound in the shortcut's solution before the level is handed to the
-/// QP (which meets its rows to its own, looser, feasibility tolerance).
+/// How far (relative to the bound and `||C_r|| ||step||`) a row of the
+/// guessed working set may miss its bound in the shortcut's solution before
+/// the level is handed to the QP. The set's rows are solved as equalities,
+/// so they meet their bounds to rounding; a larger miss means the solve was
+/// inaccurate.
 const WORKING_ROW_TOL: f64 = 1e-12;
 
 /// `v <- H^{-1} v` with the factor `gram` of [`Hqp::factor_level`]; in the

@@ -33,8 +33,8 @@ pub(crate) fn dot(a: &[f64], b: &[f64]) -> f64 {
 /// takes microcode assists. In the 30-DOF benchmark this made `A_k Z`
 /// (`6 x 30` times `30 x 24`) take 37 us instead of 0.6 us, depending on
 /// what the heap had held before; with the padding zeroed, or with
-/// flush-to-zero set, the slowdown was gone. Every matrix that is a matmul
-/// operand is built here.
+/// flush-to-zero set, the slowdown was gone. The hierarchy builds its
+/// matrices here, the matmul operands among them.
 pub(crate) fn zeros_padded(rows: usize, cols: usize) -> Mat<f64> {
     let stride = Mat::<f64>::zeros(rows, 1).col_stride().unsigned_abs();
     let mut m = Mat::zeros(stride.max(rows), cols);
