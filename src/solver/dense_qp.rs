@@ -84,7 +84,8 @@ const PIVOT_TOL: f64 = 4.0 * f64::EPSILON;
 /// 4500 eps. Without this, two parallel rows with bound 0 that pin `x` to
 /// 0 trade places in the working set, each leaving an `x` a little smaller
 /// but never 0, until the iteration cap (a case `hierarchy_properties`
-/// found).
+/// found). Setting such a constraint aside does not move `x`; as soon as
+/// `x` moves, it is a candidate again.
 const PINNED_TOL: f64 = 1e-12;
 
 /// A strictly convex QP in dense column-major storage.
@@ -324,9 +325,11 @@ pub struct DenseQpSolver {
     /// [`DenseQpSolver::solve`]): treated as satisfied.
     skipped: Vec<bool>,
     /// Constraints pinned by the working set and violated only at the
-    /// rounding level (see [`PINNED_TOL`]): treated as satisfied while
-    /// they stay so.
+    /// rounding level at the current `x` (see [`PINNED_TOL`]): treated as
+    /// satisfied until `x` moves.
     pinned: Vec<bool>,
+    /// Whether any `pinned` flag is set.
+    any_pinned: bool,
     /// Whether `j` holds `L^{-T}` (or its updates) for this solve.
     j_ready: bool,
     /// `||x_unc||`: the scale of this problem's solution, for the
@@ -387,6 +390,7 @@ impl DenseQpSolver {
             in_ws: vec![false; nc],
             skipped: vec![false; nc],
             pinned: vec![false; nc],
+            any_pinned: false,
             j_ready: false,
             x_scale: 0.0,
             active: vec![0; nc],
@@ -461,6 +465,7 @@ impl DenseQpSolver {
         self.x_scale = norm2(&self.x_unc[..n]);
         self.skipped[..n + m].fill(false);
         self.pinned[..n + m].fill(false);
+        self.any_pinned = false;
         let tol = settings.feasibility_tolerance;
         let limit = settings.iteration_limit(n, m);
 
@@ -637,6 +642,7 @@ impl DenseQpSolver {
         self.q = 0;
         self.in_ws[..self.n + self.m].fill(false);
         x.copy_from_slice(&self.x_unc[..self.n]);
+        self.unpin();
     }
 
     /// Forms `J = L^{-T}` for the empty working set, if not done yet.
@@ -708,32 +714,6 @@ impl DenseQpSolver {
     /// norm.
     fn pinned_tol(&self, p: usize, b: f64, xnorm: f64) -> f64 {
         self.abs_tol(p, b, PINNED_TOL, xnorm.max(self.x_scale))
-    }
-
-    /// Takes back every constraint set aside as pinned that is violated
-    /// beyond its rounding level at `x` (the working set that pinned it has
-    /// changed since). Returns whether there was one.
-    fn take_back_pinned(&mut self, qp: &DenseQp<'_>, x: &[f64]) -> bool {
-        let xnorm = norm2(x);
-        let mut any = false;
-        for p in 0..qp.m + qp.n {
-            if !self.pinned[p] {
-                continue;
-            }
-            let (v, lo, hi) = if p < qp.m {
-                let row = (0..qp.n).map(|j| qp.c[p + j * qp.m] * x[j]).sum::<f64>();
-                (row, qp.lo[p], qp.hi[p])
-            } else {
-                (x[p - qp.m], qp.xlo[p - qp.m], qp.xhi[p - qp.m])
-            };
-            let violated = (v < lo && lo - v > self.pinned_tol(p, lo, xnorm))
-                || (v > hi && v - hi > self.pinned_tol(p, hi, xnorm));
-            if violated {
-                self.pinned[p] = false;
-                any = true;
-            }
-        }
-        any
     }
 
     /// Stores `n_p = s c_p` densely when `p` is a general row.
@@ -829,8 +809,19 @@ impl DenseQpSolver {
     }
 
     /// Primal update `x <- x + t z`.
-    fn primal_update(&self, t: f64, x: &mut [f64]) {
+    fn primal_update(&mut self, t: f64, x: &mut [f64]) {
         axpy(t, &self.z[..self.n], x);
+        self.unpin();
+    }
+
+    /// Clears the pinned flags: a constraint is set aside as pinned only at
+    /// the point where it was found (see [`PINNED_TOL`]); once `x` moves it
+    /// is a candidate again.
+    fn unpin(&mut self) {
+        if self.any_pinned {
+            self.pinned[..self.n + self.m].fill(false);
+            self.any_pinned = false;
+        }
     }
 
     /// Adds constraint `p` (side `s`, multiplier `up`) to the working set,
@@ -1080,9 +1071,6 @@ impl DenseQpSolver {
         loop {
             // Step 1: choose a violated constraint p; none left means optimal.
             let Some((p, s)) = self.most_violated(qp, tol, x) else {
-                if self.take_back_pinned(qp, x) {
-                    continue;
-                }
                 return LoopEnd::Done(DenseQpStatus::Optimal);
             };
             self.load_normal(qp, p, s);
@@ -1104,6 +1092,7 @@ impl DenseQpSolver {
                     let b = Self::bound(qp, p, s);
                     if viol <= self.pinned_tol(p, b, norm2(x)) {
                         self.pinned[p] = true;
+                        self.any_pinned = true;
                         break;
                     }
                 }
