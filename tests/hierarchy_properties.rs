@@ -74,6 +74,17 @@ fn dense(shortcut: bool) -> HqpSettings {
     }
 }
 
+/// The first joint where `qdot` and `reference` differ by more than
+/// `1e-9 (1 + ||reference||)` (the agreement the shortcut and the QP must
+/// have), or a NaN.
+fn qdot_mismatch(qdot: &[f64], reference: &[f64]) -> Option<usize> {
+    let norm = reference.iter().map(|v| v * v).sum::<f64>().sqrt();
+    (0..reference.len()).find(|&i| {
+        let d = (qdot[i] - reference[i]).abs();
+        d.is_nan() || d > 1e-9 * (1.0 + norm)
+    })
+}
+
 fn solve_with(
     p: &Problem,
     levels: usize,
@@ -196,10 +207,8 @@ proptest! {
         let (with, _, status_with) = solve_with(&p, rows.len(), true, dense(true));
         let (without, _, status_without) = solve_with(&p, rows.len(), true, dense(false));
         prop_assert_eq!(&status_with, &status_without);
-        let norm = without.iter().map(|v| v * v).sum::<f64>().sqrt();
-        for i in 0..n {
-            prop_assert!((with[i] - without[i]).abs() <= 1e-9 * (1.0 + norm),
-                "joint {i}: {} with the shortcut, {} without", with[i], without[i]);
+        if let Some(i) = qdot_mismatch(&with, &without) {
+            prop_assert!(false, "joint {i}: {} with the shortcut, {} without", with[i], without[i]);
         }
     }
 
@@ -244,9 +253,8 @@ proptest! {
             let s1: Vec<_> = with.solve(&state, DT, &mut q1).unwrap().iter().map(|l| l.status).collect();
             let s2: Vec<_> = without.solve(&state, DT, &mut q2).unwrap().iter().map(|l| l.status).collect();
             prop_assert_eq!(&s1, &s2, "factor {}", factor);
-            let norm = q2.iter().map(|v| v * v).sum::<f64>().sqrt();
-            for i in 0..n {
-                prop_assert!((q1[i] - q2[i]).abs() <= 1e-9 * (1.0 + norm),
+            if let Some(i) = qdot_mismatch(&q1, &q2) {
+                prop_assert!(false,
                     "factor {factor}, joint {i}: {} with the shortcut, {} without", q1[i], q2[i]);
             }
         }
@@ -272,10 +280,8 @@ proptest! {
         let s1: Vec<_> = hqp.solve(&state, DT, &mut first).unwrap().iter().map(|l| l.status).collect();
         let s2: Vec<_> = hqp.solve(&state, DT, &mut second).unwrap().iter().map(|l| l.status).collect();
         prop_assert_eq!(&s1, &s2);
-        let norm = first.iter().map(|v| v * v).sum::<f64>().sqrt();
-        for i in 0..n {
-            prop_assert!((first[i] - second[i]).abs() <= 1e-9 * (1.0 + norm),
-                "joint {i}: {} first, {} second", first[i], second[i]);
+        if let Some(i) = qdot_mismatch(&second, &first) {
+            prop_assert!(false, "joint {i}: {} first, {} second", first[i], second[i]);
         }
     }
 
@@ -563,13 +569,10 @@ fn a_degenerate_vertex_is_reused_on_the_next_tick() {
                 "seed {seed}, level {k}: solved by QP again"
             );
         }
-        let norm = first.iter().map(|v| v * v).sum::<f64>().sqrt();
-        for i in 0..n {
-            assert!(
-                (first[i] - second[i]).abs() <= 1e-9 * (1.0 + norm),
+        if let Some(i) = qdot_mismatch(&second, &first) {
+            panic!(
                 "seed {seed}, joint {i}: {} first, {} second",
-                first[i],
-                second[i]
+                first[i], second[i]
             );
         }
     }
