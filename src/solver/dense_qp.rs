@@ -1111,10 +1111,8 @@ impl DenseQpSolver {
                     // then p is set aside as satisfied and the solve starts
                     // over.
                     let viol = -self.slack(qp, p, s, x);
-                    let norm = if p < qp.m { self.row_norm[p] } else { 1.0 };
-                    let scale = self.x_scale.max(norm2(x));
                     let b = Self::bound(qp, p, s);
-                    if viol <= tol * (b.abs() + norm * scale) {
+                    if viol <= self.abs_tol(p, b, tol, norm2(x).max(self.x_scale)) {
                         self.skipped[p] = true;
                         return LoopEnd::Restart;
                     }
