@@ -94,6 +94,14 @@ impl ClarabelBackend {
             .tol_gap_abs(s.tolerance_gap)
             .tol_gap_rel(s.tolerance_gap)
             .tol_feas(s.tolerance_feasibility)
+            // Clarabel regularises its KKT matrix (1e-8 on the diagonal) and
+            // removes the bias by iterative refinement, which by default also
+            // stops once the residual is below 1e-12 absolute. A level's
+            // objective is scaled, so its right-hand sides can be small
+            // enough that this stops refinement early: a 7 x 7 level with
+            // errors of 1e-3 came out 2e-6 off its closed form. Only the
+            // relative criterion (1e-13) is kept.
+            .iterative_refinement_abstol(0.0)
             .build()
             .unwrap_or_default()
     }
