@@ -109,11 +109,9 @@ fn vs050(c: &mut Criterion) {
             }
             b.constraint(0, JointPositionLimit::from_model(&model));
             b.constraint(0, JointVelocityLimit::from_model(&model));
-            let settings = HqpSettings {
-                backend,
-                active_set_shortcut: shortcut,
-                ..HqpSettings::default()
-            };
+            let settings = HqpSettings::default()
+                .with_backend(backend)
+                .with_active_set_shortcut(shortcut);
             let mut hqp = b.build(settings).expect("hierarchy");
             let mut qdot = vec![0.0; 6];
             group.bench_function(format!("{name}/{levels}_levels"), |bench| {
@@ -209,11 +207,11 @@ fn random_group(c: &mut Criterion, name: &str, velocity_fraction: f64) {
                     JointVelocityLimit::scaled(&model, velocity_fraction).expect("fraction"),
                 );
                 let mut hqp = b
-                    .build(HqpSettings {
-                        backend,
-                        active_set_shortcut: shortcut,
-                        ..HqpSettings::default()
-                    })
+                    .build(
+                        HqpSettings::default()
+                            .with_backend(backend)
+                            .with_active_set_shortcut(shortcut),
+                    )
                     .expect("hierarchy");
                 let mut qdot = vec![0.0; n];
                 group.bench_function(format!("{name}/{n}dof_{levels}_levels"), |bench| {

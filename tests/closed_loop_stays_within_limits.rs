@@ -11,7 +11,7 @@ use std::sync::Arc;
 use hqp::constraints::{JointPositionLimit, JointVelocityLimit};
 use hqp::model::KinematicState;
 use hqp::nalgebra::Vector3;
-use hqp::solver::{BackendKind, ClarabelSettings, Hqp, HqpSettings, LevelStatus};
+use hqp::solver::{BackendKind, ClarabelSettings, Hqp, HqpSettings};
 use hqp::tasks::{FramePositionTask, PostureTask};
 
 fn run(backend: BackendKind) {
@@ -36,10 +36,7 @@ fn run(backend: BackendKind) {
     b.constraint(0, JointPositionLimit::from_model(&model).hard());
     b.constraint(0, JointVelocityLimit::from_model(&model));
     let mut hqp = b
-        .build(HqpSettings {
-            backend,
-            ..HqpSettings::default()
-        })
+        .build(HqpSettings::default().with_backend(backend))
         .unwrap();
 
     let mut state = KinematicState::new(model.clone());
@@ -55,10 +52,7 @@ fn run(backend: BackendKind) {
     for _ in 0..1000 {
         state.update(&q).unwrap();
         let info = hqp.solve(&state, dt, &mut qdot).unwrap();
-        assert!(
-            info.iter().all(|l| l.status != LevelStatus::Failed),
-            "{info:?}"
-        );
+        assert!(info.iter().all(|l| l.status.is_solved()), "{info:?}");
         for i in 0..6 {
             assert!(
                 qdot[i].abs() <= vmax[i] * (1.0 + 1e-9),

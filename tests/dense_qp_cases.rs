@@ -169,10 +169,7 @@ fn iteration_cap_returns_iteration_limit_with_finite_x() {
     for cap in [0, 1, 3] {
         let mut solver = DenseQpSolver::new(n, 0);
         let mut x = vec![0.0; n];
-        let settings = DenseQpSettings {
-            max_iterations: Some(cap),
-            ..DenseQpSettings::default()
-        };
+        let settings = DenseQpSettings::default().with_max_iterations(Some(cap));
         let info = solver.solve(&p.qp(), &settings, &mut x).expect("valid");
         assert_eq!(info.status, DenseQpStatus::IterationLimit);
         assert_eq!(info.iterations, cap);
@@ -197,10 +194,7 @@ fn warm_sequence(seed: u64, n: usize, m: usize, steps: usize) -> (usize, usize) 
     let mut cold = DenseQpSolver::new(n, m);
     let mut warm = DenseQpSolver::new(n, m);
     let cold_settings = DenseQpSettings::default();
-    let warm_settings = DenseQpSettings {
-        warm_start: true,
-        ..cold_settings
-    };
+    let warm_settings = cold_settings.with_warm_start(true);
     let (mut x_cold, mut x_warm) = (vec![0.0; n], vec![0.0; n]);
     let (mut it_cold, mut it_warm) = (0, 0);
     for t in 0..steps {
@@ -266,10 +260,7 @@ fn warm_start_falls_back_when_shape_changes() {
         seed: 6,
     });
     let mut solver = DenseQpSolver::new(9, 8);
-    let settings = DenseQpSettings {
-        warm_start: true,
-        ..DenseQpSettings::default()
-    };
+    let settings = DenseQpSettings::default().with_warm_start(true);
     let mut xa = vec![0.0; 6];
     solver.solve(&a.qp(), &settings, &mut xa).expect("valid");
     let mut xb = vec![0.0; 9];
@@ -490,10 +481,7 @@ fn misuse_is_reported_as_errors() {
         },
     );
 
-    let bad_tol = DenseQpSettings {
-        feasibility_tolerance: -1.0,
-        ..DenseQpSettings::default()
-    };
+    let bad_tol = DenseQpSettings::default().with_feasibility_tolerance(-1.0);
     let err = solver
         .solve(&good.qp(), &bad_tol, &mut x)
         .expect_err("bad settings");
@@ -520,10 +508,7 @@ fn tiny_relative_violations_are_corrected() {
     assert_eq!(info.status, DenseQpStatus::Optimal);
     assert_eq!(x, vec![1.0 - 1e-8, 1.0 + 1e-8]);
     assert_eq!(solver.active_rows(), &[-1, 1, 0]);
-    let loose = DenseQpSettings {
-        feasibility_tolerance: 1e-6,
-        ..DenseQpSettings::default()
-    };
+    let loose = DenseQpSettings::default().with_feasibility_tolerance(1e-6);
     let mut x = vec![0.0; 2];
     let mut solver = DenseQpSolver::new(2, 1);
     solver.solve(&p.qp(), &loose, &mut x).expect("valid");

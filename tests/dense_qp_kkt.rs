@@ -80,7 +80,7 @@ proptest! {
         let mut warm = DenseQpSolver::new(n, m);
         let mut x = vec![0.0; n];
         warm.solve(&other.qp(), &DenseQpSettings::default(), &mut x).expect("valid");
-        let settings = DenseQpSettings { warm_start: true, ..DenseQpSettings::default() };
+        let settings = DenseQpSettings::default().with_warm_start(true);
         let info = warm.solve(&p.qp(), &settings, &mut x).expect("valid");
         prop_assert_eq!(info.status, DenseQpStatus::Optimal);
         assert_kkt(&p, &x, &warm)?;

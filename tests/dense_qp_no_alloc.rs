@@ -90,14 +90,8 @@ fn solve_does_not_allocate() {
     let mut solver = DenseQpSolver::new(max_n, max_m);
     let mut x = vec![0.0; max_n];
     let cold = DenseQpSettings::default();
-    let warm = DenseQpSettings {
-        warm_start: true,
-        ..cold
-    };
-    let capped = DenseQpSettings {
-        max_iterations: Some(2),
-        ..cold
-    };
+    let warm = cold.with_warm_start(true);
+    let capped = cold.with_max_iterations(Some(2));
     let mut statuses = Vec::with_capacity(4 * problems.len() + 2);
 
     let count = count_allocations(|| {

@@ -12,7 +12,9 @@ use faer::Mat;
 use faer::linalg::solvers::Solve;
 use hqp::constraints::ConstraintKind;
 use hqp::model::KinematicState;
-use hqp::solver::{BackendKind, ClarabelSettings, Hqp, HqpSettings, LevelStatus, SolveError};
+use hqp::solver::{
+    BackendKind, ClarabelSettings, Hqp, HqpSettings, LevelFailure, LevelStatus, SolveError,
+};
 use proptest::prelude::*;
 
 const DT: f64 = 0.002;
@@ -68,10 +70,7 @@ fn solve(p: &Problem, levels: usize, constrained: bool) -> (Vec<f64>, Vec<f64>, 
 /// The default settings, with or without the unconstrained shortcut (so
 /// that the properties are checked on both paths of a level).
 fn dense(shortcut: bool) -> HqpSettings {
-    HqpSettings {
-        active_set_shortcut: shortcut,
-        ..HqpSettings::default()
-    }
+    HqpSettings::default().with_active_set_shortcut(shortcut)
 }
 
 /// The first joint where `qdot` and `reference` differ by more than
@@ -173,7 +172,7 @@ proptest! {
         // the per-level objective scaling keeps Clarabel accurate at 1e-3.
         p.levels[0].error.iter_mut().for_each(|e| *e *= scale);
         let settings = if clarabel {
-            HqpSettings { backend: BackendKind::Clarabel(ClarabelSettings::default()), ..dense(shortcut) }
+            dense(shortcut).with_backend(BackendKind::Clarabel(ClarabelSettings::default()))
         } else {
             dense(shortcut)
         };
@@ -378,11 +377,11 @@ fn misuse_returns_typed_errors() {
     ));
     assert!(matches!(
         hqp.solve(&state, f64::NAN, &mut qdot),
-        Err(SolveError::InvalidDt)
+        Err(SolveError::InvalidDt { .. })
     ));
     assert!(matches!(
         hqp.solve(&state, 0.0, &mut qdot),
-        Err(SolveError::InvalidDt)
+        Err(SolveError::InvalidDt { .. })
     ));
     let other = KinematicState::new(Arc::new(common::serial_chain(6)));
     assert!(matches!(
@@ -396,18 +395,21 @@ fn misuse_returns_typed_errors() {
     let mut nan_task = p.levels[0].clone();
     nan_task.error[1] = f64::NAN;
     let mut hqp = build(nan_task, None);
-    assert!(matches!(
-        hqp.solve(&state, DT, &mut qdot),
-        Err(SolveError::NonFiniteTask { level: 0, index: 0 })
-    ));
+    let info = hqp.solve(&state, DT, &mut qdot).unwrap();
+    assert_eq!(
+        info[0].status,
+        LevelStatus::Failed(LevelFailure::InvalidTaskOutput { index: 0 })
+    );
+    assert!(qdot.iter().all(|v| *v == 0.0));
 
     let mut nan_jac = p.levels[0].clone();
     nan_jac.jacobian[(0, 3)] = f64::INFINITY;
     let mut hqp = build(nan_jac, None);
-    assert!(matches!(
-        hqp.solve(&state, DT, &mut qdot),
-        Err(SolveError::NonFiniteTask { .. })
-    ));
+    let info = hqp.solve(&state, DT, &mut qdot).unwrap();
+    assert_eq!(
+        info[0].status,
+        LevelStatus::Failed(LevelFailure::InvalidTaskOutput { index: 0 })
+    );
 
     let inverted = ConstantRows {
         a: Mat::identity(n, n),
@@ -416,19 +418,17 @@ fn misuse_returns_typed_errors() {
         kind: ConstraintKind::Hard,
     };
     let mut hqp = build(p.levels[0].clone(), Some(inverted));
-    assert!(matches!(
-        hqp.solve(&state, DT, &mut qdot),
-        Err(SolveError::InvalidConstraintRows { level: 0, index: 0 })
-    ));
+    let info = hqp.solve(&state, DT, &mut qdot).unwrap();
+    assert_eq!(
+        info[0].status,
+        LevelStatus::Failed(LevelFailure::InvalidConstraintRows { index: 0 })
+    );
 
     assert!(matches!(
         Hqp::builder(n).build(HqpSettings::default()),
         Err(SolveError::EmptyHierarchy)
     ));
-    let bad = HqpSettings {
-        damping: -1.0,
-        ..HqpSettings::default()
-    };
+    let bad = HqpSettings::default().with_damping(-1.0);
     let mut b = Hqp::builder(n);
     b.task(0, p.levels[0].clone());
     assert!(matches!(

@@ -202,11 +202,11 @@ fn equality_rows_and_infinite_bounds_are_handled() {
 fn iteration_limit_is_reported() {
     let mut rng = Rng::new(3);
     let (p, _) = random_problem(&mut rng, 12, 20);
-    let mut backend = OsqpBackend::new(OsqpSettings {
-        max_iterations: 2,
-        polish: false,
-        ..OsqpSettings::default()
-    });
+    let mut backend = OsqpBackend::new(
+        OsqpSettings::default()
+            .with_max_iterations(2)
+            .with_polish(false),
+    );
     backend.prepare(0, p.n, p.m);
     let mut x = vec![0.0; p.n];
     let out = backend.solve(0, &p.qp(), &mut x);

@@ -361,7 +361,7 @@ impl Trial {
             Formulation::Paper => {
                 let rcm = RcmTask::new(model, rig.shaft, rig.trocar, RcmForm::Scalar)?;
                 b.task(0, rcm.with_gain(scenario.gains.rcm)?);
-                b.constraint(0, JointPositionLimit::from_model(model));
+                b.constraint(0, JointPositionLimit::from_model(model).soft(1.0)?);
                 b.task(1, image_task)
             }
             Formulation::Robust => {
@@ -384,7 +384,7 @@ impl Trial {
                         bounds.max_m,
                     )?,
                 );
-                b.constraint(0, JointPositionLimit::from_model(model));
+                b.constraint(0, JointPositionLimit::from_model(model).soft(1.0)?);
                 b.constraint(0, JointVelocityLimit::from_model(model));
                 let image = b.task(1, image_task);
                 let posture_gain = scenario
@@ -398,12 +398,10 @@ impl Trial {
                 image
             }
         };
-        let settings = HqpSettings {
-            damping: scenario.formulations.paper.reg,
-            backend,
-            active_set_shortcut: shortcut,
-            ..HqpSettings::default()
-        };
+        let settings = HqpSettings::default()
+            .with_damping(scenario.formulations.paper.reg)
+            .with_backend(backend)
+            .with_active_set_shortcut(shortcut);
         let hqp = b.build(settings)?;
         let velocity_limits = rig.model.velocity_limits();
         let marker_names: Vec<String> = scenario.markers.keys().cloned().collect();

@@ -1,17 +1,25 @@
 // Index loops over joints and matrix entries read best as they are.
 #![allow(clippy::needless_range_loop)]
 
-use super::{Constraint, ConstraintContext, ConstraintKind, ConstraintRows};
+use super::{Constraint, ConstraintContext, ConstraintKind, ConstraintRows, JointBounds};
 use crate::model::Model;
 use crate::tasks::TaskError;
 
-/// Joint position limits as velocity bounds, with slack (seed paper eq. 8):
+/// Joint position limits as velocity bounds (seed paper eq. 8):
 ///
 /// `(q_min - q) / dt <= qdot <= (q_max - q) / dt`   \[rad/s\] or \[m/s\]
 ///
 /// so that one explicit Euler step `q + qdot dt` stays inside the limits.
-/// Soft by default (slack weight 1, the paper's `1/2 ||w||^2`); see
-/// [`JointPositionLimit::hard`]. Continuous joints give infinite bounds.
+///
+/// **Hard by default**: no joint crosses its limit while some `qdot` within
+/// the other hard rows keeps it there (pink's and mink's behaviour). When the
+/// robot is already outside its limits, the rows conflict with the velocity
+/// limits and are clipped into them (see
+/// [`JointBounds`]): the joint moves back at the velocity limit, and the
+/// level reports [`Recovering`](crate::solver::LevelStatus::Recovering).
+/// [`JointPositionLimit::soft`] gives the seed paper's slack limits
+/// (`1/2 ||w||^2`, eq. 8 and 17), which a task may push past the limit at a
+/// quadratic cost. Continuous joints give infinite bounds.
 #[derive(Debug, Clone)]
 pub struct JointPositionLimit {
     lower: Vec<f64>,
@@ -20,20 +28,22 @@ pub struct JointPositionLimit {
 }
 
 impl JointPositionLimit {
-    /// The model's position limits, soft with slack weight 1.
+    /// The model's position limits, hard.
     pub fn from_model(model: &Model) -> Self {
         Self {
             lower: model.lower_limits(),
             upper: model.upper_limits(),
-            kind: ConstraintKind::Soft { weight: 1.0 },
+            kind: ConstraintKind::Hard,
         }
     }
 
-    /// Sets the slack weight of the soft rows.
+    /// Makes the rows soft with slack weight `weight` (the seed paper's
+    /// limits use 1): each row gets a slack `w >= 0` costing
+    /// `weight/2 * w^2` \[(rad/s)^2\] at the level that introduces it.
     ///
     /// # Errors
     /// [`TaskError::InvalidWeight`] unless finite and > 0.
-    pub fn with_slack_weight(mut self, weight: f64) -> Result<Self, TaskError> {
+    pub fn soft(mut self, weight: f64) -> Result<Self, TaskError> {
         if !(weight.is_finite() && weight > 0.0) {
             return Err(TaskError::InvalidWeight { value: weight });
         }
@@ -41,7 +51,7 @@ impl JointPositionLimit {
         Ok(self)
     }
 
-    /// Makes the rows hard (no slack).
+    /// Makes the rows hard (no slack), the default.
     pub fn hard(mut self) -> Self {
         self.kind = ConstraintKind::Hard;
         self
@@ -73,8 +83,8 @@ impl Constraint for JointPositionLimit {
         self.kind
     }
 
-    fn is_joint_bounds(&self) -> bool {
-        true
+    fn joint_bounds(&self) -> Option<JointBounds> {
+        Some(JointBounds::Position)
     }
 
     fn name(&self) -> &str {
@@ -137,8 +147,8 @@ impl Constraint for JointVelocityLimit {
         ConstraintKind::Hard
     }
 
-    fn is_joint_bounds(&self) -> bool {
-        true
+    fn joint_bounds(&self) -> Option<JointBounds> {
+        Some(JointBounds::Velocity)
     }
 
     fn name(&self) -> &str {
@@ -158,8 +168,15 @@ impl JointAccelerationLimit {
     /// Acceleration limits \[rad/s^2\] or \[m/s^2\], one per joint.
     ///
     /// # Errors
-    /// [`TaskError::InvalidParameter`] unless every entry is finite and > 0.
+    /// [`TaskError::InvalidParameter`] for an empty slice or unless every
+    /// entry is finite and > 0.
     pub fn new(max: &[f64]) -> Result<Self, TaskError> {
+        if max.is_empty() {
+            return Err(TaskError::InvalidParameter {
+                name: "acceleration limit",
+                reason: "needs one entry per joint, got none",
+            });
+        }
         if !max.iter().all(|a| a.is_finite() && *a > 0.0) {
             return Err(TaskError::InvalidParameter {
                 name: "acceleration limit",
@@ -195,8 +212,8 @@ impl Constraint for JointAccelerationLimit {
         ConstraintKind::Hard
     }
 
-    fn is_joint_bounds(&self) -> bool {
-        true
+    fn joint_bounds(&self) -> Option<JointBounds> {
+        Some(JointBounds::Acceleration)
     }
 
     fn name(&self) -> &str {

@@ -43,6 +43,46 @@ pub enum ConstraintKind {
     },
 }
 
+/// What a constraint of plain per-joint bounds bounds, which decides who
+/// wins when hard joint bounds of one level conflict.
+///
+/// The hierarchy intersects the hard joint bounds of a level joint by joint
+/// in this order of precedence: [`Velocity`](Self::Velocity), then
+/// [`Acceleration`](Self::Acceleration), then [`Position`](Self::Position),
+/// then [`Other`](Self::Other). A row whose interval misses the
+/// intersection of those before it is clipped to the nearest end of it (an
+/// equality there), so the physical limits always hold. The typical case: a
+/// robot that starts past a position limit gets the velocity bound "move
+/// back at the velocity limit" instead of an infeasible level; the level's
+/// status says [`Recovering`](crate::solver::LevelStatus::Recovering) and
+/// [`LevelInfo::clipped_rows`](crate::solver::LevelInfo::clipped_rows)
+/// counts the clipped rows. Soft rows are never clipped: their slack
+/// resolves the conflict.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[non_exhaustive]
+pub enum JointBounds {
+    /// Joint velocity limits (highest precedence).
+    Velocity,
+    /// Joint acceleration limits turned into velocity bounds.
+    Acceleration,
+    /// Joint position limits turned into velocity bounds.
+    Position,
+    /// Any other per-joint velocity bounds (lowest precedence).
+    Other,
+}
+
+impl JointBounds {
+    /// Rank in the order of precedence (0 wins).
+    pub(crate) fn precedence(self) -> u8 {
+        match self {
+            JointBounds::Velocity => 0,
+            JointBounds::Acceleration => 1,
+            JointBounds::Position => 2,
+            JointBounds::Other => 3,
+        }
+    }
+}
+
 /// Where a constraint writes its rows.
 #[derive(Debug)]
 pub struct ConstraintRows<'a> {
@@ -84,10 +124,13 @@ pub trait Constraint: std::fmt::Debug + Send + std::any::Any {
     /// Hard or soft (with slack).
     fn kind(&self) -> ConstraintKind;
 
-    /// `true` when `A` is the identity (plain per-joint bounds on qdot), so a
-    /// backend may treat the rows as a box.
-    fn is_joint_bounds(&self) -> bool {
-        false
+    /// `Some` when the rows are plain per-joint bounds on `qdot` (`A` is
+    /// the `dof x dof` identity), with what they bound: the solver then
+    /// treats them as a box and resolves conflicts between hard joint bounds
+    /// of one level by [`JointBounds`] precedence. `None` (the default) for
+    /// general rows.
+    fn joint_bounds(&self) -> Option<JointBounds> {
+        None
     }
 
     /// A short name for diagnostics.

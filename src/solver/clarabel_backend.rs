@@ -6,10 +6,13 @@ use clarabel::solver::{
     SolverStatus,
 };
 
+use super::SolveError;
 use super::qp::{DenseQp, QpBackend, QpOutcome, QpStatus};
 
-/// Settings of the Clarabel backend.
+/// Settings of the Clarabel backend; build them with
+/// `ClarabelSettings::default()` and the `with_*` setters.
 #[derive(Debug, Clone, Copy, PartialEq)]
+#[non_exhaustive]
 pub struct ClarabelSettings {
     /// Iteration cap per inner QP. Default 100.
     pub max_iterations: u32,
@@ -30,6 +33,79 @@ impl Default for ClarabelSettings {
             tolerance_feasibility: 1e-9,
             infinite_bound: 1e20,
         }
+    }
+}
+
+impl ClarabelSettings {
+    /// Sets [`Self::max_iterations`].
+    pub fn with_max_iterations(mut self, max_iterations: u32) -> Self {
+        self.max_iterations = max_iterations;
+        self
+    }
+
+    /// Sets [`Self::tolerance_gap`].
+    pub fn with_tolerance_gap(mut self, tolerance_gap: f64) -> Self {
+        self.tolerance_gap = tolerance_gap;
+        self
+    }
+
+    /// Sets [`Self::tolerance_feasibility`].
+    pub fn with_tolerance_feasibility(mut self, tolerance_feasibility: f64) -> Self {
+        self.tolerance_feasibility = tolerance_feasibility;
+        self
+    }
+
+    /// Sets [`Self::infinite_bound`].
+    pub fn with_infinite_bound(mut self, infinite_bound: f64) -> Self {
+        self.infinite_bound = infinite_bound;
+        self
+    }
+
+    /// Checks every field, and that Clarabel accepts the settings built
+    /// from them.
+    ///
+    /// # Errors
+    /// [`SolveError::InvalidSettings`] naming the first field out of range.
+    pub fn validate(&self) -> Result<(), SolveError> {
+        self.to_clarabel().map(|_| ())
+    }
+
+    /// Clarabel's own settings, checked.
+    fn to_clarabel(self) -> Result<DefaultSettings<f64>, SolveError> {
+        let invalid = |field, reason| Err(SolveError::InvalidSettings { field, reason });
+        let positive = |v: f64| v.is_finite() && v > 0.0;
+        if self.max_iterations == 0 {
+            return invalid("backend.max_iterations", "must be > 0");
+        }
+        if !positive(self.tolerance_gap) {
+            return invalid("backend.tolerance_gap", "must be finite and > 0");
+        }
+        if !positive(self.tolerance_feasibility) {
+            return invalid("backend.tolerance_feasibility", "must be finite and > 0");
+        }
+        if !positive(self.infinite_bound) {
+            return invalid("backend.infinite_bound", "must be finite and > 0");
+        }
+        DefaultSettingsBuilder::default()
+            .verbose(false)
+            .presolve_enable(false)
+            .max_iter(self.max_iterations)
+            .tol_gap_abs(self.tolerance_gap)
+            .tol_gap_rel(self.tolerance_gap)
+            .tol_feas(self.tolerance_feasibility)
+            // Clarabel regularises its KKT matrix (1e-8 on the diagonal) and
+            // removes the bias by iterative refinement, which by default also
+            // stops once the residual is below 1e-12 absolute. A level's
+            // objective is scaled, so its right-hand sides can be small
+            // enough that this stops refinement early (a 7 x 7 level with
+            // errors of 1e-3 came out 2e-6 off its closed form). Only the
+            // relative criterion (1e-13) is kept.
+            .iterative_refinement_abstol(0.0)
+            .build()
+            .map_err(|_| SolveError::InvalidSettings {
+                field: "backend",
+                reason: "Clarabel refused the settings",
+            })
     }
 }
 
@@ -70,40 +146,34 @@ impl std::fmt::Debug for Slot {
 /// huge number stalls the interior point method). The solver is rebuilt,
 /// allocating, only when that set of finite sides or the problem's size
 /// changes between ticks.
-#[derive(Debug)]
-pub struct ClarabelBackend {
+pub(crate) struct ClarabelBackend {
     settings: ClarabelSettings,
+    /// Clarabel's settings, built and checked once; cloned only when a slot
+    /// is (re)built.
+    clarabel: DefaultSettings<f64>,
     slots: Vec<Option<Slot>>,
+}
+
+impl std::fmt::Debug for ClarabelBackend {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("ClarabelBackend")
+            .field("settings", &self.settings)
+            .field("slots", &self.slots)
+            .finish_non_exhaustive()
+    }
 }
 
 impl ClarabelBackend {
     /// A backend with the given settings.
-    pub fn new(settings: ClarabelSettings) -> Self {
-        Self {
+    ///
+    /// # Errors
+    /// [`SolveError::InvalidSettings`] (see [`ClarabelSettings::validate`]).
+    pub(crate) fn new(settings: ClarabelSettings) -> Result<Self, SolveError> {
+        Ok(Self {
             settings,
+            clarabel: settings.to_clarabel()?,
             slots: Vec::new(),
-        }
-    }
-
-    fn clarabel_settings(&self) -> DefaultSettings<f64> {
-        let s = &self.settings;
-        DefaultSettingsBuilder::default()
-            .verbose(false)
-            .presolve_enable(false)
-            .max_iter(s.max_iterations)
-            .tol_gap_abs(s.tolerance_gap)
-            .tol_gap_rel(s.tolerance_gap)
-            .tol_feas(s.tolerance_feasibility)
-            // Clarabel regularises its KKT matrix (1e-8 on the diagonal) and
-            // removes the bias by iterative refinement, which by default also
-            // stops once the residual is below 1e-12 absolute. A level's
-            // objective is scaled, so its right-hand sides can be small
-            // enough that this stops refinement early: a 7 x 7 level with
-            // errors of 1e-3 came out 2e-6 off its closed form. Only the
-            // relative criterion (1e-13) is kept.
-            .iterative_refinement_abstol(0.0)
-            .build()
-            .unwrap_or_default()
+        })
     }
 }
 
@@ -196,7 +266,7 @@ impl QpBackend for ClarabelBackend {
             self.slots.resize_with(slot + 1, || None);
         }
         let mut s = Slot::new(n, m);
-        s.build(self.clarabel_settings());
+        s.build(self.clarabel.clone());
         self.slots[slot] = Some(s);
     }
 
@@ -206,7 +276,6 @@ impl QpBackend for ClarabelBackend {
             status: QpStatus::NumericalError,
             iterations: 0,
         };
-        let settings = self.clarabel_settings();
         let Some(Some(s)) = self.slots.get_mut(slot) else {
             return failed;
         };
@@ -221,7 +290,7 @@ impl QpBackend for ClarabelBackend {
         }
         if s.scratch != s.rows || s.solver.is_none() {
             s.rows.copy_from_slice(&s.scratch);
-            s.build(settings);
+            s.build(self.clarabel.clone());
         }
         let Some(solver) = s.solver.as_mut() else {
             return failed;

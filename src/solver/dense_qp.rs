@@ -120,8 +120,10 @@ pub struct DenseQp<'a> {
     pub xhi: &'a [f64],
 }
 
-/// Solver settings. See [`DenseQpSettings::default`] for the defaults.
+/// Solver settings. See [`DenseQpSettings::default`] for the defaults;
+/// build them with `DenseQpSettings::default()` and the `with_*` setters.
 #[derive(Debug, Clone, Copy, PartialEq)]
+#[non_exhaustive]
 pub struct DenseQpSettings {
     /// Cap on the number of iterations (see [`DenseQpInfo::iterations`]).
     /// `None` (default) means [`DenseQpSettings::auto_max_iterations`],
@@ -155,6 +157,36 @@ impl DenseQpSettings {
     pub fn iteration_limit(&self, n: usize, m: usize) -> usize {
         self.max_iterations
             .unwrap_or_else(|| Self::auto_max_iterations(n, m))
+    }
+
+    /// Sets [`Self::max_iterations`].
+    pub fn with_max_iterations(mut self, max_iterations: Option<usize>) -> Self {
+        self.max_iterations = max_iterations;
+        self
+    }
+
+    /// Sets [`Self::feasibility_tolerance`].
+    pub fn with_feasibility_tolerance(mut self, feasibility_tolerance: f64) -> Self {
+        self.feasibility_tolerance = feasibility_tolerance;
+        self
+    }
+
+    /// Sets [`Self::warm_start`].
+    pub fn with_warm_start(mut self, warm_start: bool) -> Self {
+        self.warm_start = warm_start;
+        self
+    }
+
+    /// Checks the settings: `feasibility_tolerance` finite and `>= 0`.
+    ///
+    /// # Errors
+    /// [`DenseQpError::InvalidSettings`].
+    pub fn validate(&self) -> Result<(), DenseQpError> {
+        if self.feasibility_tolerance.is_finite() && self.feasibility_tolerance >= 0.0 {
+            Ok(())
+        } else {
+            Err(DenseQpError::InvalidSettings)
+        }
     }
 }
 

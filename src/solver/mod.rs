@@ -43,8 +43,8 @@
 //!   first factorises its Hessian `M^T M + mu I` (`M = A_k Z_{k-1}`) in its
 //!   small form, `M M^T + mu I` when the level has fewer rows than freedom,
 //!   and checks two working sets by the KKT conditions: the previous tick's
-//!   (the backend's final working set if the level went to the QP, see
-//!   [`QpBackend::working_set`], else the rows that ended at a bound) and
+//!   (the backend's final working set if the level went to the QP and the
+//!   backend keeps one, else the rows that ended at a bound) and
 //!   the empty one (the unconstrained minimiser). A set whose
 //!   equality-constrained minimiser has multipliers of the right sign and
 //!   satisfies every other row (strictly; inherited rows no worse than they
@@ -55,214 +55,79 @@
 //!   itself never enter a guessed set (with a slack they might prefer to be
 //!   violated), so such levels go to the backend whenever a soft row is at
 //!   its bound. [`HqpSettings::active_set_shortcut`] turns this off.
+//! * **Conflicting joint bounds.** Before the cascade, the hard joint bounds
+//!   of each level are intersected joint by joint in order of precedence
+//!   (velocity, acceleration, position, other: see
+//!   [`JointBounds`](crate::constraints::JointBounds)); a row that misses
+//!   the intersection of those before it is clipped to its nearest end.
+//!   A robot that starts past a position limit therefore moves back at its
+//!   velocity limit, and the level says [`LevelStatus::Recovering`].
 //! * **Infeasibility.** If the hard rows introduced at a level have no common
 //!   point with what the levels above fixed, the level is solved again with
-//!   every row it introduces relaxed by a slack of weight
-//!   `relaxation_weight` (in the level's normalised units); the status says
+//!   slacks of weight `relaxation_weight` (in the level's normalised units),
+//!   in a fixed order: first on every row it introduces except its hard
+//!   joint bounds (the physical limits hold while the other rows can give
+//!   way), then, if still infeasible, on all of them (a level's joint bounds
+//!   that conflict with what the levels above fixed). The status says
 //!   [`LevelStatus::InfeasibleRelaxed`] and the violation is kept, as above.
+//!   There is never an equal split between the velocity box and a row that
+//!   asks for more.
+//!
+//! # Failures and the hard-row check
+//!
+//! A level fails ([`LevelStatus::Failed`], with a [`LevelFailure`] naming
+//! the cause) when one of its tasks or constraints cannot be evaluated (an
+//! error such as a marker behind the camera, a non-finite value), when its
+//! QP fails, or when its solution misses a hard row: after every level,
+//! each hard row introduced so far is checked against the new `qdot` with a
+//! tolerance that does not grow with the size of the level's unconstrained
+//! solution ([`HqpSettings::hard_row_tolerance`]). A failed level
+//! contributes nothing; the levels above it keep their solution, so the
+//! safety task at level 1 is never lost to a failure below it. The levels
+//! below are skipped by default ([`AfterFailure`]). `Err` is returned only
+//! for misuse (wrong state dimension, a shape that changed).
+//!
+//! # The parts
+//!
+//! One tick reads top to bottom in [`Hqp::solve`]: the task stack and the
+//! constraint stack are evaluated and checked, hard joint bounds are
+//! clipped, then per level: `M = A_k Z`, the active-set shortcut or the
+//! level QP, the hard-row check, the kept slack, the nullspace update. Each
+//! part owns its buffers (sized once at build) and has its own tests.
+//!
+//! # Backends
+//!
+//! [`BackendKind`] is the only choice of QP solver; the seam between the
+//! cascade and the backends is private to the crate. The cascade depends
+//! on what a backend reports (statuses, final working sets, how
+//! infeasibility shows), and keeping that protocol private lets it change
+//! without breaking users. The dense active-set solver is also public as a
+//! standalone QP solver in [`dense_qp`].
 
+mod builder;
 mod clarabel_backend;
 pub mod dense_qp;
+mod error;
 mod hqp;
+mod info;
 mod kernels;
+mod level_qp;
+mod nullspace;
 #[cfg(feature = "osqp")]
 mod osqp_backend;
 mod qp;
+mod rows;
+mod settings;
+mod shortcut;
+mod task_stack;
+#[cfg(test)]
+pub(crate) mod test_support;
 
-pub use clarabel_backend::{ClarabelBackend, ClarabelSettings};
-pub use dense_qp::DenseQpSettings;
-pub use hqp::{ConstraintHandle, Hqp, HqpBuilder, LevelInfo, LevelStatus, TaskHandle};
+pub use builder::{ConstraintHandle, HqpBuilder, TaskHandle};
+pub use clarabel_backend::ClarabelSettings;
+pub use error::SolveError;
+pub use hqp::Hqp;
+pub use info::{ItemKind, LevelFailure, LevelInfo, LevelStatus};
 #[cfg(feature = "osqp")]
-pub use osqp_backend::{OsqpBackend, OsqpSettings};
-pub use qp::{DenseActiveSetBackend, DenseQp, QpBackend, QpOutcome, QpStatus};
-
-use crate::tasks::TaskError;
-
-/// Which inner QP solver the hierarchy uses.
-#[derive(Debug, Clone, Copy, PartialEq)]
-#[non_exhaustive]
-pub enum BackendKind {
-    /// The dense Goldfarb-Idnani active-set solver (see
-    /// [`DenseActiveSetBackend`]): exact active sets, no allocation per
-    /// solve, warm-started from the previous tick. The default, with
-    /// `warm_start: true`.
-    DenseActiveSet(DenseQpSettings),
-    /// Clarabel's interior-point method (see [`ClarabelBackend`]): general
-    /// and robust; the oracle the dense backend is tested against. Allocates
-    /// once per solve.
-    Clarabel(ClarabelSettings),
-    /// OSQP (ADMM), the seed paper's solver (cargo feature `osqp`): for
-    /// comparisons on identical problems. See [`OsqpBackend`].
-    #[cfg(feature = "osqp")]
-    Osqp(OsqpSettings),
-}
-
-impl Default for BackendKind {
-    fn default() -> Self {
-        BackendKind::DenseActiveSet(DenseQpSettings {
-            warm_start: true,
-            ..DenseQpSettings::default()
-        })
-    }
-}
-
-/// Settings of the hierarchy. Every default is listed with its field.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct HqpSettings {
-    /// Relative Tikhonov damping: `mu_k = damping * ||A_k Z_{k-1}||_F^2`.
-    /// Default 1e-6.
-    pub damping: f64,
-    /// Relative rank tolerance of the nullspace update (a QR pivot at or
-    /// below `rank_tolerance * |r_11|` ends the rank). Default 1e-9.
-    pub rank_tolerance: f64,
-    /// Absolute floor of the rank tolerance (pivots below it never count).
-    /// Default 1e-12.
-    pub rank_floor: f64,
-    /// Slack weight of rows relaxed after an infeasible level, in the level's
-    /// normalised units. Default 1e6.
-    pub relaxation_weight: f64,
-    /// Tolerance for reporting a row as active, relative to `1 + |bound|`.
-    /// Default 1e-7.
-    pub active_tolerance: f64,
-    /// The inner QP solver. Default: [`BackendKind::DenseActiveSet`] with
-    /// warm start.
-    pub backend: BackendKind,
-    /// Check each level's unconstrained minimiser and its previous working
-    /// set by the KKT conditions before calling the QP backend (see the
-    /// module docs). The answer is the same either way, up to rounding;
-    /// turn it off to have the backend solve every level, e.g. to compare
-    /// backends on the QPs themselves. Default `true`.
-    pub active_set_shortcut: bool,
-}
-
-impl Default for HqpSettings {
-    fn default() -> Self {
-        Self {
-            damping: 1e-6,
-            rank_tolerance: 1e-9,
-            rank_floor: 1e-12,
-            relaxation_weight: 1e6,
-            active_tolerance: 1e-7,
-            backend: BackendKind::default(),
-            active_set_shortcut: true,
-        }
-    }
-}
-
-impl HqpSettings {
-    fn validate(&self) -> Result<(), SolveError> {
-        let positive = |v: f64| v.is_finite() && v > 0.0;
-        if !positive(self.damping) {
-            return Err(SolveError::InvalidSettings {
-                field: "damping",
-                reason: "must be finite and > 0",
-            });
-        }
-        if !(positive(self.rank_tolerance) && self.rank_tolerance < 1.0) {
-            return Err(SolveError::InvalidSettings {
-                field: "rank_tolerance",
-                reason: "must be in (0, 1)",
-            });
-        }
-        if !(self.rank_floor.is_finite() && self.rank_floor >= 0.0) {
-            return Err(SolveError::InvalidSettings {
-                field: "rank_floor",
-                reason: "must be finite and >= 0",
-            });
-        }
-        if !positive(self.relaxation_weight) {
-            return Err(SolveError::InvalidSettings {
-                field: "relaxation_weight",
-                reason: "must be finite and > 0",
-            });
-        }
-        if !positive(self.active_tolerance) {
-            return Err(SolveError::InvalidSettings {
-                field: "active_tolerance",
-                reason: "must be finite and > 0",
-            });
-        }
-        Ok(())
-    }
-}
-
-/// Misuse of the solver. A level that cannot be solved is not an error: it
-/// is a [`LevelStatus`] with a best-effort `qdot`. No variant allocates.
-#[derive(Debug, Clone, Copy, PartialEq, thiserror::Error)]
-#[non_exhaustive]
-pub enum SolveError {
-    /// A settings value out of range.
-    #[error("invalid setting `{field}`: {reason}")]
-    InvalidSettings {
-        /// The field.
-        field: &'static str,
-        /// What is required.
-        reason: &'static str,
-    },
-    /// The hierarchy has no level.
-    #[error("the hierarchy has no level")]
-    EmptyHierarchy,
-    /// A task or constraint whose joint count differs from the hierarchy's.
-    #[error("the kinematic state has {actual} joints, the hierarchy {expected}")]
-    DofMismatch {
-        /// dof of the hierarchy.
-        expected: usize,
-        /// dof given.
-        actual: usize,
-    },
-    /// The output buffer has the wrong length.
-    #[error("qdot buffer has length {actual}, expected {expected}")]
-    WrongLength {
-        /// dof of the hierarchy.
-        expected: usize,
-        /// Length given.
-        actual: usize,
-    },
-    /// `dt` is not finite and > 0.
-    #[error("dt must be finite and > 0 [s]")]
-    InvalidDt,
-    /// A task or constraint changed its row count after the solver was built.
-    #[error("level {level}: item {index} changed its row count")]
-    ShapeChanged {
-        /// Level (0 = highest priority).
-        level: usize,
-        /// Index of the task or constraint in its level.
-        index: usize,
-    },
-    /// A task's evaluation failed.
-    #[error("level {level}, task {index}: {source}")]
-    Task {
-        /// Level (0 = highest priority).
-        level: usize,
-        /// Index of the task in its level.
-        index: usize,
-        /// The task's error.
-        source: TaskError,
-    },
-    /// A constraint's evaluation failed.
-    #[error("level {level}, constraint {index}: {source}")]
-    Constraint {
-        /// Level (0 = highest priority).
-        level: usize,
-        /// Index of the constraint in its level.
-        index: usize,
-        /// The constraint's error.
-        source: TaskError,
-    },
-    /// A task produced a non-finite error or Jacobian entry.
-    #[error("level {level}, task {index} produced a non-finite value")]
-    NonFiniteTask {
-        /// Level (0 = highest priority).
-        level: usize,
-        /// Index of the task in its level.
-        index: usize,
-    },
-    /// A constraint produced non-finite rows, NaN bounds or lower > upper.
-    #[error("level {level}, constraint {index} produced invalid rows or bounds")]
-    InvalidConstraintRows {
-        /// Level (0 = highest priority).
-        level: usize,
-        /// Index of the constraint in its level.
-        index: usize,
-    },
-}
+pub use osqp_backend::OsqpSettings;
+pub use settings::{AfterFailure, BackendKind, HqpSettings};

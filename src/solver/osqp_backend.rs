@@ -70,8 +70,10 @@ const ADAPTIVE_RHO_INTERVAL: u32 = 25;
 /// most of the benefit of warm starting; a check costs about one iteration.
 const CHECK_TERMINATION: u32 = 10;
 
-/// Tunable OSQP settings used by [`OsqpBackend`].
+/// Tunable OSQP settings used by [`OsqpBackend`]; build them with
+/// `OsqpSettings::default()` and the `with_*` setters.
 #[derive(Debug, Clone, Copy, PartialEq)]
+#[non_exhaustive]
 pub struct OsqpSettings {
     /// Absolute convergence tolerance (default `1e-5`; OSQP's own default `1e-3` is too
     /// loose for the hierarchy).
@@ -101,6 +103,62 @@ impl Default for OsqpSettings {
 }
 
 impl OsqpSettings {
+    /// Sets [`Self::eps_abs`].
+    pub fn with_eps_abs(mut self, eps_abs: f64) -> Self {
+        self.eps_abs = eps_abs;
+        self
+    }
+
+    /// Sets [`Self::eps_rel`].
+    pub fn with_eps_rel(mut self, eps_rel: f64) -> Self {
+        self.eps_rel = eps_rel;
+        self
+    }
+
+    /// Sets [`Self::max_iterations`].
+    pub fn with_max_iterations(mut self, max_iterations: u32) -> Self {
+        self.max_iterations = max_iterations;
+        self
+    }
+
+    /// Sets [`Self::polish`].
+    pub fn with_polish(mut self, polish: bool) -> Self {
+        self.polish = polish;
+        self
+    }
+
+    /// Sets [`Self::infinite_bound`].
+    pub fn with_infinite_bound(mut self, infinite_bound: f64) -> Self {
+        self.infinite_bound = infinite_bound;
+        self
+    }
+
+    /// Checks every field.
+    ///
+    /// # Errors
+    /// [`SolveError::InvalidSettings`] naming the first field out of range.
+    pub fn validate(&self) -> Result<(), crate::solver::SolveError> {
+        let invalid =
+            |field, reason| Err(crate::solver::SolveError::InvalidSettings { field, reason });
+        let positive = |v: f64| v.is_finite() && v > 0.0;
+        if !(self.eps_abs.is_finite() && self.eps_abs >= 0.0) {
+            return invalid("backend.eps_abs", "must be finite and >= 0");
+        }
+        if !(self.eps_rel.is_finite() && self.eps_rel >= 0.0) {
+            return invalid("backend.eps_rel", "must be finite and >= 0");
+        }
+        if self.eps_abs == 0.0 && self.eps_rel == 0.0 {
+            return invalid("backend.eps_abs", "eps_abs and eps_rel cannot both be 0");
+        }
+        if self.max_iterations == 0 {
+            return invalid("backend.max_iterations", "must be > 0");
+        }
+        if !positive(self.infinite_bound) {
+            return invalid("backend.infinite_bound", "must be finite and > 0");
+        }
+        Ok(())
+    }
+
     fn to_osqp(self) -> Settings {
         Settings::default()
             .eps_abs(self.eps_abs)
@@ -316,7 +374,7 @@ fn trivially_infeasible(lo: &[f64], hi: &[f64]) -> bool {
 /// OSQP's (last) primal iterate; `Infeasible` and `NumericalError` give zeros. A
 /// non-finite iterate is reported as `NumericalError`.
 #[derive(Debug)]
-pub struct OsqpBackend {
+pub(crate) struct OsqpBackend {
     settings: OsqpSettings,
     slots: Vec<Option<Slot>>,
 }
@@ -324,7 +382,7 @@ pub struct OsqpBackend {
 impl OsqpBackend {
     /// Creates a backend with no slots; call [`QpBackend::prepare`] for each slot.
     #[must_use]
-    pub fn new(settings: OsqpSettings) -> Self {
+    pub(crate) fn new(settings: OsqpSettings) -> Self {
         Self {
             settings,
             slots: Vec::new(),
@@ -333,7 +391,7 @@ impl OsqpBackend {
 
     /// The settings this backend was created with.
     #[must_use]
-    pub fn settings(&self) -> &OsqpSettings {
+    pub(crate) fn settings(&self) -> &OsqpSettings {
         &self.settings
     }
 }

@@ -1,10 +1,10 @@
 //! The inner QP of one level and the backend interface.
 
-pub use super::dense_qp::DenseQp;
+pub(crate) use super::dense_qp::DenseQp;
 
 /// Outcome of one inner QP.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum QpStatus {
+pub(crate) enum QpStatus {
     /// Solved to the backend's tolerances.
     Optimal,
     /// Solved to reduced accuracy.
@@ -19,11 +19,11 @@ pub enum QpStatus {
 
 /// What a backend reports besides the solution.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub struct QpOutcome {
+pub(crate) struct QpOutcome {
     /// Status.
-    pub status: QpStatus,
+    pub(crate) status: QpStatus,
     /// Iterations taken.
-    pub iterations: u32,
+    pub(crate) iterations: u32,
 }
 
 /// A solver for the inner QP of one level.
@@ -35,7 +35,7 @@ pub struct QpOutcome {
 /// (or its best effort) into `x`. The dense backend never allocates in
 /// `solve`; the others may rebuild a slot, allocating, when its shape
 /// changes.
-pub trait QpBackend: std::fmt::Debug + Send {
+pub(crate) trait QpBackend: std::fmt::Debug + Send {
     /// Sets a slot up for problems of `n` variables and `m` general rows.
     fn prepare(&mut self, slot: usize, n: usize, m: usize);
 
@@ -59,14 +59,14 @@ pub trait QpBackend: std::fmt::Debug + Send {
 /// one allocation-free solver per slot, warm-started from that slot's
 /// previous active set when the settings ask for it.
 #[derive(Debug)]
-pub struct DenseActiveSetBackend {
+pub(crate) struct DenseActiveSetBackend {
     settings: super::dense_qp::DenseQpSettings,
     slots: Vec<Option<super::dense_qp::DenseQpSolver>>,
 }
 
 impl DenseActiveSetBackend {
     /// A backend with the given settings.
-    pub fn new(settings: super::dense_qp::DenseQpSettings) -> Self {
+    pub(crate) fn new(settings: super::dense_qp::DenseQpSettings) -> Self {
         Self {
             settings,
             slots: Vec::new(),
@@ -108,5 +108,202 @@ impl QpBackend for DenseActiveSetBackend {
 
     fn working_set(&self, slot: usize) -> Option<&[i8]> {
         self.slots.get(slot)?.as_ref().map(|s| s.active_rows())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    //! The dense active-set backend and Clarabel solve the same level
+    //! problems to the same optimum.
+    #![allow(clippy::needless_range_loop)]
+
+    use super::*;
+    use crate::solver::ClarabelSettings;
+    use crate::solver::clarabel_backend::ClarabelBackend;
+    use crate::solver::dense_qp::DenseQpSettings;
+    use proptest::prelude::*;
+    use proptest::test_runner::{Config, FileFailurePersistence};
+
+    /// A random strictly convex level-like QP: `H = M^T M + eps I`, rows `C`
+    /// with bounds around a known point (feasible) or with one contradictory
+    /// pair (infeasible), and a box on some variables.
+    struct Problem {
+        n: usize,
+        m: usize,
+        h: Vec<f64>,
+        g: Vec<f64>,
+        c: Vec<f64>,
+        lo: Vec<f64>,
+        hi: Vec<f64>,
+        xlo: Vec<f64>,
+        xhi: Vec<f64>,
+    }
+
+    impl Problem {
+        fn qp(&self) -> DenseQp<'_> {
+            DenseQp {
+                n: self.n,
+                m: self.m,
+                h: &self.h,
+                g: &self.g,
+                c: &self.c,
+                lo: &self.lo,
+                hi: &self.hi,
+                xlo: &self.xlo,
+                xhi: &self.xhi,
+            }
+        }
+
+        fn objective(&self, x: &[f64]) -> f64 {
+            let n = self.n;
+            let mut v = 0.0;
+            for j in 0..n {
+                for i in 0..n {
+                    v += 0.5 * x[i] * self.h[i + j * n] * x[j];
+                }
+                v += self.g[j] * x[j];
+            }
+            v
+        }
+
+        fn max_violation(&self, x: &[f64]) -> f64 {
+            let mut worst: f64 = 0.0;
+            for i in 0..self.m {
+                let cx: f64 = (0..self.n).map(|j| self.c[i + j * self.m] * x[j]).sum();
+                worst = worst.max(self.lo[i] - cx).max(cx - self.hi[i]);
+            }
+            for j in 0..self.n {
+                worst = worst.max(self.xlo[j] - x[j]).max(x[j] - self.xhi[j]);
+            }
+            worst
+        }
+    }
+
+    fn problem(seed: u64, n: usize, m: usize, infeasible: bool) -> Problem {
+        let mut s = seed;
+        let mut rnd = move || {
+            s = s
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            ((s >> 11) as f64 / (1u64 << 53) as f64) * 2.0 - 1.0
+        };
+        let mm: Vec<f64> = (0..n * n).map(|_| rnd()).collect();
+        let mut h = vec![0.0; n * n];
+        for i in 0..n {
+            for j in 0..n {
+                h[i + j * n] = (0..n).map(|k| mm[k + i * n] * mm[k + j * n]).sum::<f64>();
+            }
+            h[i + i * n] += 0.1;
+        }
+        let g: Vec<f64> = (0..n).map(|_| 3.0 * rnd()).collect();
+        let c: Vec<f64> = (0..m * n).map(|_| rnd()).collect();
+        let x0: Vec<f64> = (0..n).map(|_| 0.3 * rnd()).collect();
+        let cx0: Vec<f64> = (0..m)
+            .map(|i| (0..n).map(|j| c[i + j * m] * x0[j]).sum())
+            .collect();
+        let mut lo: Vec<f64> = cx0.iter().map(|v| v - 0.2 - 0.5 * rnd().abs()).collect();
+        let mut hi: Vec<f64> = cx0.iter().map(|v| v + 0.2 + 0.5 * rnd().abs()).collect();
+        // A third of the rows one-sided.
+        for i in (0..m).step_by(3) {
+            hi[i] = f64::INFINITY;
+        }
+        let xlo: Vec<f64> = x0
+            .iter()
+            .enumerate()
+            .map(|(j, v)| {
+                if j % 2 == 0 {
+                    v - 0.5
+                } else {
+                    f64::NEG_INFINITY
+                }
+            })
+            .collect();
+        let xhi: Vec<f64> = x0
+            .iter()
+            .enumerate()
+            .map(|(j, v)| if j % 2 == 0 { v + 0.5 } else { f64::INFINITY })
+            .collect();
+        if infeasible && m >= 2 {
+            // Row 1 = row 0, with disjoint bounds.
+            let mut c = c;
+            for j in 0..n {
+                c[1 + j * m] = c[j * m];
+            }
+            lo[0] = 1.0;
+            hi[0] = 2.0;
+            lo[1] = -2.0;
+            hi[1] = -1.0;
+            return Problem {
+                n,
+                m,
+                h,
+                g,
+                c,
+                lo,
+                hi,
+                xlo,
+                xhi,
+            };
+        }
+        Problem {
+            n,
+            m,
+            h,
+            g,
+            c,
+            lo,
+            hi,
+            xlo,
+            xhi,
+        }
+    }
+
+    fn config() -> Config {
+        Config {
+            cases: 96,
+            failure_persistence: Some(Box::new(FileFailurePersistence::Direct(
+                "tests/proptest-regressions/persisted.txt",
+            ))),
+            ..Config::default()
+        }
+    }
+
+    proptest! {
+        #![proptest_config(config())]
+
+        #[test]
+        fn dense_and_clarabel_agree_on_random_level_problems(
+            seed in any::<u64>(), n in 2usize..20, m in 0usize..30, infeasible in any::<bool>(),
+        ) {
+            let infeasible = infeasible && m >= 2;
+            let p = problem(seed, n, m, infeasible);
+            let mut dense = DenseActiveSetBackend::new(DenseQpSettings::default());
+            // Clarabel as the oracle, at tighter tolerances than its defaults: an
+            // interior-point x is accurate to about sqrt(gap / lambda_min(H)).
+            let oracle = ClarabelSettings::default()
+                .with_tolerance_gap(1e-12)
+                .with_tolerance_feasibility(1e-12)
+                .with_max_iterations(200);
+            let mut clarabel = ClarabelBackend::new(oracle).unwrap();
+            dense.prepare(0, n, m);
+            clarabel.prepare(0, n, m);
+            let (mut xd, mut xc) = (vec![0.0; n], vec![0.0; n]);
+            let od = dense.solve(0, &p.qp(), &mut xd);
+            let oc = clarabel.solve(0, &p.qp(), &mut xc);
+            if infeasible {
+                prop_assert_eq!(od.status, QpStatus::Infeasible);
+                prop_assert_eq!(oc.status, QpStatus::Infeasible);
+                prop_assert!(xd.iter().all(|v: &f64| v.is_finite()));
+                return Ok(());
+            }
+            prop_assert_eq!(od.status, QpStatus::Optimal);
+            prop_assert!(matches!(oc.status, QpStatus::Optimal | QpStatus::ReducedAccuracy), "{:?}", oc.status);
+            prop_assert!(p.max_violation(&xd) <= 1e-9, "dense violates by {:e}", p.max_violation(&xd));
+            prop_assert!(p.max_violation(&xc) <= 1e-7, "clarabel violates by {:e}", p.max_violation(&xc));
+            let (fd, fc) = (p.objective(&xd), p.objective(&xc));
+            prop_assert!((fd - fc).abs() <= 1e-8 * fd.abs().max(1.0), "objective {fd} vs {fc}");
+            let dx = xd.iter().zip(&xc).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max);
+            prop_assert!(dx <= 1e-6, "x differs by {dx:e}");
+        }
     }
 }

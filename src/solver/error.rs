@@ -1,0 +1,61 @@
+//! Misuse of the solver.
+
+use super::info::ItemKind;
+
+/// Misuse of the solver: a call that cannot be answered at all. A level that
+/// cannot be solved (a task that fails, an infeasible level) is not an
+/// error: it is a [`LevelStatus`](super::LevelStatus) and `qdot` keeps the
+/// levels above it. No variant allocates.
+#[derive(Debug, Clone, Copy, PartialEq, thiserror::Error)]
+#[non_exhaustive]
+pub enum SolveError {
+    /// A settings value out of range.
+    #[error("invalid setting `{field}`: {reason}")]
+    InvalidSettings {
+        /// The field (`backend.` fields belong to the backend's settings).
+        field: &'static str,
+        /// What is required.
+        reason: &'static str,
+    },
+    /// The hierarchy has no level.
+    #[error("the hierarchy has no level")]
+    EmptyHierarchy,
+    /// The kinematic state's joint count differs from the hierarchy's.
+    #[error("the kinematic state has {actual} joints, the hierarchy {expected}")]
+    DofMismatch {
+        /// dof of the hierarchy.
+        expected: usize,
+        /// dof given.
+        actual: usize,
+    },
+    /// The output buffer has the wrong length.
+    #[error("qdot buffer has length {actual}, expected {expected}")]
+    WrongLength {
+        /// dof of the hierarchy.
+        expected: usize,
+        /// Length given.
+        actual: usize,
+    },
+    /// `dt` is not finite and > 0.
+    #[error("dt must be finite and > 0 [s], got {dt}")]
+    InvalidDt {
+        /// The value given \[s\].
+        dt: f64,
+    },
+    /// A task or constraint changed its row count after the solver was built.
+    #[error(
+        "level {level}: {item:?} {index} has {actual} rows, {expected} when the solver was built"
+    )]
+    ShapeChanged {
+        /// Level (0 = highest priority).
+        level: usize,
+        /// Task or constraint.
+        item: ItemKind,
+        /// Index of the task or constraint in its level.
+        index: usize,
+        /// Rows at build.
+        expected: usize,
+        /// Rows now.
+        actual: usize,
+    },
+}

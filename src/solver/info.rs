@@ -1,0 +1,216 @@
+//! What a solve reports per level: its status, the cause of a failure, and
+//! diagnostics.
+
+use std::time::Duration;
+
+use crate::tasks::TaskError;
+
+/// How a level ended in the last [`Hqp::solve`](super::Hqp::solve).
+///
+/// Every status but [`Failed`](Self::Failed), [`Skipped`](Self::Skipped)
+/// and [`NotSolved`](Self::NotSolved) means the level's step is in the
+/// returned `qdot` and every hard row introduced at or above this level
+/// holds at it (to [`HqpSettings::hard_row_tolerance`]
+/// (super::HqpSettings::hard_row_tolerance); rows relaxed by
+/// [`InfeasibleRelaxed`](Self::InfeasibleRelaxed) levels at their relaxed
+/// bounds).
+#[derive(Debug, Clone, Copy, PartialEq)]
+#[non_exhaustive]
+pub enum LevelStatus {
+    /// Solved.
+    Optimal,
+    /// Solved to reduced accuracy (the backend said so).
+    ReducedAccuracy,
+    /// Solved, but hard joint bounds introduced at this level conflicted
+    /// with joint bounds of higher precedence and were clipped into them
+    /// (see [`JointBounds`](crate::constraints::JointBounds)): typically the
+    /// robot is outside its position limits and moves back at its velocity
+    /// limits. [`LevelInfo::clipped_rows`] counts the clipped rows.
+    Recovering,
+    /// The hard rows introduced at this level had no common point with what
+    /// the levels above fixed; they were relaxed (and the relaxation is kept
+    /// below). Plain joint bounds are never relaxed while the other rows
+    /// can give way (see the [module docs](super)).
+    InfeasibleRelaxed,
+    /// The backend hit its iteration cap; its best iterate was used (it
+    /// passed the hard-row check).
+    IterationLimit,
+    /// The level contributes nothing: `qdot` is the one of the levels above
+    /// it. The cause names the task, constraint or row.
+    Failed(LevelFailure),
+    /// Not solved because a level above failed and
+    /// [`HqpSettings::after_failure`](super::HqpSettings::after_failure) is
+    /// [`AfterFailure::SkipLower`](super::AfterFailure::SkipLower).
+    Skipped,
+    /// Not solved yet.
+    NotSolved,
+}
+
+impl LevelStatus {
+    /// `true` when the level's solution is in `qdot` (every status but
+    /// `Failed`, `Skipped` and `NotSolved`).
+    pub fn is_solved(&self) -> bool {
+        !matches!(
+            self,
+            LevelStatus::Failed(_) | LevelStatus::Skipped | LevelStatus::NotSolved
+        )
+    }
+
+    /// The cause, for a failed level.
+    pub fn failure(&self) -> Option<&LevelFailure> {
+        match self {
+            LevelStatus::Failed(f) => Some(f),
+            _ => None,
+        }
+    }
+}
+
+/// Whether a failure or a shape error is about a task or a constraint.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum ItemKind {
+    /// A task ([`crate::tasks::Task`]).
+    Task,
+    /// A constraint ([`crate::constraints::Constraint`]).
+    Constraint,
+}
+
+/// Why a level failed. Indices count tasks or constraints within their
+/// level, in the order they were added; [`Hqp::culprit`](super::Hqp::culprit)
+/// gives the item's name. No variant allocates.
+#[derive(Debug, Clone, Copy, PartialEq)]
+#[non_exhaustive]
+pub enum LevelFailure {
+    /// A task's [`evaluate`](crate::tasks::Task::evaluate) returned an error
+    /// (e.g. [`TaskError::BehindCamera`]).
+    Task {
+        /// Index of the task in its level.
+        index: usize,
+        /// The task's error.
+        cause: TaskError,
+    },
+    /// A task wrote a non-finite error or Jacobian entry, has a negative or
+    /// non-finite gain or weight, or its desired rate `-gain * e` overflows.
+    InvalidTaskOutput {
+        /// Index of the task in its level.
+        index: usize,
+    },
+    /// A constraint's [`evaluate`](crate::constraints::Constraint::evaluate)
+    /// returned an error.
+    Constraint {
+        /// Index of the constraint in its level.
+        index: usize,
+        /// The constraint's error.
+        cause: TaskError,
+    },
+    /// A constraint wrote a non-finite coefficient, a NaN bound or
+    /// `lower > upper`.
+    InvalidConstraintRows {
+        /// Index of the constraint in its level.
+        index: usize,
+    },
+    /// The QP backend failed numerically, or the level stayed infeasible
+    /// after every relaxation.
+    Backend,
+    /// The level's solution misses a hard row by more than
+    /// [`HqpSettings::hard_row_tolerance`](super::HqpSettings::hard_row_tolerance)
+    /// (the backend's tolerance was too coarse for this problem, e.g. a
+    /// target 1e15 m away), or is not finite.
+    HardRowViolated {
+        /// Level of the constraint that owns the row.
+        level: usize,
+        /// Index of the constraint in that level.
+        index: usize,
+        /// Row within the constraint.
+        row: usize,
+        /// By how much the row misses its bound (row units; infinite or NaN
+        /// for a non-finite solution).
+        violation: f64,
+    },
+    /// The level's solution has a non-finite entry (and no hard row to
+    /// show it).
+    NonFiniteSolution,
+}
+
+impl LevelFailure {
+    /// The task or constraint of the failing level that caused it, if one
+    /// did: its kind and index in the level.
+    pub fn item(&self) -> Option<(ItemKind, usize)> {
+        match *self {
+            LevelFailure::Task { index, .. } | LevelFailure::InvalidTaskOutput { index } => {
+                Some((ItemKind::Task, index))
+            }
+            LevelFailure::Constraint { index, .. }
+            | LevelFailure::InvalidConstraintRows { index } => Some((ItemKind::Constraint, index)),
+            LevelFailure::Backend
+            | LevelFailure::HardRowViolated { .. }
+            | LevelFailure::NonFiniteSolution => None,
+        }
+    }
+}
+
+/// Diagnostics of one level after [`Hqp::solve`](super::Hqp::solve).
+#[derive(Debug, Clone)]
+#[non_exhaustive]
+pub struct LevelInfo {
+    /// Outcome.
+    pub status: LevelStatus,
+    /// `||A_k qdot - b_k||` with the final `qdot` (task units per second);
+    /// NaN when the level's tasks could not be evaluated.
+    pub residual: f64,
+    /// Largest slack this level used \[row units\].
+    pub slack: f64,
+    /// Inner QP iterations (every solve of the level).
+    pub iterations: u32,
+    /// The level's QP went to the backend. `false` when the active-set
+    /// shortcut ([`HqpSettings::active_set_shortcut`]
+    /// (super::HqpSettings::active_set_shortcut)) found its optimum or the
+    /// level had no freedom left to use.
+    pub used_backend: bool,
+    /// Wall time of the level (task evaluation excluded).
+    pub time: Duration,
+    /// Rank this level removed from the nullspace.
+    pub rank: usize,
+    /// Hard joint-bound rows introduced at this level that were clipped into
+    /// bounds of higher precedence this tick (see
+    /// [`LevelStatus::Recovering`]).
+    pub clipped_rows: usize,
+    pub(super) active: Vec<bool>,
+}
+
+impl LevelInfo {
+    pub(super) fn new(total_rows: usize) -> Self {
+        Self {
+            status: LevelStatus::NotSolved,
+            residual: 0.0,
+            slack: 0.0,
+            iterations: 0,
+            used_backend: false,
+            time: Duration::ZERO,
+            rank: 0,
+            clipped_rows: 0,
+            active: vec![false; total_rows],
+        }
+    }
+
+    /// Clears everything a solve reports, keeping `status`.
+    pub(super) fn clear(&mut self) {
+        self.slack = 0.0;
+        self.iterations = 0;
+        self.used_backend = false;
+        self.time = Duration::ZERO;
+        self.rank = 0;
+        self.active.fill(false);
+    }
+
+    /// One flag per constraint row of the hierarchy (in order of level, then
+    /// constraint, then row): `true` when the row is at one of its bounds in
+    /// this level's solution. Rows not yet introduced are `false`.
+    pub fn active_rows(&self) -> &[bool] {
+        &self.active
+    }
+
+    /// Number of active rows.
+    pub fn active_count(&self) -> usize {
+        self.active.iter().filter(|a| **a).count()
+    }
+}

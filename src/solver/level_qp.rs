@@ -1,0 +1,442 @@
+// Dense matrix loops over explicit indices read best here.
+#![allow(clippy::needless_range_loop)]
+
+//! A level's QP: assembled from the level's problem and the constraint
+//! stack in the remaining freedom, solved by the backend with the slack
+//! modes a level goes through (hard, soft, elastic).
+
+use faer::Mat;
+
+use super::dense_qp::DenseQp;
+use super::kernels::{dot, zeros_padded};
+use super::nullspace::Nullspace;
+use super::qp::{QpBackend, QpOutcome, QpStatus};
+use super::rows::{ConstraintStack, Mode, widen_inherited};
+use super::shortcut::LevelProblem;
+
+/// One general row of a level's QP.
+#[derive(Debug, Clone, Copy, Default)]
+struct QpRow {
+    /// The hierarchy row it is built from.
+    source: usize,
+    /// Slack column and its coefficient, for a relaxed row.
+    slack: Option<(usize, f64)>,
+    /// The row's normal has no component in the remaining freedom (only the
+    /// slack enters).
+    frozen: bool,
+}
+
+/// The numbers of the level QP that the hierarchy's settings fix.
+#[derive(Debug, Clone, Copy)]
+pub(super) struct QpSettings {
+    pub(super) damping: f64,
+    pub(super) rank_tolerance: f64,
+    pub(super) relaxation_weight: f64,
+    pub(super) active_tolerance: f64,
+}
+
+/// How the level's QP ended: the mode of the final solve, the backend's
+/// status and the iterations of every solve.
+#[derive(Debug, Clone, Copy)]
+pub(super) struct LevelOutcome {
+    pub(super) mode: Mode,
+    pub(super) status: QpStatus,
+    pub(super) iterations: u32,
+}
+
+/// The QP buffers, sized for the largest level problem, and the backend.
+#[derive(Debug)]
+pub(super) struct LevelQp {
+    backend: Box<dyn QpBackend>,
+    h: Vec<f64>,
+    g: Vec<f64>,
+    c: Vec<f64>,
+    lo: Vec<f64>,
+    hi: Vec<f64>,
+    xlo: Vec<f64>,
+    xhi: Vec<f64>,
+    x: Vec<f64>,
+    /// Which hierarchy row each QP row comes from, and the shape (rows,
+    /// variables) of the last QP passed to the backend.
+    rows: Vec<QpRow>,
+    last_shape: (usize, usize),
+    /// Per joint: the row of the level QP that carries its joint bounds.
+    joint_row: Vec<Option<usize>>,
+    /// `C Z` for the active rows, and `||C_r Z||^2`.
+    cn: Mat<f64>,
+    cz2: Vec<f64>,
+}
+
+impl LevelQp {
+    /// Buffers for `n` joints and `stack`'s rows; prepares the backend's
+    /// slots (one per level and mode).
+    pub(super) fn new(n: usize, stack: &ConstraintStack, mut backend: Box<dyn QpBackend>) -> Self {
+        let (mut max_nx, mut max_m) = (n, 0);
+        for k in 0..stack.active.len() {
+            for mode in Mode::ALL {
+                let slacks = stack.slacks[k][mode as usize];
+                backend.prepare(mode.slot(k), n + slacks, stack.active[k] + slacks);
+            }
+            max_nx = max_nx.max(n + stack.own[k]);
+            max_m = max_m.max(stack.active[k] + stack.own[k]);
+        }
+        Self {
+            backend,
+            h: vec![0.0; max_nx * max_nx],
+            g: vec![0.0; max_nx],
+            c: vec![0.0; max_m * max_nx],
+            lo: vec![0.0; max_m],
+            hi: vec![0.0; max_m],
+            xlo: vec![0.0; max_nx],
+            xhi: vec![0.0; max_nx],
+            x: vec![0.0; max_nx],
+            rows: vec![QpRow::default(); max_m],
+            last_shape: (0, 0),
+            joint_row: vec![None; n],
+            cn: zeros_padded(stack.len(), n),
+            cz2: vec![0.0; stack.len()],
+        }
+    }
+
+    /// Level `k` through the QP backend: soft rows first as hard rows, then
+    /// with slacks if one ends at a bound; if infeasible, elastic (every
+    /// row of the level but its hard joint bounds relaxed), then, if still
+    /// infeasible, every row of the level relaxed. Leaves the step in
+    /// `step` unless the final status is infeasible or a numerical error.
+    pub(super) fn solve(
+        &mut self,
+        p: &LevelProblem<'_>,
+        scale: f64,
+        stack: &ConstraintStack,
+        basis: &Nullspace,
+        settings: &QpSettings,
+        step: &mut [f64],
+    ) -> LevelOutcome {
+        let k = p.level;
+        self.project_rows(k, stack, basis);
+        // Soft rows first as hard rows: if none of them ends at a bound, that
+        // is also the soft problem's optimum (zero slack, zero multiplier);
+        // otherwise solve again with the slacks.
+        let mut iterations = 0;
+        let mut mode = Mode::Hard;
+        let mut outcome = self.solve_qp(p, scale, mode, stack, basis, settings);
+        iterations += outcome.iterations;
+        if stack.slacks[k][Mode::Soft as usize] > 0 {
+            let solved = matches!(
+                outcome.status,
+                QpStatus::Optimal | QpStatus::ReducedAccuracy
+            );
+            if !solved || self.soft_row_at_bound(k, stack, basis, settings) {
+                mode = Mode::Soft;
+                outcome = self.solve_qp(p, scale, mode, stack, basis, settings);
+                iterations += outcome.iterations;
+            }
+        }
+        for relaxed in [Mode::Elastic, Mode::ElasticAll] {
+            let more_slack = stack.slacks[k][relaxed as usize] > stack.slacks[k][mode as usize];
+            if outcome.status == QpStatus::Infeasible && more_slack {
+                mode = relaxed;
+                outcome = self.solve_qp(p, scale, mode, stack, basis, settings);
+                iterations += outcome.iterations;
+            }
+        }
+        if !matches!(
+            outcome.status,
+            QpStatus::Infeasible | QpStatus::NumericalError
+        ) {
+            basis.step_into(&self.x, step);
+        }
+        LevelOutcome {
+            mode,
+            status: outcome.status,
+            iterations,
+        }
+    }
+
+    /// `C Z` for the rows active at level `k` (joint-bound rows are rows of
+    /// `Z`) and their squared norms.
+    fn project_rows(&mut self, k: usize, stack: &ConstraintStack, basis: &Nullspace) {
+        let nz = basis.free();
+        let active = stack.active[k];
+        for j in 0..nz {
+            let zc = basis.column(j);
+            let out = &mut self.cn.col_as_slice_mut(j)[..active];
+            for (r, o) in out.iter_mut().enumerate() {
+                *o = stack.row_times(r, zc);
+            }
+        }
+        let cz2 = &mut self.cz2[..active];
+        cz2.fill(0.0);
+        for j in 0..nz {
+            for (s, c) in cz2.iter_mut().zip(&self.cn.col_as_slice(j)[..active]) {
+                *s += c * c;
+            }
+        }
+    }
+
+    /// Whether a soft row introduced at level `k` is at a bound in the
+    /// candidate `qdot + N z` of the last (hard) solve.
+    fn soft_row_at_bound(
+        &self,
+        k: usize,
+        stack: &ConstraintStack,
+        basis: &Nullspace,
+        settings: &QpSettings,
+    ) -> bool {
+        (0..stack.active[k]).any(|r| {
+            let info = stack.info[r];
+            if info.level != k || info.soft.is_none() {
+                return false;
+            }
+            let v = stack.val[r]
+                + (0..basis.free())
+                    .map(|j| self.cn[(r, j)] * self.x[j])
+                    .sum::<f64>();
+            stack.at_bound(r, v, settings.active_tolerance)
+        })
+    }
+
+    /// Fills the level QP into the buffers and calls the backend.
+    ///
+    /// Only rows that constrain `z` become QP rows: a plain joint bound is a
+    /// box on `z_i` while `Z = I`; several joint-bound rows on the same joint
+    /// share one row; a row with no finite bound, or whose normal has no
+    /// component in the remaining freedom, is left out (after checking that
+    /// it holds).
+    fn solve_qp(
+        &mut self,
+        p: &LevelProblem<'_>,
+        scale: f64,
+        mode: Mode,
+        stack: &ConstraintStack,
+        basis: &Nullspace,
+        settings: &QpSettings,
+    ) -> QpOutcome {
+        let k = p.level;
+        let nz = basis.free();
+        let rows = p.rows;
+        let active = stack.active[k];
+        let slacks = stack.slacks[k][mode as usize];
+        let nx = nz + slacks;
+        // H = [M^T M * scale + damping I, 0; 0, diag(rho * scale)]
+        let h = &mut self.h[..nx * nx];
+        h.fill(0.0);
+        let res = &p.residual[..rows];
+        let g = &mut self.g[..nx];
+        g.fill(0.0);
+        for j in 0..nz {
+            let mj = &p.m.col_as_slice(j)[..rows];
+            for i in 0..=j {
+                let v = scale * dot(&p.m.col_as_slice(i)[..rows], mj);
+                h[i + j * nx] = v;
+                h[j + i * nx] = v;
+            }
+            h[j + j * nx] += settings.damping;
+            // g = [M^T r * scale; 0]
+            g[j] = scale * dot(mj, res);
+        }
+        let (xlo, xhi) = (&mut self.xlo[..nx], &mut self.xhi[..nx]);
+        xlo[..nz].fill(f64::NEG_INFINITY);
+        xhi[..nz].fill(f64::INFINITY);
+        xlo[nz..].fill(0.0);
+        xhi[nz..].fill(f64::INFINITY);
+        // Pass 1: which rows, with which bounds.
+        let mut mq = 0;
+        let mut s = 0; // slack index
+        let mut own_row_infeasible = false;
+        self.joint_row.fill(None);
+        for r in 0..active {
+            let info = stack.info[r];
+            let shift = stack.val[r];
+            // A row whose normal lies in the span of the higher levels'
+            // Jacobians cannot be changed by this level.
+            let frozen = self.cz2[r].sqrt() <= settings.rank_tolerance * stack.c2[r].sqrt();
+            let has_slack = info.level == k && mode.has_slack(&info);
+            if !has_slack {
+                // Inherited rows hold at z = 0 up to rounding: keep z = 0
+                // feasible exactly.
+                let (lo, hi) =
+                    widen_inherited(stack.relax_lo[r], stack.relax_hi[r], shift, info.level < k);
+                let (l, u) = (lo - shift, hi - shift);
+                if frozen {
+                    own_row_infeasible |= l > 0.0 || u < 0.0;
+                } else if let (Some(i), true) = (info.joint, basis.is_identity()) {
+                    // A plain joint bound while Z = I: a box on z_i, no row.
+                    xlo[i] = xlo[i].max(l);
+                    xhi[i] = xhi[i].min(u);
+                } else if l == f64::NEG_INFINITY && u == f64::INFINITY {
+                    // Nothing to hold.
+                } else if let Some(carrier) = info.joint.and_then(|i| self.joint_row[i]) {
+                    // Rows of several joint-bound constraints on joint i are
+                    // the same row (Z^T e_i): one row carries their
+                    // intersected bounds.
+                    self.lo[carrier] = self.lo[carrier].max(l);
+                    self.hi[carrier] = self.hi[carrier].min(u);
+                } else {
+                    if let Some(i) = info.joint {
+                        self.joint_row[i] = Some(mq);
+                    }
+                    self.rows[mq] = QpRow {
+                        source: r,
+                        slack: None,
+                        frozen: false,
+                    };
+                    self.lo[mq] = l;
+                    self.hi[mq] = u;
+                    mq += 1;
+                }
+                continue;
+            }
+            let weight = if mode != Mode::Soft && info.soft.is_none() {
+                settings.relaxation_weight
+            } else {
+                info.soft.unwrap_or(1.0) * scale
+            };
+            let col = nz + s;
+            h[col + col * nx] = weight;
+            // C Z z - w <= hi - shift ; C Z z + w >= lo - shift
+            let (l, u) = (stack.lo[r] - shift, stack.hi[r] - shift);
+            if u < f64::INFINITY {
+                self.rows[mq] = QpRow {
+                    source: r,
+                    slack: Some((col, -1.0)),
+                    frozen,
+                };
+                (self.lo[mq], self.hi[mq]) = (f64::NEG_INFINITY, u);
+                mq += 1;
+            }
+            if l > f64::NEG_INFINITY {
+                self.rows[mq] = QpRow {
+                    source: r,
+                    slack: Some((col, 1.0)),
+                    frozen,
+                };
+                (self.lo[mq], self.hi[mq]) = (l, f64::INFINITY);
+                mq += 1;
+            }
+            s += 1;
+        }
+        debug_assert_eq!(s, slacks);
+        let (lo, hi) = (&self.lo[..mq], &self.hi[..mq]);
+        if own_row_infeasible || (0..nz).any(|i| xlo[i] > xhi[i]) || (0..mq).any(|r| lo[r] > hi[r])
+        {
+            return QpOutcome {
+                status: QpStatus::Infeasible,
+                iterations: 0,
+            };
+        }
+        // Pass 2: the rows' coefficients, column-major mq x nx.
+        let c = &mut self.c[..mq * nx];
+        c.fill(0.0);
+        for j in 0..nz {
+            let cn = self.cn.col_as_slice(j);
+            let out = &mut c[j * mq..(j + 1) * mq];
+            for (o, row) in out.iter_mut().zip(&self.rows[..mq]) {
+                if !row.frozen {
+                    *o = cn[row.source];
+                }
+            }
+        }
+        for (q, row) in self.rows[..mq].iter().enumerate() {
+            if let Some((col, coefficient)) = row.slack {
+                c[q + col * mq] = coefficient;
+            }
+        }
+        self.last_shape = (mq, nx);
+        let qp = DenseQp {
+            n: nx,
+            m: mq,
+            h: &self.h[..nx * nx],
+            g: &self.g[..nx],
+            c: &self.c[..mq * nx],
+            lo: &self.lo[..mq],
+            hi: &self.hi[..mq],
+            xlo: &self.xlo[..nx],
+            xhi: &self.xhi[..nx],
+        };
+        self.backend.solve(mode.slot(k), &qp, &mut self.x[..nx])
+    }
+
+    /// Remembers the rows at a bound in level `k`'s solution (`active`, at
+    /// most `nz`, one per joint, no own soft rows) as the next tick's
+    /// working-set guess.
+    ///
+    /// After a hard-mode QP solve whose backend reports its working set
+    /// (`from_qp`), that set is used: at a degenerate vertex more rows touch
+    /// their bounds than the set holds, and the rows at a bound would be a
+    /// wrong guess.
+    #[allow(clippy::too_many_arguments)]
+    pub(super) fn remember_working_set(
+        &mut self,
+        k: usize,
+        nz: usize,
+        from_qp: bool,
+        stack: &ConstraintStack,
+        active: &[bool],
+        tol: f64,
+        guess: &mut Vec<(usize, f64)>,
+    ) {
+        guess.clear();
+        let (mq, nx) = self.last_shape;
+        let reported = if from_qp {
+            self.backend
+                .working_set(Mode::Hard.slot(k))
+                .filter(|set| set.len() == mq + nx && nx == nz)
+        } else {
+            None
+        };
+        if let Some(set) = reported {
+            let cap = nz.min(guess.capacity());
+            // A joint's QP row (or box entry, while Z = I) carries the
+            // intersected bounds of all its joint-bound rows: the one of
+            // them at its bound is the row to guess.
+            let at_bound_row = |joint: usize| {
+                (0..stack.active[k]).find(|&r| stack.info[r].joint == Some(joint) && active[r])
+            };
+            for (q, &a) in set.iter().enumerate() {
+                if a == 0 || guess.len() >= cap {
+                    continue;
+                }
+                let row = if q < mq {
+                    let row = self.rows[q];
+                    if row.slack.is_some() {
+                        continue;
+                    }
+                    match stack.info[row.source].joint {
+                        Some(j) => at_bound_row(j),
+                        None => Some(row.source),
+                    }
+                } else {
+                    at_bound_row(q - mq)
+                };
+                if let Some(r) = row {
+                    guess.push((r, if a < 0 { 1.0 } else { -1.0 }));
+                }
+            }
+            return;
+        }
+        self.joint_row.fill(None);
+        for r in 0..stack.active[k] {
+            if guess.len() == nz.min(guess.capacity()) {
+                break;
+            }
+            let info = stack.info[r];
+            let v = stack.val[r];
+            if (info.level == k && info.soft.is_some()) || !active[r] {
+                continue;
+            }
+            if let Some(i) = info.joint {
+                if self.joint_row[i].is_some() {
+                    continue;
+                }
+                self.joint_row[i] = Some(r);
+            }
+            let side = if stack.at_upper_bound(r, v, tol) {
+                -1.0
+            } else {
+                1.0
+            };
+            guess.push((r, side));
+        }
+    }
+}

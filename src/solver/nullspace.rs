@@ -1,0 +1,325 @@
+//! The nullspace basis of the levels solved so far, and its update by a
+//! rank-revealing QR.
+
+use faer::linalg::matmul::matmul;
+use faer::{Accum, Mat, MatMut, MatRef, Par};
+
+use super::kernels::{axpy, dot};
+
+/// An orthonormal basis `Z` (`n x free`) of the nullspace of the task
+/// Jacobians of the levels solved so far; `N = Z Z^T`. `Z_0 = I`.
+#[derive(Debug)]
+pub(super) struct Nullspace {
+    n: usize,
+    /// Column-major `n x n`; its first `free` columns are `Z`.
+    basis: Vec<f64>,
+    free: usize,
+    /// `Z` is still the identity (no level removed rank yet this tick).
+    identity: bool,
+    /// `(A_k Z)^T`, factorised in place.
+    qr_w: Vec<f64>,
+    /// Householder vectors (`free` each) and their `2 / v^T v`.
+    qr_v: Vec<f64>,
+    qr_beta: Vec<f64>,
+    /// `Q_2`, the columns of `Q` that span the new nullspace, and the
+    /// product `Z Q_2`.
+    qr_q: Vec<f64>,
+    qr_z: Vec<f64>,
+}
+
+impl Nullspace {
+    /// Storage for `n` joints and levels of at most `max_rows` task rows.
+    pub(super) fn new(n: usize, max_rows: usize) -> Self {
+        let mut z = Self {
+            n,
+            basis: vec![0.0; n * n],
+            free: n,
+            identity: true,
+            qr_w: vec![0.0; max_rows * n],
+            qr_v: vec![0.0; n * n],
+            qr_beta: vec![0.0; n],
+            qr_q: vec![0.0; n * n],
+            qr_z: vec![0.0; n * n],
+        };
+        z.reset();
+        z
+    }
+
+    /// `Z = I`.
+    pub(super) fn reset(&mut self) {
+        let n = self.n;
+        self.basis.fill(0.0);
+        for i in 0..n {
+            self.basis[i + i * n] = 1.0;
+        }
+        self.free = n;
+        self.identity = true;
+    }
+
+    /// Dimension of the remaining freedom (columns of `Z`).
+    #[inline]
+    pub(super) fn free(&self) -> usize {
+        self.free
+    }
+
+    /// `Z` is the identity.
+    #[inline]
+    pub(super) fn is_identity(&self) -> bool {
+        self.identity
+    }
+
+    /// `Z`, column-major `n x free`.
+    #[inline]
+    pub(super) fn basis(&self) -> &[f64] {
+        &self.basis[..self.n * self.free]
+    }
+
+    /// Column `j` of `Z`.
+    #[inline]
+    pub(super) fn column(&self, j: usize) -> &[f64] {
+        &self.basis[j * self.n..(j + 1) * self.n]
+    }
+
+    /// `Z` as a matrix view.
+    pub(super) fn as_mat(&self) -> MatRef<'_, f64> {
+        MatRef::from_column_major_slice(self.basis(), self.n, self.free)
+    }
+
+    /// `step = Z z` (`z` has `free` entries).
+    pub(super) fn step_into(&self, z: &[f64], step: &mut [f64]) {
+        let n = self.n;
+        let z = &z[..self.free];
+        if self.identity {
+            step.copy_from_slice(z);
+        } else {
+            step.fill(0.0);
+            for (j, &zj) in z.iter().enumerate() {
+                axpy(zj, &self.basis[j * n..(j + 1) * n], step);
+            }
+        }
+    }
+
+    /// Shrinks the basis by the rank of `M = A_k Z` (the first `rows` rows
+    /// and `free` columns of `m`): `Z_k = (Z Q)[:, rank..]`, with
+    /// `M^T = Q R` a Householder QR with column pivoting of `M^T`
+    /// (`free x rows`): the last `free - rank` columns of `Q` span the
+    /// nullspace of `M` in the level's reduced coordinates. Returns the rank
+    /// removed.
+    ///
+    /// Rank-revealing by the pivots: at each step the remaining column of
+    /// largest norm is reduced, and the factorisation stops once that norm
+    /// falls to `max(rank_tolerance * |r_11|, rank_floor)`. The pivots
+    /// estimate the singular values of `M` within a small factor; for the
+    /// few rows of a level this is several times cheaper than an SVD.
+    pub(super) fn shrink(
+        &mut self,
+        m: &Mat<f64>,
+        rows: usize,
+        rank_tolerance: f64,
+        rank_floor: f64,
+    ) -> usize {
+        let (n, nz) = (self.n, self.free);
+        if rows == 0 || nz == 0 {
+            return 0;
+        }
+        // W = M^T, column-major nz x rows.
+        let w = &mut self.qr_w;
+        for i in 0..nz {
+            let col = m.col_as_slice(i);
+            for c in 0..rows {
+                w[i + c * nz] = col[c];
+            }
+        }
+        let mut rank = 0;
+        let mut threshold = rank_floor;
+        for t in 0..rows.min(nz) {
+            // Pivot: the remaining column of largest norm (rows t..nz).
+            let (mut p, mut best) = (t, -1.0);
+            for c in t..rows {
+                let tail = &w[c * nz + t..(c + 1) * nz];
+                let v = dot(tail, tail);
+                if v > best {
+                    (p, best) = (c, v);
+                }
+            }
+            let norm = best.sqrt();
+            if t == 0 {
+                threshold = (rank_tolerance * norm).max(rank_floor);
+            }
+            if norm <= threshold {
+                break;
+            }
+            if p != t {
+                for i in 0..nz {
+                    w.swap(i + p * nz, i + t * nz);
+                }
+            }
+            // Householder v with (I - 2 v v^T / v^T v) w_t = -sign(w_tt) |w_t| e_t.
+            let v = &mut self.qr_v[rank * nz..(rank + 1) * nz];
+            v.fill(0.0);
+            v[t..].copy_from_slice(&w[t + t * nz..(t + 1) * nz]);
+            let alpha = if v[t] >= 0.0 { -norm } else { norm };
+            v[t] -= alpha;
+            let vtv = dot(&v[t..], &v[t..]);
+            self.qr_beta[rank] = if vtv > 0.0 { 2.0 / vtv } else { 0.0 };
+            let beta = self.qr_beta[rank];
+            // Apply to the remaining columns of W.
+            for c in t..rows {
+                let col = &mut w[c * nz + t..(c + 1) * nz];
+                let d = dot(&v[t..], col);
+                axpy(-beta * d, &v[t..], col);
+            }
+            rank += 1;
+        }
+        if rank == 0 {
+            return 0;
+        }
+        // Q_2 = H_1 ... H_rank [0; I]: the last nz - rank columns of Q,
+        // by applying the reflectors to [0; I] in reverse order (each
+        // H = I - beta v v^T, v zero above its own index).
+        let keep = nz - rank;
+        let q2 = &mut self.qr_q[..nz * keep];
+        q2.fill(0.0);
+        for c in 0..keep {
+            q2[rank + c + c * nz] = 1.0;
+        }
+        for h in (0..rank).rev() {
+            let v = &self.qr_v[h * nz + h..(h + 1) * nz];
+            let beta = self.qr_beta[h];
+            for c in 0..keep {
+                let col = &mut q2[c * nz + h..(c + 1) * nz];
+                let d = dot(v, col);
+                axpy(-beta * d, v, col);
+            }
+        }
+        self.free = keep;
+        if self.identity {
+            // Z = I: the new basis is Q_2 itself.
+            self.basis[..n * keep].copy_from_slice(&self.qr_q[..n * keep]);
+            self.identity = false;
+            return rank;
+        }
+        // Z <- Z Q_2 (n x keep), through a scratch product.
+        matmul(
+            MatMut::from_column_major_slice_mut(&mut self.qr_z[..n * keep], n, keep),
+            Accum::Replace,
+            MatRef::from_column_major_slice(&self.basis[..n * nz], n, nz),
+            MatRef::from_column_major_slice(&self.qr_q[..nz * keep], nz, keep),
+            1.0,
+            Par::Seq,
+        );
+        self.basis[..n * keep].copy_from_slice(&self.qr_z[..n * keep]);
+        rank
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::solver::kernels::zeros_padded;
+    use crate::solver::test_support::Lcg;
+
+    /// `M Z` for the current basis (`rows x free`).
+    fn m_times_z(a: &Mat<f64>, z: &Nullspace) -> Mat<f64> {
+        a * z.as_mat()
+    }
+
+    /// A random `rows x n` matrix of rank `rank` (product of random factors).
+    fn low_rank(rng: &mut Lcg, rows: usize, n: usize, rank: usize) -> Mat<f64> {
+        let l = Mat::from_fn(rows, rank, |_, _| rng.range(-1.0, 1.0));
+        let r = Mat::from_fn(rank, n, |_, _| rng.range(-1.0, 1.0));
+        &l * &r
+    }
+
+    /// The projector `I - V_r V_r^T` onto the nullspace of `a` from faer's
+    /// SVD, with the rank counted as in [`Nullspace::shrink`].
+    fn svd_nullspace_projector(a: &Mat<f64>, tol: f64) -> (Mat<f64>, usize) {
+        let n = a.ncols();
+        let svd = a.svd().expect("svd");
+        let s = svd.S().column_vector();
+        let top = if s.nrows() > 0 { s[0] } else { 0.0 };
+        let rank = (0..s.nrows()).filter(|&i| s[i] > tol * top).count();
+        let v = svd.V();
+        let mut p = Mat::<f64>::identity(n, n);
+        for i in 0..rank {
+            for r in 0..n {
+                for c in 0..n {
+                    p[(r, c)] -= v[(r, i)] * v[(c, i)];
+                }
+            }
+        }
+        (p, rank)
+    }
+
+    #[test]
+    fn the_basis_spans_the_nullspace_that_the_svd_finds() {
+        let mut rng = Lcg(7);
+        for case in 0..200 {
+            let n = 2 + case % 11;
+            let levels = 1 + case % 3;
+            let mut z = Nullspace::new(n, n);
+            let mut stacked = Mat::<f64>::zeros(0, n);
+            for _ in 0..levels {
+                let rows = 1 + (rng.range(0.0, n as f64) as usize).min(n - 1);
+                let rank = 1 + (rng.range(0.0, rows as f64) as usize).min(rows - 1);
+                let a = low_rank(&mut rng, rows, n, rank);
+                let free_before = z.free();
+                let mut m = zeros_padded(rows, n);
+                let mz = m_times_z(&a, &z);
+                m.as_mut()
+                    .submatrix_mut(0, 0, rows, free_before)
+                    .copy_from(mz.as_ref());
+                let removed = z.shrink(&m, rows, 1e-9, 1e-12);
+                assert_eq!(removed + z.free(), free_before);
+                // Orthonormal.
+                let zt_z = z.as_mat().transpose() * z.as_mat();
+                let eye = Mat::<f64>::identity(z.free(), z.free());
+                assert!((&zt_z - &eye).norm_max() < 1e-12, "case {case}: Z^T Z != I");
+                // The stacked Jacobians annihilate Z; the projectors agree
+                // with the SVD's.
+                let mut next = Mat::<f64>::zeros(stacked.nrows() + rows, n);
+                next.as_mut()
+                    .submatrix_mut(0, 0, stacked.nrows(), n)
+                    .copy_from(stacked.as_ref());
+                next.as_mut()
+                    .submatrix_mut(stacked.nrows(), 0, rows, n)
+                    .copy_from(a.as_ref());
+                stacked = next;
+                assert!(
+                    (&stacked * z.as_mat()).norm_max() < 1e-10,
+                    "case {case}: A Z != 0"
+                );
+                let (p, svd_rank) = svd_nullspace_projector(&stacked, 1e-9);
+                assert_eq!(n - svd_rank, z.free(), "case {case}: rank");
+                let zzt = z.as_mat() * z.as_mat().transpose();
+                assert!((&zzt - &p).norm_max() < 1e-9, "case {case}: projector");
+            }
+        }
+    }
+
+    #[test]
+    fn a_zero_level_removes_nothing() {
+        let mut z = Nullspace::new(4, 2);
+        let m = zeros_padded(2, 4);
+        assert_eq!(z.shrink(&m, 2, 1e-9, 1e-12), 0);
+        assert_eq!(z.free(), 4);
+        assert!(z.is_identity());
+    }
+
+    #[test]
+    fn step_is_z_times_z() {
+        let mut rng = Lcg(3);
+        let mut z = Nullspace::new(5, 2);
+        let a = low_rank(&mut rng, 2, 5, 2);
+        let mut m = zeros_padded(2, 5);
+        m.as_mut().submatrix_mut(0, 0, 2, 5).copy_from(a.as_ref());
+        z.shrink(&m, 2, 1e-9, 1e-12);
+        let coords = [0.3, -1.0, 2.0];
+        let mut step = [0.0; 5];
+        z.step_into(&coords, &mut step);
+        for (i, s) in step.iter().enumerate() {
+            let expected: f64 = (0..3).map(|j| z.column(j)[i] * coords[j]).sum();
+            assert!((s - expected).abs() < 1e-15);
+        }
+    }
+}

@@ -1,0 +1,578 @@
+// Dense matrix loops over explicit indices read best here.
+#![allow(clippy::needless_range_loop)]
+
+//! The constraint stack: every constraint row of the hierarchy, stacked in
+//! level order, with its bounds this tick, the bounds kept after a level
+//! used slack, and the row values at the current `qdot`.
+
+use faer::Mat;
+
+use super::SolveError;
+use super::builder::LevelSpec;
+use super::info::{ItemKind, LevelFailure};
+use super::kernels::{dot, zeros_padded};
+use crate::constraints::{ConstraintContext, ConstraintKind, ConstraintRows};
+
+/// One constraint row of the hierarchy.
+#[derive(Debug, Clone, Copy)]
+pub(super) struct RowInfo {
+    /// Level that introduces the row.
+    pub(super) level: usize,
+    /// Slack weight for soft rows.
+    pub(super) soft: Option<f64>,
+    /// For rows of a plain joint-bound constraint (`A = I`): the joint.
+    pub(super) joint: Option<usize>,
+    /// For hard joint-bound rows: their precedence (0 wins; see
+    /// [`JointBounds`](crate::constraints::JointBounds)).
+    pub(super) precedence: Option<u8>,
+    /// The constraint (index in its level) and the row within it.
+    pub(super) constraint: usize,
+    pub(super) offset: usize,
+}
+
+/// Which rows of a level's QP get a slack, in the order a level tries
+/// them.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub(super) enum Mode {
+    /// None: soft rows are tried as hard rows first.
+    Hard,
+    /// The soft rows introduced at this level.
+    Soft,
+    /// After an infeasible solve: every row introduced at this level but the
+    /// hard joint bounds (they are consistent among themselves after
+    /// clipping, and the physical limits give way last).
+    Elastic,
+    /// Still infeasible (the level's joint bounds conflict with what the
+    /// levels above fixed): every row introduced at this level.
+    ElasticAll,
+}
+
+impl Mode {
+    /// Every mode, in slot order.
+    pub(super) const ALL: [Mode; 4] = [Mode::Hard, Mode::Soft, Mode::Elastic, Mode::ElasticAll];
+
+    /// Whether a row introduced at the level gets a slack in this mode.
+    #[inline]
+    pub(super) fn has_slack(self, row: &RowInfo) -> bool {
+        match self {
+            Mode::Hard => false,
+            Mode::Soft => row.soft.is_some(),
+            Mode::Elastic => row.soft.is_some() || row.joint.is_none(),
+            Mode::ElasticAll => true,
+        }
+    }
+
+    /// The backend slot of this mode at level `k`.
+    pub(super) fn slot(self, k: usize) -> usize {
+        4 * k + self as usize
+    }
+}
+
+/// Every constraint row of the hierarchy, in order of level, then
+/// constraint, then row.
+#[derive(Debug)]
+pub(super) struct ConstraintStack {
+    n: usize,
+    pub(super) info: Vec<RowInfo>,
+    /// Per level, per constraint: its first row and its row count.
+    ranges: Vec<Vec<(usize, usize)>>,
+    /// Per level: the rows introduced at or above it (the first `active[k]`
+    /// rows), those introduced at it, and the slacks each mode gives it.
+    pub(super) active: Vec<usize>,
+    pub(super) own: Vec<usize>,
+    pub(super) slacks: Vec<[usize; 4]>,
+    /// Per level: its hard joint-bound rows, by precedence (see
+    /// [`Self::clip_joint_bounds`]); and how many were clipped this tick.
+    clip_order: Vec<Vec<usize>>,
+    pub(super) clipped: Vec<usize>,
+    clip_lo: Vec<f64>,
+    clip_hi: Vec<f64>,
+    c_all: Mat<f64>,
+    /// This tick's bounds (after clipping).
+    pub(super) lo: Vec<f64>,
+    pub(super) hi: Vec<f64>,
+    /// The bounds with the slack of the levels solved so far kept.
+    pub(super) relax_lo: Vec<f64>,
+    pub(super) relax_hi: Vec<f64>,
+    /// The coefficients of the rows that are not plain joint bounds, copied
+    /// row-major (`c_rows[r * n..(r + 1) * n]` is row `r`; joint-bound rows
+    /// are `e_i^T` and are never stored).
+    c_rows: Vec<f64>,
+    /// Per row: `||C_r||^2` (this tick), `C_r qdot` at the current `qdot`,
+    /// and the values before the current level's step.
+    pub(super) c2: Vec<f64>,
+    pub(super) val: Vec<f64>,
+    before: Vec<f64>,
+}
+
+impl ConstraintStack {
+    pub(super) fn new(n: usize, levels: &[LevelSpec]) -> Self {
+        let mut info = Vec::new();
+        let mut ranges = Vec::with_capacity(levels.len());
+        for (k, level) in levels.iter().enumerate() {
+            let mut level_ranges = Vec::with_capacity(level.constraints.len());
+            for (index, c) in level.constraints.iter().enumerate() {
+                let soft = match c.kind() {
+                    ConstraintKind::Hard => None,
+                    ConstraintKind::Soft { weight } => Some(weight),
+                };
+                let bounds = c.joint_bounds().filter(|_| c.dim() == n);
+                level_ranges.push((info.len(), c.dim()));
+                info.extend((0..c.dim()).map(|i| RowInfo {
+                    level: k,
+                    soft,
+                    joint: bounds.map(|_| i),
+                    precedence: bounds.filter(|_| soft.is_none()).map(|b| b.precedence()),
+                    constraint: index,
+                    offset: i,
+                }));
+            }
+            ranges.push(level_ranges);
+        }
+        let total = info.len();
+        let count = |k: usize, keep: &dyn Fn(&RowInfo) -> bool| {
+            info.iter().filter(|r| r.level == k && keep(r)).count()
+        };
+        let levels_n = levels.len();
+        let active = (0..levels_n)
+            .map(|k| info.iter().filter(|r| r.level <= k).count())
+            .collect();
+        let own = (0..levels_n).map(|k| count(k, &|_| true)).collect();
+        let slacks = (0..levels_n)
+            .map(|k| Mode::ALL.map(|mode| count(k, &|r| mode.has_slack(r))))
+            .collect();
+        let clip_order = (0..levels_n)
+            .map(|k| {
+                let mut rows: Vec<usize> = (0..total)
+                    .filter(|&r| info[r].level == k && info[r].precedence.is_some())
+                    .collect();
+                rows.sort_by_key(|&r| info[r].precedence);
+                rows
+            })
+            .collect();
+        Self {
+            n,
+            info,
+            ranges,
+            active,
+            own,
+            slacks,
+            clip_order,
+            clipped: vec![0; levels_n],
+            clip_lo: vec![f64::NEG_INFINITY; n],
+            clip_hi: vec![f64::INFINITY; n],
+            c_all: zeros_padded(total, n),
+            lo: vec![0.0; total],
+            hi: vec![0.0; total],
+            relax_lo: vec![0.0; total],
+            relax_hi: vec![0.0; total],
+            c_rows: vec![0.0; total * n],
+            c2: vec![0.0; total],
+            val: vec![0.0; total],
+            before: vec![0.0; total],
+        }
+    }
+
+    /// Number of rows.
+    pub(super) fn len(&self) -> usize {
+        self.info.len()
+    }
+
+    /// Evaluates every constraint into the stack. A constraint that fails
+    /// (an error, or invalid rows) marks its level in `failures` (the first
+    /// failure of a level wins) and its rows are left inert (no
+    /// coefficients, infinite bounds).
+    ///
+    /// # Errors
+    /// [`SolveError::ShapeChanged`] for a constraint whose row count changed.
+    pub(super) fn evaluate(
+        &mut self,
+        levels: &mut [LevelSpec],
+        context: &ConstraintContext<'_>,
+        failures: &mut [Option<LevelFailure>],
+    ) -> Result<(), SolveError> {
+        let n = self.n;
+        for (k, level) in levels.iter_mut().enumerate() {
+            for (index, c) in level.constraints.iter_mut().enumerate() {
+                let (row, dim) = self.ranges[k][index];
+                let actual = c.dim();
+                if actual != dim {
+                    return Err(SolveError::ShapeChanged {
+                        level: k,
+                        item: ItemKind::Constraint,
+                        index,
+                        expected: dim,
+                        actual,
+                    });
+                }
+                if dim == 0 {
+                    continue;
+                }
+                let mut a = self.c_all.as_mut().submatrix_mut(row, 0, dim, n);
+                a.fill(0.0);
+                let lower = &mut self.lo[row..row + dim];
+                let upper = &mut self.hi[row..row + dim];
+                lower.fill(f64::NEG_INFINITY);
+                upper.fill(f64::INFINITY);
+                let failure = match c.evaluate(context, ConstraintRows { a, lower, upper }) {
+                    Err(cause) => Some(LevelFailure::Constraint { index, cause }),
+                    Ok(()) if self.check_rows(row, dim) => None,
+                    Ok(()) => Some(LevelFailure::InvalidConstraintRows { index }),
+                };
+                if let Some(failure) = failure {
+                    failures[k].get_or_insert(failure);
+                    self.make_inert(row, dim);
+                }
+            }
+        }
+        Ok(())
+    }
+
+    /// One pass over freshly written rows: all finite, `||C_r||^2`, and the
+    /// row-major copy of the general rows; then the bounds (no NaN,
+    /// `lower <= upper`). (A constraint's rows are all plain joint bounds or
+    /// none.)
+    fn check_rows(&mut self, row: usize, dim: usize) -> bool {
+        let n = self.n;
+        let general = self.info[row].joint.is_none();
+        let mut finite_rows = true;
+        let c2 = &mut self.c2[row..row + dim];
+        c2.fill(0.0);
+        for j in 0..n {
+            let col = &self.c_all.col_as_slice(j)[row..row + dim];
+            for (i, (&v, s)) in col.iter().zip(c2.iter_mut()).enumerate() {
+                finite_rows &= v.is_finite();
+                *s += v * v;
+                if general {
+                    self.c_rows[(row + i) * n + j] = v;
+                }
+            }
+        }
+        let bounds_ok = (row..row + dim)
+            .all(|i| !self.lo[i].is_nan() && !self.hi[i].is_nan() && self.lo[i] <= self.hi[i]);
+        finite_rows && bounds_ok
+    }
+
+    /// Rows that constrain nothing: no coefficients, infinite bounds.
+    fn make_inert(&mut self, row: usize, dim: usize) {
+        let n = self.n;
+        self.c_all.as_mut().submatrix_mut(row, 0, dim, n).fill(0.0);
+        self.c_rows[row * n..(row + dim) * n].fill(0.0);
+        self.c2[row..row + dim].fill(0.0);
+        self.lo[row..row + dim].fill(f64::NEG_INFINITY);
+        self.hi[row..row + dim].fill(f64::INFINITY);
+    }
+
+    /// Resolves conflicts between the hard joint bounds of each level: per
+    /// joint, in order of precedence, each row's interval is intersected
+    /// with those before it; a row whose interval misses that intersection
+    /// is clipped to its nearest end (both bounds clamped into it, an
+    /// equality there). Rows that meet the intersection are left exactly as
+    /// the constraint wrote them. Counts the clipped rows per level.
+    pub(super) fn clip_joint_bounds(&mut self) {
+        for k in 0..self.clip_order.len() {
+            self.clipped[k] = 0;
+            if self.clip_order[k].is_empty() {
+                continue;
+            }
+            self.clip_lo.fill(f64::NEG_INFINITY);
+            self.clip_hi.fill(f64::INFINITY);
+            for &r in &self.clip_order[k] {
+                let Some(i) = self.info[r].joint else {
+                    continue;
+                };
+                let (l, u) = (self.clip_lo[i], self.clip_hi[i]);
+                if self.hi[r] < l || self.lo[r] > u {
+                    self.lo[r] = self.lo[r].max(l).min(u);
+                    self.hi[r] = self.hi[r].max(l).min(u);
+                    self.clipped[k] += 1;
+                }
+                self.clip_lo[i] = l.max(self.lo[r]);
+                self.clip_hi[i] = u.min(self.hi[r]);
+            }
+        }
+    }
+
+    /// Start of the cascade: `qdot = 0`, no slack kept yet.
+    pub(super) fn begin_cascade(&mut self) {
+        self.val.fill(0.0);
+        self.relax_lo.copy_from_slice(&self.lo);
+        self.relax_hi.copy_from_slice(&self.hi);
+    }
+
+    /// `C_r v` for row `r`: `v_i` for a plain bound on joint `i`, else the
+    /// row's coefficients times `v`.
+    #[inline]
+    pub(super) fn row_times(&self, r: usize, v: &[f64]) -> f64 {
+        match self.info[r].joint {
+            Some(i) => v[i],
+            None => dot(&self.c_rows[r * self.n..(r + 1) * self.n], v),
+        }
+    }
+
+    /// `val = C qdot` for every row, keeping the previous values for
+    /// [`Self::find_violated`].
+    pub(super) fn update_values(&mut self, qdot: &[f64]) {
+        self.before.copy_from_slice(&self.val);
+        for r in 0..self.info.len() {
+            self.val[r] = self.row_times(r, qdot);
+        }
+    }
+
+    /// Goes back to the values before the last [`Self::update_values`].
+    pub(super) fn restore_values(&mut self) {
+        self.val.copy_from_slice(&self.before);
+    }
+
+    /// The bounds row `r` has at level `k` on `C_r qdot`: its relaxed
+    /// bounds, widened to include the current value for rows inherited from
+    /// a higher level (they hold there up to rounding).
+    #[inline]
+    pub(super) fn level_bounds(&self, k: usize, r: usize) -> (f64, f64) {
+        widen_inherited(
+            self.relax_lo[r],
+            self.relax_hi[r],
+            self.val[r],
+            self.info[r].level < k,
+        )
+    }
+
+    /// Whether row value `v` of row `r` sits at one of its (relaxed) bounds.
+    #[inline]
+    pub(super) fn at_bound(&self, r: usize, v: f64, tol: f64) -> bool {
+        let lo = self.relax_lo[r];
+        self.at_upper_bound(r, v, tol) || v <= lo + tol * (1.0 + lo.abs())
+    }
+
+    /// Whether row value `v` of row `r` sits at its (relaxed) upper bound.
+    #[inline]
+    pub(super) fn at_upper_bound(&self, r: usize, v: f64, tol: f64) -> bool {
+        let hi = self.relax_hi[r];
+        v >= hi - tol * (1.0 + hi.abs())
+    }
+
+    /// Keeps the values the rows introduced at level `k` have now as their
+    /// bounds for the levels below, where they are violated (the rows that
+    /// got a slack in `mode`, or all of them with `None`); returns the
+    /// largest violation.
+    pub(super) fn keep_violation(&mut self, k: usize, mode: Option<Mode>) -> f64 {
+        let mut worst: f64 = 0.0;
+        for r in 0..self.info.len() {
+            let info = self.info[r];
+            if info.level != k || mode.is_some_and(|m| !m.has_slack(&info)) {
+                continue;
+            }
+            let v = self.val[r];
+            worst = worst.max(v - self.hi[r]).max(self.lo[r] - v);
+            self.relax_lo[r] = self.lo[r].min(v);
+            self.relax_hi[r] = self.hi[r].max(v);
+        }
+        worst
+    }
+
+    /// After level `k` (solved in `mode`) moved `qdot`: the first row that
+    /// must hold and misses its bounds by more than the tolerance, with the
+    /// amount. Rows that must hold: every row introduced above `k` (at its
+    /// kept bounds, widened to its value before the step as the level saw
+    /// it) and the rows of `k` without a slack in `mode`, the soft ones
+    /// excepted. The tolerance is `tol * (1 + |bound|)`, plus
+    /// `tol * ||C_r|| ||qdot||` for a general row. A NaN value misses.
+    pub(super) fn find_violated(
+        &self,
+        k: usize,
+        mode: Mode,
+        qdot_norm: f64,
+        tol: f64,
+    ) -> Option<(usize, f64)> {
+        for r in 0..self.active[k] {
+            let info = self.info[r];
+            let own = info.level == k;
+            if own && (info.soft.is_some() || mode.has_slack(&info)) {
+                continue;
+            }
+            let (lo, hi) =
+                widen_inherited(self.relax_lo[r], self.relax_hi[r], self.before[r], !own);
+            let v = self.val[r];
+            if v >= lo && v <= hi {
+                continue;
+            }
+            let finite_abs = |b: f64| if b.is_finite() { b.abs() } else { 0.0 };
+            let mut scale = 1.0 + finite_abs(lo).max(finite_abs(hi));
+            if info.joint.is_none() {
+                scale += self.c2[r].sqrt() * qdot_norm;
+            }
+            // f64::max drops a NaN operand: a NaN value must miss.
+            if v.is_nan() {
+                return Some((r, f64::NAN));
+            }
+            let violation = (lo - v).max(v - hi);
+            if violation > tol * scale {
+                return Some((r, violation));
+            }
+        }
+        None
+    }
+}
+
+/// Bounds `[lo, hi]` of a row whose value is `now`, widened to include
+/// `now` for a row inherited from a higher level.
+#[inline]
+pub(super) fn widen_inherited(lo: f64, hi: f64, now: f64, inherited: bool) -> (f64, f64) {
+    if inherited {
+        (lo.min(now), hi.max(now))
+    } else {
+        (lo, hi)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::constraints::{Constraint, JointBounds};
+    use crate::model::KinematicState;
+    use crate::tasks::TaskError;
+    use faer::MatMut;
+
+    #[derive(Debug)]
+    struct Box1 {
+        lo: Vec<f64>,
+        hi: Vec<f64>,
+        kind: ConstraintKind,
+        bounds: Option<JointBounds>,
+    }
+
+    impl Constraint for Box1 {
+        fn dim(&self) -> usize {
+            self.lo.len()
+        }
+        fn evaluate(
+            &mut self,
+            _: &ConstraintContext<'_>,
+            mut rows: ConstraintRows<'_>,
+        ) -> Result<(), TaskError> {
+            for i in 0..self.lo.len() {
+                write_unit(&mut rows.a, i);
+                rows.lower[i] = self.lo[i];
+                rows.upper[i] = self.hi[i];
+            }
+            Ok(())
+        }
+        fn kind(&self) -> ConstraintKind {
+            self.kind
+        }
+        fn joint_bounds(&self) -> Option<JointBounds> {
+            self.bounds
+        }
+        fn name(&self) -> &str {
+            "box"
+        }
+    }
+
+    fn write_unit(a: &mut MatMut<'_, f64>, i: usize) {
+        a[(i, i)] = 1.0;
+    }
+
+    fn stack(constraints: Vec<Box1>) -> (ConstraintStack, Vec<LevelSpec>) {
+        let mut level = LevelSpec::default();
+        for c in constraints {
+            level.constraints.push(Box::new(c));
+        }
+        let levels = vec![level];
+        (ConstraintStack::new(2, &levels), levels)
+    }
+
+    fn evaluated(constraints: Vec<Box1>) -> ConstraintStack {
+        let (mut s, mut levels) = stack(constraints);
+        let model = std::sync::Arc::new(crate::solver::test_support::serial_chain(2));
+        let state = KinematicState::new(model);
+        let context = ConstraintContext {
+            state: &state,
+            dt: 0.01,
+            previous_qdot: &[0.0, 0.0],
+        };
+        let mut failures = [None];
+        s.evaluate(&mut levels, &context, &mut failures).unwrap();
+        assert_eq!(failures, [None]);
+        s
+    }
+
+    #[test]
+    fn conflicting_position_bounds_are_clipped_into_the_velocity_box() {
+        // Joint 0 is 0.5 rad past its upper limit at dt = 0.01 (bounds
+        // [-150, -50] rad/s); joint 1 is inside (no conflict).
+        let mut s = evaluated(vec![
+            Box1 {
+                lo: vec![-150.0, -10.0],
+                hi: vec![-50.0, 10.0],
+                kind: ConstraintKind::Hard,
+                bounds: Some(JointBounds::Position),
+            },
+            Box1 {
+                lo: vec![-2.0, -2.0],
+                hi: vec![2.0, 2.0],
+                kind: ConstraintKind::Hard,
+                bounds: Some(JointBounds::Velocity),
+            },
+        ]);
+        s.clip_joint_bounds();
+        assert_eq!(s.clipped, [1]);
+        // Clipped to the nearest end of the velocity box: back at -2 rad/s.
+        assert_eq!((s.lo[0], s.hi[0]), (-2.0, -2.0));
+        // Joint 1 is left exactly as written.
+        assert_eq!((s.lo[1], s.hi[1]), (-10.0, 10.0));
+        assert_eq!((s.lo[2], s.hi[2]), (-2.0, 2.0));
+    }
+
+    #[test]
+    fn soft_rows_are_never_clipped() {
+        let mut s = evaluated(vec![
+            Box1 {
+                lo: vec![-150.0, -10.0],
+                hi: vec![-50.0, 10.0],
+                kind: ConstraintKind::Soft { weight: 1.0 },
+                bounds: Some(JointBounds::Position),
+            },
+            Box1 {
+                lo: vec![-2.0, -2.0],
+                hi: vec![2.0, 2.0],
+                kind: ConstraintKind::Hard,
+                bounds: Some(JointBounds::Velocity),
+            },
+        ]);
+        s.clip_joint_bounds();
+        assert_eq!(s.clipped, [0]);
+        assert_eq!((s.lo[0], s.hi[0]), (-150.0, -50.0));
+    }
+
+    #[test]
+    fn violations_are_found_at_the_tolerance_that_does_not_grow_with_the_step() {
+        let mut s = evaluated(vec![Box1 {
+            lo: vec![-3.0, -3.0],
+            hi: vec![3.0, 3.0],
+            kind: ConstraintKind::Hard,
+            bounds: Some(JointBounds::Velocity),
+        }]);
+        s.begin_cascade();
+        s.update_values(&[3.0 * (1.0 + 1e-10), 0.0]);
+        assert_eq!(s.find_violated(0, Mode::Hard, 1e20, 1e-9), None);
+        s.update_values(&[3.0 * 1.32, 0.0]);
+        let (row, violation) = s.find_violated(0, Mode::Hard, 1e20, 1e-9).unwrap();
+        assert_eq!(row, 0);
+        assert!((violation - 0.96).abs() < 1e-12);
+        s.update_values(&[0.0, f64::NAN]);
+        let (row, violation) = s.find_violated(0, Mode::Hard, 1.0, 1e-9).unwrap();
+        assert_eq!(row, 1);
+        assert!(violation.is_nan());
+    }
+
+    #[test]
+    fn a_constraint_with_zero_rows_is_inert() {
+        let s = evaluated(vec![Box1 {
+            lo: vec![],
+            hi: vec![],
+            kind: ConstraintKind::Hard,
+            bounds: None,
+        }]);
+        assert_eq!(s.len(), 0);
+    }
+}

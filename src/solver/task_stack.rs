@@ -1,0 +1,157 @@
+//! The task stack: per level, the weighted task Jacobians `A_k` and desired
+//! rates `b_k`, evaluated and checked each tick.
+
+use faer::Mat;
+
+use super::SolveError;
+use super::builder::LevelSpec;
+use super::info::{ItemKind, LevelFailure};
+use super::kernels::{axpy, norm2, zeros_padded};
+use crate::model::KinematicState;
+
+/// One level's tasks, stacked.
+#[derive(Debug)]
+pub(super) struct LevelTasks {
+    /// Task rows of the level.
+    pub(super) rows: usize,
+    /// Rows of each task, as built.
+    dims: Vec<usize>,
+    /// `A_k`: the level's task Jacobians, weighted (`rows x n`), with `b_k`
+    /// (`-sqrt(w) gain e`) and the tasks' errors `e`.
+    pub(super) a: Mat<f64>,
+    pub(super) b: Vec<f64>,
+    error: Vec<f64>,
+    /// `||A_k||_F` (this tick).
+    pub(super) a_norm: f64,
+}
+
+/// Every level's tasks.
+#[derive(Debug)]
+pub(super) struct TaskStack {
+    n: usize,
+    pub(super) levels: Vec<LevelTasks>,
+}
+
+impl TaskStack {
+    pub(super) fn new(n: usize, levels: &[LevelSpec]) -> Self {
+        let levels = levels
+            .iter()
+            .map(|level| {
+                let dims: Vec<usize> = level.tasks.iter().map(|t| t.dim()).collect();
+                let rows = dims.iter().sum();
+                LevelTasks {
+                    rows,
+                    dims,
+                    a: zeros_padded(rows, n),
+                    b: vec![0.0; rows],
+                    error: vec![0.0; rows],
+                    a_norm: 0.0,
+                }
+            })
+            .collect();
+        Self { n, levels }
+    }
+
+    /// The most task rows of a level.
+    pub(super) fn max_rows(&self) -> usize {
+        self.levels.iter().map(|l| l.rows).max().unwrap_or(0)
+    }
+
+    /// Evaluates level `k`'s tasks at `state`. The first task that fails
+    /// (an error; a non-finite error, Jacobian entry, gain, weight or
+    /// desired rate; a negative gain or weight) is returned, and the level's
+    /// rows are then zero (it asks for nothing).
+    ///
+    /// # Errors
+    /// [`SolveError::ShapeChanged`] for a task whose row count changed.
+    pub(super) fn evaluate(
+        &mut self,
+        k: usize,
+        spec: &mut LevelSpec,
+        state: &KinematicState,
+    ) -> Result<Option<LevelFailure>, SolveError> {
+        let n = self.n;
+        let w = &mut self.levels[k];
+        let mut row = 0;
+        let mut norm2 = 0.0;
+        for (index, task) in spec.tasks.iter_mut().enumerate() {
+            let dim = w.dims[index];
+            let actual = task.dim();
+            if actual != dim {
+                return Err(SolveError::ShapeChanged {
+                    level: k,
+                    item: ItemKind::Task,
+                    index,
+                    expected: dim,
+                    actual,
+                });
+            }
+            // The task writes its Jacobian straight into A_k's rows, which
+            // are then checked, weighted and summed up in one pass.
+            let err = &mut w.error[row..row + dim];
+            let mut jac = w.a.as_mut().submatrix_mut(row, 0, dim, n);
+            jac.fill(0.0);
+            if let Err(cause) = task.evaluate(state, err, jac) {
+                w.clear();
+                return Ok(Some(LevelFailure::Task { index, cause }));
+            }
+            let (weight, gain) = (task.weight(), task.gain());
+            let sw = weight.sqrt();
+            let mut finite = err.iter().all(|v| v.is_finite())
+                && weight.is_finite()
+                && weight >= 0.0
+                && gain.is_finite()
+                && gain >= 0.0;
+            for j in 0..n {
+                for v in &mut w.a.col_as_slice_mut(j)[row..row + dim] {
+                    finite &= v.is_finite();
+                    *v *= sw;
+                    norm2 += *v * *v;
+                }
+            }
+            for (b, e) in w.b[row..row + dim].iter_mut().zip(err.iter()) {
+                *b = -sw * gain * e;
+                finite &= b.is_finite();
+            }
+            if !finite {
+                w.clear();
+                return Ok(Some(LevelFailure::InvalidTaskOutput { index }));
+            }
+            row += dim;
+        }
+        w.a_norm = norm2.sqrt();
+        Ok(None)
+    }
+
+    /// `out = A_k qdot - b_k` at `qdot` (row by row: a level has few rows,
+    /// and one short axpy per joint costs more).
+    pub(super) fn residual_into(&self, k: usize, qdot: &[f64], out: &mut [f64]) {
+        let w = &self.levels[k];
+        let res = &mut out[..w.rows];
+        res.fill(0.0);
+        for (j, &qj) in qdot.iter().enumerate() {
+            if qj != 0.0 {
+                axpy(qj, w.a.col_as_slice(j), res);
+            }
+        }
+        for (r, b) in res.iter_mut().zip(&w.b) {
+            *r -= b;
+        }
+    }
+
+    /// `||A_k qdot - b_k||`, using `scratch`.
+    pub(super) fn residual(&self, k: usize, qdot: &[f64], scratch: &mut [f64]) -> f64 {
+        self.residual_into(k, qdot, scratch);
+        norm2(&scratch[..self.levels[k].rows])
+    }
+}
+
+impl LevelTasks {
+    /// No task: `A_k = 0`, `b_k = 0`.
+    fn clear(&mut self) {
+        self.a.fill(0.0);
+        self.b.fill(0.0);
+        self.error.fill(0.0);
+        self.a_norm = 0.0;
+    }
+}
