@@ -1,6 +1,6 @@
 #![allow(clippy::needless_range_loop)]
 //! The dense active-set backend and Clarabel drive the whole paper trial
-//! identically (and so does OSQP, with `--features osqp`). That they solve
+//! identically. That they solve
 //! the same level problems to the same optimum is a unit test of the
 //! crate's backend seam (`src/solver/qp.rs`).
 

@@ -1,14 +1,20 @@
-//! The Rust side of `OsqpBackend::solve` does not allocate. (OSQP's C side uses
+//! With the OSQP backend, the Rust side of a hierarchy tick does not
+//! allocate once every level's problem has been seen. (OSQP's C side uses
 //! `malloc` directly, which this counting allocator does not see.)
 
 #![cfg(feature = "osqp")]
 
-mod osqp_support;
+mod common;
 
 use std::alloc::{GlobalAlloc, Layout, System};
+use std::sync::Arc;
 use std::sync::atomic::{AtomicUsize, Ordering};
 
-use osqp_support::*;
+use hqp::constraints::{JointPositionLimit, JointVelocityLimit};
+use hqp::model::KinematicState;
+use hqp::solver::{BackendKind, Hqp, HqpSettings, OsqpSettings};
+use hqp::tasks::{FramePositionTask, PostureTask};
+use nalgebra::Vector3;
 
 struct Counting;
 
@@ -36,25 +42,44 @@ unsafe impl GlobalAlloc for Counting {
 static GLOBAL: Counting = Counting;
 
 #[test]
-fn solve_does_not_allocate_on_the_rust_side() {
-    let mut rng = Rng::new(99);
-    let problems: Vec<_> = (0..4).map(|_| random_problem(&mut rng, 18, 24).0).collect();
-    let mut backend = OsqpBackend::new(OsqpSettings::default());
-    backend.prepare(0, 18, 24);
-    let mut x = vec![0.0; 18];
-    let infeasible = {
-        let mut p = problems[0].clone();
-        p.lo[0] = 2.0;
-        p.hi[0] = 1.0;
-        p
+fn hierarchy_ticks_with_osqp_do_not_allocate_on_the_rust_side() {
+    let model = Arc::new(common::vs050());
+    let flange = model.frame_id("flange").unwrap();
+    let q0 = [0.0, 0.457, 1.375, 0.0, 0.611, -1.571];
+    let mut b = Hqp::builder(6);
+    let pos = b.task(
+        0,
+        FramePositionTask::new(flange, Vector3::new(0.45, 0.1, 0.4)).unwrap(),
+    );
+    b.task(1, PostureTask::new(&q0).unwrap());
+    b.constraint(0, JointPositionLimit::from_model(&model));
+    b.constraint(0, JointVelocityLimit::from_model(&model));
+    let settings = HqpSettings::default()
+        .with_active_set_shortcut(false)
+        .with_backend(BackendKind::Osqp(OsqpSettings::default()));
+    let mut hqp = b.build(settings).unwrap();
+    let mut state = KinematicState::new(model.clone());
+    let mut q = q0.to_vec();
+    let mut qdot = vec![0.0; 6];
+    let mut tick = |k: usize, q: &mut Vec<f64>, qdot: &mut Vec<f64>| {
+        hqp.task_mut(pos)
+            .unwrap()
+            .set_target(Vector3::new(0.45, 0.1 + 1e-4 * k as f64, 0.4))
+            .unwrap();
+        state.update(q).unwrap();
+        let info = hqp.solve(&state, 0.002, qdot).unwrap();
+        assert!(info.iter().all(|l| l.status.is_solved()), "{info:?}");
+        for (qi, vi) in q.iter_mut().zip(qdot.iter()) {
+            *qi += vi * 0.002;
+        }
     };
-    // This is the only test in this binary, so no other thread allocates meanwhile.
+    // The first tick sets every level's problem up.
+    tick(0, &mut q, &mut qdot);
+    // This is the only test in this binary, so no other thread allocates.
     let before = ALLOCATIONS.load(Ordering::Relaxed);
-    for k in 0..200 {
-        let out = backend.solve(0, &problems[k % 4].qp(), &mut x);
-        assert_eq!(out.status, QpStatus::Optimal);
+    for k in 1..200 {
+        tick(k, &mut q, &mut qdot);
     }
-    backend.solve(0, &infeasible.qp(), &mut x);
     let after = ALLOCATIONS.load(Ordering::Relaxed);
-    assert_eq!(after - before, 0, "solve allocated on the Rust side");
+    assert_eq!(after - before, 0, "a tick allocated on the Rust side");
 }

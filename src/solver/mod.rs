@@ -115,6 +115,8 @@ mod level_qp;
 mod nullspace;
 #[cfg(feature = "osqp")]
 mod osqp_backend;
+#[cfg(all(test, feature = "osqp"))]
+mod osqp_tests;
 mod qp;
 mod rows;
 mod settings;

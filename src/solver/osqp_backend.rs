@@ -388,12 +388,6 @@ impl OsqpBackend {
             slots: Vec::new(),
         }
     }
-
-    /// The settings this backend was created with.
-    #[must_use]
-    pub(crate) fn settings(&self) -> &OsqpSettings {
-        &self.settings
-    }
 }
 
 impl Default for OsqpBackend {
@@ -513,7 +507,7 @@ mod tests {
         assert_eq!(s.max_iterations, 4000);
         assert!(s.polish);
         assert_eq!(s.infinite_bound, 1e30);
-        assert_eq!(OsqpBackend::default().settings(), &s);
+        assert_eq!(OsqpBackend::default().settings, s);
     }
 
     #[test]

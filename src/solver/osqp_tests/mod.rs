@@ -1,10 +1,13 @@
 //! Shared helpers for the OSQP backend tests: a deterministic RNG, a random problem
 //! generator and an independent exact reference solver (primal active-set method).
 
-#![allow(dead_code)]
+#![allow(dead_code, clippy::needless_range_loop)]
 
-// In `hqp`: `pub use hqp::solver::{...}` with the same names.
-pub use hqp::solver::{DenseQp, OsqpBackend, OsqpSettings, QpBackend, QpStatus};
+mod backend;
+
+pub(crate) use crate::solver::dense_qp::DenseQp;
+pub(crate) use crate::solver::osqp_backend::{OsqpBackend, OsqpSettings};
+pub(crate) use crate::solver::qp::{QpBackend, QpStatus};
 
 /// SplitMix64: small deterministic generator, no dependency.
 pub struct Rng(u64);

@@ -1,10 +1,6 @@
-//! Integration tests of the OSQP backend against an independent active-set reference.
+//! The OSQP backend against an independent active-set reference.
 
-#![cfg(feature = "osqp")]
-
-mod osqp_support;
-
-use osqp_support::*;
+use super::*;
 
 /// `max_i |x_i - r_i| <= tol * max(1, max_i |r_i|)`.
 fn assert_close(x: &[f64], r: &[f64], tol: f64, what: &str) {
