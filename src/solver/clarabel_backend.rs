@@ -124,6 +124,11 @@ struct Slot {
     q: Vec<f64>,
     a_values: Vec<f64>,
     b: Vec<f64>,
+    /// The rows at a bound in the last solution, read off the duals (the
+    /// layout of [`QpBackend::working_set`]), and whether it is valid.
+    working: Vec<i8>,
+    working_valid: bool,
+    duals: Vec<f64>,
 }
 
 impl std::fmt::Debug for Slot {
@@ -243,6 +248,9 @@ impl Slot {
             q: vec![0.0; n],
             a_values: Vec::new(),
             b: Vec::new(),
+            working: vec![0; m + n],
+            working_valid: false,
+            duals: vec![0.0; m + n],
         }
     }
 
@@ -257,6 +265,37 @@ impl Slot {
         let cones = [NonnegativeConeT(count)];
         let cones: &[_] = if count > 0 { &cones } else { &[] };
         self.solver = DefaultSolver::new(&p, &self.q, &a, &self.b, cones, settings).ok();
+    }
+}
+
+/// The working set of a solution (the layout of
+/// [`QpBackend::working_set`]): a one-sided row is at its bound when its
+/// dual `z` exceeds its slack `s` (strict complementarity, which an
+/// interior point approaches from both sides); of the two sides of an
+/// equality, the one with the larger dual. `dual` is scratch (`m + n`).
+fn read_working_set(
+    rows: &[bool],
+    (n, m): (usize, usize),
+    (s, z): (&[f64], &[f64]),
+    dual: &mut [f64],
+    out: &mut [i8],
+) {
+    out.fill(0);
+    dual.fill(0.0);
+    for (i, k) in (0..2 * m + 2 * n).filter(|&k| rows[k]).enumerate() {
+        let (entry, side) = if k < m {
+            (k, 1)
+        } else if k < 2 * m {
+            (k - m, -1)
+        } else if k < 2 * m + n {
+            (k - m, 1)
+        } else {
+            (k - m - n, -1)
+        };
+        if z[i] > s[i] && z[i] > dual[entry] {
+            out[entry] = side;
+            dual[entry] = z[i];
+        }
     }
 }
 
@@ -344,6 +383,17 @@ impl QpBackend for ClarabelBackend {
             SolverStatus::MaxIterations | SolverStatus::MaxTime => QpStatus::IterationLimit,
             _ => QpStatus::NumericalError,
         };
+        s.working_valid = matches!(status, QpStatus::Optimal | QpStatus::ReducedAccuracy)
+            && solution.s.len() == solution.z.len();
+        if s.working_valid {
+            read_working_set(
+                &s.rows,
+                (n, m),
+                (&solution.s, &solution.z),
+                &mut s.duals,
+                &mut s.working,
+            );
+        }
         let finite = solution.x.iter().all(|v| v.is_finite());
         if finite && solution.x.len() == n {
             x.copy_from_slice(&solution.x);
@@ -358,5 +408,10 @@ impl QpBackend for ClarabelBackend {
             },
             iterations: solution.iterations,
         }
+    }
+
+    fn working_set(&self, slot: usize) -> Option<&[i8]> {
+        let s = self.slots.get(slot)?.as_ref()?;
+        s.working_valid.then_some(&s.working[..])
     }
 }

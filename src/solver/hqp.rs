@@ -439,11 +439,45 @@ impl Hqp {
 
         // qdot_k = qdot_{k-1} + Z z, if every hard row holds there.
         self.qdot_before.copy_from_slice(&self.qdot);
-        for (q, s) in self.qdot.iter_mut().zip(&self.step) {
-            *q += s;
+        self.take_step();
+        let mut failure = self.check_hard_rows(k, mode);
+        if failure.is_some() && !shortcut && mode == Mode::Hard {
+            // An interior-point backend meets its rows to its own tolerance
+            // only: polish its solution on its final working set (or the
+            // rows it holds at a bound) by the shortcut's KKT check, exact
+            // to rounding when that set is the optimal one.
+            let active_tol = self.settings.active_tolerance;
+            for r in 0..self.rows.len() {
+                self.info[k].active[r] =
+                    r < self.rows.active[k] && self.rows.at_bound(r, self.rows.val[r], active_tol);
+            }
+            self.qp.remember_working_set(
+                k,
+                nz,
+                true,
+                &self.rows,
+                &self.info[k].active,
+                active_tol,
+                &mut self.shortcut.guesses[k],
+            );
+            self.qdot.copy_from_slice(&self.qdot_before);
+            self.rows.restore_values();
+            let problem = LevelProblem {
+                level: k,
+                m: &self.m_k,
+                rows,
+                residual: &self.residual,
+                mu: self.settings.damping / scale,
+            };
+            if self
+                .shortcut
+                .solve(&problem, &self.rows, &self.nullspace, &mut self.step)
+            {
+                self.take_step();
+                failure = self.check_hard_rows(k, mode);
+            }
         }
-        self.rows.update_values(&self.qdot);
-        if let Some(failure) = self.check_hard_rows(k, mode) {
+        if let Some(failure) = failure {
             self.qdot.copy_from_slice(&self.qdot_before);
             self.rows.restore_values();
             self.info[k].slack = self.rows.keep_violation(k, None);
@@ -485,6 +519,14 @@ impl Hqp {
             );
         }
         status
+    }
+
+    /// `qdot += step`, and the row values at the new `qdot`.
+    fn take_step(&mut self) {
+        for (q, s) in self.qdot.iter_mut().zip(&self.step) {
+            *q += s;
+        }
+        self.rows.update_values(&self.qdot);
     }
 
     /// The first hard row that the new `qdot` misses, or a non-finite
