@@ -312,7 +312,7 @@ proptest! {
 }
 
 #[test]
-fn a_constraint_with_zero_rows_is_inert() {
+fn tasks_and_constraints_with_zero_rows_are_inert() {
     let p = problem(3, 7, 1);
     let model = Arc::new(common::serial_chain(7));
     let state = KinematicState::new(model);
@@ -331,6 +331,8 @@ fn a_constraint_with_zero_rows_is_inert() {
     );
     b.constraint(1, p.rows[0].clone());
     b.task(1, p.tasks[0][0].clone());
+    // A level of one task with zero rows.
+    b.task(2, ConstantTask::new(vec![], Mat::zeros(0, 7)));
     let mut hqp = b.build(HqpSettings::default()).unwrap();
     let mut qdot = vec![0.0; 7];
     let info = hqp.solve(&state, DT, &mut qdot).unwrap();

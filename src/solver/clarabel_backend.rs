@@ -97,9 +97,8 @@ impl ClarabelSettings {
             // removes the bias by iterative refinement, which by default also
             // stops once the residual is below 1e-12 absolute. A level's
             // objective is scaled, so its right-hand sides can be small
-            // enough that this stops refinement early (a 7 x 7 level with
-            // errors of 1e-3 came out 2e-6 off its closed form). Only the
-            // relative criterion (1e-13) is kept.
+            // enough that this stops refinement early; only the relative
+            // criterion (1e-13) is kept.
             .iterative_refinement_abstol(0.0)
             .build()
             .map_err(|_| SolveError::InvalidSettings {

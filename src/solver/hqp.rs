@@ -272,6 +272,7 @@ impl Hqp {
             self.info[k].clipped_rows = self.rows.clipped[k];
             if stopped {
                 self.info[k].status = LevelStatus::Skipped;
+                self.info[k].clear_active();
                 continue;
             }
             self.info[k].status = match self.failures[k] {
@@ -280,6 +281,8 @@ impl Hqp {
                         // No task rows: only the level's constraints that
                         // could be evaluated move the robot.
                         self.solve_level(k);
+                    } else {
+                        self.info[k].clear_active();
                     }
                     LevelStatus::Failed(failure)
                 }
@@ -381,6 +384,7 @@ impl Hqp {
             // have, violated or not.
             let violation = self.rows.keep_violation(k, None);
             self.info[k].slack = violation;
+            self.info[k].clear_active();
             return if violation > 0.0 {
                 LevelStatus::InfeasibleRelaxed
             } else {
@@ -428,6 +432,7 @@ impl Hqp {
             Some(QpStatus::Infeasible | QpStatus::NumericalError) => {
                 // No step: the level's rows keep the value they have.
                 self.info[k].slack = self.rows.keep_violation(k, None);
+                self.info[k].clear_active();
                 return LevelStatus::Failed(LevelFailure::Backend);
             }
         };
@@ -481,6 +486,7 @@ impl Hqp {
             self.qdot.copy_from_slice(&self.qdot_before);
             self.rows.restore_values();
             self.info[k].slack = self.rows.keep_violation(k, None);
+            self.info[k].clear_active();
             return LevelStatus::Failed(failure);
         }
         // Keep exactly the violation this level's solution has on the rows
@@ -522,6 +528,7 @@ impl Hqp {
     }
 
     /// `qdot += step`, and the row values at the new `qdot`.
+    #[inline]
     fn take_step(&mut self) {
         for (q, s) in self.qdot.iter_mut().zip(&self.step) {
             *q += s;

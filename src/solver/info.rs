@@ -192,13 +192,19 @@ impl LevelInfo {
         }
     }
 
-    /// Clears everything a solve reports, keeping `status`.
+    /// Clears the numbers a solve reports (not `status`, and not the
+    /// active rows, which a solved level writes in full; see
+    /// [`Self::clear_active`]).
     pub(super) fn clear(&mut self) {
         self.slack = 0.0;
         self.iterations = 0;
         self.used_backend = false;
         self.time = Duration::ZERO;
         self.rank = 0;
+    }
+
+    /// No row active (a level that did not move).
+    pub(super) fn clear_active(&mut self) {
         self.active.fill(false);
     }
 

@@ -26,15 +26,11 @@ pub(crate) fn dot(a: &[f64], b: &[f64]) -> f64 {
 /// A `rows x cols` zero matrix whose column padding is zero too.
 ///
 /// faer rounds a matrix's column stride up for alignment and leaves the
-/// padding rows uninitialised. Its large-size matmul kernel (used once
-/// `m n k > 4096`) computes on the padding of the left operand's columns
-/// and discards those lanes. Freed heap memory often holds integers and
-/// pointers, which read as subnormal `f64`s, and arithmetic on subnormals
-/// takes microcode assists. In the 30-DOF benchmark this made `A_k Z`
-/// (`6 x 30` times `30 x 24`) take 37 us instead of 0.6 us, depending on
-/// what the heap had held before; with the padding zeroed, or with
-/// flush-to-zero set, the slowdown was gone. The hierarchy builds its
-/// matrices here, the matmul operands among them.
+/// padding rows uninitialised, and its large-size matmul kernel (used once
+/// `m n k > 4096`) computes on the padding lanes of the left operand before
+/// discarding them. Uninitialised memory can hold subnormal bit patterns,
+/// on which arithmetic is many times slower; so the hierarchy builds every
+/// matmul operand here.
 pub(crate) fn zeros_padded(rows: usize, cols: usize) -> Mat<f64> {
     let stride = Mat::<f64>::zeros(rows, 1).col_stride().unsigned_abs();
     let mut m = Mat::zeros(stride.max(rows), cols);

@@ -86,6 +86,7 @@ impl Nullspace {
     }
 
     /// `step = Z z` (`z` has `free` entries).
+    #[inline]
     pub(super) fn step_into(&self, z: &[f64], step: &mut [f64]) {
         let n = self.n;
         let z = &z[..self.free];

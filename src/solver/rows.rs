@@ -84,6 +84,7 @@ pub(super) struct ConstraintStack {
     /// Per level: its hard joint-bound rows, by precedence (see
     /// [`Self::clip_joint_bounds`]); and how many were clipped this tick.
     clip_order: Vec<Vec<usize>>,
+    any_hard_joint_bounds: bool,
     pub(super) clipped: Vec<usize>,
     clip_lo: Vec<f64>,
     clip_hi: Vec<f64>,
@@ -150,6 +151,7 @@ impl ConstraintStack {
                 rows
             })
             .collect();
+        let any_hard_joint_bounds = info.iter().any(|r| r.precedence.is_some());
         Self {
             n,
             info,
@@ -158,6 +160,7 @@ impl ConstraintStack {
             own,
             slacks,
             clip_order,
+            any_hard_joint_bounds,
             clipped: vec![0; levels_n],
             clip_lo: vec![f64::NEG_INFINITY; n],
             clip_hi: vec![f64::INFINITY; n],
@@ -270,6 +273,9 @@ impl ConstraintStack {
     /// equality there). Rows that meet the intersection are left exactly as
     /// the constraint wrote them. Counts the clipped rows per level.
     pub(super) fn clip_joint_bounds(&mut self) {
+        if !self.any_hard_joint_bounds {
+            return;
+        }
         for k in 0..self.clip_order.len() {
             self.clipped[k] = 0;
             if self.clip_order[k].is_empty() {
@@ -312,16 +318,18 @@ impl ConstraintStack {
 
     /// `val = C qdot` for every row, keeping the previous values for
     /// [`Self::find_violated`].
+    #[inline]
     pub(super) fn update_values(&mut self, qdot: &[f64]) {
-        self.before.copy_from_slice(&self.val);
+        std::mem::swap(&mut self.val, &mut self.before);
         for r in 0..self.info.len() {
             self.val[r] = self.row_times(r, qdot);
         }
     }
 
-    /// Goes back to the values before the last [`Self::update_values`].
+    /// Goes back to the values before the last [`Self::update_values`]
+    /// (once).
     pub(super) fn restore_values(&mut self) {
-        self.val.copy_from_slice(&self.before);
+        std::mem::swap(&mut self.val, &mut self.before);
     }
 
     /// The bounds row `r` has at level `k` on `C_r qdot`: its relaxed
@@ -385,6 +393,11 @@ impl ConstraintStack {
         tol: f64,
     ) -> Option<(usize, f64)> {
         for r in 0..self.active[k] {
+            let v = self.val[r];
+            // Most rows hold their kept bounds outright.
+            if v >= self.relax_lo[r] && v <= self.relax_hi[r] {
+                continue;
+            }
             let info = self.info[r];
             let own = info.level == k;
             if own && (info.soft.is_some() || mode.has_slack(&info)) {
@@ -392,7 +405,6 @@ impl ConstraintStack {
             }
             let (lo, hi) =
                 widen_inherited(self.relax_lo[r], self.relax_hi[r], self.before[r], !own);
-            let v = self.val[r];
             if v >= lo && v <= hi {
                 continue;
             }

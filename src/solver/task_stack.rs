@@ -125,6 +125,7 @@ impl TaskStack {
 
     /// `out = A_k qdot - b_k` at `qdot` (row by row: a level has few rows,
     /// and one short axpy per joint costs more).
+    #[inline]
     pub(super) fn residual_into(&self, k: usize, qdot: &[f64], out: &mut [f64]) {
         let w = &self.levels[k];
         let res = &mut out[..w.rows];

@@ -1,0 +1,581 @@
+//! The solver's set-up and main loop (steps 1 and 2 of Goldfarb and
+//! Idnani): validation, factorisation, warm start, the dual loop.
+
+// Dense linear algebra on column-major slices reads best with explicit indices.
+#![allow(clippy::needless_range_loop)]
+
+use super::*;
+use crate::solver::kernels::{axpy, dot, norm2};
+
+impl DenseQpSolver {
+    /// Allocates a solver for problems with up to `max_n` variables and
+    /// `max_m` general rows.
+    pub fn new(max_n: usize, max_m: usize) -> Self {
+        let nn = max_n * max_n;
+        let nc = max_n + max_m;
+        Self {
+            max_n,
+            max_m,
+            n: 0,
+            m: 0,
+            l: vec![0.0; nn],
+            j: vec![0.0; nn],
+            r: vec![0.0; nn],
+            x_unc: vec![0.0; max_n],
+            d: vec![0.0; max_n],
+            z: vec![0.0; max_n],
+            rv: vec![0.0; max_n],
+            w: vec![0.0; max_n],
+            np: vec![0.0; max_n],
+            u: vec![0.0; max_n],
+            ws_con: vec![0; max_n],
+            ws_sign: vec![0.0; max_n],
+            ws_eq: vec![false; max_n],
+            q: 0,
+            in_ws: vec![false; nc],
+            skipped: vec![false; nc],
+            pinned: vec![false; nc],
+            any_pinned: false,
+            j_ready: false,
+            x_scale: 0.0,
+            active: vec![0; nc],
+            mult: vec![0.0; nc],
+            cx: vec![0.0; max_m],
+            row_norm: vec![0.0; max_m],
+            prev_con: vec![0; max_n],
+            prev_sign: vec![0.0; max_n],
+            prev_len: 0,
+            prev_n: 0,
+            prev_m: 0,
+            dep_tol: DEPENDENCY_TOL_MIN,
+        }
+    }
+
+    /// Variable capacity `max_n`.
+    pub fn max_n(&self) -> usize {
+        self.max_n
+    }
+
+    /// Row capacity `max_m`.
+    pub fn max_m(&self) -> usize {
+        self.max_m
+    }
+
+    /// Active set of the last solve, `m + n` entries (general rows, then box
+    /// rows): `-1` lower bound active, `+1` upper bound active, `0` not in the
+    /// working set. Equality rows and fixed variables in the working set are
+    /// reported as `-1` when their multiplier is `>= 0`, else `+1`; a
+    /// linearly dependent (redundant) equality row is satisfied but reported
+    /// as `0`. After `Infeasible` or `IterationLimit` this is the final
+    /// working set, which is dual feasible but not optimal.
+    /// Empty before the first solve and after a solve that returned `Err`.
+    pub fn active_rows(&self) -> &[i8] {
+        &self.active[..self.n + self.m]
+    }
+
+    /// Lagrange multipliers of the last solve, same layout as
+    /// [`active_rows`](Self::active_rows), such that
+    /// `H x + g = C^T lambda + mu` with `lambda = multipliers()[..m]` and
+    /// `mu = multipliers()[m..]`. A lower-active constraint has a multiplier
+    /// `>= 0`, an upper-active one `<= 0`, an inactive one exactly `0`.
+    /// Units: objective units per constraint unit.
+    pub fn multipliers(&self) -> &[f64] {
+        &self.mult[..self.n + self.m]
+    }
+
+    /// Forgets the working set saved for warm starts.
+    pub fn reset_warm_start(&mut self) {
+        self.prev_len = 0;
+    }
+
+    /// Solves `qp`, writing the solution (or best effort) into `x` (length `n`).
+    ///
+    /// Never allocates. Returns `Err` only on misuse (see [`DenseQpError`]),
+    /// in which case `x` is left untouched. On `Infeasible` and
+    /// `IterationLimit`, `x` holds the last (finite) primal iterate.
+    pub fn solve(
+        &mut self,
+        qp: &DenseQp<'_>,
+        settings: &DenseQpSettings,
+        x: &mut [f64],
+    ) -> Result<DenseQpInfo, DenseQpError> {
+        self.n = 0;
+        self.m = 0;
+        self.validate(qp, settings, x)?;
+        self.factorize(qp)?;
+        let (n, m) = (qp.n, qp.m);
+        self.n = n;
+        self.m = m;
+        self.compute_row_norms(qp);
+        self.x_scale = norm2(&self.x_unc[..n]);
+        self.skipped[..n + m].fill(false);
+        self.pinned[..n + m].fill(false);
+        self.any_pinned = false;
+        let tol = settings.feasibility_tolerance;
+        let limit = settings.iteration_limit(n, m);
+
+        let mut iterations = 0;
+        let status = if has_unreachable_bound(qp) {
+            self.init_cold(x);
+            DenseQpStatus::Infeasible
+        } else {
+            self.run(qp, tol, limit, settings.warm_start, x, &mut iterations)
+        };
+        self.finish(qp);
+        Ok(DenseQpInfo {
+            status,
+            iterations,
+            objective: objective(qp, x),
+        })
+    }
+
+    /// Equality phase, optional warm start, then the main dual loop.
+    pub(super) fn run(
+        &mut self,
+        qp: &DenseQp<'_>,
+        tol: f64,
+        limit: usize,
+        warm: bool,
+        x: &mut [f64],
+        iterations: &mut usize,
+    ) -> DenseQpStatus {
+        self.init_cold(x);
+        if let Some(status) = self.add_equalities(qp, tol, limit, x, iterations) {
+            return status;
+        }
+        if warm && !self.seed_warm(qp, x) {
+            // Fall back to a cold start: redo the equality phase from scratch.
+            *iterations = 0;
+            self.init_cold(x);
+            if let Some(status) = self.add_equalities(qp, tol, limit, x, iterations) {
+                return status;
+            }
+        }
+        loop {
+            match self.dual_loop(qp, tol, limit, x, iterations) {
+                LoopEnd::Done(status) => return status,
+                // A degenerate constraint was set aside: start over without it.
+                LoopEnd::Restart => {
+                    self.init_cold(x);
+                    if let Some(status) = self.add_equalities(qp, tol, limit, x, iterations) {
+                        return status;
+                    }
+                }
+            }
+        }
+    }
+
+    /// Empty working set: `q = 0`, `x = x_unc` (`J` is formed lazily).
+    pub(super) fn init_cold(&mut self, x: &mut [f64]) {
+        // J = L^{-T} is formed only when the first constraint is added
+        // (`ensure_j`): an unconstrained optimum needs no more than x_unc.
+        self.j_ready = false;
+        self.q = 0;
+        self.in_ws[..self.n + self.m].fill(false);
+        x.copy_from_slice(&self.x_unc[..self.n]);
+        self.unpin();
+    }
+
+    /// Forms `J = L^{-T}` for the empty working set, if not done yet.
+    pub(super) fn ensure_j(&mut self) {
+        if self.j_ready {
+            return;
+        }
+        debug_assert_eq!(self.q, 0, "J is formed before any constraint is added");
+        let n = self.n;
+        let l = &self.l[..n * n];
+        // Y = L^{-1} column by column (forward substitution in axpy form, so
+        // the dependency chains stay short), stored in the R buffer, which
+        // holds no data while the working set is empty.
+        let y = &mut self.r[..n * n];
+        y.fill(0.0);
+        for k in 0..n {
+            let col = &mut y[k * n..(k + 1) * n];
+            col[k] = 1.0;
+            for t in k..n {
+                let yt = col[t] / l[t + t * n];
+                col[t] = yt;
+                if yt != 0.0 {
+                    axpy(-yt, &l[t + 1 + t * n..(t + 1) * n], &mut col[t + 1..]);
+                }
+            }
+        }
+        // J = Y^T = L^{-T} (upper triangular).
+        let j = &mut self.j[..n * n];
+        for k in 0..n {
+            for i in 0..n {
+                j[i + k * n] = y[k + i * n];
+            }
+        }
+        self.j_ready = true;
+    }
+
+    /// Bound `b` of constraint `p` on side `s` (`+1` lower, `-1` upper).
+    pub(super) fn bound(qp: &DenseQp<'_>, p: usize, s: f64) -> f64 {
+        let m = qp.m;
+        match (p < m, s > 0.0) {
+            (true, true) => qp.lo[p],
+            (true, false) => qp.hi[p],
+            (false, true) => qp.xlo[p - m],
+            (false, false) => qp.xhi[p - m],
+        }
+    }
+
+    /// Whether constraint `p` is an equality (`lo == hi` or `xlo == xhi`).
+    pub(super) fn is_equality(qp: &DenseQp<'_>, p: usize) -> bool {
+        let m = qp.m;
+        if p < m {
+            qp.lo[p] == qp.hi[p]
+        } else {
+            qp.xlo[p - m] == qp.xhi[p - m]
+        }
+    }
+
+    /// Absolute feasibility tolerance of constraint `p` with bound `b` at a
+    /// point of norm `xnorm`: `tol * (|b| + ||c_p|| * xnorm)`.
+    pub(super) fn abs_tol(&self, p: usize, b: f64, tol: f64, xnorm: f64) -> f64 {
+        let norm = if p < self.m { self.row_norm[p] } else { 1.0 };
+        tol * (b.abs() + norm * xnorm)
+    }
+
+    /// The rounding level of a constraint `p` that the working set pins
+    /// (see [`Self::dual_loop`]), with bound `b` at a point of norm `xnorm`:
+    /// `PINNED_TOL * (|b| + ||c_p|| * max(xnorm, ||x_unc||))`. The iterates
+    /// are `x_unc` plus steps, so their rounding errors scale with the larger
+    /// norm.
+    pub(super) fn pinned_tol(&self, p: usize, b: f64, xnorm: f64) -> f64 {
+        self.abs_tol(p, b, PINNED_TOL, xnorm.max(self.x_scale))
+    }
+
+    /// Stores `n_p = s c_p` densely when `p` is a general row.
+    pub(super) fn load_normal(&mut self, qp: &DenseQp<'_>, p: usize, s: f64) {
+        let (n, m) = (qp.n, qp.m);
+        if p < m {
+            for jc in 0..n {
+                self.np[jc] = s * qp.c[p + jc * m];
+            }
+        }
+    }
+
+    /// `n_p^T v` for constraint `p` on side `s` (uses `np` for general rows).
+    pub(super) fn normal_dot(&self, p: usize, s: f64, v: &[f64]) -> f64 {
+        if p < self.m {
+            dot(&self.np[..self.n], v)
+        } else {
+            s * v[p - self.m]
+        }
+    }
+
+    /// Slack `s_p(x) = n_p^T x - b_p` (negative when violated).
+    pub(super) fn slack(&self, qp: &DenseQp<'_>, p: usize, s: f64, x: &[f64]) -> f64 {
+        self.normal_dot(p, s, x) - s * Self::bound(qp, p, s)
+    }
+
+    /// Adds all equality rows and fixed variables with full (signed) steps.
+    /// Returns a status when the equalities are inconsistent or the
+    /// iteration cap is reached.
+    pub(super) fn add_equalities(
+        &mut self,
+        qp: &DenseQp<'_>,
+        tol: f64,
+        limit: usize,
+        x: &mut [f64],
+        iterations: &mut usize,
+    ) -> Option<DenseQpStatus> {
+        for p in 0..qp.m + qp.n {
+            if !Self::is_equality(qp, p) {
+                continue;
+            }
+            if *iterations >= limit {
+                return Some(DenseQpStatus::IterationLimit);
+            }
+            *iterations += 1;
+            self.load_normal(qp, p, 1.0);
+            let dir = self.directions(p, 1.0);
+            let slack = self.slack(qp, p, 1.0, x);
+            if dir.dependent {
+                let atol = self.abs_tol(p, Self::bound(qp, p, 1.0), tol, norm2(x));
+                if slack.abs() <= atol {
+                    continue; // redundant but consistent: leave it out
+                }
+                return Some(DenseQpStatus::Infeasible);
+            }
+            // Only equalities are in the working set: no sign restriction.
+            let t = -slack / dir.d2sq;
+            self.primal_update(t, x);
+            self.dual_update(t);
+            self.add_constraint(p, 1.0, t, true);
+        }
+        None
+    }
+
+    /// Re-adds the previous working set (inequalities only, after the
+    /// equality phase), recomputes the primal-dual pair for it and drops
+    /// members with negative multipliers until the pair is dual feasible.
+    /// Returns `false` when a cold start is needed.
+    pub(super) fn seed_warm(&mut self, qp: &DenseQp<'_>, x: &mut [f64]) -> bool {
+        if self.prev_n != qp.n || self.prev_m != qp.m {
+            return false;
+        }
+        // `directions` forms J when the first constraint is re-added.
+        let mut added = 0;
+        for k in 0..self.prev_len {
+            let (p, s) = (self.prev_con[k], self.prev_sign[k]);
+            if self.q >= qp.n {
+                break;
+            }
+            if p >= qp.m + qp.n || self.in_ws[p] || Self::is_equality(qp, p) {
+                continue;
+            }
+            if !Self::bound(qp, p, s).is_finite() {
+                continue;
+            }
+            self.load_normal(qp, p, s);
+            if self.directions(p, s).dependent {
+                continue;
+            }
+            self.add_constraint(p, s, 0.0, false);
+            added += 1;
+        }
+        if added == 0 {
+            return true;
+        }
+        loop {
+            if !self.solve_working_set(qp, x) {
+                return false;
+            }
+            // Drop the most negative inequality multiplier, if any.
+            let mut worst = None;
+            let mut worst_u = 0.0;
+            for k in 0..self.q {
+                if !self.ws_eq[k] && self.u[k] < worst_u {
+                    worst_u = self.u[k];
+                    worst = Some(k);
+                }
+            }
+            match worst {
+                Some(k) => self.drop_constraint(k),
+                None => return true,
+            }
+        }
+    }
+
+    /// Minimiser of the objective on `{ n_k^T x = b_k, k in A }` and its
+    /// multipliers, from the factors: with `w = R^{-T} (b_A - N^T x_unc)`,
+    /// `x = x_unc + J_1 w` and `u = R^{-1} w`. Returns `false` if not finite.
+    pub(super) fn solve_working_set(&mut self, qp: &DenseQp<'_>, x: &mut [f64]) -> bool {
+        let (n, m, q) = (qp.n, qp.m, self.q);
+        for k in 0..q {
+            let (p, s) = (self.ws_con[k], self.ws_sign[k]);
+            let nx = if p < m {
+                let mut acc = 0.0;
+                for jc in 0..n {
+                    acc += qp.c[p + jc * m] * self.x_unc[jc];
+                }
+                s * acc
+            } else {
+                s * self.x_unc[p - m]
+            };
+            self.w[k] = s * Self::bound(qp, p, s) - nx;
+        }
+        // Forward substitution with R^T (lower triangular).
+        for i in 0..q {
+            let mut acc = self.w[i];
+            for k in 0..i {
+                acc -= self.r[k + i * n] * self.w[k];
+            }
+            self.w[i] = acc / self.r[i + i * n];
+        }
+        x.copy_from_slice(&self.x_unc[..n]);
+        for k in 0..q {
+            axpy(self.w[k], &self.j[k * n..(k + 1) * n], x);
+        }
+        // Back substitution u = R^{-1} w.
+        for i in (0..q).rev() {
+            let mut acc = self.w[i];
+            for k in i + 1..q {
+                acc -= self.r[i + k * n] * self.u[k];
+            }
+            self.u[i] = acc / self.r[i + i * n];
+        }
+        x.iter().all(|v| v.is_finite()) && self.u[..q].iter().all(|v| v.is_finite())
+    }
+
+    /// Step 1: the most violated constraint outside the working set (largest
+    /// violation divided by the row norm), with its violated side `s`.
+    pub(super) fn most_violated(
+        &mut self,
+        qp: &DenseQp<'_>,
+        tol: f64,
+        x: &[f64],
+    ) -> Option<(usize, f64)> {
+        let (n, m) = (qp.n, qp.m);
+        let xnorm = norm2(x);
+        let cx = &mut self.cx[..m];
+        cx.fill(0.0);
+        for jc in 0..n {
+            axpy(x[jc], &qp.c[jc * m..(jc + 1) * m], cx);
+        }
+        let mut best: Option<(usize, f64)> = None;
+        let mut best_score = 0.0;
+        for p in 0..m + n {
+            if self.in_ws[p] || self.skipped[p] || self.pinned[p] {
+                continue;
+            }
+            let (v, lo, hi, norm) = if p < m {
+                (self.cx[p], qp.lo[p], qp.hi[p], self.row_norm[p])
+            } else {
+                (x[p - m], qp.xlo[p - m], qp.xhi[p - m], 1.0)
+            };
+            let (viol, s, b) = if v < lo {
+                (lo - v, 1.0, lo)
+            } else if v > hi {
+                (v - hi, -1.0, hi)
+            } else {
+                continue;
+            };
+            if viol <= self.abs_tol(p, b, tol, xnorm) {
+                continue;
+            }
+            let score = if norm > 0.0 {
+                viol / norm
+            } else {
+                f64::INFINITY
+            };
+            if best.is_none() || score > best_score {
+                best = Some((p, s));
+                best_score = score;
+            }
+        }
+        best
+    }
+
+    /// Main loop (steps 1–3 of the paper) from a dual feasible working set.
+    pub(super) fn dual_loop(
+        &mut self,
+        qp: &DenseQp<'_>,
+        tol: f64,
+        limit: usize,
+        x: &mut [f64],
+        iterations: &mut usize,
+    ) -> LoopEnd {
+        loop {
+            // Step 1: choose a violated constraint p; none left means optimal.
+            let Some((p, s)) = self.most_violated(qp, tol, x) else {
+                return LoopEnd::Done(DenseQpStatus::Optimal);
+            };
+            self.load_normal(qp, p, s);
+            let eq = Self::is_equality(qp, p);
+            let mut up = 0.0; // multiplier u_p of the constraint being added
+            loop {
+                if *iterations >= limit {
+                    return LoopEnd::Done(DenseQpStatus::IterationLimit);
+                }
+                *iterations += 1;
+                // Step 2(a): step directions.
+                let dir = self.directions(p, s);
+                if dir.dependent && up == 0.0 {
+                    // p's normal lies in the span of the working set's: the
+                    // set pins p already, and a violation at the rounding
+                    // level is rounding (see PINNED_TOL). Set p aside before
+                    // any step for it.
+                    let viol = -self.slack(qp, p, s, x);
+                    let b = Self::bound(qp, p, s);
+                    if viol <= self.pinned_tol(p, b, norm2(x)) {
+                        self.pinned[p] = true;
+                        self.any_pinned = true;
+                        break;
+                    }
+                }
+                // Step 2(b): partial (dual) and full (primal) step lengths.
+                let (t1, blocking) = self.dual_step_length();
+                let t2 = if dir.dependent {
+                    f64::INFINITY
+                } else {
+                    (-self.slack(qp, p, s, x) / dir.d2sq).max(0.0)
+                };
+                if !t2.is_finite() && !t1.is_finite() {
+                    // z = 0 and no constraint can be dropped: infeasible,
+                    // unless p is violated only at the level of rounding
+                    // errors of this problem's own scale (a degenerate
+                    // vertex, e.g. two rows pinning x to a zero-width slab):
+                    // then p is set aside as satisfied and the solve starts
+                    // over.
+                    let viol = -self.slack(qp, p, s, x);
+                    let b = Self::bound(qp, p, s);
+                    if viol <= self.abs_tol(p, b, tol, norm2(x).max(self.x_scale)) {
+                        self.skipped[p] = true;
+                        return LoopEnd::Restart;
+                    }
+                    return LoopEnd::Done(DenseQpStatus::Infeasible);
+                }
+                if t2 <= t1 {
+                    // Step 2(c), full step: x += t2 z, u += t2 (-r, 1), add p.
+                    self.primal_update(t2, x);
+                    self.dual_update(t2);
+                    self.add_constraint(p, s, up + t2, eq);
+                    break;
+                }
+                // Partial step (or pure dual step when z = 0), drop the blocker.
+                if t2.is_finite() {
+                    self.primal_update(t1, x);
+                }
+                self.dual_update(t1);
+                up += t1;
+                self.drop_constraint(blocking);
+            }
+        }
+    }
+
+    /// Fills the reported active set and multipliers, saves the working set
+    /// for the next warm start.
+    pub(super) fn finish(&mut self, qp: &DenseQp<'_>) {
+        let nc = qp.n + qp.m;
+        self.active[..nc].fill(0);
+        self.mult[..nc].fill(0.0);
+        for k in 0..self.q {
+            let p = self.ws_con[k];
+            let lambda = self.ws_sign[k] * self.u[k];
+            self.mult[p] = lambda;
+            let lower = if self.ws_eq[k] {
+                lambda >= 0.0
+            } else {
+                self.ws_sign[k] > 0.0
+            };
+            self.active[p] = if lower { -1 } else { 1 };
+            self.prev_con[k] = p;
+            self.prev_sign[k] = if lower { 1.0 } else { -1.0 };
+        }
+        self.prev_len = self.q;
+        self.prev_n = qp.n;
+        self.prev_m = qp.m;
+    }
+}
+
+/// How the main loop ended.
+pub(super) enum LoopEnd {
+    /// With a final status.
+    Done(DenseQpStatus),
+    /// A degenerate constraint was set aside; solve again without it.
+    Restart,
+}
+
+/// Whether some bound can never be met (`lo = +inf` or `hi = -inf`).
+pub(super) fn has_unreachable_bound(qp: &DenseQp<'_>) -> bool {
+    let bad_lo = |v: &f64| *v == f64::INFINITY;
+    let bad_hi = |v: &f64| *v == f64::NEG_INFINITY;
+    qp.lo.iter().any(bad_lo)
+        || qp.xlo.iter().any(bad_lo)
+        || qp.hi.iter().any(bad_hi)
+        || qp.xhi.iter().any(bad_hi)
+}
+
+/// `1/2 x^T H x + g^T x`.
+pub(super) fn objective(qp: &DenseQp<'_>, x: &[f64]) -> f64 {
+    let n = qp.n;
+    let mut quad = 0.0;
+    for jc in 0..n {
+        quad += x[jc] * dot(&qp.h[jc * n..(jc + 1) * n], x);
+    }
+    0.5 * quad + dot(qp.g, x)
+}
