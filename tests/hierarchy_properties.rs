@@ -441,26 +441,6 @@ fn misuse_returns_typed_errors() {
 }
 
 #[test]
-fn settings_defaults_are_the_documented_ones() {
-    let s = HqpSettings::default();
-    assert_eq!(s.damping, 1e-6);
-    assert_eq!(s.rank_tolerance, 1e-9);
-    assert_eq!(s.rank_floor, 1e-12);
-    assert_eq!(s.relaxation_weight, 1e6);
-    assert_eq!(s.active_tolerance, 1e-7);
-    let c = hqp::solver::ClarabelSettings::default();
-    assert_eq!(
-        (
-            c.max_iterations,
-            c.tolerance_gap,
-            c.tolerance_feasibility,
-            c.infinite_bound
-        ),
-        (100, 1e-9, 1e-9, 1e20)
-    );
-}
-
-#[test]
 fn task_handles_reach_the_tasks() {
     let n = 7;
     let p = problem(9, n, &[2]);

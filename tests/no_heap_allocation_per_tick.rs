@@ -79,11 +79,15 @@ fn kinematics_update_and_queries_do_not_allocate() {
     assert_eq!(n, 0, "{n} heap allocations on the per-tick kinematics path");
 }
 
-#[test]
-fn full_hierarchy_tick_does_not_allocate() {
+/// The 3-level VS050 hierarchy: flange position, orientation, posture, with
+/// position and velocity limits at level 0 and acceleration limits at
+/// level 1; and 200 ticks of it retargeted each tick, with one tick before
+/// the count (the set-up of backends that build a level's problem when they
+/// first see it).
+fn count_hierarchy_ticks(settings: hqp::solver::HqpSettings) -> usize {
     use hqp::constraints::{JointAccelerationLimit, JointPositionLimit, JointVelocityLimit};
     use hqp::nalgebra::UnitQuaternion;
-    use hqp::solver::{Hqp, HqpSettings};
+    use hqp::solver::Hqp;
     use hqp::tasks::{FrameOrientationTask, FramePositionTask, PostureTask};
 
     let model = Arc::new(common::vs050());
@@ -102,27 +106,46 @@ fn full_hierarchy_tick_does_not_allocate() {
     b.constraint(0, JointPositionLimit::from_model(&model));
     b.constraint(0, JointVelocityLimit::from_model(&model));
     b.constraint(1, JointAccelerationLimit::new(&[50.0; 6]).unwrap());
-    let mut hqp = b.build(HqpSettings::default()).unwrap();
+    let mut hqp = b.build(settings).unwrap();
     let mut state = KinematicState::new(model.clone());
     let mut q = q0.to_vec();
     let mut qdot = vec![0.0; 6];
-    let n = allocations_in(|| {
-        for k in 0..200 {
-            hqp.task_mut(pos)
-                .unwrap()
-                .set_target(Vector3::new(0.45, 0.1 + 1e-4 * k as f64, 0.4))
-                .unwrap();
-            state.update(&q).unwrap();
-            hqp.solve(&state, 0.002, &mut qdot).unwrap();
-            for (qi, vi) in q.iter_mut().zip(&qdot) {
-                *qi += vi * 0.002;
-            }
+    let mut tick = |k: usize| {
+        hqp.task_mut(pos)
+            .unwrap()
+            .set_target(Vector3::new(0.45, 0.1 + 1e-4 * k as f64, 0.4))
+            .unwrap();
+        state.update(&q).unwrap();
+        let info = hqp.solve(&state, 0.002, &mut qdot).unwrap();
+        assert!(info.iter().all(|l| l.status.is_solved()), "{info:?}");
+        for (qi, vi) in q.iter_mut().zip(&qdot) {
+            *qi += vi * 0.002;
         }
-    });
+    };
+    tick(0);
+    allocations_in(|| (1..=200).for_each(&mut tick))
+}
+
+#[test]
+fn full_hierarchy_tick_does_not_allocate() {
+    let n = count_hierarchy_ticks(hqp::solver::HqpSettings::default());
     assert_eq!(
         n, 0,
         "{n} heap allocations in 200 ticks of a 3-level hierarchy"
     );
+}
+
+/// With OSQP, the Rust side of a tick does not allocate either (OSQP's C
+/// side uses `malloc` directly, which this allocator does not see).
+#[cfg(feature = "osqp")]
+#[test]
+fn full_hierarchy_tick_with_osqp_does_not_allocate_on_the_rust_side() {
+    use hqp::solver::{BackendKind, HqpSettings, OsqpSettings};
+    let settings = HqpSettings::default()
+        .with_active_set_shortcut(false)
+        .with_backend(BackendKind::Osqp(OsqpSettings::default()));
+    let n = count_hierarchy_ticks(settings);
+    assert_eq!(n, 0, "{n} heap allocations in 200 ticks with OSQP");
 }
 
 /// A full control tick of the paper trial, both formulations: kinematics

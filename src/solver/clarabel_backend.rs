@@ -414,3 +414,36 @@ impl QpBackend for ClarabelBackend {
         s.working_valid.then_some(&s.working[..])
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn defaults_are_the_documented_values() {
+        let c = ClarabelSettings::default();
+        assert_eq!(
+            (
+                c.max_iterations,
+                c.tolerance_gap,
+                c.tolerance_feasibility,
+                c.infinite_bound
+            ),
+            (100, 1e-9, 1e-9, 1e20)
+        );
+        assert_eq!(c.validate(), Ok(()));
+    }
+
+    #[test]
+    fn the_working_set_is_read_off_the_duals() {
+        // m = 1 general row (both sides finite), n = 2 variables with only an
+        // upper bound on x_1: one-sided rows +C, -C, +I_1.
+        let rows = [true, true, false, true, false, false];
+        // Slacks and duals per kept row: -C is at its bound, +I_1 too.
+        let (s, z) = ([1.0, 1e-9, 1e-10], [1e-9, 2.0, 0.5]);
+        let mut out = [0i8; 3];
+        let mut dual = [0.0; 3];
+        read_working_set(&rows, (2, 1), (&s, &z), &mut dual, &mut out);
+        assert_eq!(out, [-1, 0, 1]);
+    }
+}

@@ -379,6 +379,7 @@ impl Hqp {
         } else {
             1.0 / norm2
         };
+        let mu = self.settings.damping / scale;
         if nz == 0 || (no_freedom && self.rows.own[k] == 0) {
             // Nothing can move: the level's own rows keep the value they
             // have, violated or not.
@@ -392,13 +393,7 @@ impl Hqp {
             };
         }
 
-        let problem = LevelProblem {
-            level: k,
-            m: &self.m_k,
-            rows,
-            residual: &self.residual,
-            mu: self.settings.damping / scale,
-        };
+        let problem = LevelProblem::new(k, &self.m_k, rows, &self.residual, mu);
         let shortcut = self.settings.active_set_shortcut
             && self
                 .shortcut
@@ -467,13 +462,7 @@ impl Hqp {
             );
             self.qdot.copy_from_slice(&self.qdot_before);
             self.rows.restore_values();
-            let problem = LevelProblem {
-                level: k,
-                m: &self.m_k,
-                rows,
-                residual: &self.residual,
-                mu: self.settings.damping / scale,
-            };
+            let problem = LevelProblem::new(k, &self.m_k, rows, &self.residual, mu);
             if self
                 .shortcut
                 .solve(&problem, &self.rows, &self.nullspace, &mut self.step)

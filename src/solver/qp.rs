@@ -124,60 +124,7 @@ mod tests {
     use proptest::prelude::*;
     use proptest::test_runner::{Config, FileFailurePersistence};
 
-    /// A random strictly convex level-like QP: `H = M^T M + eps I`, rows `C`
-    /// with bounds around a known point (feasible) or with one contradictory
-    /// pair (infeasible), and a box on some variables.
-    struct Problem {
-        n: usize,
-        m: usize,
-        h: Vec<f64>,
-        g: Vec<f64>,
-        c: Vec<f64>,
-        lo: Vec<f64>,
-        hi: Vec<f64>,
-        xlo: Vec<f64>,
-        xhi: Vec<f64>,
-    }
-
-    impl Problem {
-        fn qp(&self) -> DenseQp<'_> {
-            DenseQp {
-                n: self.n,
-                m: self.m,
-                h: &self.h,
-                g: &self.g,
-                c: &self.c,
-                lo: &self.lo,
-                hi: &self.hi,
-                xlo: &self.xlo,
-                xhi: &self.xhi,
-            }
-        }
-
-        fn objective(&self, x: &[f64]) -> f64 {
-            let n = self.n;
-            let mut v = 0.0;
-            for j in 0..n {
-                for i in 0..n {
-                    v += 0.5 * x[i] * self.h[i + j * n] * x[j];
-                }
-                v += self.g[j] * x[j];
-            }
-            v
-        }
-
-        fn max_violation(&self, x: &[f64]) -> f64 {
-            let mut worst: f64 = 0.0;
-            for i in 0..self.m {
-                let cx: f64 = (0..self.n).map(|j| self.c[i + j * self.m] * x[j]).sum();
-                worst = worst.max(self.lo[i] - cx).max(cx - self.hi[i]);
-            }
-            for j in 0..self.n {
-                worst = worst.max(self.xlo[j] - x[j]).max(x[j] - self.xhi[j]);
-            }
-            worst
-        }
-    }
+    use crate::solver::test_support::OwnedQp as Problem;
 
     fn problem(seed: u64, n: usize, m: usize, infeasible: bool) -> Problem {
         let mut s = seed;

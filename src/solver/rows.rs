@@ -440,51 +440,11 @@ pub(super) fn widen_inherited(lo: f64, hi: f64, now: f64, inherited: bool) -> (f
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::constraints::{Constraint, JointBounds};
+    use crate::constraints::JointBounds;
     use crate::model::KinematicState;
-    use crate::tasks::TaskError;
-    use faer::MatMut;
+    use crate::solver::test_support::ConstantRows;
 
-    #[derive(Debug)]
-    struct Box1 {
-        lo: Vec<f64>,
-        hi: Vec<f64>,
-        kind: ConstraintKind,
-        bounds: Option<JointBounds>,
-    }
-
-    impl Constraint for Box1 {
-        fn dim(&self) -> usize {
-            self.lo.len()
-        }
-        fn evaluate(
-            &mut self,
-            _: &ConstraintContext<'_>,
-            mut rows: ConstraintRows<'_>,
-        ) -> Result<(), TaskError> {
-            for i in 0..self.lo.len() {
-                write_unit(&mut rows.a, i);
-                rows.lower[i] = self.lo[i];
-                rows.upper[i] = self.hi[i];
-            }
-            Ok(())
-        }
-        fn kind(&self) -> ConstraintKind {
-            self.kind
-        }
-        fn joint_bounds(&self) -> Option<JointBounds> {
-            self.bounds
-        }
-        fn name(&self) -> &str {
-            "box"
-        }
-    }
-
-    fn write_unit(a: &mut MatMut<'_, f64>, i: usize) {
-        a[(i, i)] = 1.0;
-    }
-
-    fn stack(constraints: Vec<Box1>) -> (ConstraintStack, Vec<LevelSpec>) {
+    fn stack(constraints: Vec<ConstantRows>) -> (ConstraintStack, Vec<LevelSpec>) {
         let mut level = LevelSpec::default();
         for c in constraints {
             level.constraints.push(Box::new(c));
@@ -493,7 +453,7 @@ mod tests {
         (ConstraintStack::new(2, &levels), levels)
     }
 
-    fn evaluated(constraints: Vec<Box1>) -> ConstraintStack {
+    fn evaluated(constraints: Vec<ConstantRows>) -> ConstraintStack {
         let (mut s, mut levels) = stack(constraints);
         let model = std::sync::Arc::new(crate::solver::test_support::serial_chain(2));
         let state = KinematicState::new(model);
@@ -508,25 +468,30 @@ mod tests {
         s
     }
 
-    #[test]
-    fn conflicting_position_bounds_are_clipped_into_the_velocity_box() {
-        // Joint 0 is 0.5 rad past its upper limit at dt = 0.01 (bounds
-        // [-150, -50] rad/s); joint 1 is inside (no conflict).
+    /// Joint 0 is 0.5 rad past its upper limit at dt = 0.01 (position
+    /// bounds [-150, -50] rad/s), joint 1 is inside; velocity box 2 rad/s.
+    fn outside_the_limits(position: ConstraintKind) -> ConstraintStack {
         let mut s = evaluated(vec![
-            Box1 {
-                lo: vec![-150.0, -10.0],
-                hi: vec![-50.0, 10.0],
-                kind: ConstraintKind::Hard,
-                bounds: Some(JointBounds::Position),
-            },
-            Box1 {
-                lo: vec![-2.0, -2.0],
-                hi: vec![2.0, 2.0],
-                kind: ConstraintKind::Hard,
-                bounds: Some(JointBounds::Velocity),
-            },
+            ConstantRows::joint_box(
+                vec![-150.0, -10.0],
+                vec![-50.0, 10.0],
+                position,
+                JointBounds::Position,
+            ),
+            ConstantRows::joint_box(
+                vec![-2.0, -2.0],
+                vec![2.0, 2.0],
+                ConstraintKind::Hard,
+                JointBounds::Velocity,
+            ),
         ]);
         s.clip_joint_bounds();
+        s
+    }
+
+    #[test]
+    fn conflicting_position_bounds_are_clipped_into_the_velocity_box() {
+        let s = outside_the_limits(ConstraintKind::Hard);
         assert_eq!(s.clipped, [1]);
         // Clipped to the nearest end of the velocity box: back at -2 rad/s.
         assert_eq!((s.lo[0], s.hi[0]), (-2.0, -2.0));
@@ -537,33 +502,19 @@ mod tests {
 
     #[test]
     fn soft_rows_are_never_clipped() {
-        let mut s = evaluated(vec![
-            Box1 {
-                lo: vec![-150.0, -10.0],
-                hi: vec![-50.0, 10.0],
-                kind: ConstraintKind::Soft { weight: 1.0 },
-                bounds: Some(JointBounds::Position),
-            },
-            Box1 {
-                lo: vec![-2.0, -2.0],
-                hi: vec![2.0, 2.0],
-                kind: ConstraintKind::Hard,
-                bounds: Some(JointBounds::Velocity),
-            },
-        ]);
-        s.clip_joint_bounds();
+        let s = outside_the_limits(ConstraintKind::Soft { weight: 1.0 });
         assert_eq!(s.clipped, [0]);
         assert_eq!((s.lo[0], s.hi[0]), (-150.0, -50.0));
     }
 
     #[test]
     fn violations_are_found_at_the_tolerance_that_does_not_grow_with_the_step() {
-        let mut s = evaluated(vec![Box1 {
-            lo: vec![-3.0, -3.0],
-            hi: vec![3.0, 3.0],
-            kind: ConstraintKind::Hard,
-            bounds: Some(JointBounds::Velocity),
-        }]);
+        let mut s = evaluated(vec![ConstantRows::joint_box(
+            vec![-3.0, -3.0],
+            vec![3.0, 3.0],
+            ConstraintKind::Hard,
+            JointBounds::Velocity,
+        )]);
         s.begin_cascade();
         s.update_values(&[3.0 * (1.0 + 1e-10), 0.0]);
         assert_eq!(s.find_violated(0, Mode::Hard, 1e20, 1e-9), None);
@@ -579,12 +530,12 @@ mod tests {
 
     #[test]
     fn a_constraint_with_zero_rows_is_inert() {
-        let s = evaluated(vec![Box1 {
-            lo: vec![],
-            hi: vec![],
-            kind: ConstraintKind::Hard,
-            bounds: None,
-        }]);
+        let s = evaluated(vec![ConstantRows::joint_box(
+            vec![],
+            vec![],
+            ConstraintKind::Hard,
+            JointBounds::Other,
+        )]);
         assert_eq!(s.len(), 0);
     }
 }

@@ -42,6 +42,25 @@ pub(super) struct LevelProblem<'a> {
     pub(super) mu: f64,
 }
 
+impl<'a> LevelProblem<'a> {
+    /// Level `level`'s problem.
+    pub(super) fn new(
+        level: usize,
+        m: &'a Mat<f64>,
+        rows: usize,
+        residual: &'a [f64],
+        mu: f64,
+    ) -> Self {
+        Self {
+            level,
+            m,
+            rows,
+            residual,
+            mu,
+        }
+    }
+}
+
 /// The shortcut's workspace and the per-level working-set guesses.
 #[derive(Debug)]
 pub(super) struct Shortcut {
@@ -322,43 +341,12 @@ mod tests {
     use std::sync::Arc;
 
     use super::*;
-    use crate::constraints::{Constraint, ConstraintContext, ConstraintKind, ConstraintRows};
+    use crate::constraints::{ConstraintContext, ConstraintKind};
     use crate::model::KinematicState;
     use crate::solver::builder::LevelSpec;
     use crate::solver::dense_qp::{DenseQp, DenseQpSettings, DenseQpSolver, DenseQpStatus};
     use crate::solver::kernels::zeros_padded;
-    use crate::solver::test_support::{Lcg, serial_chain};
-    use crate::tasks::TaskError;
-
-    /// General rows `lo <= C qdot <= hi`.
-    #[derive(Debug)]
-    struct Rows {
-        c: Mat<f64>,
-        lo: Vec<f64>,
-        hi: Vec<f64>,
-    }
-
-    impl Constraint for Rows {
-        fn dim(&self) -> usize {
-            self.lo.len()
-        }
-        fn evaluate(
-            &mut self,
-            _: &ConstraintContext<'_>,
-            mut rows: ConstraintRows<'_>,
-        ) -> Result<(), TaskError> {
-            rows.a.copy_from(self.c.as_ref());
-            rows.lower.copy_from_slice(&self.lo);
-            rows.upper.copy_from_slice(&self.hi);
-            Ok(())
-        }
-        fn kind(&self) -> ConstraintKind {
-            ConstraintKind::Hard
-        }
-        fn name(&self) -> &str {
-            "rows"
-        }
-    }
+    use crate::solver::test_support::{ConstantRows, Lcg, serial_chain};
 
     struct Case {
         n: usize,
@@ -378,7 +366,13 @@ mod tests {
         let lo = (0..g).map(|_| -rng.range(0.01, 1.0)).collect();
         let hi = (0..g).map(|_| rng.range(0.01, 1.0)).collect();
         let mut level = LevelSpec::default();
-        level.constraints.push(Box::new(Rows { c, lo, hi }));
+        level.constraints.push(Box::new(ConstantRows {
+            a: c,
+            lower: lo,
+            upper: hi,
+            kind: ConstraintKind::Hard,
+            bounds: None,
+        }));
         let levels = vec![level];
         let mut stack = ConstraintStack::new(n, &levels);
         let mut levels = levels;

@@ -5,9 +5,9 @@
 
 mod backend;
 
-pub(crate) use crate::solver::dense_qp::DenseQp;
 pub(crate) use crate::solver::osqp_backend::{OsqpBackend, OsqpSettings};
 pub(crate) use crate::solver::qp::{QpBackend, QpStatus};
+pub(crate) use crate::solver::test_support::OwnedQp as Problem;
 
 /// SplitMix64: small deterministic generator, no dependency.
 pub struct Rng(u64);
@@ -34,48 +34,6 @@ impl Rng {
     /// Uniform integer in [a, b].
     pub fn int(&mut self, a: usize, b: usize) -> usize {
         a + (self.next_u64() % (b - a + 1) as u64) as usize
-    }
-}
-
-/// Owned storage for a [`DenseQp`].
-#[derive(Debug, Clone)]
-pub struct Problem {
-    pub n: usize,
-    pub m: usize,
-    pub h: Vec<f64>,
-    pub g: Vec<f64>,
-    pub c: Vec<f64>,
-    pub lo: Vec<f64>,
-    pub hi: Vec<f64>,
-    pub xlo: Vec<f64>,
-    pub xhi: Vec<f64>,
-}
-
-impl Problem {
-    pub fn qp(&self) -> DenseQp<'_> {
-        DenseQp {
-            n: self.n,
-            m: self.m,
-            h: &self.h,
-            g: &self.g,
-            c: &self.c,
-            lo: &self.lo,
-            hi: &self.hi,
-            xlo: &self.xlo,
-            xhi: &self.xhi,
-        }
-    }
-
-    pub fn objective(&self, x: &[f64]) -> f64 {
-        let n = self.n;
-        let mut f = 0.0;
-        for j in 0..n {
-            for i in 0..n {
-                f += 0.5 * x[i] * self.h[i + j * n] * x[j];
-            }
-            f += self.g[j] * x[j];
-        }
-        f
     }
 }
 
