@@ -44,6 +44,8 @@ enum Fault {
     NanGain,
     /// A finite gain and error whose product overflows (tasks only).
     OverflowingRate,
+    /// A finite entry so large that the row's norm overflows.
+    HugeJacobian,
 }
 
 /// A constant task that can be told to fail.
@@ -69,6 +71,7 @@ impl Task for Faulty {
             Fault::NanValue => error[0] = f64::NAN,
             Fault::InfiniteJacobian => jacobian[(0, 0)] = f64::INFINITY,
             Fault::OverflowingRate => error[0] = 1e300,
+            Fault::HugeJacobian => jacobian[(0, 0)] = 1e300,
             Fault::None | Fault::NanGain => {}
         }
         Ok(())
@@ -112,6 +115,7 @@ impl Constraint for FaultyRows {
             Fault::Error => return Err(TaskError::Degenerate { reason: "test" }),
             Fault::NanValue => rows.lower[0] = f64::NAN,
             Fault::InfiniteJacobian => rows.a[(0, 0)] = f64::INFINITY,
+            Fault::HugeJacobian => rows.a[(0, 0)] = 1e300,
             _ => {}
         }
         Ok(())
@@ -208,11 +212,17 @@ fn task_fault() -> impl Strategy<Value = Fault> {
         Fault::InfiniteJacobian,
         Fault::NanGain,
         Fault::OverflowingRate,
+        Fault::HugeJacobian,
     ])
 }
 
 fn constraint_fault() -> impl Strategy<Value = Fault> {
-    prop::sample::select(vec![Fault::Error, Fault::NanValue, Fault::InfiniteJacobian])
+    prop::sample::select(vec![
+        Fault::Error,
+        Fault::NanValue,
+        Fault::InfiniteJacobian,
+        Fault::HugeJacobian,
+    ])
 }
 
 fn settings(shortcut: bool, clarabel: bool, after: AfterFailure) -> HqpSettings {

@@ -139,3 +139,32 @@ impl HqpBuilder {
         Hqp::new(self.dof, self.levels, settings)
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::constraints::JointAccelerationLimit;
+    use crate::tasks::PostureTask;
+
+    #[test]
+    fn handles_count_within_their_level() {
+        let mut b = HqpBuilder::new(2);
+        let a = b.task(1, PostureTask::new(&[0.0; 2]).unwrap());
+        let c = b.task(1, PostureTask::new(&[0.0; 2]).unwrap());
+        let d = b.task(0, PostureTask::new(&[0.0; 2]).unwrap());
+        let e = b.constraint(1, JointAccelerationLimit::new(&[1.0; 2]).unwrap());
+        assert_eq!((a.level(), a.index()), (1, 0));
+        assert_eq!((c.level(), c.index()), (1, 1));
+        assert_eq!((d.level(), d.index()), (0, 0));
+        assert_eq!((e.level(), e.index()), (1, 0));
+        assert_eq!(b.levels.len(), 2);
+    }
+
+    #[test]
+    fn an_empty_hierarchy_is_refused() {
+        assert!(matches!(
+            HqpBuilder::new(3).build(HqpSettings::default()),
+            Err(SolveError::EmptyHierarchy)
+        ));
+    }
+}

@@ -280,6 +280,7 @@ impl Hqp {
                     if self.settings.after_failure == AfterFailure::SolveLower {
                         // No task rows: only the level's constraints that
                         // could be evaluated move the robot.
+                        self.tasks.levels[k].clear();
                         self.solve_level(k);
                     } else {
                         self.info[k].clear_active();

@@ -10,8 +10,9 @@ use crate::tasks::TaskError;
 /// Every status but [`Failed`](Self::Failed), [`Skipped`](Self::Skipped)
 /// and [`NotSolved`](Self::NotSolved) means the level's step is in the
 /// returned `qdot` and every hard row introduced at or above this level
-/// holds at it (to [`HqpSettings::hard_row_tolerance`]
-/// (super::HqpSettings::hard_row_tolerance); rows relaxed by
+/// holds at it (to
+/// [`hard_row_tolerance`](super::HqpSettings::hard_row_tolerance); rows
+/// relaxed by
 /// [`InfeasibleRelaxed`](Self::InfeasibleRelaxed) levels at their relaxed
 /// bounds).
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -36,7 +37,10 @@ pub enum LevelStatus {
     /// passed the hard-row check).
     IterationLimit,
     /// The level contributes nothing: `qdot` is the one of the levels above
-    /// it. The cause names the task, constraint or row.
+    /// it (with [`AfterFailure::SolveLower`](super::AfterFailure::SolveLower),
+    /// a level whose task or constraint failed still moves as far as its
+    /// constraints that could be evaluated need). The cause names the task,
+    /// constraint or row.
     Failed(LevelFailure),
     /// Not solved because a level above failed and
     /// [`HqpSettings::after_failure`](super::HqpSettings::after_failure) is
@@ -89,7 +93,8 @@ pub enum LevelFailure {
         cause: TaskError,
     },
     /// A task wrote a non-finite error or Jacobian entry, has a negative or
-    /// non-finite gain or weight, or its desired rate `-gain * e` overflows.
+    /// non-finite gain or weight, or its desired rate `-gain * e` or the
+    /// Frobenius norm of its level's Jacobians overflows.
     InvalidTaskOutput {
         /// Index of the task in its level.
         index: usize,
@@ -102,8 +107,8 @@ pub enum LevelFailure {
         /// The constraint's error.
         cause: TaskError,
     },
-    /// A constraint wrote a non-finite coefficient, a NaN bound or
-    /// `lower > upper`.
+    /// A constraint wrote a non-finite coefficient (or a row whose norm
+    /// overflows), a NaN bound or `lower > upper`.
     InvalidConstraintRows {
         /// Index of the constraint in its level.
         index: usize,
@@ -162,8 +167,9 @@ pub struct LevelInfo {
     /// Inner QP iterations (every solve of the level).
     pub iterations: u32,
     /// The level's QP went to the backend. `false` when the active-set
-    /// shortcut ([`HqpSettings::active_set_shortcut`]
-    /// (super::HqpSettings::active_set_shortcut)) found its optimum or the
+    /// shortcut
+    /// ([`active_set_shortcut`](super::HqpSettings::active_set_shortcut))
+    /// found its optimum or the
     /// level had no freedom left to use.
     pub used_backend: bool,
     /// Wall time of the level (task evaluation excluded).
@@ -218,5 +224,39 @@ impl LevelInfo {
     /// Number of active rows.
     pub fn active_count(&self) -> usize {
         self.active.iter().filter(|a| **a).count()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_failure_names_its_item() {
+        let cause = TaskError::BehindCamera { depth: -1.0 };
+        let failed = LevelStatus::Failed(LevelFailure::Task { index: 2, cause });
+        assert!(!failed.is_solved());
+        assert_eq!(
+            failed.failure().and_then(LevelFailure::item),
+            Some((ItemKind::Task, 2))
+        );
+        let rows = LevelFailure::InvalidConstraintRows { index: 1 };
+        assert_eq!(rows.item(), Some((ItemKind::Constraint, 1)));
+        assert_eq!(LevelFailure::Backend.item(), None);
+        for solved in [
+            LevelStatus::Optimal,
+            LevelStatus::ReducedAccuracy,
+            LevelStatus::Recovering,
+            LevelStatus::InfeasibleRelaxed,
+            LevelStatus::IterationLimit,
+        ] {
+            assert!(
+                solved.is_solved() && solved.failure().is_none(),
+                "{solved:?}"
+            );
+        }
+        for unsolved in [LevelStatus::Skipped, LevelStatus::NotSolved] {
+            assert!(!unsolved.is_solved(), "{unsolved:?}");
+        }
     }
 }

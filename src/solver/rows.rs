@@ -231,8 +231,8 @@ impl ConstraintStack {
         Ok(())
     }
 
-    /// One pass over freshly written rows: all finite, `||C_r||^2`, and the
-    /// row-major copy of the general rows; then the bounds (no NaN,
+    /// One pass over freshly written rows: all finite (`||C_r||^2` too),
+    /// and the row-major copy of the general rows; then the bounds (no NaN,
     /// `lower <= upper`). (A constraint's rows are all plain joint bounds or
     /// none.)
     fn check_rows(&mut self, row: usize, dim: usize) -> bool {
@@ -251,6 +251,8 @@ impl ConstraintStack {
                 }
             }
         }
+        // `||C_r||` must be finite too: the tolerances scale with it.
+        finite_rows &= self.c2[row..row + dim].iter().all(|v| v.is_finite());
         let bounds_ok = (row..row + dim)
             .all(|i| !self.lo[i].is_nan() && !self.hi[i].is_nan() && self.lo[i] <= self.hi[i]);
         finite_rows && bounds_ok

@@ -59,8 +59,9 @@ impl BackendKind {
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 #[non_exhaustive]
 pub enum AfterFailure {
-    /// The levels below are not solved ([`LevelStatus::Skipped`]
-    /// (super::LevelStatus::Skipped)): `qdot` is the solution of the levels
+    /// The levels below are not solved
+    /// ([`LevelStatus::Skipped`](super::LevelStatus::Skipped)): `qdot` is
+    /// the solution of the levels
     /// above the failed one. The default, because the lower levels were
     /// designed to move only in the failed level's nullspace and under its
     /// constraints; without them they could move the robot in ways nobody

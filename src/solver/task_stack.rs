@@ -59,7 +59,8 @@ impl TaskStack {
 
     /// Evaluates level `k`'s tasks at `state`. The first task that fails
     /// (an error; a non-finite error, Jacobian entry, gain, weight or
-    /// desired rate; a negative gain or weight) is returned, and the level's
+    /// desired rate; a negative gain or weight; Jacobian rows so large that
+    /// the level's Frobenius norm overflows) is returned, and the level's
     /// rows are then zero (it asks for nothing).
     ///
     /// # Errors
@@ -113,7 +114,8 @@ impl TaskStack {
                 *b = -sw * gain * e;
                 finite &= b.is_finite();
             }
-            if !finite {
+            // `||A_k||_F` must be finite too: the level's scaling uses it.
+            if !(finite && norm2.is_finite()) {
                 w.clear();
                 return Ok(Some(LevelFailure::InvalidTaskOutput { index }));
             }
@@ -149,7 +151,7 @@ impl TaskStack {
 
 impl LevelTasks {
     /// No task: `A_k = 0`, `b_k = 0`.
-    fn clear(&mut self) {
+    pub(super) fn clear(&mut self) {
         self.a.fill(0.0);
         self.b.fill(0.0);
         self.error.fill(0.0);

@@ -18,8 +18,13 @@ pub fn vs050() -> Model {
     Model::from_urdf_file(VS050_URDF).expect("data/vs050.urdf loads")
 }
 
-/// proptest configuration: `cases` cases, failures persisted under tests/.
+/// proptest configuration: `cases` cases (or `PROPTEST_CASES` when set, for
+/// deeper runs), failures persisted under tests/.
 pub fn config(cases: u32) -> Config {
+    let cases = std::env::var("PROPTEST_CASES")
+        .ok()
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(cases);
     Config {
         cases,
         failure_persistence: Some(Box::new(FileFailurePersistence::Direct(
