@@ -25,6 +25,13 @@ fn tol(b: f64) -> f64 {
     1e-9 * (1.0 + b.abs())
 }
 
+/// How far past a position limit one step may end, from a joint at `q`:
+/// the hard-row tolerance of its velocity bound `(limit - q) / dt`, times
+/// `dt` (an interior-point backend meets its rows only to that tolerance).
+fn position_tol(limit: f64, q: f64, dt: f64) -> f64 {
+    tol((limit - q) / dt) * dt + 1e-15
+}
+
 fn backend(clarabel: bool, shortcut: bool) -> HqpSettings {
     let s = HqpSettings::default().with_active_set_shortcut(shortcut);
     if clarabel {
@@ -277,14 +284,16 @@ proptest! {
             let next = q[i] + qdot[i] * dt;
             if q[i] > upper[i] {
                 prop_assert!(qdot[i] <= 0.0, "joint {i} above its limit moves on: {}", qdot[i]);
-                prop_assert!(next <= upper[i] + 1e-12 || (qdot[i] + v_max[i]).abs() <= tol(v_max[i]),
+                prop_assert!(next <= upper[i] + position_tol(upper[i], q[i], dt) || (qdot[i] + v_max[i]).abs() <= tol(v_max[i]),
                     "joint {i} above its limit moves back at {} < v_max", qdot[i]);
             } else if q[i] < lower[i] {
                 prop_assert!(qdot[i] >= 0.0, "joint {i} below its limit moves on: {}", qdot[i]);
-                prop_assert!(next >= lower[i] - 1e-12 || (qdot[i] - v_max[i]).abs() <= tol(v_max[i]),
+                prop_assert!(next >= lower[i] - position_tol(lower[i], q[i], dt) || (qdot[i] - v_max[i]).abs() <= tol(v_max[i]),
                     "joint {i} below its limit moves back at {} < v_max", qdot[i]);
             } else {
-                prop_assert!(next <= upper[i] + 1e-12 && next >= lower[i] - 1e-12,
+                prop_assert!(
+                    next <= upper[i] + position_tol(upper[i], q[i], dt)
+                        && next >= lower[i] - position_tol(lower[i], q[i], dt),
                     "joint {i} leaves its limits: {} + {} dt", q[i], qdot[i]);
             }
         }
@@ -325,7 +334,7 @@ proptest! {
         let mut was_inside = vec![false; n];
         for tick in 0..300 {
             for i in 0..n {
-                was_inside[i] |= q[i] >= lower[i] - 1e-12 && q[i] <= upper[i] + 1e-12;
+                was_inside[i] |= q[i] >= lower[i] - 1e-8 && q[i] <= upper[i] + 1e-8;
             }
             state.update(&q).unwrap();
             let info = hqp.solve(&state, dt, &mut qdot).unwrap();
@@ -335,9 +344,12 @@ proptest! {
                 prop_assert_eq!(info[0].status, LevelStatus::Recovering, "tick {}", tick);
             }
             for i in 0..n {
+                let before = q[i];
                 q[i] += qdot[i] * dt;
                 if was_inside[i] {
-                    prop_assert!(q[i] <= upper[i] + 1e-9 && q[i] >= lower[i] - 1e-9,
+                    prop_assert!(
+                        q[i] <= upper[i] + position_tol(upper[i], before, dt)
+                            && q[i] >= lower[i] - position_tol(lower[i], before, dt),
                         "tick {tick}: joint {i} at {} crosses [{}, {}]", q[i], lower[i], upper[i]);
                 }
             }

@@ -16,9 +16,11 @@ use super::qp::{DenseQp, QpBackend, QpOutcome, QpStatus};
 pub struct ClarabelSettings {
     /// Iteration cap per inner QP. Default 100.
     pub max_iterations: u32,
-    /// Absolute and relative duality-gap tolerance. Default 1e-9.
+    /// Absolute and relative duality-gap tolerance. Default 1e-10, a tenth
+    /// of the hierarchy's hard-row tolerance, so that the hard-row check
+    /// seldom has to polish a solution.
     pub tolerance_gap: f64,
-    /// Feasibility tolerance. Default 1e-9.
+    /// Feasibility tolerance. Default 1e-10 (as above).
     pub tolerance_feasibility: f64,
     /// Bounds at or beyond `±infinite_bound` count as infinite (no row).
     /// Default 1e20, Clarabel's own threshold.
@@ -29,8 +31,8 @@ impl Default for ClarabelSettings {
     fn default() -> Self {
         Self {
             max_iterations: 100,
-            tolerance_gap: 1e-9,
-            tolerance_feasibility: 1e-9,
+            tolerance_gap: 1e-10,
+            tolerance_feasibility: 1e-10,
             infinite_bound: 1e20,
         }
     }
@@ -429,7 +431,7 @@ mod tests {
                 c.tolerance_feasibility,
                 c.infinite_bound
             ),
-            (100, 1e-9, 1e-9, 1e20)
+            (100, 1e-10, 1e-10, 1e20)
         );
         assert_eq!(c.validate(), Ok(()));
     }

@@ -13,7 +13,7 @@ use super::level_qp::{LevelQp, QpSettings};
 use super::nullspace::Nullspace;
 use super::qp::{DenseActiveSetBackend, QpBackend, QpStatus};
 use super::rows::{ConstraintStack, Mode};
-use super::shortcut::{LevelProblem, Shortcut};
+use super::shortcut::{LevelProblem, SetCheck, Shortcut};
 use super::task_stack::TaskStack;
 use super::{AfterFailure, BackendKind, HqpSettings, SolveError};
 use crate::constraints::{Constraint, ConstraintContext};
@@ -442,35 +442,8 @@ impl Hqp {
         self.qdot_before.copy_from_slice(&self.qdot);
         self.take_step();
         let mut failure = self.check_hard_rows(k, mode);
-        if failure.is_some() && !shortcut && mode == Mode::Hard {
-            // An interior-point backend meets its rows to its own tolerance
-            // only: polish its solution on its final working set (or the
-            // rows it holds at a bound) by the shortcut's KKT check, exact
-            // to rounding when that set is the optimal one.
-            let active_tol = self.settings.active_tolerance;
-            for r in 0..self.rows.len() {
-                self.info[k].active[r] =
-                    r < self.rows.active[k] && self.rows.at_bound(r, self.rows.val[r], active_tol);
-            }
-            self.qp.remember_working_set(
-                k,
-                nz,
-                true,
-                &self.rows,
-                &self.info[k].active,
-                active_tol,
-                &mut self.shortcut.guesses[k],
-            );
-            self.qdot.copy_from_slice(&self.qdot_before);
-            self.rows.restore_values();
-            let problem = LevelProblem::new(k, &self.m_k, rows, &self.residual, mu);
-            if self
-                .shortcut
-                .solve(&problem, &self.rows, &self.nullspace, &mut self.step)
-            {
-                self.take_step();
-                failure = self.check_hard_rows(k, mode);
-            }
+        if failure.is_some() && mode == Mode::Hard {
+            failure = self.polish(k, rows, mu, !shortcut);
         }
         if let Some(failure) = failure {
             self.qdot.copy_from_slice(&self.qdot_before);
@@ -526,6 +499,98 @@ impl Hqp {
         self.rows.update_values(&self.qdot);
     }
 
+    /// Level `k`'s step (hard mode) misses a hard row: polish it by the
+    /// shortcut's KKT check, which is exact to rounding on the right working
+    /// set. A backend meets its rows only to its own tolerance (an interior
+    /// point to its accuracy, the dense QP relative to its unconstrained
+    /// solution), so its final working set (or the rows it holds at a bound)
+    /// is the start; a primal active-set iteration then adds the rows the
+    /// candidate misses and drops those with a multiplier of the wrong sign,
+    /// at most [`POLISH_STEPS`] times. Returns the failure that remains
+    /// (`qdot` is then for the caller to restore).
+    // `None` is the success here ("no failure left"), so `?` would read wrong.
+    #[allow(clippy::question_mark)]
+    fn polish(
+        &mut self,
+        k: usize,
+        rows: usize,
+        mu: f64,
+        from_backend: bool,
+    ) -> Option<LevelFailure> {
+        let nz = self.nullspace.free();
+        let active_tol = self.settings.active_tolerance;
+        let tol = self.settings.hard_row_tolerance;
+        let mut failure = self.check_hard_rows(k, Mode::Hard);
+        if from_backend {
+            for r in 0..self.rows.len() {
+                self.info[k].active[r] =
+                    r < self.rows.active[k] && self.rows.at_bound(r, self.rows.val[r], active_tol);
+            }
+            self.qp.remember_working_set(
+                k,
+                nz,
+                true,
+                &self.rows,
+                &self.info[k].active,
+                active_tol,
+                &mut self.shortcut.guesses[k],
+            );
+        } else {
+            // The guess holds the set the shortcut accepted: add the row the
+            // step misses.
+            let Some((r, _)) = self
+                .rows
+                .find_violated(k, Mode::Hard, norm2(&self.qdot), tol)
+            else {
+                return failure;
+            };
+            let lower = self.rows.val[r] < self.rows.relax_lo[r];
+            if !add_to_set(&mut self.shortcut.guesses[k], nz, r, lower) {
+                return failure;
+            }
+        }
+        self.qdot.copy_from_slice(&self.qdot_before);
+        self.rows.restore_values();
+        for _ in 0..POLISH_STEPS {
+            let problem = LevelProblem::new(k, &self.m_k, rows, &self.residual, mu);
+            let check =
+                self.shortcut
+                    .check_guess(&problem, &self.rows, &self.nullspace, &mut self.step);
+            let guess = &mut self.shortcut.guesses[k];
+            match check {
+                SetCheck::Accepted => {
+                    self.take_step();
+                    let Some(missed) = self.check_hard_rows(k, Mode::Hard) else {
+                        return None;
+                    };
+                    failure = Some(missed);
+                    let Some((r, _)) =
+                        self.rows
+                            .find_violated(k, Mode::Hard, norm2(&self.qdot), tol)
+                    else {
+                        return failure;
+                    };
+                    let lower = self.rows.val[r] < self.rows.relax_lo[r];
+                    self.qdot.copy_from_slice(&self.qdot_before);
+                    self.rows.restore_values();
+                    if !add_to_set(&mut self.shortcut.guesses[k], nz, r, lower) {
+                        return failure;
+                    }
+                }
+                SetCheck::Violated { row, lower } => {
+                    if !add_to_set(guess, nz, row, lower) {
+                        return failure;
+                    }
+                }
+                SetCheck::WrongSign(i) => {
+                    guess.remove(i);
+                }
+                SetCheck::Refused => return failure,
+            }
+        }
+        failure
+    }
+
     /// The first hard row that the new `qdot` misses, or a non-finite
     /// `qdot`, as a failure of level `k`.
     fn check_hard_rows(&self, k: usize, mode: Mode) -> Option<LevelFailure> {
@@ -542,6 +607,19 @@ impl Hqp {
         }
         (!qdot_norm.is_finite()).then_some(LevelFailure::NonFiniteSolution)
     }
+}
+
+/// How many working sets [`Hqp::polish`] tries before the level fails.
+const POLISH_STEPS: usize = 12;
+
+/// Adds row `r` at its lower (`lower`) or upper bound to a working set of
+/// at most `free` rows; `false` if it is there already or the set is full.
+fn add_to_set(set: &mut Vec<(usize, f64)>, free: usize, r: usize, lower: bool) -> bool {
+    if set.iter().any(|&(s, _)| s == r) || set.len() >= free.min(set.capacity()) {
+        return false;
+    }
+    set.push((r, if lower { 1.0 } else { -1.0 }));
+    true
 }
 
 fn check_len(actual: usize, expected: usize) -> Result<(), SolveError> {

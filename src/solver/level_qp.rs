@@ -389,9 +389,14 @@ impl LevelQp {
             let cap = nz.min(guess.capacity());
             // A joint's QP row (or box entry, while Z = I) carries the
             // intersected bounds of all its joint-bound rows: the one of
-            // them at its bound is the row to guess.
-            let at_bound_row = |joint: usize| {
-                (0..stack.active[k]).find(|&r| stack.info[r].joint == Some(joint) && active[r])
+            // them at the bound of the reported side is the row to guess.
+            let at_bound_row = |joint: usize, upper: bool| {
+                (0..stack.active[k]).find(|&r| {
+                    stack.info[r].joint == Some(joint)
+                        && active[r]
+                        && (stack.at_upper_bound(r, stack.val[r], tol) == upper
+                            || stack.relax_lo[r] == stack.relax_hi[r])
+                })
             };
             for (q, &a) in set.iter().enumerate() {
                 if a == 0 || guess.len() >= cap {
@@ -403,11 +408,11 @@ impl LevelQp {
                         continue;
                     }
                     match stack.info[row.source].joint {
-                        Some(j) => at_bound_row(j),
+                        Some(j) => at_bound_row(j, a > 0),
                         None => Some(row.source),
                     }
                 } else {
-                    at_bound_row(q - mq)
+                    at_bound_row(q - mq, a > 0)
                 };
                 if let Some(r) = row {
                     guess.push((r, if a < 0 { 1.0 } else { -1.0 }));

@@ -328,10 +328,9 @@ impl ConstraintStack {
         }
     }
 
-    /// Goes back to the values before the last [`Self::update_values`]
-    /// (once).
+    /// Goes back to the values before the last [`Self::update_values`].
     pub(super) fn restore_values(&mut self) {
-        std::mem::swap(&mut self.val, &mut self.before);
+        self.val.copy_from_slice(&self.before);
     }
 
     /// The bounds row `r` has at level `k` on `C_r qdot`: its relaxed
@@ -381,12 +380,14 @@ impl ConstraintStack {
     }
 
     /// After level `k` (solved in `mode`) moved `qdot`: the first row that
-    /// must hold and misses its bounds by more than the tolerance, with the
-    /// amount. Rows that must hold: every row introduced above `k` (at its
-    /// kept bounds, widened to its value before the step as the level saw
-    /// it) and the rows of `k` without a slack in `mode`, the soft ones
-    /// excepted. The tolerance is `tol * (1 + |bound|)`, plus
-    /// `tol * ||C_r|| ||qdot||` for a general row. A NaN value misses.
+    /// must hold and misses its kept bounds by more than the tolerance, with
+    /// the amount. Rows that must hold: every row introduced above `k` and
+    /// the rows of `k` without a slack in `mode`, the soft ones excepted.
+    /// The tolerance is `tol * (1 + |bound|)` for the bound that is missed,
+    /// plus `tol * ||C_r|| ||qdot||` for a general row. A row inherited from a level above may stay as far
+    /// out as it was before this level's step, but no further, so misses
+    /// within the tolerance do not add up over the levels. A NaN value
+    /// misses.
     pub(super) fn find_violated(
         &self,
         k: usize,
@@ -396,8 +397,9 @@ impl ConstraintStack {
     ) -> Option<(usize, f64)> {
         for r in 0..self.active[k] {
             let v = self.val[r];
+            let (lo, hi) = (self.relax_lo[r], self.relax_hi[r]);
             // Most rows hold their kept bounds outright.
-            if v >= self.relax_lo[r] && v <= self.relax_hi[r] {
+            if v >= lo && v <= hi {
                 continue;
             }
             let info = self.info[r];
@@ -405,23 +407,25 @@ impl ConstraintStack {
             if own && (info.soft.is_some() || mode.has_slack(&info)) {
                 continue;
             }
-            let (lo, hi) =
-                widen_inherited(self.relax_lo[r], self.relax_hi[r], self.before[r], !own);
-            if v >= lo && v <= hi {
-                continue;
-            }
-            let finite_abs = |b: f64| if b.is_finite() { b.abs() } else { 0.0 };
-            let mut scale = 1.0 + finite_abs(lo).max(finite_abs(hi));
-            if info.joint.is_none() {
-                scale += self.c2[r].sqrt() * qdot_norm;
-            }
             // f64::max drops a NaN operand: a NaN value must miss.
             if v.is_nan() {
                 return Some((r, f64::NAN));
             }
-            let violation = (lo - v).max(v - hi);
-            if violation > tol * scale {
-                return Some((r, violation));
+            // Relative to the bound that is missed (v is finite here, and
+            // outside [lo, hi], so that bound is finite).
+            let bound = if v < lo { lo } else { hi };
+            let mut scale = 1.0 + bound.abs();
+            if info.joint.is_none() {
+                scale += self.c2[r].sqrt() * qdot_norm;
+            }
+            let t = tol * scale;
+            let (lo_ok, hi_ok) = if own {
+                (lo - t, hi + t)
+            } else {
+                ((lo - t).min(self.before[r]), (hi + t).max(self.before[r]))
+            };
+            if v < lo_ok || v > hi_ok {
+                return Some((r, (lo - v).max(v - hi)));
             }
         }
         None

@@ -128,10 +128,10 @@ impl Shortcut {
             return false;
         }
         let w = self.guesses[p.level].len();
-        if w > 0 && self.check(p, w, stack, basis, step) {
+        if w > 0 && self.check(p, w, stack, basis, step) == SetCheck::Accepted {
             return true;
         }
-        if self.check(p, 0, stack, basis, step) {
+        if self.check(p, 0, stack, basis, step) == SetCheck::Accepted {
             self.guesses[p.level].clear();
             return true;
         }
@@ -207,7 +207,7 @@ impl Shortcut {
         stack: &ConstraintStack,
         basis: &Nullspace,
         step: &mut [f64],
-    ) -> bool {
+    ) -> SetCheck {
         let k = p.level;
         let nz = basis.free();
         let guess = &self.guesses[k];
@@ -216,7 +216,7 @@ impl Shortcut {
             let (lo, hi) = stack.level_bounds(k, r);
             let target = if side > 0.0 || lo == hi { lo } else { hi };
             if !target.is_finite() || (stack.info[r].level == k && stack.info[r].soft.is_some()) {
-                return false;
+                return SetCheck::Refused;
             }
             self.kkt_t[i] = target - stack.val[r];
             self.kkt_rhs[i] = self.kkt_t[i];
@@ -252,7 +252,7 @@ impl Shortcut {
             }
         }
         if cholesky(s, w, PIVOT_TOL).is_err() {
-            return false;
+            return SetCheck::Refused;
         }
         let nu = &mut self.kkt_rhs[..w];
         cholesky_solve(s, w, nu);
@@ -275,12 +275,14 @@ impl Shortcut {
                 axpy(ei, &self.kkt_u[i * nz..(i + 1) * nz], x);
             }
         }
+        // An equality's multiplier may have either sign.
         let wrong_sign = |i: usize| {
+            let (lo, hi) = stack.level_bounds(k, guess[i].0);
             let lambda = guess[i].1 * nu[i];
-            lambda < 0.0 || lambda.is_nan()
+            lambda.is_nan() || (lambda < 0.0 && lo != hi)
         };
-        if (0..w).any(wrong_sign) {
-            return false;
+        if let Some(i) = (0..w).find(|&i| wrong_sign(i)) {
+            return SetCheck::WrongSign(i);
         }
         // The working rows must sit at their bounds to rounding; every other
         // row must hold to the dense QP's feasibility tolerance (at a
@@ -297,18 +299,63 @@ impl Shortcut {
                 continue;
             }
             let finite_abs = |b: f64| if b.is_finite() { b.abs() } else { 0.0 };
-            let tol = if set.iter().any(|&(s, _)| s == r) {
+            let in_set = set.iter().any(|&(s, _)| s == r);
+            let tol = if in_set {
                 WORKING_ROW_TOL
             } else {
                 self.feasibility_tolerance
             };
             let slack = tol * (finite_abs(lo).max(finite_abs(hi)) + stack.c2[r].sqrt() * step_norm);
             if !(v >= lo - slack && v <= hi + slack) {
-                return false;
+                return if in_set || v.is_nan() {
+                    SetCheck::Refused
+                } else {
+                    SetCheck::Violated {
+                        row: r,
+                        lower: v < lo,
+                    }
+                };
             }
         }
-        true
+        SetCheck::Accepted
     }
+
+    /// Checks the level's guessed working set alone (no fallback to the
+    /// empty set), leaving the step in `step` when it is accepted. For
+    /// [`Hqp`](super::Hqp)'s polish of a step that missed a hard row.
+    pub(super) fn check_guess(
+        &mut self,
+        p: &LevelProblem<'_>,
+        stack: &ConstraintStack,
+        basis: &Nullspace,
+        step: &mut [f64],
+    ) -> SetCheck {
+        if !self.factor(p, basis.free()) {
+            return SetCheck::Refused;
+        }
+        let w = self.guesses[p.level].len();
+        self.check(p, w, stack, basis, step)
+    }
+}
+
+/// What the KKT check says of a working set.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub(super) enum SetCheck {
+    /// Its equality-constrained minimiser is the level's optimum.
+    Accepted,
+    /// Entry `i` of the set has a multiplier of the wrong sign.
+    WrongSign(usize),
+    /// The minimiser misses row `row` (outside the set), at its lower or
+    /// upper bound.
+    Violated {
+        /// The hierarchy row.
+        row: usize,
+        /// The lower bound is missed.
+        lower: bool,
+    },
+    /// The set cannot be checked (singular, unbounded target, a soft row
+    /// of the level, or a set row missed beyond rounding).
+    Refused,
 }
 
 /// `v <- H^{-1} v` with the factor `gram` of [`Shortcut::factor`]; in the
