@@ -8,7 +8,7 @@ use faer::{Accum, Mat, Par};
 use super::builder::{ConstraintHandle, HqpBuilder, LevelSpec, TaskHandle};
 use super::clarabel_backend::ClarabelBackend;
 use super::info::{ItemKind, LevelFailure, LevelInfo, LevelStatus};
-use super::kernels::{dot, norm2, zeros_padded};
+use super::kernels::{dot, zeros_padded};
 use super::level_qp::{LevelQp, QpSettings};
 use super::nullspace::Nullspace;
 use super::qp::{DenseActiveSetBackend, QpBackend, QpStatus};
@@ -538,10 +538,7 @@ impl Hqp {
         } else {
             // The guess holds the set the shortcut accepted: add the row the
             // step misses.
-            let Some((r, _)) = self
-                .rows
-                .find_violated(k, Mode::Hard, norm2(&self.qdot), tol)
-            else {
+            let Some((r, _)) = self.rows.find_violated(k, Mode::Hard, &self.qdot, tol) else {
                 return failure;
             };
             let lower = self.rows.val[r] < self.rows.relax_lo[r];
@@ -564,9 +561,7 @@ impl Hqp {
                         return None;
                     };
                     failure = Some(missed);
-                    let Some((r, _)) =
-                        self.rows
-                            .find_violated(k, Mode::Hard, norm2(&self.qdot), tol)
+                    let Some((r, _)) = self.rows.find_violated(k, Mode::Hard, &self.qdot, tol)
                     else {
                         return failure;
                     };
@@ -594,9 +589,8 @@ impl Hqp {
     /// The first hard row that the new `qdot` misses, or a non-finite
     /// `qdot`, as a failure of level `k`.
     fn check_hard_rows(&self, k: usize, mode: Mode) -> Option<LevelFailure> {
-        let qdot_norm = norm2(&self.qdot);
         let tol = self.settings.hard_row_tolerance;
-        if let Some((r, violation)) = self.rows.find_violated(k, mode, qdot_norm, tol) {
+        if let Some((r, violation)) = self.rows.find_violated(k, mode, &self.qdot, tol) {
             let row = self.rows.info[r];
             return Some(LevelFailure::HardRowViolated {
                 level: row.level,
@@ -605,7 +599,8 @@ impl Hqp {
                 violation,
             });
         }
-        (!qdot_norm.is_finite()).then_some(LevelFailure::NonFiniteSolution)
+        let finite = self.qdot.iter().all(|v| v.is_finite());
+        (!finite).then_some(LevelFailure::NonFiniteSolution)
     }
 }
 

@@ -10,7 +10,7 @@ use faer::Mat;
 use super::SolveError;
 use super::builder::LevelSpec;
 use super::info::{ItemKind, LevelFailure};
-use super::kernels::{dot, zeros_padded};
+use super::kernels::{dot, norm2, zeros_padded};
 use crate::constraints::{ConstraintContext, ConstraintKind, ConstraintRows};
 
 /// One constraint row of the hierarchy.
@@ -82,7 +82,8 @@ pub(super) struct ConstraintStack {
     pub(super) own: Vec<usize>,
     pub(super) slacks: Vec<[usize; 4]>,
     /// Per level: its hard joint-bound rows, by precedence (see
-    /// [`Self::clip_joint_bounds`]); and how many were clipped this tick.
+    /// [`Self::clip_joint_bounds`]; none when they all come from one
+    /// constraint); and how many were clipped this tick.
     clip_order: Vec<Vec<usize>>,
     any_hard_joint_bounds: bool,
     pub(super) clipped: Vec<usize>,
@@ -142,16 +143,21 @@ impl ConstraintStack {
         let slacks = (0..levels_n)
             .map(|k| Mode::ALL.map(|mode| count(k, &|r| mode.has_slack(r))))
             .collect();
-        let clip_order = (0..levels_n)
+        let clip_order: Vec<Vec<usize>> = (0..levels_n)
             .map(|k| {
                 let mut rows: Vec<usize> = (0..total)
                     .filter(|&r| info[r].level == k && info[r].precedence.is_some())
                     .collect();
                 rows.sort_by_key(|&r| info[r].precedence);
+                // One constraint's rows cannot conflict with each other.
+                let first = rows.first().map(|&r| info[r].constraint);
+                if rows.iter().all(|&r| Some(info[r].constraint) == first) {
+                    rows.clear();
+                }
                 rows
             })
             .collect();
-        let any_hard_joint_bounds = info.iter().any(|r| r.precedence.is_some());
+        let any_hard_joint_bounds = clip_order.iter().any(|rows| !rows.is_empty());
         Self {
             n,
             info,
@@ -346,6 +352,13 @@ impl ConstraintStack {
         )
     }
 
+    /// Whether row `r` is an equality at level `k`.
+    #[inline]
+    pub(super) fn is_equality(&self, k: usize, r: usize) -> bool {
+        let (lo, hi) = self.level_bounds(k, r);
+        lo == hi
+    }
+
     /// Whether row value `v` of row `r` sits at one of its (relaxed) bounds.
     #[inline]
     pub(super) fn at_bound(&self, r: usize, v: f64, tol: f64) -> bool {
@@ -392,12 +405,12 @@ impl ConstraintStack {
         &self,
         k: usize,
         mode: Mode,
-        qdot_norm: f64,
+        qdot: &[f64],
         tol: f64,
     ) -> Option<(usize, f64)> {
-        for r in 0..self.active[k] {
-            let v = self.val[r];
-            let (lo, hi) = (self.relax_lo[r], self.relax_hi[r]);
+        let rows = self.active[k];
+        let kept = self.relax_lo[..rows].iter().zip(&self.relax_hi[..rows]);
+        for (r, (&v, (&lo, &hi))) in self.val[..rows].iter().zip(kept).enumerate() {
             // Most rows hold their kept bounds outright.
             if v >= lo && v <= hi {
                 continue;
@@ -416,7 +429,7 @@ impl ConstraintStack {
             let bound = if v < lo { lo } else { hi };
             let mut scale = 1.0 + bound.abs();
             if info.joint.is_none() {
-                scale += self.c2[r].sqrt() * qdot_norm;
+                scale += self.c2[r].sqrt() * norm2(qdot);
             }
             let t = tol * scale;
             let (lo_ok, hi_ok) = if own {
@@ -523,13 +536,17 @@ mod tests {
         )]);
         s.begin_cascade();
         s.update_values(&[3.0 * (1.0 + 1e-10), 0.0]);
-        assert_eq!(s.find_violated(0, Mode::Hard, 1e20, 1e-9), None);
+        // A joint row's tolerance does not grow with `||qdot||`.
+        let huge = [1e20, 0.0];
+        assert_eq!(s.find_violated(0, Mode::Hard, &huge, 1e-9), None);
         s.update_values(&[3.0 * 1.32, 0.0]);
-        let (row, violation) = s.find_violated(0, Mode::Hard, 1e20, 1e-9).unwrap();
+        let (row, violation) = s.find_violated(0, Mode::Hard, &huge, 1e-9).unwrap();
         assert_eq!(row, 0);
         assert!((violation - 0.96).abs() < 1e-12);
         s.update_values(&[0.0, f64::NAN]);
-        let (row, violation) = s.find_violated(0, Mode::Hard, 1.0, 1e-9).unwrap();
+        let (row, violation) = s
+            .find_violated(0, Mode::Hard, &[0.0, f64::NAN], 1e-9)
+            .unwrap();
         assert_eq!(row, 1);
         assert!(violation.is_nan());
     }

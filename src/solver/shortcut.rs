@@ -277,9 +277,8 @@ impl Shortcut {
         }
         // An equality's multiplier may have either sign.
         let wrong_sign = |i: usize| {
-            let (lo, hi) = stack.level_bounds(k, guess[i].0);
             let lambda = guess[i].1 * nu[i];
-            lambda.is_nan() || (lambda < 0.0 && lo != hi)
+            lambda.is_nan() || (lambda < 0.0 && !stack.is_equality(k, guess[i].0))
         };
         if let Some(i) = (0..w).find(|&i| wrong_sign(i)) {
             return SetCheck::WrongSign(i);
