@@ -453,16 +453,12 @@ mod tests {
     //! written out row by row; an infeasible level relaxes its general rows
     //! before its joint bounds.
 
-    use std::sync::Arc;
-
     use super::*;
-    use crate::constraints::{ConstraintContext, ConstraintKind, JointBounds};
-    use crate::model::KinematicState;
-    use crate::solver::builder::LevelSpec;
-    use crate::solver::dense_qp::{DenseQpSettings, DenseQpSolver, DenseQpStatus};
+    use crate::constraints::{ConstraintKind, JointBounds};
+    use crate::solver::dense_qp::DenseQpSettings;
     use crate::solver::kernels::norm2;
     use crate::solver::qp::DenseActiveSetBackend;
-    use crate::solver::test_support::{ConstantRows, Lcg, serial_chain};
+    use crate::solver::test_support::{ConstantRows, Lcg, LevelCase, level_case};
 
     const SETTINGS: QpSettings = QpSettings {
         damping: 1e-6,
@@ -471,115 +467,15 @@ mod tests {
         active_tolerance: 1e-7,
     };
 
-    struct Case {
-        n: usize,
-        stack: ConstraintStack,
-        basis: Nullspace,
-        m: Mat<f64>,
-        rows: usize,
-        residual: Vec<f64>,
-    }
-
-    /// One level with `constraints`, task rows `A Z` (random), in the
-    /// nullspace of a random 2-row higher level when `higher`.
-    fn case(
-        rng: &mut Lcg,
-        n: usize,
-        rows: usize,
-        higher: bool,
-        constraints: Vec<ConstantRows>,
-    ) -> Case {
-        let mut level = LevelSpec::default();
-        for c in constraints {
-            level.constraints.push(Box::new(c));
-        }
-        let mut levels = vec![level];
-        let mut stack = ConstraintStack::new(n, &levels);
-        let state = KinematicState::new(Arc::new(serial_chain(n)));
-        let previous = vec![0.0; n];
-        let context = ConstraintContext {
-            state: &state,
-            dt: 0.01,
-            previous_qdot: &previous,
-        };
-        let mut failures = [None];
-        stack
-            .evaluate(&mut levels, &context, &mut failures)
-            .unwrap();
-        stack.clip_joint_bounds();
-        stack.begin_cascade();
-        let mut basis = Nullspace::new(n, n);
-        if higher {
-            let mut m0 = zeros_padded(2, n);
-            for j in 0..n {
-                for i in 0..2 {
-                    m0[(i, j)] = rng.range(-1.0, 1.0);
-                }
-            }
-            basis.shrink(&m0, 2, 1e-9, 1e-12);
-        }
-        let a = Mat::from_fn(rows, n, |_, _| rng.range(-1.0, 1.0));
-        let mut m = zeros_padded(rows, n);
-        let az = &a * basis.as_mat();
-        m.as_mut()
-            .submatrix_mut(0, 0, rows, basis.free())
-            .copy_from(az.as_ref());
-        let residual = (0..rows).map(|_| rng.range(-3.0, 3.0)).collect();
-        Case {
-            n,
-            stack,
-            basis,
-            m,
-            rows,
-            residual,
-        }
-    }
-
-    /// The level QP written out: every row of the stack (a joint bound as
-    /// the row `e_i^T Z`), no box, no merging. Returns the step `Z z`.
-    fn direct(c: &Case, scale: f64) -> Vec<f64> {
-        let nz = c.basis.free();
-        let g_rows = c.stack.len();
-        let mut h = vec![0.0; nz * nz];
-        let mut grad = vec![0.0; nz];
-        for j in 0..nz {
-            let mj = &c.m.col_as_slice(j)[..c.rows];
-            for i in 0..nz {
-                h[i + j * nz] = scale * dot(&c.m.col_as_slice(i)[..c.rows], mj);
-            }
-            h[j + j * nz] += SETTINGS.damping;
-            grad[j] = scale * dot(mj, &c.residual);
-        }
-        let mut rows = vec![0.0; g_rows * nz];
-        for j in 0..nz {
-            for r in 0..g_rows {
-                rows[r + j * g_rows] = c.stack.row_times(r, c.basis.column(j));
-            }
-        }
-        let (inf, ninf) = (vec![f64::INFINITY; nz], vec![f64::NEG_INFINITY; nz]);
-        let qp = DenseQp {
-            n: nz,
-            m: g_rows,
-            h: &h,
-            g: &grad,
-            c: &rows,
-            lo: &c.stack.lo,
-            hi: &c.stack.hi,
-            xlo: &ninf,
-            xhi: &inf,
-        };
-        let mut solver = DenseQpSolver::new(nz, g_rows);
-        let mut z = vec![0.0; nz];
-        let info = solver
-            .solve(&qp, &DenseQpSettings::default(), &mut z)
-            .unwrap();
-        assert_eq!(info.status, DenseQpStatus::Optimal);
+    /// The step of the level QP written out row by row.
+    fn direct(c: &LevelCase, scale: f64) -> Vec<f64> {
+        let (z, _) = c.written_out(scale, SETTINGS.damping);
         let mut step = vec![0.0; c.n];
         c.basis.step_into(&z, &mut step);
         step
     }
 
-    fn level_qp(c: &Case) -> LevelQp {
+    fn level_qp(c: &LevelCase) -> LevelQp {
         let backend = Box::new(DenseActiveSetBackend::new(DenseQpSettings::default()));
         LevelQp::new(c.n, &c.stack, backend)
     }
@@ -614,7 +510,7 @@ mod tests {
                 ),
                 general,
             ];
-            let c = case(&mut rng, n, 1 + t % 3, t % 2 == 1, constraints);
+            let c = level_case(&mut rng, n, 1 + t % 3, t % 2 == 1, constraints);
             let scale = 0.3;
             let expected = direct(&c, scale);
             let mut qp = level_qp(&c);
@@ -658,7 +554,7 @@ mod tests {
             },
         ];
         for higher in [false, true] {
-            let c = case(&mut rng, 3, 1, higher, constraints.clone());
+            let c = level_case(&mut rng, 3, 1, higher, constraints.clone());
             let mut qp = level_qp(&c);
             let problem = LevelProblem::new(0, &c.m, c.rows, &c.residual, 1e-6);
             let mut step = vec![0.0; 3];

@@ -384,129 +384,25 @@ mod tests {
     //! it accepts a working set (the empty one, or the QP's own optimal
     //! set), its step is the QP's optimum.
 
-    use std::sync::Arc;
-
     use super::*;
-    use crate::constraints::{ConstraintContext, ConstraintKind};
-    use crate::model::KinematicState;
-    use crate::solver::builder::LevelSpec;
-    use crate::solver::dense_qp::{DenseQp, DenseQpSettings, DenseQpSolver, DenseQpStatus};
-    use crate::solver::kernels::zeros_padded;
-    use crate::solver::test_support::{ConstantRows, Lcg, serial_chain};
+    use crate::constraints::ConstraintKind;
+    use crate::solver::test_support::{ConstantRows, Lcg, LevelCase, level_case};
 
-    struct Case {
-        n: usize,
-        stack: ConstraintStack,
-        basis: Nullspace,
-        m: Mat<f64>,
-        rows: usize,
-        residual: Vec<f64>,
-        mu: f64,
-    }
+    /// The damping of the test levels.
+    const MU: f64 = 1e-6;
 
-    /// A level problem with `rows` task rows in the nullspace of a random
-    /// higher level (or none), and `g` general rows whose bounds straddle
-    /// zero, some tightly enough to bind.
-    fn case(rng: &mut Lcg, n: usize, rows: usize, g: usize, higher: bool) -> Case {
-        let c = Mat::from_fn(g, n, |_, _| rng.range(-1.0, 1.0));
-        let lo = (0..g).map(|_| -rng.range(0.01, 1.0)).collect();
-        let hi = (0..g).map(|_| rng.range(0.01, 1.0)).collect();
-        let mut level = LevelSpec::default();
-        level.constraints.push(Box::new(ConstantRows {
-            a: c,
-            lower: lo,
-            upper: hi,
+    /// A level problem with `rows` task rows, in the nullspace of a random
+    /// higher level when `higher`, and `g` general rows whose bounds
+    /// straddle zero, some tightly enough to bind.
+    fn case(rng: &mut Lcg, n: usize, rows: usize, g: usize, higher: bool) -> LevelCase {
+        let general = ConstantRows {
+            a: Mat::from_fn(g, n, |_, _| rng.range(-1.0, 1.0)),
+            lower: (0..g).map(|_| -rng.range(0.01, 1.0)).collect(),
+            upper: (0..g).map(|_| rng.range(0.01, 1.0)).collect(),
             kind: ConstraintKind::Hard,
             bounds: None,
-        }));
-        let levels = vec![level];
-        let mut stack = ConstraintStack::new(n, &levels);
-        let mut levels = levels;
-        let state = KinematicState::new(Arc::new(serial_chain(n)));
-        let context = ConstraintContext {
-            state: &state,
-            dt: 0.01,
-            previous_qdot: &vec![0.0; n],
         };
-        let mut failures = [None];
-        stack
-            .evaluate(&mut levels, &context, &mut failures)
-            .unwrap();
-        stack.begin_cascade();
-        let mut basis = Nullspace::new(n, n);
-        if higher {
-            let mut m0 = zeros_padded(2, n);
-            for j in 0..n {
-                for i in 0..2 {
-                    m0[(i, j)] = rng.range(-1.0, 1.0);
-                }
-            }
-            basis.shrink(&m0, 2, 1e-9, 1e-12);
-        }
-        let a = Mat::from_fn(rows, n, |_, _| rng.range(-1.0, 1.0));
-        let mut m = zeros_padded(rows, n);
-        let az = &a * basis.as_mat();
-        m.as_mut()
-            .submatrix_mut(0, 0, rows, basis.free())
-            .copy_from(az.as_ref());
-        let residual = (0..rows).map(|_| rng.range(-3.0, 3.0)).collect();
-        Case {
-            n,
-            stack,
-            basis,
-            m,
-            rows,
-            residual,
-            mu: 1e-6,
-        }
-    }
-
-    /// The level QP of `case` by the dense solver: `z` and the working set.
-    fn dense_qp(case: &Case) -> (Vec<f64>, Vec<(usize, f64)>) {
-        let nz = case.basis.free();
-        let g = case.stack.len();
-        let mut h = vec![0.0; nz * nz];
-        let mut grad = vec![0.0; nz];
-        for j in 0..nz {
-            let mj = &case.m.col_as_slice(j)[..case.rows];
-            for i in 0..nz {
-                h[i + j * nz] = dot(&case.m.col_as_slice(i)[..case.rows], mj);
-            }
-            h[j + j * nz] += case.mu;
-            grad[j] = dot(mj, &case.residual);
-        }
-        let mut c = vec![0.0; g * nz];
-        for j in 0..nz {
-            for r in 0..g {
-                c[r + j * g] = case.stack.row_times(r, case.basis.column(j));
-            }
-        }
-        let inf = vec![f64::INFINITY; nz];
-        let ninf = vec![f64::NEG_INFINITY; nz];
-        let qp = DenseQp {
-            n: nz,
-            m: g,
-            h: &h,
-            g: &grad,
-            c: &c,
-            lo: &case.stack.lo,
-            hi: &case.stack.hi,
-            xlo: &ninf,
-            xhi: &inf,
-        };
-        let mut solver = DenseQpSolver::new(nz, g);
-        let mut z = vec![0.0; nz];
-        let info = solver
-            .solve(&qp, &DenseQpSettings::default(), &mut z)
-            .unwrap();
-        assert_eq!(info.status, DenseQpStatus::Optimal);
-        let set = solver.active_rows()[..g]
-            .iter()
-            .enumerate()
-            .filter(|(_, a)| **a != 0)
-            .map(|(r, a)| (r, if *a < 0 { 1.0 } else { -1.0 }))
-            .collect();
-        (z, set)
+        level_case(rng, n, rows, higher, vec![general])
     }
 
     #[test]
@@ -517,7 +413,7 @@ mod tests {
             let n = [5, 7, 12][t % 3];
             let rows = 1 + t % 4;
             let c = case(&mut rng, n, rows, 1 + t % 6, t % 2 == 1);
-            let (z, set) = dense_qp(&c);
+            let (z, set) = c.written_out(1.0, MU);
             let mut step_qp = vec![0.0; n];
             c.basis.step_into(&z, &mut step_qp);
             let problem = LevelProblem {
@@ -525,7 +421,7 @@ mod tests {
                 m: &c.m,
                 rows: c.rows,
                 residual: &c.residual,
-                mu: c.mu,
+                mu: MU,
             };
             let mut shortcut = Shortcut::new(c.n, c.rows, 1, 1e-9);
             let norm = norm2(&step_qp);

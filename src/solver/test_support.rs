@@ -3,13 +3,19 @@
 // Dense loops over explicit indices read best here.
 #![allow(clippy::needless_range_loop)]
 
+use std::sync::Arc;
+
 use faer::Mat;
 
 use crate::constraints::{
     Constraint, ConstraintContext, ConstraintKind, ConstraintRows, JointBounds,
 };
-use crate::model::Model;
-use crate::solver::dense_qp::DenseQp;
+use crate::model::{KinematicState, Model};
+use crate::solver::builder::LevelSpec;
+use crate::solver::dense_qp::{DenseQp, DenseQpSettings, DenseQpSolver, DenseQpStatus};
+use crate::solver::kernels::{dot, zeros_padded};
+use crate::solver::nullspace::Nullspace;
+use crate::solver::rows::ConstraintStack;
 use crate::tasks::TaskError;
 
 /// A plain serial chain of `n` revolute joints (alternating z/y axes, 0.1 m
@@ -150,5 +156,125 @@ impl Constraint for ConstantRows {
     }
     fn name(&self) -> &str {
         "constant rows"
+    }
+}
+
+/// One level's problem, for the unit tests of the shortcut and the level
+/// QP: the constraint stack of one level, the nullspace basis, `M = A Z`
+/// and the residual.
+pub(crate) struct LevelCase {
+    pub(super) n: usize,
+    pub(super) stack: ConstraintStack,
+    pub(super) basis: Nullspace,
+    pub(super) m: Mat<f64>,
+    pub(super) rows: usize,
+    pub(super) residual: Vec<f64>,
+}
+
+/// A level with `constraints` (evaluated, clipped, at `qdot = 0`) and
+/// `rows` random task rows, in the nullspace of a random 2-row higher level
+/// when `higher`.
+pub(crate) fn level_case(
+    rng: &mut Lcg,
+    n: usize,
+    rows: usize,
+    higher: bool,
+    constraints: Vec<ConstantRows>,
+) -> LevelCase {
+    let mut level = LevelSpec::default();
+    for c in constraints {
+        level.constraints.push(Box::new(c));
+    }
+    let mut levels = vec![level];
+    let mut stack = ConstraintStack::new(n, &levels);
+    let state = KinematicState::new(Arc::new(serial_chain(n)));
+    let previous = vec![0.0; n];
+    let context = ConstraintContext {
+        state: &state,
+        dt: 0.01,
+        previous_qdot: &previous,
+    };
+    let mut failures = [None];
+    stack
+        .evaluate(&mut levels, &context, &mut failures)
+        .expect("shape");
+    stack.clip_joint_bounds();
+    stack.begin_cascade();
+    let mut basis = Nullspace::new(n, n);
+    if higher {
+        let mut m0 = zeros_padded(2, n);
+        for j in 0..n {
+            for i in 0..2 {
+                m0[(i, j)] = rng.range(-1.0, 1.0);
+            }
+        }
+        basis.shrink(&m0, 2, 1e-9, 1e-12);
+    }
+    let a = Mat::from_fn(rows, n, |_, _| rng.range(-1.0, 1.0));
+    let mut m = zeros_padded(rows, n);
+    let az = &a * basis.as_mat();
+    m.as_mut()
+        .submatrix_mut(0, 0, rows, basis.free())
+        .copy_from(az.as_ref());
+    let residual = (0..rows).map(|_| rng.range(-3.0, 3.0)).collect();
+    LevelCase {
+        n,
+        stack,
+        basis,
+        m,
+        rows,
+        residual,
+    }
+}
+
+impl LevelCase {
+    /// The level QP written out row by row (a joint bound as the row
+    /// `e_i^T Z`; no box, no merging) and solved by the dense QP:
+    /// `H = scale M^T M + damping I`, `g = scale M^T r`. Returns `z` and
+    /// the final working set (row, `+1` lower / `-1` upper).
+    pub(crate) fn written_out(&self, scale: f64, damping: f64) -> (Vec<f64>, Vec<(usize, f64)>) {
+        let nz = self.basis.free();
+        let g_rows = self.stack.len();
+        let mut h = vec![0.0; nz * nz];
+        let mut grad = vec![0.0; nz];
+        for j in 0..nz {
+            let mj = &self.m.col_as_slice(j)[..self.rows];
+            for i in 0..nz {
+                h[i + j * nz] = scale * dot(&self.m.col_as_slice(i)[..self.rows], mj);
+            }
+            h[j + j * nz] += damping;
+            grad[j] = scale * dot(mj, &self.residual);
+        }
+        let mut c = vec![0.0; g_rows * nz];
+        for j in 0..nz {
+            for r in 0..g_rows {
+                c[r + j * g_rows] = self.stack.row_times(r, self.basis.column(j));
+            }
+        }
+        let (inf, ninf) = (vec![f64::INFINITY; nz], vec![f64::NEG_INFINITY; nz]);
+        let qp = DenseQp {
+            n: nz,
+            m: g_rows,
+            h: &h,
+            g: &grad,
+            c: &c,
+            lo: &self.stack.lo,
+            hi: &self.stack.hi,
+            xlo: &ninf,
+            xhi: &inf,
+        };
+        let mut solver = DenseQpSolver::new(nz, g_rows);
+        let mut z = vec![0.0; nz];
+        let info = solver
+            .solve(&qp, &DenseQpSettings::default(), &mut z)
+            .expect("valid QP");
+        assert_eq!(info.status, DenseQpStatus::Optimal);
+        let set = solver.active_rows()[..g_rows]
+            .iter()
+            .enumerate()
+            .filter(|(_, a)| **a != 0)
+            .map(|(r, a)| (r, if *a < 0 { 1.0 } else { -1.0 }))
+            .collect();
+        (z, set)
     }
 }
