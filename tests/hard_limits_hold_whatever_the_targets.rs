@@ -220,7 +220,14 @@ fn a_hard_row_that_conflicts_with_the_velocity_box_gives_way() {
 /// tasks whose errors and gains span up to 1e300, the chain's (hard)
 /// position and velocity limits at level 0, and a random general hard row
 /// at level 1 that may ask for more than the box allows.
-fn random_hierarchy(seed: u64, n: usize, levels: usize, settings: HqpSettings) -> Hqp {
+/// Returns the hierarchy and its general row `a qdot >= reach` with the
+/// level that introduces it.
+fn random_hierarchy(
+    seed: u64,
+    n: usize,
+    levels: usize,
+    settings: HqpSettings,
+) -> (Hqp, Vec<f64>, f64, usize) {
     let mut rng = Lcg(seed);
     let model = common::serial_chain(n);
     let mut b = Hqp::builder(n);
@@ -235,23 +242,27 @@ fn random_hierarchy(seed: u64, n: usize, levels: usize, settings: HqpSettings) -
     b.constraint(0, JointPositionLimit::from_model(&model));
     b.constraint(0, JointVelocityLimit::from_model(&model));
     let reach = 10f64.powf(rng.range(-1.0, 3.0));
+    let a = common::random_matrix(&mut rng, 1, n);
+    let row = (0..n).map(|j| a[(0, j)]).collect();
+    let level = 1.min(levels - 1);
     b.constraint(
-        1.min(levels - 1),
+        level,
         ConstantRows {
-            a: common::random_matrix(&mut rng, 1, n),
+            a,
             lower: vec![reach],
             upper: vec![f64::INFINITY],
             kind: ConstraintKind::Hard,
         },
     );
-    b.build(settings).unwrap()
+    (b.build(settings).unwrap(), row, reach, level)
 }
 
 proptest! {
     #![proptest_config(common::config(96))]
 
     /// Whatever the targets and gains, and whether the robot starts inside
-    /// or outside its position limits: `|qdot_i| <= v_max_i`, and when
+    /// or outside its position limits: `|qdot_i| <= v_max_i`; the general
+    /// hard row holds whenever its level's status says it does; and when
     /// level 0 (which holds the limits) is not failed, every joint inside
     /// its limits stays inside after one step and every joint outside moves
     /// back (at its velocity limit when one step cannot bring it back).
@@ -267,7 +278,8 @@ proptest! {
         let dt = 0.01;
         let model = Arc::new(common::serial_chain(n));
         let (lower, upper, v_max) = (model.lower_limits(), model.upper_limits(), model.velocity_limits());
-        let mut hqp = random_hierarchy(seed, n, levels, backend(clarabel, shortcut));
+        let (mut hqp, row, reach, row_level) =
+            random_hierarchy(seed, n, levels, backend(clarabel, shortcut));
         let mut rng = Lcg(seed ^ 0x5eed);
         let q: Vec<f64> = (0..n).map(|_| rng.range(-spread, spread)).collect();
         let mut state = KinematicState::new(model);
@@ -276,6 +288,15 @@ proptest! {
         let info = hqp.solve(&state, dt, &mut qdot).unwrap();
         for (i, (v, m)) in qdot.iter().zip(&v_max).enumerate() {
             prop_assert!(v.is_finite() && v.abs() <= m + tol(*m), "joint {}: {} against {}; {:?}", i, v, m, info);
+        }
+        // The general hard row holds when the status of its level says so
+        // (not relaxed, not failed).
+        let status = info[row_level].status;
+        if status.is_solved() && status != LevelStatus::InfeasibleRelaxed {
+            let value: f64 = row.iter().zip(&qdot).map(|(a, v)| a * v).sum();
+            let norms = row.iter().map(|a| a * a).sum::<f64>().sqrt() * qdot.iter().map(|v| v * v).sum::<f64>().sqrt();
+            prop_assert!(value >= reach - 1e-9 * (1.0 + reach + norms),
+                "level {}: {:?} with a qdot = {} < {}", row_level, status, value, reach);
         }
         if !info[0].status.is_solved() {
             return Ok(());
