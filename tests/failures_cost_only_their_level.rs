@@ -571,3 +571,21 @@ fn a_marker_behind_the_camera_never_costs_the_rcm() {
     assert_eq!(failed_ticks, 100);
     assert!(rcm_max * 1e3 < 0.001, "RCM error max {} mm", rcm_max * 1e3);
 }
+
+#[test]
+fn a_non_finite_previous_qdot_is_refused() {
+    let p = problem(4, 7, 1);
+    let mut b = Hqp::builder(7);
+    b.task(0, p.tasks[0][0].clone());
+    let mut hqp = b.build(HqpSettings::default()).unwrap();
+    let mut bad = [0.0; 7];
+    bad[3] = f64::NAN;
+    assert_eq!(
+        hqp.reset_previous_qdot(&bad),
+        Err(SolveError::NonFiniteInput {
+            what: "previous qdot",
+            index: 3
+        })
+    );
+    assert_eq!(hqp.reset_previous_qdot(&[0.5; 7]), Ok(()));
+}

@@ -36,6 +36,14 @@ pub enum SolveError {
         /// Length given.
         actual: usize,
     },
+    /// An input vector has a non-finite entry.
+    #[error("{what} has a non-finite entry at {index}")]
+    NonFiniteInput {
+        /// Which input.
+        what: &'static str,
+        /// The entry.
+        index: usize,
+    },
     /// `dt` is not finite and > 0.
     #[error("dt must be finite and > 0 [s], got {dt}")]
     InvalidDt {

@@ -191,14 +191,13 @@ impl Hqp {
     /// [`JointAccelerationLimit`](crate::constraints::JointAccelerationLimit)).
     ///
     /// # Errors
-    /// [`SolveError::WrongLength`], or [`SolveError::InvalidSettings`] for a
-    /// non-finite entry.
+    /// [`SolveError::WrongLength`], [`SolveError::NonFiniteInput`].
     pub fn reset_previous_qdot(&mut self, qdot: &[f64]) -> Result<(), SolveError> {
         check_len(qdot.len(), self.dof)?;
-        if !qdot.iter().all(|v| v.is_finite()) {
-            return Err(SolveError::InvalidSettings {
-                field: "previous qdot",
-                reason: "must be finite",
+        if let Some(index) = qdot.iter().position(|v| !v.is_finite()) {
+            return Err(SolveError::NonFiniteInput {
+                what: "previous qdot",
+                index,
             });
         }
         self.previous_qdot.copy_from_slice(qdot);

@@ -25,7 +25,7 @@
 //! `max(rank_tolerance * |r_11|, rank_floor)` ends it), and the remaining
 //! columns of `Q` span the new nullspace. (Pivoted QR estimates the
 //! singular values within a small factor and, for the few rows of a level,
-//! costs a fraction of faer's SVD, which the first version used.)
+//! costs a fraction of an SVD.)
 //!
 //! * **Damping.** `mu_k = damping * ||A_k Z_{k-1}||_F^2` (relative, so the
 //!   same setting works for tasks in metres and in pixels). It makes the
@@ -47,10 +47,10 @@
 //!   backend keeps one, else the rows that ended at a bound) and
 //!   the empty one (the unconstrained minimiser). A set whose
 //!   equality-constrained minimiser has multipliers of the right sign and
-//!   satisfies every other row (strictly; inherited rows no worse than they
-//!   are; the set's own rows to 1e-12 after one step of iterative
-//!   refinement) is the level QP's optimum, since the QP is strictly
-//!   convex; then no QP is formed.
+//!   satisfies every other row (to the dense QP's feasibility tolerance;
+//!   inherited rows no worse than they are; the set's own rows to 1e-12
+//!   after one step of iterative refinement) is the level QP's optimum,
+//!   since the QP is strictly convex; then no QP is formed.
 //!   Otherwise the level goes to the QP backend. Soft rows of the level
 //!   itself never enter a guessed set (with a slack they might prefer to be
 //!   violated), so such levels go to the backend whenever a soft row is at
