@@ -87,7 +87,17 @@ impl Hqp {
             dof,
             settings,
             names,
-            qp: LevelQp::new(n, &rows, backend),
+            qp: LevelQp::new(
+                n,
+                &rows,
+                backend,
+                QpSettings {
+                    damping: settings.damping,
+                    rank_tolerance: settings.rank_tolerance,
+                    relaxation_weight: settings.relaxation_weight,
+                    active_tolerance: settings.active_tolerance,
+                },
+            ),
             shortcut: Shortcut::new(n, max_rows, levels.len(), settings.feasibility_tolerance()),
             nullspace: Nullspace::new(n, max_rows),
             info: (0..levels.len())
@@ -401,20 +411,10 @@ impl Hqp {
         let outcome = if shortcut {
             None
         } else {
-            let settings = QpSettings {
-                damping: self.settings.damping,
-                rank_tolerance: self.settings.rank_tolerance,
-                relaxation_weight: self.settings.relaxation_weight,
-                active_tolerance: self.settings.active_tolerance,
-            };
-            Some(self.qp.solve(
-                &problem,
-                scale,
-                &self.rows,
-                &self.nullspace,
-                &settings,
-                &mut self.step,
-            ))
+            Some(
+                self.qp
+                    .solve(&problem, scale, &self.rows, &self.nullspace, &mut self.step),
+            )
         };
         let mode = outcome.map_or(Mode::Hard, |o| o.mode);
         let info = &mut self.info[k];
@@ -425,10 +425,7 @@ impl Hqp {
             Some(QpStatus::ReducedAccuracy) => LevelStatus::ReducedAccuracy,
             Some(QpStatus::IterationLimit) => LevelStatus::IterationLimit,
             Some(QpStatus::Infeasible | QpStatus::NumericalError) => {
-                // No step: the level's rows keep the value they have.
-                self.info[k].slack = self.rows.keep_violation(k, None);
-                self.info[k].clear_active();
-                return LevelStatus::Failed(LevelFailure::Backend);
+                return self.fail(k, LevelFailure::Backend);
             }
         };
         if matches!(mode, Mode::Elastic | Mode::ElasticAll) {
@@ -447,9 +444,7 @@ impl Hqp {
         if let Some(failure) = failure {
             self.qdot.copy_from_slice(&self.qdot_before);
             self.rows.restore_values();
-            self.info[k].slack = self.rows.keep_violation(k, None);
-            self.info[k].clear_active();
-            return LevelStatus::Failed(failure);
+            return self.fail(k, failure);
         }
         // Keep exactly the violation this level's solution has on the rows
         // it introduced with a slack: lower levels see
@@ -459,24 +454,9 @@ impl Hqp {
         } else {
             self.rows.keep_violation(k, Some(mode))
         };
-        // Active rows at this level's solution.
-        let active_tol = self.settings.active_tolerance;
-        let active = self.rows.active[k];
-        for r in 0..self.rows.len() {
-            self.info[k].active[r] =
-                r < active && self.rows.at_bound(r, self.rows.val[r], active_tol);
-        }
+        self.mark_active_rows(k);
         if !shortcut {
-            let from_qp = mode == Mode::Hard;
-            self.qp.remember_working_set(
-                k,
-                nz,
-                from_qp,
-                &self.rows,
-                &self.info[k].active,
-                active_tol,
-                &mut self.shortcut.guesses[k],
-            );
+            self.remember_working_set(k, mode == Mode::Hard);
         }
         if k + 1 < self.levels.len() {
             self.info[k].rank = self.nullspace.shrink(
@@ -487,6 +467,38 @@ impl Hqp {
             );
         }
         status
+    }
+
+    /// Level `k` contributes nothing: its own rows keep the value they have
+    /// for the levels below, and no row is active in its solution.
+    fn fail(&mut self, k: usize, failure: LevelFailure) -> LevelStatus {
+        self.info[k].slack = self.rows.keep_violation(k, None);
+        self.info[k].clear_active();
+        LevelStatus::Failed(failure)
+    }
+
+    /// Flags the rows of level `k` at one of their bounds at the current
+    /// `qdot`.
+    fn mark_active_rows(&mut self, k: usize) {
+        let tol = self.settings.active_tolerance;
+        let active = self.rows.active[k];
+        for r in 0..self.rows.len() {
+            self.info[k].active[r] = r < active && self.rows.at_bound(r, self.rows.val[r], tol);
+        }
+    }
+
+    /// Level `k`'s working set (the backend's final one when `from_qp`,
+    /// else its active rows) as the shortcut's next guess.
+    fn remember_working_set(&mut self, k: usize, from_qp: bool) {
+        self.qp.remember_working_set(
+            k,
+            self.nullspace.free(),
+            from_qp,
+            &self.rows,
+            &self.info[k].active,
+            self.settings.active_tolerance,
+            &mut self.shortcut.guesses[k],
+        );
     }
 
     /// `qdot += step`, and the row values at the new `qdot`.
@@ -517,23 +529,11 @@ impl Hqp {
         from_backend: bool,
     ) -> Option<LevelFailure> {
         let nz = self.nullspace.free();
-        let active_tol = self.settings.active_tolerance;
         let tol = self.settings.hard_row_tolerance;
         let mut failure = self.check_hard_rows(k, Mode::Hard);
         if from_backend {
-            for r in 0..self.rows.len() {
-                self.info[k].active[r] =
-                    r < self.rows.active[k] && self.rows.at_bound(r, self.rows.val[r], active_tol);
-            }
-            self.qp.remember_working_set(
-                k,
-                nz,
-                true,
-                &self.rows,
-                &self.info[k].active,
-                active_tol,
-                &mut self.shortcut.guesses[k],
-            );
+            self.mark_active_rows(k);
+            self.remember_working_set(k, true);
         } else {
             // The guess holds the set the shortcut accepted: add the row the
             // step misses.

@@ -48,6 +48,7 @@ pub(super) struct LevelOutcome {
 #[derive(Debug)]
 pub(super) struct LevelQp {
     backend: Box<dyn QpBackend>,
+    settings: QpSettings,
     h: Vec<f64>,
     g: Vec<f64>,
     c: Vec<f64>,
@@ -70,7 +71,12 @@ pub(super) struct LevelQp {
 impl LevelQp {
     /// Buffers for `n` joints and `stack`'s rows; prepares the backend's
     /// slots (one per level and mode).
-    pub(super) fn new(n: usize, stack: &ConstraintStack, mut backend: Box<dyn QpBackend>) -> Self {
+    pub(super) fn new(
+        n: usize,
+        stack: &ConstraintStack,
+        mut backend: Box<dyn QpBackend>,
+        settings: QpSettings,
+    ) -> Self {
         let (mut max_nx, mut max_m) = (n, 0);
         for k in 0..stack.active.len() {
             for mode in Mode::ALL {
@@ -82,6 +88,7 @@ impl LevelQp {
         }
         Self {
             backend,
+            settings,
             h: vec![0.0; max_nx * max_nx],
             g: vec![0.0; max_nx],
             c: vec![0.0; max_m * max_nx],
@@ -109,7 +116,6 @@ impl LevelQp {
         scale: f64,
         stack: &ConstraintStack,
         basis: &Nullspace,
-        settings: &QpSettings,
         step: &mut [f64],
     ) -> LevelOutcome {
         let k = p.level;
@@ -119,16 +125,16 @@ impl LevelQp {
         // otherwise solve again with the slacks.
         let mut iterations = 0;
         let mut mode = Mode::Hard;
-        let mut outcome = self.solve_qp(p, scale, mode, stack, basis, settings);
+        let mut outcome = self.solve_qp(p, scale, mode, stack, basis);
         iterations += outcome.iterations;
         if stack.slacks[k][Mode::Soft as usize] > 0 {
             let solved = matches!(
                 outcome.status,
                 QpStatus::Optimal | QpStatus::ReducedAccuracy
             );
-            if !solved || self.soft_row_at_bound(k, stack, basis, settings) {
+            if !solved || self.soft_row_at_bound(k, stack, basis) {
                 mode = Mode::Soft;
-                outcome = self.solve_qp(p, scale, mode, stack, basis, settings);
+                outcome = self.solve_qp(p, scale, mode, stack, basis);
                 iterations += outcome.iterations;
             }
         }
@@ -136,7 +142,7 @@ impl LevelQp {
             let more_slack = stack.slacks[k][relaxed as usize] > stack.slacks[k][mode as usize];
             if outcome.status == QpStatus::Infeasible && more_slack {
                 mode = relaxed;
-                outcome = self.solve_qp(p, scale, mode, stack, basis, settings);
+                outcome = self.solve_qp(p, scale, mode, stack, basis);
                 iterations += outcome.iterations;
             }
         }
@@ -176,13 +182,7 @@ impl LevelQp {
 
     /// Whether a soft row introduced at level `k` is at a bound in the
     /// candidate `qdot + N z` of the last (hard) solve.
-    fn soft_row_at_bound(
-        &self,
-        k: usize,
-        stack: &ConstraintStack,
-        basis: &Nullspace,
-        settings: &QpSettings,
-    ) -> bool {
+    fn soft_row_at_bound(&self, k: usize, stack: &ConstraintStack, basis: &Nullspace) -> bool {
         (0..stack.active[k]).any(|r| {
             let info = stack.info[r];
             if info.level != k || info.soft.is_none() {
@@ -192,7 +192,7 @@ impl LevelQp {
                 + (0..basis.free())
                     .map(|j| self.cn[(r, j)] * self.x[j])
                     .sum::<f64>();
-            stack.at_bound(r, v, settings.active_tolerance)
+            stack.at_bound(r, v, self.settings.active_tolerance)
         })
     }
 
@@ -210,8 +210,8 @@ impl LevelQp {
         mode: Mode,
         stack: &ConstraintStack,
         basis: &Nullspace,
-        settings: &QpSettings,
     ) -> QpOutcome {
+        let settings = self.settings;
         let k = p.level;
         let nz = basis.free();
         let rows = p.rows;
@@ -477,7 +477,7 @@ mod tests {
 
     fn level_qp(c: &LevelCase) -> LevelQp {
         let backend = Box::new(DenseActiveSetBackend::new(DenseQpSettings::default()));
-        LevelQp::new(c.n, &c.stack, backend)
+        LevelQp::new(c.n, &c.stack, backend, SETTINGS)
     }
 
     #[test]
@@ -487,13 +487,7 @@ mod tests {
             let n = [4, 7, 9][t % 3];
             let v = rng.range(0.05, 1.0);
             let g = 1 + t % 4;
-            let general = ConstantRows {
-                a: Mat::from_fn(g, n, |_, _| rng.range(-1.0, 1.0)),
-                lower: (0..g).map(|_| -rng.range(0.01, 1.0)).collect(),
-                upper: (0..g).map(|_| rng.range(0.01, 1.0)).collect(),
-                kind: ConstraintKind::Hard,
-                bounds: None,
-            };
+            let general = ConstantRows::random_general(&mut rng, g, n);
             let constraints = vec![
                 ConstantRows::joint_box(
                     vec![-v; n],
@@ -516,7 +510,7 @@ mod tests {
             let mut qp = level_qp(&c);
             let problem = LevelProblem::new(0, &c.m, c.rows, &c.residual, SETTINGS.damping / scale);
             let mut step = vec![0.0; c.n];
-            let outcome = qp.solve(&problem, scale, &c.stack, &c.basis, &SETTINGS, &mut step);
+            let outcome = qp.solve(&problem, scale, &c.stack, &c.basis, &mut step);
             assert_eq!(outcome.status, QpStatus::Optimal, "case {t}");
             assert_eq!(outcome.mode, Mode::Hard, "case {t}");
             let norm = norm2(&expected);
@@ -558,7 +552,7 @@ mod tests {
             let mut qp = level_qp(&c);
             let problem = LevelProblem::new(0, &c.m, c.rows, &c.residual, 1e-6);
             let mut step = vec![0.0; 3];
-            let outcome = qp.solve(&problem, 1.0, &c.stack, &c.basis, &SETTINGS, &mut step);
+            let outcome = qp.solve(&problem, 1.0, &c.stack, &c.basis, &mut step);
             assert_eq!(outcome.mode, Mode::Elastic, "higher {higher}");
             assert_eq!(outcome.status, QpStatus::Optimal, "higher {higher}");
             assert!(
