@@ -184,3 +184,66 @@ fn full_trial_tick_does_not_allocate() {
         );
     }
 }
+
+/// The paths a hostile tick takes allocate nothing either: joints started
+/// outside their limits (clipped bounds, `Recovering`), a target out of
+/// reach and one 1e15 m away (hard-row check, polish, failed levels), and a
+/// task that writes NaN (failed level, skipped levels below).
+#[test]
+fn hostile_ticks_do_not_allocate() {
+    use hqp::constraints::{JointPositionLimit, JointVelocityLimit};
+    use hqp::solver::{Hqp, HqpSettings, LevelStatus};
+    use hqp::tasks::{FramePositionTask, PostureTask};
+
+    let n = 7;
+    let model = Arc::new(common::serial_chain(n));
+    let (lower, upper) = (model.lower_limits(), model.upper_limits());
+    for (target, shortcut, recovers) in [
+        // Out of reach (the chain is 0.7 m long).
+        (Vector3::new(2.91, -3.65, 1.33), true, true),
+        (Vector3::new(1e15, 0.0, 0.4), true, false),
+        (Vector3::new(1e15, 0.0, 0.4), false, false),
+    ] {
+        let mut b = Hqp::builder(n);
+        b.task(
+            0,
+            FramePositionTask::new(model.tip(), target)
+                .unwrap()
+                .with_gain(10.0)
+                .unwrap(),
+        );
+        b.task(1, PostureTask::new(&[0.0; 7]).unwrap());
+        let mut nan = common::ConstantTask::new(vec![f64::NAN], Mat::zeros(1, n));
+        nan.gain = 1.0;
+        b.task(2, nan);
+        b.task(3, PostureTask::new(&[0.1; 7]).unwrap());
+        b.constraint(0, JointPositionLimit::from_model(&model));
+        b.constraint(0, JointVelocityLimit::from_model(&model));
+        let settings = HqpSettings::default().with_active_set_shortcut(shortcut);
+        let mut hqp = b.build(settings).unwrap();
+        let mut q = vec![0.3, -1.0, 2.0, 0.5, -2.0, 1.0, 0.2];
+        q[0] = upper[0] + 0.3;
+        q[3] = lower[3] - 0.2;
+        let mut state = KinematicState::new(model.clone());
+        let mut qdot = vec![0.0; n];
+        let mut statuses = Vec::with_capacity(4 * 300);
+        let count = allocations_in(|| {
+            for _ in 0..300 {
+                state.update(&q).unwrap();
+                let info = hqp.solve(&state, 0.01, &mut qdot).unwrap();
+                statuses.extend(info.iter().map(|l| l.status));
+                for (qi, vi) in q.iter_mut().zip(&qdot) {
+                    *qi += vi * 0.01;
+                }
+            }
+        });
+        assert_eq!(
+            count, 0,
+            "{count} heap allocations in 300 hostile ticks ({target:?})"
+        );
+        // The hostile paths were taken.
+        assert!(statuses.iter().any(|s| matches!(s, LevelStatus::Failed(_))));
+        assert!(statuses.contains(&LevelStatus::Skipped));
+        assert_eq!(statuses.contains(&LevelStatus::Recovering), recovers);
+    }
+}

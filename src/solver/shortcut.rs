@@ -385,7 +385,6 @@ mod tests {
     //! set), its step is the QP's optimum.
 
     use super::*;
-    use crate::constraints::ConstraintKind;
     use crate::solver::test_support::{ConstantRows, Lcg, LevelCase, level_case};
 
     /// The damping of the test levels.
@@ -395,13 +394,7 @@ mod tests {
     /// higher level when `higher`, and `g` general rows whose bounds
     /// straddle zero, some tightly enough to bind.
     fn case(rng: &mut Lcg, n: usize, rows: usize, g: usize, higher: bool) -> LevelCase {
-        let general = ConstantRows {
-            a: Mat::from_fn(g, n, |_, _| rng.range(-1.0, 1.0)),
-            lower: (0..g).map(|_| -rng.range(0.01, 1.0)).collect(),
-            upper: (0..g).map(|_| rng.range(0.01, 1.0)).collect(),
-            kind: ConstraintKind::Hard,
-            bounds: None,
-        };
+        let general = ConstantRows::random_general(rng, g, n);
         level_case(rng, n, rows, higher, vec![general])
     }
 

@@ -134,6 +134,20 @@ impl ConstantRows {
     }
 }
 
+impl ConstantRows {
+    /// `g` hard general rows with entries in [-1, 1] and bounds that
+    /// straddle zero, some tightly enough to bind.
+    pub(crate) fn random_general(rng: &mut Lcg, g: usize, n: usize) -> Self {
+        Self {
+            a: Mat::from_fn(g, n, |_, _| rng.range(-1.0, 1.0)),
+            lower: (0..g).map(|_| -rng.range(0.01, 1.0)).collect(),
+            upper: (0..g).map(|_| rng.range(0.01, 1.0)).collect(),
+            kind: ConstraintKind::Hard,
+            bounds: None,
+        }
+    }
+}
+
 impl Constraint for ConstantRows {
     fn dim(&self) -> usize {
         self.lower.len()
