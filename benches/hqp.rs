@@ -108,7 +108,10 @@ fn vs050(c: &mut Criterion) {
                 b.task(2, PostureTask::new(&q).expect("posture"));
             }
             b.constraint(0, JointPositionLimit::from_model(&model));
-            b.constraint(0, JointVelocityLimit::from_model(&model));
+            b.constraint(
+                0,
+                JointVelocityLimit::from_model(&model).expect("velocity limits"),
+            );
             let settings = HqpSettings::default()
                 .with_backend(backend)
                 .with_active_set_shortcut(shortcut);
@@ -204,7 +207,10 @@ fn random_group(c: &mut Criterion, name: &str, velocity_fraction: f64) {
                 b.constraint(0, JointPositionLimit::from_model(&model));
                 b.constraint(
                     0,
-                    JointVelocityLimit::scaled(&model, velocity_fraction).expect("fraction"),
+                    JointVelocityLimit::from_model(&model)
+                        .expect("velocity limits")
+                        .scaled(velocity_fraction)
+                        .expect("fraction"),
                 );
                 let mut hqp = b
                     .build(

@@ -47,7 +47,10 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     );
     builder.task(2, PostureTask::new(&q0)?.with_gain(1.0)?);
     builder.constraint(0, JointPositionLimit::from_model(&model));
-    builder.constraint(0, JointVelocityLimit::from_model(&model));
+    builder.constraint(
+        0,
+        JointVelocityLimit::from_model(&model).expect("velocity limits"),
+    );
     let mut hqp = builder.build(HqpSettings::default())?;
 
     let mut state = KinematicState::new(model.clone());

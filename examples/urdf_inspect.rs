@@ -1,45 +1,72 @@
-//! Inspect a URDF chain: joints, limits and, for a configuration, the tip pose
-//! and Jacobian.
+//! Inspect a URDF: its joint tree, frames, warnings and, for a configuration,
+//! the pose and Jacobian of any frame.
 //!
 //! Run: `cargo run --example urdf_inspect -- data/vs050.urdf --q 0,0.5,1.2,0,0.6,0`
 //!
-//! Options: `--base LINK`, `--tip LINK`, `--q q1,q2,...` [rad or m], `--json`.
-//! Prints the chain (joint name, type, limits) and, with `--q`, the tip pose
-//! (4x4 homogeneous transform in the base frame) and the 6 x dof Jacobian of
-//! the tip origin in base-aligned axes (linear rows first). With `--json` the
-//! output is one JSON object `{"joints": [...], "pose": [[..]x4],
-//! "jacobian": [[..]x6]}` (`pose`/`jacobian` only with `--q`).
+//! Options:
+//! * `--base LINK`, `--tip LINK`: restrict the model to a link's subtree or
+//!   to the chain from the base to the tip (default: the whole tree);
+//! * `--root fixed|free-flyer|planar`: the root joint (default fixed);
+//! * `--independent-mimic`: load mimic joints as independent joints;
+//! * `--frame NAME`: the frame whose pose and Jacobian are printed (default:
+//!   the tip, when the model has a single one);
+//! * `--q q1,q2,...`: the configuration (`nq` entries) \[rad or m\];
+//! * `--json`: one JSON object `{"joints": [...], "frames": [...],
+//!   "warnings": [...], "pose": [[..]x4], "jacobian": [[..]x6]}` (`pose` and
+//!   `jacobian` only with `--q`).
+//!
+//! The pose is the 4x4 homogeneous transform of the frame in the base frame;
+//! the Jacobian is 6 x nv, of the frame origin in base-aligned axes, linear
+//! rows first. Output to a closed pipe (`| head`) ends the program quietly.
 
+use std::fmt::Write as _;
+use std::io::Write as _;
 use std::process::ExitCode;
 use std::sync::Arc;
 
 use faer::Mat;
-use hqp::model::{JacobianFrame, KinematicState, Model};
+use hqp::model::{JacobianFrame, KinematicState, MimicJoints, Model, RootJoint, UrdfOptions};
 
 struct Args {
     urdf: String,
-    base: Option<String>,
-    tip: Option<String>,
+    options: UrdfOptions,
+    frame: Option<String>,
     q: Option<Vec<f64>>,
     json: bool,
 }
 
-const USAGE: &str = "usage: urdf_inspect <urdf> [--base B] [--tip T] [--q q1,q2,...] [--json]";
+const USAGE: &str = "usage: urdf_inspect <urdf> [--base B] [--tip T] [--root fixed|free-flyer|planar] \
+                     [--independent-mimic] [--frame F] [--q q1,q2,...] [--json]";
 
 fn parse_args() -> Result<Args, String> {
     let mut it = std::env::args().skip(1);
     let mut args = Args {
         urdf: String::new(),
-        base: None,
-        tip: None,
+        options: UrdfOptions::new(),
+        frame: None,
         q: None,
         json: false,
     };
     while let Some(a) = it.next() {
         let mut value = |name: &str| it.next().ok_or(format!("{name} needs a value"));
         match a.as_str() {
-            "--base" => args.base = Some(value("--base")?),
-            "--tip" => args.tip = Some(value("--tip")?),
+            "--base" => args.options = args.options.with_base(&value("--base")?),
+            "--tip" => args.options = args.options.with_tip(&value("--tip")?),
+            "--root" => {
+                let root = match value("--root")?.as_str() {
+                    "fixed" => RootJoint::Fixed,
+                    "free-flyer" => RootJoint::FreeFlyer,
+                    "planar" => RootJoint::Planar,
+                    other => {
+                        return Err(format!("--root `{other}`: use fixed, free-flyer or planar"));
+                    }
+                };
+                args.options = args.options.with_root_joint(root);
+            }
+            "--independent-mimic" => {
+                args.options = args.options.with_mimic(MimicJoints::Independent)
+            }
+            "--frame" => args.frame = Some(value("--frame")?),
             "--q" => {
                 let text = value("--q")?;
                 let q = text
@@ -62,12 +89,12 @@ fn parse_args() -> Result<Args, String> {
     Ok(args)
 }
 
-fn run(args: &Args) -> Result<(), Box<dyn std::error::Error>> {
-    let model = Arc::new(Model::from_urdf_file_with(
+fn run(args: &Args) -> Result<String, Box<dyn std::error::Error>> {
+    let model = Arc::new(Model::from_urdf_file_with_options(
         &args.urdf,
-        args.base.as_deref(),
-        args.tip.as_deref(),
+        &args.options,
     )?);
+    let mut text = String::new();
     let joints: Vec<serde_json::Value> = model
         .joints()
         .iter()
@@ -75,60 +102,124 @@ fn run(args: &Args) -> Result<(), Box<dyn std::error::Error>> {
             serde_json::json!({
                 "name": j.name, "type": format!("{:?}", j.kind).to_lowercase(),
                 "lower": finite_or_null(j.lower), "upper": finite_or_null(j.upper),
-                "velocity": finite_or_null(j.velocity),
+                "velocity": j.velocity,
+                "q": [j.q_range().start, j.q_range().end], "v": [j.v_range().start, j.v_range().end],
+                "mimic": j.mimic.map(|m| serde_json::json!({
+                    "leader": model.joints()[m.leader].name, "multiplier": m.multiplier, "offset": m.offset,
+                })),
             })
         })
         .collect();
-    let mut out = serde_json::json!({ "joints": joints });
+    let frames: Vec<&str> = model.frame_names().collect();
+    let warnings: Vec<String> = model.warnings().iter().map(|w| w.to_string()).collect();
+    let mut out = serde_json::json!({ "joints": joints, "frames": frames, "warnings": warnings });
 
+    let tip = match model.tip() {
+        Some(t) => model.frame_name(t)?.to_owned(),
+        None => "none (several leaves)".to_owned(),
+    };
     if !args.json {
-        println!(
-            "{}: {} joints, base `{}`, tip `{}`",
+        writeln!(
+            text,
+            "{}: nq {}, nv {}, {} joints, {} frames, base `{}`, tip `{}`",
             model.name(),
-            model.dof(),
+            model.nq(),
+            model.nv(),
+            model.joints().len(),
+            model.frame_count(),
             model.frame_name(model.base())?,
-            model.frame_name(model.tip())?
-        );
-        for j in model.joints() {
-            println!(
-                "  {:<12} {:<10} [{:>10.6}, {:>10.6}]  |v| <= {:.6}",
-                j.name,
-                format!("{:?}", j.kind).to_lowercase(),
-                j.lower,
-                j.upper,
-                j.velocity
-            );
+            tip
+        )?;
+        tree(&model, &mut text)?;
+        for w in &warnings {
+            writeln!(text, "warning: {w}")?;
         }
     }
 
     if let Some(q) = &args.q {
+        let frame = match (&args.frame, model.tip()) {
+            (Some(name), _) => model.frame_id(name)?,
+            (None, Some(tip)) => tip,
+            (None, None) => {
+                return Err("the model has several leaves: choose one with --frame".into());
+            }
+        };
         let mut state = KinematicState::new(model.clone());
         state.update(q)?;
-        let pose = state.frame_pose(model.tip())?.to_homogeneous();
-        let mut jac = Mat::zeros(6, model.dof());
-        state.frame_jacobian_into(model.tip(), JacobianFrame::WorldAligned, jac.as_mut())?;
+        let pose = state.frame_pose(frame)?.to_homogeneous();
+        let mut jac = Mat::zeros(6, model.nv());
+        state.frame_jacobian_into(frame, JacobianFrame::WorldAligned, jac.as_mut())?;
         let pose_rows: Vec<Vec<f64>> = (0..4)
             .map(|r| (0..4).map(|c| pose[(r, c)]).collect())
             .collect();
         let jac_rows: Vec<Vec<f64>> = (0..6)
-            .map(|r| (0..model.dof()).map(|c| jac[(r, c)]).collect())
+            .map(|r| (0..model.nv()).map(|c| jac[(r, c)]).collect())
             .collect();
         if args.json {
             out["pose"] = serde_json::json!(pose_rows);
             out["jacobian"] = serde_json::json!(jac_rows);
         } else {
-            println!("tip pose in the base frame:");
+            let name = model.frame_name(frame)?;
+            writeln!(text, "pose of `{name}` in the base frame:")?;
             for row in &pose_rows {
-                println!("  {}", fmt_row(row));
+                writeln!(text, "  {}", fmt_row(row))?;
             }
-            println!("tip Jacobian (base-aligned axes, linear rows first):");
+            writeln!(
+                text,
+                "Jacobian of `{name}` (base-aligned axes, linear rows first):"
+            )?;
             for row in &jac_rows {
-                println!("  {}", fmt_row(row));
+                writeln!(text, "  {}", fmt_row(row))?;
             }
         }
     }
     if args.json {
-        println!("{out}");
+        writeln!(text, "{out}")?;
+    }
+    Ok(text)
+}
+
+/// The frame tree, indented by depth, each frame with the joint above it.
+fn tree(model: &Model, text: &mut String) -> std::fmt::Result {
+    let mut depth = vec![0usize; model.frame_count()];
+    for (i, name) in model.frame_names().enumerate() {
+        let id = model.frame_id(name).expect("listed");
+        let parent = model.frame_parent(id).expect("valid");
+        depth[i] = parent.map_or(0, |p| depth[p.index()] + 1);
+        let joint = match model.frame_joint(id).expect("valid") {
+            None => String::new(),
+            Some(j) => {
+                let j = &model.joints()[j];
+                let kind = format!("{:?}", j.kind).to_lowercase();
+                let limits = if j.lower.is_finite() || j.upper.is_finite() {
+                    format!(" [{:.6}, {:.6}]", j.lower, j.upper)
+                } else {
+                    String::new()
+                };
+                let velocity = j
+                    .velocity
+                    .map(|v| format!(" |v| <= {v:.6}"))
+                    .unwrap_or_default();
+                let mimic = j
+                    .mimic
+                    .map(|m| {
+                        format!(
+                            " mimics `{}` x{} + {}",
+                            model.joints()[m.leader].name,
+                            m.multiplier,
+                            m.offset
+                        )
+                    })
+                    .unwrap_or_default();
+                format!(
+                    "  <- {} ({kind}, q {:?}, v {:?}){limits}{velocity}{mimic}",
+                    j.name,
+                    j.q_range(),
+                    j.v_range()
+                )
+            }
+        };
+        writeln!(text, "{}{name}{joint}", "  ".repeat(depth[i]))?;
     }
     Ok(())
 }
@@ -157,7 +248,15 @@ fn main() -> ExitCode {
         }
     };
     match run(&args) {
-        Ok(()) => ExitCode::SUCCESS,
+        Ok(text) => match std::io::stdout().lock().write_all(text.as_bytes()) {
+            // `| head` closed the pipe: nothing left to say.
+            Err(e) if e.kind() == std::io::ErrorKind::BrokenPipe => ExitCode::SUCCESS,
+            Err(e) => {
+                eprintln!("error: {e}");
+                ExitCode::FAILURE
+            }
+            Ok(()) => ExitCode::SUCCESS,
+        },
         Err(e) => {
             eprintln!("error: {e}");
             ExitCode::FAILURE

@@ -34,7 +34,10 @@ fn run(backend: BackendKind) {
             .unwrap(),
     );
     b.constraint(0, JointPositionLimit::from_model(&model).hard());
-    b.constraint(0, JointVelocityLimit::from_model(&model));
+    b.constraint(
+        0,
+        JointVelocityLimit::from_model(&model).expect("velocity limits"),
+    );
     let mut hqp = b
         .build(HqpSettings::default().with_backend(backend))
         .unwrap();

@@ -87,7 +87,10 @@ fn vs050_reach(
     );
     b.task(1, PostureTask::new(&q0).unwrap());
     b.constraint(0, JointPositionLimit::from_model(&model));
-    b.constraint(0, JointVelocityLimit::from_model(&model));
+    b.constraint(
+        0,
+        JointVelocityLimit::from_model(&model).expect("velocity limits"),
+    );
     let mut hqp = b.build(settings).unwrap();
     let mut state = KinematicState::new(model);
     state.update(&q0).unwrap();
@@ -151,7 +154,10 @@ fn a_start_outside_the_position_limits_moves_back_at_the_velocity_limit() {
                     limits
                 },
             );
-            b.constraint(0, JointVelocityLimit::from_model(&model));
+            b.constraint(
+                0,
+                JointVelocityLimit::from_model(&model).expect("velocity limits"),
+            );
             let mut hqp = b.build(settings).unwrap();
             let mut state = KinematicState::new(model.clone());
             state.update(&q0).unwrap();
@@ -186,7 +192,10 @@ fn a_hard_row_that_conflicts_with_the_velocity_box_gives_way() {
     for settings in all_settings() {
         let mut b = Hqp::builder(6);
         b.task(0, PostureTask::new(&[0.1; 6]).unwrap());
-        b.constraint(0, JointVelocityLimit::from_model(&model));
+        b.constraint(
+            0,
+            JointVelocityLimit::from_model(&model).expect("velocity limits"),
+        );
         // qdot_1 + qdot_2 >= 20 rad/s: beyond the box.
         let mut a = Mat::zeros(1, 6);
         a[(0, 0)] = 1.0;
@@ -240,7 +249,10 @@ fn random_hierarchy(
         b.task(k, task);
     }
     b.constraint(0, JointPositionLimit::from_model(&model));
-    b.constraint(0, JointVelocityLimit::from_model(&model));
+    b.constraint(
+        0,
+        JointVelocityLimit::from_model(&model).expect("velocity limits"),
+    );
     let reach = 10f64.powf(rng.range(-1.0, 3.0));
     let a = common::random_matrix(&mut rng, 1, n);
     let row = (0..n).map(|j| a[(0, j)]).collect();
@@ -334,7 +346,7 @@ proptest! {
         let n = 7;
         let dt = 0.01;
         let model = Arc::new(common::serial_chain(n));
-        let tip = model.tip();
+        let tip = model.tip().expect("a chain");
         let (lower, upper) = (model.lower_limits(), model.upper_limits());
         let mut rng = Lcg(seed);
         let direction = Vector3::new(rng.range(-1.0, 1.0), rng.range(-1.0, 1.0), rng.range(-1.0, 1.0));
@@ -343,7 +355,7 @@ proptest! {
         b.task(0, FramePositionTask::new(tip, target).unwrap().with_gain(10.0).unwrap());
         b.task(1, PostureTask::new(&[0.0; 7]).unwrap());
         b.constraint(0, JointPositionLimit::from_model(&model));
-        b.constraint(0, JointVelocityLimit::from_model(&model));
+        b.constraint(0, JointVelocityLimit::from_model(&model).expect("velocity limits"));
         let mut hqp = b.build(backend(clarabel, true)).unwrap();
         let mut q: Vec<f64> = (0..n).map(|_| rng.range(-2.4, 2.4)).collect();
         if outside {

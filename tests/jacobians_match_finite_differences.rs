@@ -103,5 +103,5 @@ fn random_chain_has_the_joint_kinds_it_was_built_with() {
     );
     // base, 7 joint links, 3 fixed links in between, tool
     assert_eq!(model.frame_count(), 1 + 7 + 3 + 1);
-    assert_eq!(model.frame_name(model.tip()).unwrap(), "tool");
+    assert_eq!(model.frame_name(model.tip().unwrap()).unwrap(), "tool");
 }

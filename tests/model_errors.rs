@@ -29,7 +29,14 @@ fn malformed_xml_is_a_parse_error() {
         err("<robot name='x'><link name="),
         ModelError::Parse { .. }
     ));
-    assert!(matches!(err("not xml at all"), ModelError::Parse { .. }));
+    assert!(matches!(
+        err("<robot name='x'><link name='a'></robot>"),
+        ModelError::Parse { line: Some(1), .. }
+    ));
+    assert!(matches!(
+        err("not xml at all"),
+        ModelError::NoRobotElement { .. }
+    ));
 }
 
 #[test]
@@ -80,19 +87,15 @@ fn inverted_limits_are_invalid() {
 }
 
 #[test]
-fn zero_axis_is_invalid() {
-    let xml = two_joint(
-        r#"<joint name="j2" type="revolute"><parent link="a"/><child link="b"/><axis xyz="0 0 0"/><limit lower="-1" upper="1" velocity="1" effort="1"/></joint>"#,
-    );
-    assert!(matches!(err(&xml), ModelError::InvalidAxis { .. }));
-}
-
-#[test]
-fn non_finite_axis_is_invalid() {
+fn non_finite_axis_is_an_invalid_element() {
     let xml = two_joint(
         r#"<joint name="j2" type="revolute"><parent link="a"/><child link="b"/><axis xyz="0 NaN 1"/><limit lower="-1" upper="1" velocity="1" effort="1"/></joint>"#,
     );
-    assert!(matches!(err(&xml), ModelError::InvalidAxis { .. }));
+    let e = err(&xml);
+    assert!(
+        matches!(&e, ModelError::InvalidElement { element, line: Some(5), .. } if element == "<axis> of joint `j2`"),
+        "{e:?}"
+    );
 }
 
 #[test]
@@ -100,34 +103,44 @@ fn non_finite_origin_is_rejected() {
     let xml = two_joint(
         r#"<joint name="j2" type="revolute"><parent link="a"/><child link="b"/><origin xyz="0 inf 0"/><axis xyz="0 1 0"/><limit lower="-1" upper="1" velocity="1" effort="1"/></joint>"#,
     );
-    assert!(matches!(err(&xml), ModelError::NonFinite { .. }));
+    let e = err(&xml);
+    assert!(
+        matches!(&e, ModelError::InvalidElement { element, .. } if element == "<origin> of joint `j2`"),
+        "{e:?}"
+    );
+    assert!(e.to_string().contains("`inf` is not finite"), "{e}");
 }
 
 #[test]
-fn floating_joint_is_unsupported() {
+fn spherical_joint_is_unsupported() {
     let xml = two_joint(
-        r#"<joint name="j2" type="floating"><parent link="a"/><child link="b"/></joint>"#,
+        r#"<joint name="j2" type="spherical"><parent link="a"/><child link="b"/></joint>"#,
     );
     assert!(matches!(
         err(&xml),
         ModelError::UnsupportedJoint {
-            kind: "floating",
+            kind: "spherical",
             ..
         }
     ));
 }
 
 #[test]
-fn tree_without_tip_is_ambiguous() {
+fn a_tree_loads_whole_and_a_tip_selects_a_chain() {
     let xml = two_joint(
         r#"<link name="c"/>
-        <joint name="j2" type="fixed"><parent link="a"/><child link="b"/></joint>
-        <joint name="j3" type="fixed"><parent link="a"/><child link="c"/></joint>"#,
+        <joint name="j2" type="prismatic"><parent link="a"/><child link="b"/><limit lower="0" upper="1" velocity="1"/></joint>
+        <joint name="j3" type="revolute"><parent link="a"/><child link="c"/><limit lower="0" upper="1" velocity="1"/></joint>"#,
     );
-    assert!(matches!(err(&xml), ModelError::AmbiguousTip { .. }));
-    // ... and choosing the tip resolves it, with the other leaf kept as a frame.
+    let tree = Model::from_urdf_str(&xml).unwrap();
+    assert_eq!(tree.nv(), 3);
+    assert_eq!(tree.tip(), None, "two leaves: no single tip");
+    // Choosing the tip keeps the chain to it; the other branch's movable
+    // joint and its link are left out.
     let model = Model::from_urdf_str_with(&xml, None, Some("b")).unwrap();
-    assert!(model.frame_id("c").is_ok());
+    assert_eq!(model.joint_names().collect::<Vec<_>>(), ["j1", "j2"]);
+    assert!(model.frame_id("c").is_err());
+    assert_eq!(model.frame_name(model.tip().unwrap()).unwrap(), "b");
 }
 
 #[test]
@@ -204,6 +217,6 @@ fn model_exposes_names_and_limits_in_order() {
         3.926990817 * 1.6,
         epsilon = 1e-9
     );
-    assert_eq!(model.frame_name(model.tip()).unwrap(), "flange");
+    assert_eq!(model.frame_name(model.tip().unwrap()).unwrap(), "flange");
     assert_eq!(model.frame_name(model.base()).unwrap(), "world");
 }

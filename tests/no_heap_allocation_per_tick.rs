@@ -104,7 +104,10 @@ fn count_hierarchy_ticks(settings: hqp::solver::HqpSettings) -> usize {
     );
     b.task(2, PostureTask::new(&q0).unwrap());
     b.constraint(0, JointPositionLimit::from_model(&model));
-    b.constraint(0, JointVelocityLimit::from_model(&model));
+    b.constraint(
+        0,
+        JointVelocityLimit::from_model(&model).expect("velocity limits"),
+    );
     b.constraint(1, JointAccelerationLimit::new(&[50.0; 6]).unwrap());
     let mut hqp = b.build(settings).unwrap();
     let mut state = KinematicState::new(model.clone());
@@ -207,7 +210,7 @@ fn hostile_ticks_do_not_allocate() {
         let mut b = Hqp::builder(n);
         b.task(
             0,
-            FramePositionTask::new(model.tip(), target)
+            FramePositionTask::new(model.tip().expect("a chain"), target)
                 .unwrap()
                 .with_gain(10.0)
                 .unwrap(),
@@ -218,7 +221,10 @@ fn hostile_ticks_do_not_allocate() {
         b.task(2, nan);
         b.task(3, PostureTask::new(&[0.1; 7]).unwrap());
         b.constraint(0, JointPositionLimit::from_model(&model));
-        b.constraint(0, JointVelocityLimit::from_model(&model));
+        b.constraint(
+            0,
+            JointVelocityLimit::from_model(&model).expect("velocity limits"),
+        );
         let settings = HqpSettings::default().with_active_set_shortcut(shortcut);
         let mut hqp = b.build(settings).unwrap();
         let mut q = vec![0.3, -1.0, 2.0, 0.5, -2.0, 1.0, 0.2];

@@ -119,7 +119,10 @@ fn closed_loop(
         b.task(k, task.with_gain(1.5).unwrap());
     }
     b.constraint(0, JointPositionLimit::from_model(&model));
-    b.constraint(0, JointVelocityLimit::from_model(&model));
+    b.constraint(
+        0,
+        JointVelocityLimit::from_model(&model).expect("velocity limits"),
+    );
     let mut hqp = b.build(HqpSettings::default()).unwrap();
     let mut state = KinematicState::new(model.clone());
     let mut q = Q0.to_vec();

@@ -385,7 +385,10 @@ impl Trial {
                     )?,
                 );
                 b.constraint(0, JointPositionLimit::from_model(model).soft(1.0)?);
-                b.constraint(0, JointVelocityLimit::from_model(model));
+                b.constraint(
+                    0,
+                    JointVelocityLimit::from_model(model).expect("velocity limits"),
+                );
                 let image = b.task(1, image_task);
                 let posture_gain = scenario
                     .formulations

@@ -2,7 +2,7 @@
 #![allow(clippy::needless_range_loop)]
 
 use super::{Constraint, ConstraintContext, ConstraintKind, ConstraintRows, JointBounds};
-use crate::model::Model;
+use crate::model::{Model, ModelError};
 use crate::tasks::TaskError;
 
 /// Joint position limits as velocity bounds (seed paper eq. 8):
@@ -19,11 +19,15 @@ use crate::tasks::TaskError;
 /// level reports [`Recovering`](crate::solver::LevelStatus::Recovering).
 /// [`JointPositionLimit::soft`] gives the seed paper's slack limits
 /// (`1/2 ||w||^2`, eq. 8 and 17), which a task may push past the limit at a
-/// quadratic cost. Continuous joints give infinite bounds.
+/// quadratic cost. Continuous joints give infinite bounds, and so do the
+/// entries of a free-flyer or planar base (one row per entry of `v`).
 #[derive(Debug, Clone)]
 pub struct JointPositionLimit {
     lower: Vec<f64>,
     upper: Vec<f64>,
+    /// The entry of `q` that each entry of `v` moves one to one.
+    q_index: Vec<Option<usize>>,
+    nq: usize,
     kind: ConstraintKind,
 }
 
@@ -33,6 +37,8 @@ impl JointPositionLimit {
         Self {
             lower: model.lower_limits(),
             upper: model.upper_limits(),
+            q_index: model.q_index_of_v(),
+            nq: model.nq(),
             kind: ConstraintKind::Hard,
         }
     }
@@ -69,12 +75,14 @@ impl Constraint for JointPositionLimit {
         mut rows: ConstraintRows<'_>,
     ) -> Result<(), TaskError> {
         let q = context.state.q();
-        check_len(q.len(), self.lower.len())?;
-        write_box(&mut rows, |i| {
-            (
-                (self.lower[i] - q[i]) / context.dt,
-                (self.upper[i] - q[i]) / context.dt,
-            )
+        check_len(context.state.dof(), self.lower.len())?;
+        check_len(q.len(), self.nq)?;
+        write_box(&mut rows, |i| match self.q_index[i] {
+            Some(k) => (
+                (self.lower[i] - q[k]) / context.dt,
+                (self.upper[i] - q[k]) / context.dt,
+            ),
+            None => (f64::NEG_INFINITY, f64::INFINITY),
         });
         Ok(())
     }
@@ -92,7 +100,9 @@ impl Constraint for JointPositionLimit {
     }
 }
 
-/// Joint velocity limits, a hard box: `-v_max <= qdot <= v_max` \[rad/s\].
+/// Joint velocity limits, a hard box: `-v_max <= v <= v_max` \[rad/s\] or
+/// \[m/s\], one row per entry of `v`. The entries of a free-flyer or planar
+/// base are unbounded (+inf): a base velocity limit is a constraint of its own.
 #[derive(Debug, Clone)]
 pub struct JointVelocityLimit {
     max: Vec<f64>,
@@ -100,26 +110,57 @@ pub struct JointVelocityLimit {
 
 impl JointVelocityLimit {
     /// The model's velocity limits.
-    pub fn from_model(model: &Model) -> Self {
-        Self {
-            max: model.velocity_limits(),
+    ///
+    /// # Errors
+    /// [`ModelError::MissingVelocityLimits`] naming the joints whose URDF
+    /// gives no (or a zero) velocity limit; give them with
+    /// [`JointVelocityLimit::new`].
+    pub fn from_model(model: &Model) -> Result<Self, ModelError> {
+        let missing: Vec<&str> = model
+            .joints()
+            .iter()
+            .filter(|j| j.mimic.is_none() && j.kind.dimensions() == (1, 1) && j.velocity.is_none())
+            .map(|j| j.name.as_str())
+            .collect();
+        if !missing.is_empty() {
+            return Err(ModelError::MissingVelocityLimits {
+                joints: missing.join(", "),
+            });
         }
+        Ok(Self {
+            max: model.velocity_limits(),
+        })
     }
 
-    /// The model's velocity limits scaled by `fraction` (0, 1].
+    /// Velocity limits given explicitly, one per entry of `v` \[rad/s\] or
+    /// \[m/s\]; `+inf` leaves an entry unbounded.
+    ///
+    /// # Errors
+    /// [`TaskError::InvalidParameter`] for an empty slice or an entry that is
+    /// NaN or not > 0.
+    pub fn new(max: &[f64]) -> Result<Self, TaskError> {
+        if max.is_empty() || !max.iter().all(|v| *v > 0.0) {
+            return Err(TaskError::InvalidParameter {
+                name: "velocity limit",
+                reason: "needs one entry per velocity, each > 0 (+inf for none)",
+            });
+        }
+        Ok(Self { max: max.to_vec() })
+    }
+
+    /// These limits scaled by `fraction` in (0, 1].
     ///
     /// # Errors
     /// [`TaskError::InvalidParameter`] outside (0, 1].
-    pub fn scaled(model: &Model, fraction: f64) -> Result<Self, TaskError> {
+    pub fn scaled(mut self, fraction: f64) -> Result<Self, TaskError> {
         if !(fraction > 0.0 && fraction <= 1.0) {
             return Err(TaskError::InvalidParameter {
                 name: "velocity limit fraction",
                 reason: "must be in (0, 1]",
             });
         }
-        let mut limit = Self::from_model(model);
-        limit.max.iter_mut().for_each(|v| *v *= fraction);
-        Ok(limit)
+        self.max.iter_mut().for_each(|v| *v *= fraction);
+        Ok(self)
     }
 
     /// The velocity limits \[rad/s\] or \[m/s\].

@@ -18,13 +18,70 @@ pub enum ModelError {
         #[source]
         source: std::io::Error,
     },
-    /// The text is not well-formed URDF XML.
-    #[error("malformed URDF: {message}")]
+    /// The text is not well-formed XML.
+    #[error("malformed URDF{}: {message}", line_suffix(*line))]
     Parse {
+        /// Line of the error (1-based), where the XML parser knows it.
+        line: Option<usize>,
         /// The parser's message.
         message: String,
     },
-    /// A link name given as base or tip does not exist.
+    /// An element with a missing attribute or a bad value (a number that does
+    /// not parse or is not finite, a vector of the wrong length, an unknown
+    /// joint type, ...).
+    #[error("{element}{}: {reason}", line_suffix(*line))]
+    InvalidElement {
+        /// The element, e.g. "<origin> of joint `j1`".
+        element: String,
+        /// Its line (1-based), when read from text.
+        line: Option<usize>,
+        /// What is wrong.
+        reason: String,
+    },
+    /// Elements nested deeper than the reader accepts.
+    #[error("URDF nesting deeper than {max} elements at line {line}")]
+    TooDeep {
+        /// Line of the first element too deep.
+        line: usize,
+        /// The limit.
+        max: usize,
+    },
+    /// A URDF text longer than the reader accepts.
+    #[error("URDF of {bytes} bytes is larger than the {max} bytes accepted")]
+    TooLarge {
+        /// Size given \[bytes\].
+        bytes: usize,
+        /// The limit \[bytes\].
+        max: usize,
+    },
+    /// The root element is not `<robot>` (or there is none).
+    #[error("no <robot> element (the root element is `{found}`)")]
+    NoRobotElement {
+        /// The root element's name (empty if the text has none).
+        found: String,
+    },
+    /// A `version` other than 1.0, 1.1 or 1.2.
+    #[error("URDF version `{version}` is not supported (1.0, 1.1 and 1.2 are)")]
+    UnsupportedVersion {
+        /// The version as written.
+        version: String,
+    },
+    /// A `<robot>` without links.
+    #[error("the URDF has no links")]
+    EmptyRobot,
+    /// Two links or two joints with the same name.
+    #[error("duplicate {kind} name `{name}`{} (first{})", line_suffix(*line), line_suffix(*first_line))]
+    DuplicateName {
+        /// "link" or "joint".
+        kind: &'static str,
+        /// The name.
+        name: String,
+        /// Line of the second element.
+        line: Option<usize>,
+        /// Line of the first.
+        first_line: Option<usize>,
+    },
+    /// A link name that does not exist (as base, tip, or named by a joint).
     #[error("no link `{name}`; links are: {available}")]
     UnknownLink {
         /// The name that was asked for.
@@ -32,11 +89,13 @@ pub enum ModelError {
         /// The links of the URDF, comma separated.
         available: String,
     },
-    /// No tip was given and the URDF has more than one leaf link.
-    #[error("the URDF is a tree with several leaves ({leaves}); choose a tip link")]
-    AmbiguousTip {
-        /// The leaf links, comma separated.
-        leaves: String,
+    /// A joint name that does not exist.
+    #[error("no joint `{name}`; joints are: {available}")]
+    UnknownJoint {
+        /// The name that was asked for.
+        name: String,
+        /// The joints of the model, comma separated.
+        available: String,
     },
     /// The base link is not an ancestor of the tip link.
     #[error("no kinematic path from base `{base}` to tip `{tip}`")]
@@ -46,25 +105,22 @@ pub enum ModelError {
         /// Tip link.
         tip: String,
     },
-    /// The URDF has no root link or has a cycle.
+    /// The links do not form one tree (several roots, a cycle, a link with two
+    /// parents).
     #[error("the URDF is not a tree: {reason}")]
     NotATree {
         /// What is wrong.
         reason: String,
     },
-    /// A revolute or prismatic joint has no usable `<limit>` (urdf-rs reads a
-    /// missing element as lower = upper = velocity = 0).
-    #[error(
-        "joint `{joint}` has no <limit> (or limits 0/0/0); revolute and prismatic joints need lower, upper and velocity"
-    )]
+    /// A revolute or prismatic joint without `<limit>` (urdfdom refuses it
+    /// too).
+    #[error("joint `{joint}` has no <limit>; revolute and prismatic joints need one")]
     MissingLimits {
         /// Joint name.
         joint: String,
     },
-    /// A joint's limits are inconsistent (lower > upper, or velocity <= 0).
-    #[error(
-        "joint `{joint}` has invalid limits: lower {lower}, upper {upper}, velocity {velocity}"
-    )]
+    /// A joint whose lower limit is above its upper limit.
+    #[error("joint `{joint}` has lower limit {lower} above upper limit {upper}")]
     InvalidLimits {
         /// Joint name.
         joint: String,
@@ -72,24 +128,31 @@ pub enum ModelError {
         lower: f64,
         /// Upper position limit.
         upper: f64,
-        /// Velocity limit.
-        velocity: f64,
     },
-    /// A joint axis is zero or not finite.
-    #[error("joint `{joint}` has a zero or non-finite axis {axis:?}")]
-    InvalidAxis {
-        /// Joint name.
-        joint: String,
-        /// The axis as written.
-        axis: [f64; 3],
+    /// Joints whose velocity limit the URDF does not give, asked for by a
+    /// constraint built from the model.
+    #[error("no velocity limit for joints {joints}; give the values explicitly")]
+    MissingVelocityLimits {
+        /// The joints, comma separated.
+        joints: String,
     },
-    /// A joint type on the chain that this crate does not model.
-    #[error("joint `{joint}` is of type {kind}, which is not supported on a chain")]
+    /// A joint type that this crate does not model.
+    #[error("joint `{joint}` is of type {kind}, which is not supported")]
     UnsupportedJoint {
         /// Joint name.
         joint: String,
         /// The URDF type.
         kind: &'static str,
+    },
+    /// A mimic relation that cannot be followed.
+    #[error("joint `{joint}` mimics `{leader}`: {reason}")]
+    Mimic {
+        /// The follower.
+        joint: String,
+        /// The leader named.
+        leader: String,
+        /// What is wrong.
+        reason: String,
     },
     /// A non-finite number in the model description.
     #[error("non-finite number in {context}")]
@@ -120,12 +183,18 @@ pub enum ModelError {
         count: usize,
     },
     /// A joint vector of the wrong length.
-    #[error("joint vector has length {actual}, the model has {expected} joints")]
+    #[error("vector has length {actual}, the model needs {expected}")]
     WrongLength {
         /// dof of the model.
         expected: usize,
         /// Length given.
         actual: usize,
+    },
+    /// A free-flyer quaternion in `q` whose norm is not 1 (within 1e-6).
+    #[error("configuration entries {index}..{} are not a unit quaternion", index + 4)]
+    NonUnitQuaternion {
+        /// Index of the quaternion's first entry in `q`.
+        index: usize,
     },
     /// A non-finite entry in a joint vector.
     #[error("joint vector entry {index} is not finite")]
@@ -145,4 +214,8 @@ pub enum ModelError {
         /// Columns given.
         cols: usize,
     },
+}
+
+fn line_suffix(line: Option<usize>) -> String {
+    line.map(|l| format!(" at line {l}")).unwrap_or_default()
 }

@@ -1,65 +1,146 @@
 //! Robot model from URDF and its kinematic state.
 //!
-//! A [`Model`] is the immutable description of one serial chain: the movable
-//! joints in order (their names, axes and limits) and every frame rigidly
-//! attached to a link of the chain (URDF links, links hanging off the chain
-//! through fixed joints, and tool frames attached in code with
-//! [`Model::attach_frame`]). A [`KinematicState`] holds the frame poses for one
-//! joint configuration: [`KinematicState::update`] computes all of them in one
-//! pass, after which poses and Jacobians are read without allocating.
+//! A [`Model`] is the immutable description of a kinematic tree: every
+//! movable joint (names, axes, limits, mimic relations) and every frame
+//! rigidly attached to a body (URDF links, and tool frames attached in code
+//! with [`Model::attach_frame`]). A [`KinematicState`] holds the frame poses
+//! for one configuration: [`KinematicState::update`] computes all of them in
+//! one pass, after which poses and Jacobians are read without allocating.
+//!
+//! # Joint order, `q` and `v`
+//!
+//! * Joints are numbered **depth first from the root, siblings in byte-wise
+//!   order of their joint names**: Pinocchio's order (it inherits urdfdom's
+//!   name-sorted children), so `q` and `v` line up with Pinocchio's.
+//! * The configuration `q` has [`Model::nq`] entries and the velocity `v`
+//!   has [`Model::nv`] entries; [`Joint::q_range`] and [`Joint::v_range`]
+//!   give each joint's entries. Revolute, continuous and prismatic joints
+//!   have one of each (a continuous joint's `q` is its angle \[rad\], not
+//!   Pinocchio's cos/sin pair). A free-flyer root has 7 and 6, a planar root 3
+//!   and 3 (see [`RootJoint`]). A mimic follower has none.
+//! * Every Jacobian, task and solver works in `v` coordinates (`nv`
+//!   columns); [`Model::integrate`] turns a velocity into the next `q`.
 //!
 //! # Frames and conventions
 //!
-//! * Every pose is expressed in the chain's **base frame** (the `base` link
-//!   chosen at load time; by default the URDF's root link), written
-//!   `base_from_frame`: it maps coordinates in the frame to coordinates in the
-//!   base frame.
-//! * A URDF joint places its child link at `parent * origin * motion(q)`, with
-//!   `motion` a rotation by `q` \[rad\] about `axis` (revolute, continuous) or a
-//!   translation by `q` \[m\] along `axis` (prismatic). Fixed joints are folded
-//!   into constant transforms.
-//! * Jacobians are 6 x dof with the **linear rows first** (rows 0..3 the
+//! * Every pose is expressed in the model's **base frame** ([`Model::base`]:
+//!   the root link for a fixed base, the `universe` frame under a floating
+//!   root joint), written `base_from_frame`.
+//! * A URDF joint places its child link at `parent * origin * motion(q)`.
+//!   Fixed joints are folded into constant transforms.
+//! * Jacobians are 6 x nv with the **linear rows first** (rows 0..3 the
 //!   velocity of the reference point \[m/s\], rows 3..6 the angular velocity
-//!   \[rad/s\], per unit joint velocity). [`JacobianFrame::WorldAligned`]
-//!   expresses both in base-frame axes; [`JacobianFrame::Local`] expresses
-//!   both in the frame's own axes. The reference point is the frame origin.
+//!   \[rad/s\], per unit of `v`). [`JacobianFrame::WorldAligned`] expresses
+//!   both in base-frame axes; [`JacobianFrame::Local`] in the frame's own
+//!   axes. The reference point is the frame origin. Columns of joints that do
+//!   not move the frame are exactly zero.
 
 mod error;
+mod group;
+mod lie;
 mod state;
 mod urdf;
+mod warning;
 
 pub use error::ModelError;
-pub use state::{JacobianFrame, KinematicState};
+pub use state::{JacobianFrame, KinematicState, RelativeAxes};
+pub use urdf::{MimicJoints, RootJoint, UrdfOptions};
+pub use warning::ModelWarning;
 
-use nalgebra::{Isometry3, Unit, Vector3};
+use std::ops::Range;
 
-/// Kind of a movable joint.
+use nalgebra::{Isometry3, Vector3};
+
+/// Kind of a joint.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[non_exhaustive]
 pub enum JointKind {
-    /// Rotation about the axis, with position limits \[rad\].
+    /// Rotation about the axis \[rad\], with position limits.
     Revolute,
-    /// Rotation about the axis without position limits \[rad\].
+    /// Rotation about the axis \[rad\] without position limits.
     Continuous,
     /// Translation along the axis \[m\].
     Prismatic,
+    /// Free motion (URDF `floating`, or the [`RootJoint::FreeFlyer`] root):
+    /// `q = [x y z qx qy qz qw]`, `v` the child's body twist `[v; w]`.
+    FreeFlyer,
+    /// Motion in the joint frame's x-y plane (URDF `planar`, whose axis
+    /// Pinocchio ignores too, or the [`RootJoint::Planar`] root):
+    /// `q = [x y theta]`, `v = [vx vy wz]` in the child frame.
+    Planar,
 }
 
-/// One movable joint of the chain.
+impl JointKind {
+    /// Entries of `q` and of `v` of an independent joint of this kind.
+    pub fn dimensions(self) -> (usize, usize) {
+        match self {
+            Self::Revolute | Self::Continuous | Self::Prismatic => (1, 1),
+            Self::FreeFlyer => (7, 6),
+            Self::Planar => (3, 3),
+        }
+    }
+}
+
+/// A mimic relation: the follower's value is `multiplier * q_leader + offset`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Mimic {
+    /// Index of the leader in [`Model::joints`].
+    pub leader: usize,
+    /// Multiplier \[-\].
+    pub multiplier: f64,
+    /// Offset \[rad\] or \[m\].
+    pub offset: f64,
+}
+
+/// One joint of the model.
 #[derive(Debug, Clone, PartialEq)]
+#[non_exhaustive]
 pub struct Joint {
-    /// Joint name as in the URDF.
+    /// Joint name as in the URDF (`root_joint` for a root joint).
     pub name: String,
-    /// Revolute, continuous or prismatic.
+    /// The joint's kind.
     pub kind: JointKind,
-    /// Unit axis in the joint frame (the child link frame).
-    pub axis: Unit<Vector3<f64>>,
-    /// Lower position limit \[rad\] or \[m\]; `-inf` for continuous joints.
+    /// Unit axis in the joint frame (the child link frame), or zero for a
+    /// joint whose URDF axis is zero ([`ModelWarning::ZeroAxis`]); unused by
+    /// free-flyer and planar joints.
+    pub axis: Vector3<f64>,
+    /// Lower position limit \[rad\] or \[m\]; `-inf` where there is none
+    /// (continuous, free-flyer, planar).
     pub lower: f64,
-    /// Upper position limit \[rad\] or \[m\]; `+inf` for continuous joints.
+    /// Upper position limit \[rad\] or \[m\]; `+inf` where there is none.
     pub upper: f64,
-    /// Velocity limit (absolute value) \[rad/s\] or \[m/s\]; `+inf` when the URDF
-    /// gives none for a continuous joint.
-    pub velocity: f64,
+    /// Velocity limit (absolute value) \[rad/s\] or \[m/s\]; `None` when the
+    /// URDF gives none (or 0) and for free-flyer and planar joints.
+    pub velocity: Option<f64>,
+    /// `Some` for a mimic follower (no entries of its own in `q` and `v`).
+    pub mimic: Option<Mimic>,
+    pub(crate) q_start: usize,
+    pub(crate) v_start: usize,
+}
+
+impl Joint {
+    /// This joint's entries of the configuration vector (empty for a mimic
+    /// follower).
+    pub fn q_range(&self) -> Range<usize> {
+        let (nq, _) = self.dimensions();
+        self.q_start..self.q_start + nq
+    }
+
+    /// This joint's entries of the velocity vector (empty for a mimic
+    /// follower).
+    pub fn v_range(&self) -> Range<usize> {
+        let (_, nv) = self.dimensions();
+        self.v_start..self.v_start + nv
+    }
+
+    /// `(nq, nv)` of this joint: (0, 0) for a mimic follower.
+    pub fn dimensions(&self) -> (usize, usize) {
+        if self.mimic.is_some() {
+            (0, 0)
+        } else {
+            self.kind.dimensions()
+        }
+    }
 }
 
 /// Index of a frame in a [`Model`]. Obtained from [`Model::frame_id`],
@@ -74,34 +155,41 @@ impl FrameId {
     }
 }
 
-/// One frame of the model: a link frame or an attached tool frame.
+/// One frame of the model: a link frame or an attached frame.
 #[derive(Debug, Clone, PartialEq)]
 pub(crate) struct Frame {
     pub(crate) name: String,
-    /// Parent frame; `None` only for the base frame.
+    /// Parent frame; `None` only for the base frame. Parents precede their
+    /// children in the frame list.
     pub(crate) parent: Option<usize>,
     /// `parent_from_frame` before the joint motion.
     pub(crate) origin: Isometry3<f64>,
-    /// The movable joint between parent and this frame, if any.
+    /// The joint between parent and this frame, if any.
     pub(crate) joint: Option<usize>,
-    /// Number of movable joints between the base and this frame: the
-    /// Jacobian columns `0..joints_before` may be non-zero.
-    pub(crate) joints_before: usize,
+    /// Number of frames above this one (0 for the base).
+    pub(crate) depth: usize,
+    /// A URDF link (not an attached frame or the universe).
+    pub(crate) is_link: bool,
 }
 
-/// An immutable serial-chain robot model.
+/// An immutable kinematic-tree robot model.
 ///
-/// Build it from URDF with [`Model::from_urdf_file`] or
-/// [`Model::from_urdf_str`], attach tool frames with [`Model::attach_frame`],
-/// then create a [`KinematicState`] with [`KinematicState::new`].
+/// Build it from URDF with [`Model::from_urdf_file`] (the whole tree),
+/// [`Model::from_urdf_file_with`] (a chain) or
+/// [`Model::from_urdf_file_with_options`] (a floating base, mimic joints),
+/// restrict it with [`Model::joint_group`], attach tool frames with
+/// [`Model::attach_frame`], then create a [`KinematicState`].
 #[derive(Debug, Clone, PartialEq)]
 pub struct Model {
     pub(crate) name: String,
     pub(crate) joints: Vec<Joint>,
     pub(crate) frames: Vec<Frame>,
-    pub(crate) tip: usize,
-    /// `frames[joint_frame\[j\]]` is the child frame of joint `j`.
+    /// `frames[joint_frame[j]]` is the child frame of joint `j`.
     pub(crate) joint_frame: Vec<usize>,
+    pub(crate) nq: usize,
+    pub(crate) nv: usize,
+    pub(crate) tip: Option<usize>,
+    pub(crate) warnings: Vec<ModelWarning>,
 }
 
 impl Model {
@@ -110,35 +198,112 @@ impl Model {
         &self.name
     }
 
-    /// Number of movable joints (degrees of freedom).
-    pub fn dof(&self) -> usize {
-        self.joints.len()
+    /// Number of configuration entries (`q`).
+    pub fn nq(&self) -> usize {
+        self.nq
     }
 
-    /// The movable joints in chain order (base to tip): the order of every
-    /// joint vector in this crate.
+    /// Number of velocity entries (`v`): the degrees of freedom, the columns
+    /// of every Jacobian and the solver's unknowns.
+    pub fn nv(&self) -> usize {
+        self.nv
+    }
+
+    /// The degrees of freedom, [`Model::nv`].
+    pub fn dof(&self) -> usize {
+        self.nv
+    }
+
+    /// The joints in model order (depth first, siblings by name), mimic
+    /// followers and root joint included.
     pub fn joints(&self) -> &[Joint] {
         &self.joints
     }
 
-    /// Joint names in chain order.
+    /// Looks a joint up by name.
+    ///
+    /// # Errors
+    /// [`ModelError::UnknownJoint`] (listing the joints that exist).
+    pub fn joint(&self, name: &str) -> Result<&Joint, ModelError> {
+        self.joints
+            .iter()
+            .find(|j| j.name == name)
+            .ok_or_else(|| ModelError::UnknownJoint {
+                name: name.to_owned(),
+                available: list(self.joints.iter().map(|j| j.name.as_str())),
+            })
+    }
+
+    /// Names of the joints that own entries of `v`, in `v` order (a
+    /// free-flyer root appears once for its 6 entries).
     pub fn joint_names(&self) -> impl Iterator<Item = &str> {
-        self.joints.iter().map(|j| j.name.as_str())
+        self.joints
+            .iter()
+            .filter(|j| j.mimic.is_none())
+            .map(|j| j.name.as_str())
     }
 
-    /// Lower position limits in chain order \[rad\] or \[m\].
+    /// Lower position limit of each entry of `v` \[rad\] or \[m\] (`-inf`
+    /// for free-flyer, planar and continuous entries).
     pub fn lower_limits(&self) -> Vec<f64> {
-        self.joints.iter().map(|j| j.lower).collect()
+        self.per_velocity(|j| j.lower)
     }
 
-    /// Upper position limits in chain order \[rad\] or \[m\].
+    /// Upper position limit of each entry of `v` \[rad\] or \[m\].
     pub fn upper_limits(&self) -> Vec<f64> {
-        self.joints.iter().map(|j| j.upper).collect()
+        self.per_velocity(|j| j.upper)
     }
 
-    /// Velocity limits in chain order \[rad/s\] or \[m/s\].
+    /// Velocity limit of each entry of `v` \[rad/s\] or \[m/s\], `+inf`
+    /// where none is given (see [`Joint::velocity`]).
     pub fn velocity_limits(&self) -> Vec<f64> {
-        self.joints.iter().map(|j| j.velocity).collect()
+        self.per_velocity(|j| j.velocity.unwrap_or(f64::INFINITY))
+    }
+
+    /// For each entry of `v`, the entry of `q` it moves one to one, or `None`
+    /// (free-flyer and planar entries).
+    pub fn q_index_of_v(&self) -> Vec<Option<usize>> {
+        let mut out = vec![None; self.nv];
+        for j in self.joints.iter().filter(|j| j.mimic.is_none()) {
+            if j.kind.dimensions() == (1, 1) {
+                out[j.v_start] = Some(j.q_start);
+            }
+        }
+        out
+    }
+
+    fn per_velocity(&self, value: impl Fn(&Joint) -> f64) -> Vec<f64> {
+        let mut out = vec![0.0; self.nv];
+        for j in self.joints.iter().filter(|j| j.mimic.is_none()) {
+            for i in j.v_range() {
+                out[i] = if j.kind.dimensions() == (1, 1) {
+                    value(j)
+                } else if value(j) < 0.0 {
+                    f64::NEG_INFINITY
+                } else {
+                    f64::INFINITY
+                };
+            }
+        }
+        out
+    }
+
+    /// The neutral configuration: zero for one-entry joints, the identity
+    /// pose for free-flyer (`qw = 1`) and planar joints.
+    pub fn neutral(&self) -> Vec<f64> {
+        let mut q = vec![0.0; self.nq];
+        for j in &self.joints {
+            if j.mimic.is_none() && j.kind == JointKind::FreeFlyer {
+                q[j.q_start + 6] = 1.0;
+            }
+        }
+        q
+    }
+
+    /// What the model was loaded with that urdfdom and Pinocchio accept but a
+    /// user may not expect (zero axes, missing velocity limits, ...).
+    pub fn warnings(&self) -> &[ModelWarning] {
+        &self.warnings
     }
 
     /// The base frame: every pose is expressed in it.
@@ -146,9 +311,10 @@ impl Model {
         FrameId(0)
     }
 
-    /// The tip link chosen at load time.
-    pub fn tip(&self) -> FrameId {
-        FrameId(self.tip)
+    /// The tip: the link chosen with [`UrdfOptions::tip`], else the only leaf
+    /// link of the tree; `None` for a tree with several leaves.
+    pub fn tip(&self) -> Option<FrameId> {
+        self.tip.map(FrameId)
     }
 
     /// Number of frames (links and attached frames).
@@ -162,8 +328,28 @@ impl Model {
     }
 
     /// Name of a frame.
+    ///
+    /// # Errors
+    /// [`ModelError::InvalidFrameId`].
     pub fn frame_name(&self, frame: FrameId) -> Result<&str, ModelError> {
         self.frame(frame).map(|f| f.name.as_str())
+    }
+
+    /// The parent of a frame (`None` for the base).
+    ///
+    /// # Errors
+    /// [`ModelError::InvalidFrameId`].
+    pub fn frame_parent(&self, frame: FrameId) -> Result<Option<FrameId>, ModelError> {
+        self.frame(frame).map(|f| f.parent.map(FrameId))
+    }
+
+    /// The joint between a frame and its parent, as an index into
+    /// [`Model::joints`] (`None` for a rigid attachment).
+    ///
+    /// # Errors
+    /// [`ModelError::InvalidFrameId`].
+    pub fn frame_joint(&self, frame: FrameId) -> Result<Option<usize>, ModelError> {
+        self.frame(frame).map(|f| f.joint)
     }
 
     /// Looks a frame up by name.
@@ -177,7 +363,7 @@ impl Model {
             .map(FrameId)
             .ok_or_else(|| ModelError::UnknownFrame {
                 name: name.to_owned(),
-                available: self.frame_names().collect::<Vec<_>>().join(", "),
+                available: list(self.frame_names()),
             })
     }
 
@@ -195,7 +381,7 @@ impl Model {
         parent: FrameId,
         parent_from_frame: Isometry3<f64>,
     ) -> Result<FrameId, ModelError> {
-        let parent_frame = self.frame(parent)?;
+        let depth = self.frame(parent)?.depth + 1;
         if self.frames.iter().any(|f| f.name == name) {
             return Err(ModelError::DuplicateFrame {
                 name: name.to_owned(),
@@ -208,36 +394,69 @@ impl Model {
                 context: format!("transform of attached frame `{name}`"),
             });
         }
-        let joints_before = parent_frame.joints_before;
         self.frames.push(Frame {
             name: name.to_owned(),
             parent: Some(parent.0),
             origin: parent_from_frame,
             joint: None,
-            joints_before,
+            depth,
+            is_link: false,
         });
         Ok(FrameId(self.frames.len() - 1))
     }
 
-    /// Clamps `q` into the position limits, in place.
+    /// Clamps the one-entry joints of `q` into their position limits, in
+    /// place (free-flyer and planar entries are left alone).
     pub fn clamp_to_limits(&self, q: &mut [f64]) {
-        for (qi, j) in q.iter_mut().zip(&self.joints) {
-            *qi = qi.clamp(j.lower, j.upper);
+        for j in self.joints.iter().filter(|j| j.mimic.is_none()) {
+            if j.kind.dimensions() == (1, 1)
+                && let Some(qi) = q.get_mut(j.q_start)
+            {
+                *qi = qi.clamp(j.lower, j.upper);
+            }
         }
     }
 
-    /// Checks that `q` has `dof` finite entries.
+    /// Checks that `q` has `nq` finite entries and that every free-flyer
+    /// quaternion has unit norm (within 1e-6).
     ///
     /// # Errors
-    /// [`ModelError::WrongLength`] or [`ModelError::NonFiniteJoint`].
+    /// [`ModelError::WrongLength`], [`ModelError::NonFiniteJoint`],
+    /// [`ModelError::NonUnitQuaternion`].
     pub fn check_configuration(&self, q: &[f64]) -> Result<(), ModelError> {
-        if q.len() != self.dof() {
+        if q.len() != self.nq {
             return Err(ModelError::WrongLength {
-                expected: self.dof(),
+                expected: self.nq,
                 actual: q.len(),
             });
         }
-        match q.iter().position(|v| !v.is_finite()) {
+        if let Some(index) = q.iter().position(|v| !v.is_finite()) {
+            return Err(ModelError::NonFiniteJoint { index });
+        }
+        for j in &self.joints {
+            if j.mimic.is_none() && j.kind == JointKind::FreeFlyer {
+                let s = j.q_start + 3;
+                let norm2: f64 = q[s..s + 4].iter().map(|v| v * v).sum();
+                if (norm2.sqrt() - 1.0).abs() > 1e-6 {
+                    return Err(ModelError::NonUnitQuaternion { index: s });
+                }
+            }
+        }
+        Ok(())
+    }
+
+    /// Checks that `v` has `nv` finite entries.
+    ///
+    /// # Errors
+    /// [`ModelError::WrongLength`], [`ModelError::NonFiniteJoint`].
+    pub fn check_velocity(&self, v: &[f64]) -> Result<(), ModelError> {
+        if v.len() != self.nv {
+            return Err(ModelError::WrongLength {
+                expected: self.nv,
+                actual: v.len(),
+            });
+        }
+        match v.iter().position(|x| !x.is_finite()) {
             Some(index) => Err(ModelError::NonFiniteJoint { index }),
             None => Ok(()),
         }
@@ -249,4 +468,20 @@ impl Model {
             count: self.frames.len(),
         })
     }
+}
+
+/// At most 40 names, comma separated (error messages of large trees stay
+/// readable).
+pub(crate) fn list<'a>(names: impl Iterator<Item = &'a str>) -> String {
+    let names: Vec<&str> = names.collect();
+    let mut out = names
+        .iter()
+        .take(40)
+        .copied()
+        .collect::<Vec<_>>()
+        .join(", ");
+    if names.len() > 40 {
+        out.push_str(&format!(", ... ({} in all)", names.len()));
+    }
+    out
 }

@@ -1,9 +1,16 @@
-//! Forward kinematics and Jacobians for one joint configuration.
+//! Forward kinematics and Jacobians for one configuration.
+//!
+//! One pass over the frames in model order (parents first) computes every
+//! pose, O(frames). A frame Jacobian walks from the frame up to the base and
+//! writes only the columns of the joints on that path, O(depth); every other
+//! column is exactly zero.
 
 use std::sync::Arc;
 
 use faer::MatMut;
-use nalgebra::{Isometry3, Point3, Translation3, UnitQuaternion, Vector3};
+use nalgebra::{
+    Isometry3, Matrix3, Point3, Quaternion, Translation3, Unit, UnitQuaternion, Vector3,
+};
 
 use super::{FrameId, JointKind, Model, ModelError};
 
@@ -19,6 +26,22 @@ pub enum JacobianFrame {
     Local,
 }
 
+/// Axes in which a relative Jacobian (frame `a` relative to frame `b`) is
+/// expressed.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum RelativeAxes {
+    /// In `a`'s own axes: the body twist of `b_from_a` (pink's and mink's
+    /// `RelativeFrameTask` Jacobian, `J_a - Ad(a_from_b) J_b` in local
+    /// Jacobians).
+    Frame,
+    /// In the reference frame `b`'s axes: the time derivative of `a`'s
+    /// position in `b` and `a`'s angular velocity relative to `b`, both as
+    /// `b` sees them.
+    Reference,
+    /// In base-frame axes.
+    WorldAligned,
+}
+
 /// Frame poses of a [`Model`] at one configuration.
 ///
 /// Created once (this allocates), then [`KinematicState::update`] and every
@@ -29,18 +52,20 @@ pub struct KinematicState {
     q: Vec<f64>,
     /// `base_from_frame` of every frame.
     poses: Vec<Isometry3<f64>>,
-    /// Joint axis of each movable joint in base axes.
+    /// Axis of each one-entry joint in base axes.
     axes: Vec<Vector3<f64>>,
-    /// A point on each joint axis (the joint frame origin), in the base frame.
+    /// A point on each one-entry joint's axis (its frame origin), in the base
+    /// frame.
     anchors: Vec<Vector3<f64>>,
 }
 
 impl KinematicState {
-    /// Creates the state of `model` at q = 0.
+    /// Creates the state of `model` at its neutral configuration
+    /// ([`Model::neutral`]).
     pub fn new(model: Arc<Model>) -> Self {
-        let n = model.dof();
+        let n = model.joints.len();
         let mut state = Self {
-            q: vec![0.0; n],
+            q: model.neutral(),
             poses: vec![Isometry3::identity(); model.frames.len()],
             axes: vec![Vector3::zeros(); n],
             anchors: vec![Vector3::zeros(); n],
@@ -55,12 +80,13 @@ impl KinematicState {
         &self.model
     }
 
-    /// Number of joints.
+    /// Number of velocity entries ([`Model::nv`]): the Jacobians' columns.
     pub fn dof(&self) -> usize {
-        self.q.len()
+        self.model.nv
     }
 
-    /// The configuration of the last [`update`](Self::update) \[rad\] or \[m\].
+    /// The configuration of the last [`update`](Self::update) (`nq`
+    /// entries).
     pub fn q(&self) -> &[f64] {
         &self.q
     }
@@ -68,8 +94,7 @@ impl KinematicState {
     /// Sets the configuration and recomputes every frame pose.
     ///
     /// # Errors
-    /// [`ModelError::WrongLength`], [`ModelError::NonFiniteJoint`]; the state
-    /// is unchanged then.
+    /// As [`Model::check_configuration`]; the state is unchanged then.
     pub fn update(&mut self, q: &[f64]) -> Result<(), ModelError> {
         self.model.check_configuration(q)?;
         self.q.copy_from_slice(q);
@@ -85,28 +110,55 @@ impl KinematicState {
                 continue;
             };
             let joint_pose = self.poses[parent] * frame.origin;
-            self.poses[i] = match frame.joint {
-                None => joint_pose,
-                Some(j) => {
-                    let joint = &model.joints[j];
-                    let q = self.q[j];
-                    let axis = joint_pose.rotation * joint.axis.into_inner();
+            let Some(j) = frame.joint else {
+                self.poses[i] = joint_pose;
+                continue;
+            };
+            let joint = &model.joints[j];
+            let s = joint.q_start;
+            self.poses[i] = match joint.kind {
+                JointKind::Revolute | JointKind::Continuous | JointKind::Prismatic => {
+                    let q = match joint.mimic {
+                        None => self.q[s],
+                        Some(m) => m.multiplier * self.q[s] + m.offset,
+                    };
+                    let axis = joint_pose.rotation * joint.axis;
                     self.axes[j] = axis;
                     self.anchors[j] = joint_pose.translation.vector;
-                    // joint_pose * motion, with the motion's zero part left out.
-                    match joint.kind {
-                        JointKind::Revolute | JointKind::Continuous => Isometry3::from_parts(
-                            joint_pose.translation,
-                            joint_pose.rotation * UnitQuaternion::from_axis_angle(&joint.axis, q),
-                        ),
-                        JointKind::Prismatic => Isometry3::from_parts(
+                    if joint.axis == Vector3::zeros() {
+                        joint_pose
+                    } else if joint.kind == JointKind::Prismatic {
+                        Isometry3::from_parts(
                             Translation3::from(joint_pose.translation.vector + axis * q),
                             joint_pose.rotation,
-                        ),
+                        )
+                    } else {
+                        // joint_pose * motion, with the motion's zero part left out.
+                        let unit = Unit::new_unchecked(joint.axis);
+                        Isometry3::from_parts(
+                            joint_pose.translation,
+                            joint_pose.rotation * UnitQuaternion::from_axis_angle(&unit, q),
+                        )
                     }
+                }
+                JointKind::FreeFlyer => {
+                    let q = &self.q[s..s + 7];
+                    let rotation =
+                        UnitQuaternion::from_quaternion(Quaternion::new(q[6], q[3], q[4], q[5]));
+                    joint_pose
+                        * Isometry3::from_parts(Translation3::new(q[0], q[1], q[2]), rotation)
+                }
+                JointKind::Planar => {
+                    let q = &self.q[s..s + 3];
+                    let rotation = UnitQuaternion::from_axis_angle(&Vector3::z_axis(), q[2]);
+                    joint_pose * Isometry3::from_parts(Translation3::new(q[0], q[1], 0.0), rotation)
                 }
             };
         }
+    }
+
+    pub(crate) fn pose_unchecked(&self, frame: usize) -> &Isometry3<f64> {
+        &self.poses[frame]
     }
 
     /// `base_from_frame`: the pose of `frame` in the base frame.
@@ -116,6 +168,14 @@ impl KinematicState {
     pub fn frame_pose(&self, frame: FrameId) -> Result<&Isometry3<f64>, ModelError> {
         self.model.frame(frame)?;
         Ok(&self.poses[frame.0])
+    }
+
+    /// `b_from_a`: the pose of frame `a` in frame `b`.
+    ///
+    /// # Errors
+    /// [`ModelError::InvalidFrameId`].
+    pub fn relative_pose(&self, a: FrameId, b: FrameId) -> Result<Isometry3<f64>, ModelError> {
+        Ok(self.frame_pose(b)?.inverse() * self.frame_pose(a)?)
     }
 
     /// Position in the base frame \[m\] of a point given in `frame` coordinates.
@@ -130,7 +190,7 @@ impl KinematicState {
         Ok((self.frame_pose(frame)? * Point3::from(*point_in_frame)).coords)
     }
 
-    /// Writes the 6 x dof Jacobian of `frame` (reference point: its origin;
+    /// Writes the 6 x nv Jacobian of `frame` (reference point: its origin;
     /// linear rows first) expressed in the axes chosen by `axes`.
     ///
     /// # Errors
@@ -141,30 +201,83 @@ impl KinematicState {
         axes: JacobianFrame,
         mut out: MatMut<'_, f64>,
     ) -> Result<(), ModelError> {
-        let f = self.model.frame(frame)?;
+        self.model.frame(frame)?;
         self.check_shape(&out, 6)?;
+        out.fill(0.0);
         let pose = &self.poses[frame.0];
         let p = pose.translation.vector;
         let to_local = pose.rotation.inverse().to_rotation_matrix();
-        for j in 0..self.dof() {
-            let (mut lin, mut ang) = if j < f.joints_before {
-                self.column(j, &p)
-            } else {
-                (Vector3::zeros(), Vector3::zeros())
-            };
-            if axes == JacobianFrame::Local {
-                lin = to_local * lin;
-                ang = to_local * ang;
+        self.walk_up(frame.0, |j| {
+            self.columns(j, &p, |c, mut lin, mut ang| {
+                if axes == JacobianFrame::Local {
+                    lin = to_local * lin;
+                    ang = to_local * ang;
+                }
+                add6(&mut out, c, &lin, &ang, 1.0);
+            });
+        });
+        Ok(())
+    }
+
+    /// Writes the 6 x nv Jacobian of frame `a` relative to frame `b`: it maps
+    /// `v` to the linear velocity of `a`'s origin and the angular velocity of
+    /// `a`, both as seen by an observer fixed to `b` (linear rows first),
+    /// expressed in the axes chosen by `axes`. The columns of the joints that
+    /// move `a` and `b` together (from the base to their common ancestor, a
+    /// floating base included) are exactly zero.
+    ///
+    /// # Errors
+    /// [`ModelError::InvalidFrameId`], [`ModelError::OutputShape`].
+    pub fn relative_frame_jacobian_into(
+        &self,
+        a: FrameId,
+        b: FrameId,
+        axes: RelativeAxes,
+        mut out: MatMut<'_, f64>,
+    ) -> Result<(), ModelError> {
+        self.model.frame(a)?;
+        self.model.frame(b)?;
+        self.check_shape(&out, 6)?;
+        out.fill(0.0);
+        let p = self.poses[a.0].translation.vector;
+        let rotate: Matrix3<f64> = match axes {
+            RelativeAxes::Frame => self.poses[a.0]
+                .rotation
+                .inverse()
+                .to_rotation_matrix()
+                .into_inner(),
+            RelativeAxes::Reference => self.poses[b.0]
+                .rotation
+                .inverse()
+                .to_rotation_matrix()
+                .into_inner(),
+            RelativeAxes::WorldAligned => Matrix3::identity(),
+        };
+        // Relative to b, a joint on a's side moves a's origin p as it would
+        // alone; a joint on b's side moves b, which moves p the opposite way:
+        // minus its column taken at p. The shared joints cancel and are left out.
+        let frames = &self.model.frames;
+        let (mut ia, mut ib) = (a.0, b.0);
+        let side = |frame: usize, sign: f64, out: &mut MatMut<'_, f64>| {
+            if let Some(j) = frames[frame].joint {
+                self.columns(j, &p, |c, lin, ang| {
+                    add6(out, c, &(rotate * lin), &(rotate * ang), sign)
+                });
             }
-            let values = [lin.x, lin.y, lin.z, ang.x, ang.y, ang.z];
-            for (o, v) in out.as_mut().col_mut(j).iter_mut().zip(values) {
-                *o = v;
+        };
+        while ia != ib {
+            if frames[ia].depth >= frames[ib].depth {
+                side(ia, 1.0, &mut out);
+                ia = frames[ia].parent.expect("deeper than another frame");
+            } else {
+                side(ib, -1.0, &mut out);
+                ib = frames[ib].parent.expect("deeper than another frame");
             }
         }
         Ok(())
     }
 
-    /// Writes the 3 x dof Jacobian of the base-frame position \[m\] of a point
+    /// Writes the 3 x nv Jacobian of the base-frame position \[m\] of a point
     /// fixed on `frame` (given in `frame` coordinates), in base axes.
     ///
     /// # Errors
@@ -175,32 +288,29 @@ impl KinematicState {
         point_in_frame: &Vector3<f64>,
         mut out: MatMut<'_, f64>,
     ) -> Result<(), ModelError> {
-        let f = self.model.frame(frame)?;
+        self.model.frame(frame)?;
         self.check_shape(&out, 3)?;
+        out.fill(0.0);
         let p = (self.poses[frame.0] * Point3::from(*point_in_frame)).coords;
-        for j in 0..self.dof() {
-            let lin = if j < f.joints_before {
-                self.column(j, &p).0
-            } else {
-                Vector3::zeros()
-            };
-            for (o, v) in out.as_mut().col_mut(j).iter_mut().zip(lin.iter()) {
-                *o = *v;
-            }
-        }
+        self.walk_up(frame.0, |j| {
+            self.columns(j, &p, |c, lin, _| {
+                for (r, v) in lin.iter().enumerate() {
+                    out[(r, c)] += v;
+                }
+            });
+        });
         Ok(())
     }
 
     /// [`point_jacobian_into`](Self::point_jacobian_into) as one vector per
-    /// joint column (for the tasks' own scratch; `out.len()` must be the
-    /// number of joints).
+    /// column (for the tasks' own scratch; `out.len()` must be nv).
     pub(crate) fn point_jacobian_columns(
         &self,
         frame: FrameId,
         point_in_frame: &Vector3<f64>,
         out: &mut [Vector3<f64>],
     ) -> Result<(), ModelError> {
-        let f = self.model.frame(frame)?;
+        self.model.frame(frame)?;
         if out.len() != self.dof() {
             return Err(ModelError::OutputShape {
                 expected_rows: 3,
@@ -209,24 +319,69 @@ impl KinematicState {
                 cols: out.len(),
             });
         }
+        out.fill(Vector3::zeros());
         let p = (self.poses[frame.0] * Point3::from(*point_in_frame)).coords;
-        for (j, col) in out.iter_mut().enumerate() {
-            *col = if j < f.joints_before {
-                self.column(j, &p).0
-            } else {
-                Vector3::zeros()
-            };
-        }
+        self.walk_up(frame.0, |j| {
+            self.columns(j, &p, |c, lin, _| out[c] += lin);
+        });
         Ok(())
     }
 
-    /// Linear and angular velocity of a point `p` (base frame) per unit
-    /// velocity of joint `j`, for a point moved by that joint.
-    fn column(&self, j: usize, p: &Vector3<f64>) -> (Vector3<f64>, Vector3<f64>) {
-        let a = self.axes[j];
-        match self.model.joints[j].kind {
-            JointKind::Revolute | JointKind::Continuous => (a.cross(&(p - self.anchors[j])), a),
-            JointKind::Prismatic => (a, Vector3::zeros()),
+    /// Calls `f` with each joint between `frame` and the base.
+    fn walk_up(&self, frame: usize, mut f: impl FnMut(usize)) {
+        let frames = &self.model.frames;
+        let mut i = frame;
+        loop {
+            if let Some(j) = frames[i].joint {
+                f(j);
+            }
+            match frames[i].parent {
+                Some(parent) => i = parent,
+                None => break,
+            }
+        }
+    }
+
+    /// The Jacobian columns of joint `j` for a point `p` (base frame) it
+    /// moves: `f(column, linear, angular)` per entry of `v`, in base axes.
+    /// A mimic follower adds its column, times the multiplier, to its
+    /// leader's.
+    fn columns(
+        &self,
+        j: usize,
+        p: &Vector3<f64>,
+        mut f: impl FnMut(usize, Vector3<f64>, Vector3<f64>),
+    ) {
+        let joint = &self.model.joints[j];
+        let c = joint.v_start;
+        match joint.kind {
+            JointKind::Revolute | JointKind::Continuous | JointKind::Prismatic => {
+                let a = self.axes[j];
+                let (lin, ang) = if joint.kind == JointKind::Prismatic {
+                    (a, Vector3::zeros())
+                } else {
+                    (a.cross(&(p - self.anchors[j])), a)
+                };
+                match joint.mimic {
+                    None => f(c, lin, ang),
+                    Some(m) => f(c, lin * m.multiplier, ang * m.multiplier),
+                }
+            }
+            JointKind::FreeFlyer | JointKind::Planar => {
+                let child = &self.poses[self.model.joint_frame[j]];
+                let r = child.rotation.to_rotation_matrix().into_inner();
+                let arm = p - child.translation.vector;
+                let planar = joint.kind == JointKind::Planar;
+                let linear = if planar { 2 } else { 3 };
+                for k in 0..linear {
+                    f(c + k, r.column(k).into_owned(), Vector3::zeros());
+                }
+                let angular = if planar { 2..3 } else { 0..3 };
+                for (n, k) in angular.enumerate() {
+                    let w: Vector3<f64> = r.column(k).into_owned();
+                    f(c + linear + n, w.cross(&arm), w);
+                }
+            }
         }
     }
 
@@ -240,5 +395,13 @@ impl KinematicState {
             });
         }
         Ok(())
+    }
+}
+
+/// `out[.., c] += sign * [lin; ang]`.
+fn add6(out: &mut MatMut<'_, f64>, c: usize, lin: &Vector3<f64>, ang: &Vector3<f64>, sign: f64) {
+    let values = [lin.x, lin.y, lin.z, ang.x, ang.y, ang.z];
+    for (o, v) in out.as_mut().col_mut(c).iter_mut().zip(values) {
+        *o += sign * v;
     }
 }

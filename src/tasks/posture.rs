@@ -1,26 +1,38 @@
 use faer::MatMut;
 
 use super::{Task, TaskError, TaskGains, gains_setters};
-use crate::model::KinematicState;
+use crate::model::{JointKind, KinematicState, Model};
+
+/// Wraps an angle difference to (-pi, pi].
+fn wrap(angle: f64) -> f64 {
+    use std::f64::consts::PI;
+    let r = angle.rem_euclid(2.0 * PI);
+    if r > PI { r - 2.0 * PI } else { r }
+}
 
 /// Joint-space posture: pull every joint towards a reference configuration.
 ///
-/// * e(q) = q - q_ref   (dof rows) \[rad\] or \[m\]
-/// * J(q) = I           (dof x dof)
+/// * e(q) = q - q_ref   (one row per entry of `v`) \[rad\] or \[m\]; a
+///   continuous joint's difference is wrapped to (-pi, pi]
+/// * J(q) = I           (nv x nv)
+///
+/// The rows of a free-flyer or planar base are zero: a posture moves the
+/// joints, not the base (pink's choice too); give the base its own task.
 ///
 /// Used at the lowest level to resolve the redundancy left by the tasks above
 /// it (e.g. the roll about an endoscope shaft).
 #[derive(Debug, Clone)]
 pub struct PostureTask {
     target: Vec<f64>,
+    rows: usize,
     gains: TaskGains,
 }
 
 gains_setters!(PostureTask);
 
 impl PostureTask {
-    /// A posture task towards `target` (one entry per joint), gain 1 \[1/s\],
-    /// weight 1.
+    /// A posture task towards `target` for a model whose `q` and `v` have
+    /// the same length (one entry per joint), gain 1 \[1/s\], weight 1.
     ///
     /// # Errors
     /// [`TaskError::InvalidParameter`] for a non-finite target.
@@ -28,6 +40,29 @@ impl PostureTask {
         check(target)?;
         Ok(Self {
             target: target.to_vec(),
+            rows: target.len(),
+            gains: TaskGains::default(),
+        })
+    }
+
+    /// A posture task towards `target` (`nq` entries) for `model`, whatever
+    /// its base: `nv` rows.
+    ///
+    /// # Errors
+    /// [`TaskError::WrongLength`], [`TaskError::InvalidParameter`] for a
+    /// non-finite target.
+    pub fn for_model(model: &Model, target: &[f64]) -> Result<Self, TaskError> {
+        if target.len() != model.nq() {
+            return Err(TaskError::WrongLength {
+                name: "posture target",
+                expected: model.nq(),
+                actual: target.len(),
+            });
+        }
+        check(target)?;
+        Ok(Self {
+            target: target.to_vec(),
+            rows: model.nv(),
             gains: TaskGains::default(),
         })
     }
@@ -68,7 +103,7 @@ fn check(target: &[f64]) -> Result<(), TaskError> {
 
 impl Task for PostureTask {
     fn dim(&self) -> usize {
-        self.target.len()
+        self.rows
     }
 
     fn evaluate(
@@ -78,18 +113,26 @@ impl Task for PostureTask {
         mut jacobian: MatMut<'_, f64>,
     ) -> Result<(), TaskError> {
         let q = state.q();
-        if q.len() != self.target.len() {
+        if q.len() != self.target.len() || state.dof() != self.rows {
             return Err(TaskError::WrongLength {
                 name: "posture target",
                 expected: q.len(),
                 actual: self.target.len(),
             });
         }
-        for (i, e) in error.iter_mut().enumerate() {
-            *e = q[i] - self.target[i];
-        }
+        error.fill(0.0);
         jacobian.fill(0.0);
-        for i in 0..q.len() {
+        for joint in state.model().joints() {
+            if joint.mimic.is_some() || joint.kind.dimensions() != (1, 1) {
+                continue;
+            }
+            let (i, k) = (joint.v_range().start, joint.q_range().start);
+            let e = q[k] - self.target[k];
+            error[i] = if joint.kind == JointKind::Continuous {
+                wrap(e)
+            } else {
+                e
+            };
             jacobian[(i, i)] = 1.0;
         }
         Ok(())

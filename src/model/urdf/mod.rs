@@ -1,0 +1,212 @@
+//! Building a [`Model`] from URDF.
+//!
+//! Reading is [`xml`] (tolerant and streaming, like urdfdom); the tree and its
+//! order are [`build`]. A robot already parsed by urdf-rs can be given to
+//! [`Model::from_urdf_robot`].
+
+mod build;
+mod raw;
+pub(crate) mod xml;
+
+use std::path::Path;
+
+use super::{Model, ModelError};
+
+/// The joint placed between the world and the URDF's root link.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+#[non_exhaustive]
+pub enum RootJoint {
+    /// The root link is the world frame (a fixed base).
+    #[default]
+    Fixed,
+    /// A free-flying base (Pinocchio's `JointModelFreeFlyer`): `q` has 7
+    /// entries `[x y z qx qy qz qw]` (the root link's position \[m\] and unit
+    /// quaternion in the world frame), `v` has 6 entries `[v; w]`, the root
+    /// link's linear \[m/s\] and angular \[rad/s\] velocity **expressed in the
+    /// root link's own frame** (a body twist, Pinocchio's convention).
+    FreeFlyer,
+    /// A planar base in the world's x-y plane: `q` has 3 entries `[x y theta]`
+    /// (\[m\], \[m\], \[rad\]; Pinocchio stores `[x y cos sin]`), `v` has 3
+    /// entries `[vx vy wz]`, expressed in the root link's frame.
+    Planar,
+}
+
+/// What to do with `<mimic>` joints.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+#[non_exhaustive]
+pub enum MimicJoints {
+    /// A follower is not a degree of freedom: its value is
+    /// `multiplier * q_leader + offset` and its Jacobian column is folded into
+    /// the leader's (Pinocchio's `mimic=True`). Its own limits are dropped.
+    #[default]
+    Follow,
+    /// Every follower is an independent joint (Pinocchio's default,
+    /// `mimic=False`).
+    Independent,
+}
+
+/// How to load a URDF: which part of the tree, which root joint, what to do
+/// with mimic joints. The default loads the whole tree on a fixed base with
+/// mimic joints followed.
+#[derive(Debug, Clone, Default, PartialEq, Eq)]
+#[non_exhaustive]
+pub struct UrdfOptions {
+    /// Link that becomes the model's root (default: the URDF's root link).
+    pub base: Option<String>,
+    /// If set, only the movable joints on the path from `base` to this link
+    /// are kept (a serial chain); links attached through fixed joints stay.
+    pub tip: Option<String>,
+    /// Joint between the world and `base`.
+    pub root_joint: RootJoint,
+    /// Mimic joints followed or independent.
+    pub mimic: MimicJoints,
+}
+
+impl UrdfOptions {
+    /// The defaults: whole tree, fixed base, mimic joints followed.
+    pub fn new() -> Self {
+        Self::default()
+    }
+
+    /// Roots the model at link `base`.
+    pub fn with_base(mut self, base: &str) -> Self {
+        self.base = Some(base.to_owned());
+        self
+    }
+
+    /// Keeps only the serial chain from the base to link `tip`.
+    pub fn with_tip(mut self, tip: &str) -> Self {
+        self.tip = Some(tip.to_owned());
+        self
+    }
+
+    /// Sets the root joint (fixed, free flyer, planar).
+    pub fn with_root_joint(mut self, root_joint: RootJoint) -> Self {
+        self.root_joint = root_joint;
+        self
+    }
+
+    /// Sets the treatment of mimic joints.
+    pub fn with_mimic(mut self, mimic: MimicJoints) -> Self {
+        self.mimic = mimic;
+        self
+    }
+}
+
+impl Model {
+    /// Loads the whole kinematic tree of a URDF file on a fixed base.
+    ///
+    /// # Errors
+    /// [`ModelError::Io`] if the file cannot be read, then everything
+    /// [`Model::from_urdf_str_with_options`] reports.
+    pub fn from_urdf_file(path: impl AsRef<Path>) -> Result<Self, ModelError> {
+        Self::from_urdf_file_with_options(path, &UrdfOptions::new())
+    }
+
+    /// Loads a URDF file restricted to a `base` link and/or the chain to a
+    /// `tip` link (`None`: the root link, and the whole tree).
+    ///
+    /// # Errors
+    /// As [`Model::from_urdf_file`].
+    pub fn from_urdf_file_with(
+        path: impl AsRef<Path>,
+        base: Option<&str>,
+        tip: Option<&str>,
+    ) -> Result<Self, ModelError> {
+        Self::from_urdf_file_with_options(path, &chain_options(base, tip))
+    }
+
+    /// Loads a URDF file with explicit options.
+    ///
+    /// # Errors
+    /// As [`Model::from_urdf_file`].
+    pub fn from_urdf_file_with_options(
+        path: impl AsRef<Path>,
+        options: &UrdfOptions,
+    ) -> Result<Self, ModelError> {
+        let path = path.as_ref();
+        let io = |source| ModelError::Io {
+            path: path.to_owned(),
+            source,
+        };
+        let size = std::fs::metadata(path).map_err(io)?.len();
+        if size > xml::MAX_BYTES as u64 {
+            return Err(ModelError::TooLarge {
+                bytes: usize::try_from(size).unwrap_or(usize::MAX),
+                max: xml::MAX_BYTES,
+            });
+        }
+        let text = std::fs::read_to_string(path).map_err(io)?;
+        Self::from_urdf_str_with_options(&text, options)
+    }
+
+    /// Loads the whole kinematic tree of URDF text on a fixed base.
+    ///
+    /// # Errors
+    /// As [`Model::from_urdf_str_with_options`].
+    pub fn from_urdf_str(xml: &str) -> Result<Self, ModelError> {
+        Self::from_urdf_str_with_options(xml, &UrdfOptions::new())
+    }
+
+    /// Loads URDF text restricted to a `base` link and/or the chain to a
+    /// `tip` link.
+    ///
+    /// # Errors
+    /// As [`Model::from_urdf_str_with_options`].
+    pub fn from_urdf_str_with(
+        xml: &str,
+        base: Option<&str>,
+        tip: Option<&str>,
+    ) -> Result<Self, ModelError> {
+        Self::from_urdf_str_with_options(xml, &chain_options(base, tip))
+    }
+
+    /// Loads URDF text with explicit options.
+    ///
+    /// Elements kinematics never reads (visual, collision, inertial,
+    /// material, texture, gazebo, transmission, unknown ones) are skipped;
+    /// oddities that urdfdom and Pinocchio accept are loaded as they load them
+    /// and listed in [`Model::warnings`].
+    ///
+    /// # Errors
+    /// * reading: [`ModelError::Parse`] (malformed XML, with its line),
+    ///   [`ModelError::InvalidElement`] (a missing attribute, a bad or
+    ///   non-finite number: element and line named),
+    ///   [`ModelError::TooDeep`], [`ModelError::TooLarge`],
+    ///   [`ModelError::NoRobotElement`], [`ModelError::UnsupportedVersion`];
+    /// * the tree: [`ModelError::EmptyRobot`], [`ModelError::DuplicateName`],
+    ///   [`ModelError::UnknownLink`], [`ModelError::NotATree`],
+    ///   [`ModelError::NoPath`];
+    /// * joints: [`ModelError::MissingLimits`], [`ModelError::InvalidLimits`],
+    ///   [`ModelError::UnsupportedJoint`], [`ModelError::Mimic`],
+    ///   [`ModelError::NonFinite`] (a pose that overflows).
+    pub fn from_urdf_str_with_options(
+        xml: &str,
+        options: &UrdfOptions,
+    ) -> Result<Self, ModelError> {
+        let raw = xml::read(xml)?;
+        build::build(&raw, options)
+    }
+
+    /// Builds a model from a robot already parsed by urdf-rs (for example
+    /// after `urdf_rs::utils::read_urdf_or_xacro`). urdf-rs accepts
+    /// non-finite numbers; they are refused here.
+    ///
+    /// # Errors
+    /// As [`Model::from_urdf_str_with_options`], without the reading errors.
+    pub fn from_urdf_robot(
+        robot: &urdf_rs::Robot,
+        options: &UrdfOptions,
+    ) -> Result<Self, ModelError> {
+        let raw = raw::RawRobot::from_urdf_rs(robot)?;
+        build::build(&raw, options)
+    }
+}
+
+fn chain_options(base: Option<&str>, tip: Option<&str>) -> UrdfOptions {
+    UrdfOptions {
+        base: base.map(str::to_owned),
+        tip: tip.map(str::to_owned),
+        ..UrdfOptions::default()
+    }
+}

@@ -1,0 +1,80 @@
+//! Oddities of a loaded model that are not errors.
+
+/// Something unusual that a model was loaded with, as urdfdom and Pinocchio
+/// load it. Read them with [`Model::warnings`](super::Model::warnings).
+#[derive(Debug, Clone, PartialEq, Eq)]
+#[non_exhaustive]
+pub enum ModelWarning {
+    /// A movable joint whose axis is zero (`<axis/>` without `xyz`, which
+    /// urdfdom reads as (0, 0, 0), or an explicit `xyz="0 0 0"`): the joint is
+    /// kept as a degree of freedom that never moves anything.
+    ZeroAxis {
+        /// Joint name.
+        joint: String,
+    },
+    /// A joint whose `<limit>` gives no velocity, or a velocity of 0: the
+    /// velocity limit is recorded as "not given"
+    /// ([`Joint::velocity`](super::Joint::velocity) is `None`), and
+    /// [`JointVelocityLimit::from_model`](crate::constraints::JointVelocityLimit::from_model)
+    /// refuses the model until the user gives the values.
+    VelocityLimitNotGiven {
+        /// Joint name.
+        joint: String,
+    },
+    /// A revolute or prismatic joint with `lower == upper` (for example an
+    /// all-zero `<limit>`): loaded as written, as Pinocchio does, so
+    /// [`JointPositionLimit`](crate::constraints::JointPositionLimit) locks
+    /// it.
+    ZeroRangeLimits {
+        /// Joint name.
+        joint: String,
+    },
+    /// A `quat_xyzw` attribute in a URDF older than version 1.1: ignored, as
+    /// urdfdom does.
+    QuaternionIgnored {
+        /// Joint name.
+        joint: String,
+        /// Line of the `<origin>` element.
+        line: usize,
+    },
+    /// An element that may appear once appeared again: the first one is used,
+    /// as urdfdom does.
+    RepeatedElement {
+        /// The element, e.g. "<origin> of joint `j1`".
+        element: String,
+        /// Line of the ignored copy.
+        line: usize,
+    },
+    /// The `<robot>` element has no `name`.
+    MissingRobotName,
+}
+
+impl std::fmt::Display for ModelWarning {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Self::ZeroAxis { joint } => {
+                write!(f, "joint `{joint}` has a zero axis: it never moves")
+            }
+            Self::VelocityLimitNotGiven { joint } => {
+                write!(f, "joint `{joint}` has no (or a zero) velocity limit")
+            }
+            Self::ZeroRangeLimits { joint } => {
+                write!(
+                    f,
+                    "joint `{joint}` has lower == upper: the position limits lock it"
+                )
+            }
+            Self::QuaternionIgnored { joint, line } => write!(
+                f,
+                "line {line}: quat_xyzw of joint `{joint}` ignored (needs URDF version 1.1)"
+            ),
+            Self::RepeatedElement { element, line } => {
+                write!(
+                    f,
+                    "line {line}: repeated {element} ignored (the first one is used)"
+                )
+            }
+            Self::MissingRobotName => write!(f, "the <robot> element has no name"),
+        }
+    }
+}
