@@ -253,3 +253,64 @@ fn hostile_ticks_do_not_allocate() {
         assert_eq!(statuses.contains(&LevelStatus::Recovering), recovers);
     }
 }
+
+#[test]
+fn tree_with_a_floating_base_updates_and_solves_without_allocating() {
+    use hqp::constraints::{JointPositionLimit, JointVelocityLimit};
+    use hqp::model::{Model, RelativeAxes, RootJoint, UrdfOptions};
+    use hqp::solver::{Hqp, HqpSettings};
+    use hqp::tasks::{FramePositionTask, PostureTask};
+
+    let xml = std::fs::read_to_string(concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/tests/fixtures/torso_two_arms.urdf"
+    ))
+    .unwrap();
+    let options = UrdfOptions::new().with_root_joint(RootJoint::FreeFlyer);
+    let model = Arc::new(Model::from_urdf_str_with_options(&xml, &options).unwrap());
+    let (l_hand, r_hand) = (
+        model.frame_id("l_hand").unwrap(),
+        model.frame_id("r_hand").unwrap(),
+    );
+    let nv = model.nv();
+    let mut state = KinematicState::new(model.clone());
+    let (mut j6, mut j3) = (Mat::<f64>::zeros(6, nv), Mat::<f64>::zeros(3, nv));
+    let mut b = Hqp::builder(nv);
+    b.task(
+        0,
+        FramePositionTask::new(l_hand, Vector3::new(0.3, 0.2, 0.4)).unwrap(),
+    );
+    b.constraint(0, JointVelocityLimit::from_model(&model).unwrap());
+    b.constraint(0, JointPositionLimit::from_model(&model));
+    b.task(
+        1,
+        FramePositionTask::new(r_hand, Vector3::new(0.3, -0.2, 0.4)).unwrap(),
+    );
+    b.task(2, PostureTask::for_model(&model, &model.neutral()).unwrap());
+    let mut hqp = b.build(HqpSettings::default()).unwrap();
+    let mut q = model.neutral();
+    let (mut next, mut v) = (vec![0.0; model.nq()], vec![0.0; nv]);
+    // Warm up once (first-solve work is set-up), then count.
+    state.update(&q).unwrap();
+    hqp.solve(&state, 0.01, &mut v).unwrap();
+    let n = allocations_in(|| {
+        for _ in 0..50 {
+            state.update(&q).unwrap();
+            state
+                .frame_jacobian_into(l_hand, JacobianFrame::Local, j6.as_mut())
+                .unwrap();
+            state
+                .relative_frame_jacobian_into(l_hand, r_hand, RelativeAxes::Reference, j6.as_mut())
+                .unwrap();
+            state
+                .point_jacobian_into(r_hand, &Vector3::new(0.0, 0.0, 0.1), j3.as_mut())
+                .unwrap();
+            let _ = state.relative_pose(l_hand, r_hand).unwrap();
+            hqp.solve(&state, 0.01, &mut v).unwrap();
+            model.integrate(&q, &v, 0.01, &mut next).unwrap();
+            std::mem::swap(&mut q, &mut next);
+        }
+    });
+    assert_eq!(n, 0, "{n} allocations in 50 ticks");
+    assert_ne!(q, model.neutral(), "the robot moved");
+}

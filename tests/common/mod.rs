@@ -394,3 +394,115 @@ pub fn task_fd_error(
     }
     max_abs_diff(&jac, &fd)
 }
+
+/// A random kinematic tree of `links` links (2..): each link hangs from a
+/// random earlier one through a revolute, continuous, prismatic or fixed
+/// joint (random origins and non-unit axes), and about one movable joint in
+/// five mimics an earlier movable joint (multiplier in [-2, 2], offset in
+/// [-0.5, 0.5]). Joint names are shuffled so that file order is not model
+/// order. Every link gets a velocity limit.
+pub fn random_tree_urdf(seed: u64, links: usize) -> String {
+    let mut rng = Lcg(seed.wrapping_mul(0x9E37_79B9_7F4A_7C15).wrapping_add(7));
+    let mut xml = String::from("<robot name=\"random_tree\">\n<link name=\"l0\"/>\n");
+    let mut movable: Vec<String> = Vec::new();
+    for i in 1..links {
+        let parent = (rng.range(0.0, i as f64) as usize).min(i - 1);
+        let kind = ["revolute", "continuous", "prismatic", "fixed", "revolute"]
+            [(rng.range(0.0, 5.0) as usize).min(4)];
+        // Names sort differently from creation order.
+        let name = format!("j{}_{i}", (rng.range(0.0, 1000.0) as usize));
+        let mimic = if kind != "fixed"
+            && kind != "continuous"
+            && !movable.is_empty()
+            && rng.range(0.0, 1.0) < 0.2
+        {
+            let leader =
+                &movable[(rng.range(0.0, movable.len() as f64) as usize).min(movable.len() - 1)];
+            format!(
+                "<mimic joint=\"{leader}\" multiplier=\"{}\" offset=\"{}\"/>",
+                rng.range(-2.0, 2.0),
+                rng.range(-0.5, 0.5)
+            )
+        } else {
+            String::new()
+        };
+        xml += &format!(
+            "<link name=\"l{i}\"/><joint name=\"{name}\" type=\"{kind}\"><parent link=\"l{parent}\"/><child link=\"l{i}\"/><origin xyz=\"{} {} {}\" rpy=\"{} {} {}\"/><axis xyz=\"{} {} {}\"/><limit lower=\"-1.5\" upper=\"1.5\" velocity=\"2\" effort=\"1\"/>{mimic}</joint>\n",
+            rng.range(-0.3, 0.3),
+            rng.range(-0.3, 0.3),
+            rng.range(0.0, 0.4),
+            rng.range(-3.0, 3.0),
+            rng.range(-1.5, 1.5),
+            rng.range(-3.0, 3.0),
+            rng.range(-1.0, 1.0),
+            rng.range(-1.0, 1.0),
+            rng.range(0.5, 2.0)
+        );
+        if kind != "fixed" && kind != "continuous" && mimic.is_empty() {
+            movable.push(name);
+        }
+    }
+    xml + "</robot>\n"
+}
+
+/// A random configuration of `model`: one-entry joints in [-1.4, 1.4], a
+/// free-flyer base anywhere in [-1, 1]^3 with a random unit quaternion, a
+/// planar base in [-1, 1]^2 with a heading in [-pi, pi].
+pub fn random_configuration(model: &Model, rng: &mut Lcg) -> Vec<f64> {
+    use hqp::model::JointKind;
+    let mut q = model.neutral();
+    for j in model.joints().iter().filter(|j| j.mimic.is_none()) {
+        let s = j.q_range().start;
+        match j.kind {
+            JointKind::FreeFlyer => {
+                for k in 0..3 {
+                    q[s + k] = rng.range(-1.0, 1.0);
+                }
+                let quat = nalgebra::Quaternion::new(
+                    rng.range(-1.0, 1.0),
+                    rng.range(-1.0, 1.0),
+                    rng.range(-1.0, 1.0),
+                    rng.range(-1.0, 1.0),
+                )
+                .normalize();
+                q[s + 3..s + 7].copy_from_slice(&[quat.i, quat.j, quat.k, quat.w]);
+            }
+            JointKind::Planar => {
+                q[s] = rng.range(-1.0, 1.0);
+                q[s + 1] = rng.range(-1.0, 1.0);
+                q[s + 2] = rng.range(-std::f64::consts::PI, std::f64::consts::PI);
+            }
+            _ => q[s] = rng.range(-1.4, 1.4),
+        }
+    }
+    q
+}
+
+/// Central finite differences in `v` coordinates of a pose-valued function of
+/// the configuration: column `i` is `[(p+ - p-) / 2h; log(R+ R-^T) / 2h]`
+/// with `q± = integrate(q, ±h e_i)` (the velocity of the pose's origin and its
+/// angular velocity, in the axes the pose is expressed in).
+pub fn finite_difference_in_v(
+    model: &Model,
+    q: &[f64],
+    h: f64,
+    mut pose: impl FnMut(&[f64]) -> nalgebra::Isometry3<f64>,
+) -> Mat<f64> {
+    let nv = model.nv();
+    let mut out = Mat::zeros(6, nv);
+    let (mut qp, mut qm) = (vec![0.0; model.nq()], vec![0.0; model.nq()]);
+    for i in 0..nv {
+        let mut e = vec![0.0; nv];
+        e[i] = 1.0;
+        model.integrate(q, &e, h, &mut qp).unwrap();
+        model.integrate(q, &e, -h, &mut qm).unwrap();
+        let (tp, tm) = (pose(&qp), pose(&qm));
+        let dp = (tp.translation.vector - tm.translation.vector) / (2.0 * h);
+        let dr = (tp.rotation * tm.rotation.inverse()).scaled_axis() / (2.0 * h);
+        for r in 0..3 {
+            out[(r, i)] = dp[r];
+            out[(r + 3, i)] = dr[r];
+        }
+    }
+    out
+}
