@@ -23,6 +23,7 @@ mod image_point;
 mod insertion;
 mod posture;
 mod rcm;
+mod relative;
 pub(crate) mod shaft;
 
 pub use camera::{PinholeCamera, Projection};
@@ -31,6 +32,7 @@ pub use image_point::{ImagePointTask, ImageTarget};
 pub use insertion::InsertionDepthTask;
 pub use posture::PostureTask;
 pub use rcm::{RcmForm, RcmTask};
+pub use relative::RelativePositionTask;
 pub use shaft::{FramePoint, Shaft, ShaftGeometry};
 
 use faer::MatMut;
