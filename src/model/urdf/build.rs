@@ -60,9 +60,13 @@ impl<'a> Graph<'a> {
                 link_index
                     .get(name)
                     .copied()
-                    .ok_or_else(|| ModelError::UnknownLink {
-                        name: format!("{name}` (named by joint `{}`", joint.name),
-                        available: list(raw.links.iter().map(|l| l.name.as_str())),
+                    .ok_or_else(|| ModelError::InvalidElement {
+                        element: format!("<joint> `{}`", joint.name),
+                        line: joint.line,
+                        reason: format!(
+                            "names link `{name}`, which does not exist; links are: {}",
+                            list(raw.links.iter().map(|l| l.name.as_str()))
+                        ),
                     })
             };
             let (parent, child) = (find(&joint.parent)?, find(&joint.child)?);

@@ -258,7 +258,11 @@ pub(crate) fn read(xml: &str) -> Result<RawRobot, ModelError> {
                     "planar" => RawJointType::Planar,
                     "spherical" => RawJointType::Spherical,
                     other => {
-                        return Err(attrs.error(format!("unknown joint type `{other}`")));
+                        return Err(ModelError::InvalidElement {
+                            element: format!("<joint> `{name}`"),
+                            line: Some(line),
+                            reason: format!("unknown joint type `{other}`"),
+                        });
                     }
                 };
                 joint = Some(JointDraft {
