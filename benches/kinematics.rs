@@ -14,7 +14,7 @@ use hqp::model::{JacobianFrame, KinematicState, Model, RootJoint, UrdfOptions};
 /// head (2) + two 6-DOF legs = 6 + 31 = 37 velocity entries.
 fn humanoid_urdf() -> String {
     let mut xml = String::from("<robot name=\"humanoid\"><link name=\"pelvis\"/>\n");
-    let mut chain = |xml: &mut String, prefix: &str, parent: &str, n: usize, xyz: &str| -> String {
+    let chain = |xml: &mut String, prefix: &str, parent: &str, n: usize, xyz: &str| -> String {
         let mut parent = parent.to_owned();
         for i in 0..n {
             let link = format!("{prefix}{i}");

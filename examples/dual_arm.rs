@@ -159,6 +159,9 @@ pub fn simulate(seconds: f64) -> Result<Run, Box<dyn Error>> {
     Ok(run)
 }
 
+/// A plotted line: label, colour, value per sample.
+type Series = (&'static str, RGBColor, fn(&Sample) -> f64);
+
 fn plot(run: &Run, path: &std::path::Path) -> Result<(), Box<dyn Error>> {
     let root = SVGBackend::new(path, (900, 420)).into_drawing_area();
     root.fill(&WHITE)?;
@@ -180,7 +183,7 @@ fn plot(run: &Run, path: &std::path::Path) -> Result<(), Box<dyn Error>> {
         .x_desc("t [s]")
         .y_desc("error [mm]")
         .draw()?;
-    let series: [(&str, RGBColor, fn(&Sample) -> f64); 3] = [
+    let series: [Series; 3] = [
         ("arm A tip (level 1)", RGBColor(31, 119, 180), |s| s.a_error),
         ("arm B tip (level 1)", RGBColor(214, 39, 40), |s| s.b_error),
         (

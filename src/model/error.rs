@@ -31,7 +31,7 @@ pub enum ModelError {
     /// joint type, ...).
     #[error("{element}{}: {reason}", line_suffix(*line))]
     InvalidElement {
-        /// The element, e.g. "<origin> of joint `j1`".
+        /// The element, e.g. `<origin> of joint j1`.
         element: String,
         /// Its line (1-based), when read from text.
         line: Option<usize>,

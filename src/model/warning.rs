@@ -40,7 +40,7 @@ pub enum ModelWarning {
     /// An element that may appear once appeared again: the first one is used,
     /// as urdfdom does.
     RepeatedElement {
-        /// The element, e.g. "<origin> of joint `j1`".
+        /// The element, e.g. `<origin> of joint j1`.
         element: String,
         /// Line of the ignored copy.
         line: usize,
