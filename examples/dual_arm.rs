@@ -14,9 +14,11 @@
 //! * level 3, a posture towards the set-up.
 //!
 //! Prints per-arm errors once a second and a summary; with `--out DIR`
-//! writes `errors.svg` there.
+//! writes `errors.svg` there. Output to a closed pipe ends it quietly.
 
 use std::error::Error;
+use std::fmt::Write as _;
+use std::io::Write as _;
 use std::path::PathBuf;
 use std::sync::Arc;
 
@@ -221,22 +223,28 @@ fn main() -> Result<(), Box<dyn Error>> {
         None => 5.0,
     };
     let run = simulate(seconds)?;
-    println!(
+    let mut text = String::new();
+    writeln!(
+        text,
         "dual-arm cell: {} joints ({} per arm), {} ticks at {:.0} Hz",
         run.model.nv(),
         run.model.nv() / 2,
         run.samples.len(),
         1.0 / DT
-    );
-    println!("   t [s]   arm A tip [mm]   arm B tip [mm]   relative [mm]");
+    )?;
+    writeln!(
+        text,
+        "   t [s]   arm A tip [mm]   arm B tip [mm]   relative [mm]"
+    )?;
     for s in run.samples.iter().step_by((1.0 / DT) as usize) {
-        println!(
+        writeln!(
+            text,
             "{:>8.2} {:>16.4} {:>16.4} {:>15.4}",
             s.t,
             s.a_error * 1e3,
             s.b_error * 1e3,
             s.relative_error * 1e3
-        );
+        )?;
     }
     let after = |t0: f64, f: fn(&Sample) -> f64| {
         run.samples
@@ -245,19 +253,25 @@ fn main() -> Result<(), Box<dyn Error>> {
             .map(f)
             .fold(0.0, f64::max)
     };
-    println!(
+    writeln!(
+        text,
         "after 1 s: max arm A {:.4} mm, arm B {:.4} mm, relative {:.4} mm; all levels optimal on {} of {} ticks",
         after(1.0, |s| s.a_error) * 1e3,
         after(1.0, |s| s.b_error) * 1e3,
         after(1.0, |s| s.relative_error) * 1e3,
         run.samples.iter().filter(|s| s.optimal).count(),
         run.samples.len()
-    );
+    )?;
     if let Some(dir) = arg("--out") {
         let dir = PathBuf::from(dir);
         std::fs::create_dir_all(&dir)?;
         plot(&run, &dir.join("errors.svg"))?;
-        println!("wrote {}", dir.join("errors.svg").display());
+        writeln!(text, "wrote {}", dir.join("errors.svg").display())?;
+    }
+    // `| head` closes the pipe: nothing left to say.
+    match std::io::stdout().lock().write_all(text.as_bytes()) {
+        Err(e) if e.kind() == std::io::ErrorKind::BrokenPipe => {}
+        other => other?,
     }
     Ok(())
 }
