@@ -261,3 +261,63 @@ fn integrate_and_difference_match_pinocchio() {
     assert!(q_err < TOL, "integrate error {q_err:e}");
     assert!(v_err < TOL, "difference error {v_err:e}");
 }
+
+#[test]
+fn a_joint_group_moves_its_joints_and_locks_the_others() {
+    let model = Model::from_urdf_file(concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/data/dual_vs050_cell.urdf"
+    ))
+    .unwrap();
+    let q: Vec<f64> = (0..model.nq()).map(|i| 0.1 * i as f64 - 0.5).collect();
+    let arm_a: Vec<String> = (1..=6).map(|k| format!("a_joint_{k}")).collect();
+    let names: Vec<&str> = arm_a.iter().map(String::as_str).collect();
+    let group = Arc::new(model.joint_group(&names, &q).unwrap());
+    assert_eq!((group.nq(), group.nv()), (6, 6));
+    let model = Arc::new(model);
+    let (mut full, mut part) = (
+        KinematicState::new(model.clone()),
+        KinematicState::new(group.clone()),
+    );
+    // The group at arm A's entries of q equals the whole model at q.
+    let qa: Vec<f64> = names
+        .iter()
+        .map(|n| q[model.joint(n).unwrap().q_range().start])
+        .collect();
+    full.update(&q).unwrap();
+    part.update(&qa).unwrap();
+    for name in model.frame_names() {
+        let (f, g) = (model.frame_id(name).unwrap(), group.frame_id(name).unwrap());
+        assert_eq!(f, g, "frame ids carry over");
+        let gap = (full.frame_pose(f).unwrap().to_homogeneous()
+            - part.frame_pose(g).unwrap().to_homogeneous())
+        .abs()
+        .max();
+        assert!(gap < 1e-12, "{name}: {gap}");
+    }
+    // Arm B's flange no longer moves with anything.
+    let mut jac = Mat::zeros(6, 6);
+    part.frame_jacobian_into(
+        group.frame_id("b_flange").unwrap(),
+        JacobianFrame::Local,
+        jac.as_mut(),
+    )
+    .unwrap();
+    assert_eq!(jac.norm_max(), 0.0);
+    assert!(model.joint_group(&["nope"], &q).is_err());
+
+    // A follower goes with its leader and cannot be named alone.
+    let gripper = Model::from_urdf_file(concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/tests/fixtures/mimic_gripper.urdf"
+    ))
+    .unwrap();
+    let q = gripper.neutral();
+    let g = gripper.joint_group(&["finger_left"], &q).unwrap();
+    assert_eq!(g.nv(), 1);
+    assert!(g.joint("finger_right").unwrap().mimic.is_some());
+    assert!(matches!(
+        gripper.joint_group(&["finger_right"], &q),
+        Err(hqp::model::ModelError::Mimic { .. })
+    ));
+}

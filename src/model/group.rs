@@ -71,26 +71,7 @@ impl Model {
                 m.leader = new_index[m.leader].expect("a kept follower's leader is kept");
             }
         }
-        let (mut nq, mut nv) = (0, 0);
-        for joint in &mut group.joints {
-            joint.q_start = nq;
-            joint.v_start = nv;
-            let (dq, dv) = joint.dimensions();
-            nq += dq;
-            nv += dv;
-        }
-        for j in 0..group.joints.len() {
-            if let Some(m) = group.joints[j].mimic {
-                let (qs, vs) = (
-                    group.joints[m.leader].q_start,
-                    group.joints[m.leader].v_start,
-                );
-                group.joints[j].q_start = qs;
-                group.joints[j].v_start = vs;
-            }
-        }
-        group.nq = nq;
-        group.nv = nv;
+        group.assign_indices();
         Ok(group)
     }
 

@@ -462,6 +462,29 @@ impl Model {
         }
     }
 
+    /// Numbers the `q` and `v` entries in joint order; a follower points at
+    /// its leader's.
+    pub(crate) fn assign_indices(&mut self) {
+        let (mut nq, mut nv) = (0, 0);
+        for joint in &mut self.joints {
+            joint.q_start = nq;
+            joint.v_start = nv;
+            let (dq, dv) = joint.dimensions();
+            nq += dq;
+            nv += dv;
+        }
+        for i in 0..self.joints.len() {
+            if let Some(m) = self.joints[i].mimic {
+                let leader = &self.joints[m.leader];
+                let (q, v) = (leader.q_start, leader.v_start);
+                self.joints[i].q_start = q;
+                self.joints[i].v_start = v;
+            }
+        }
+        self.nq = nq;
+        self.nv = nv;
+    }
+
     pub(crate) fn frame(&self, frame: FrameId) -> Result<&Frame, ModelError> {
         self.frames.get(frame.0).ok_or(ModelError::InvalidFrameId {
             index: frame.0,

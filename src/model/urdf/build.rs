@@ -466,28 +466,10 @@ fn resolve_mimics(
     Ok(())
 }
 
-/// `q` and `v` entries in joint order; a follower points at its leader's.
+/// `q` and `v` entries in joint order, and the warnings of followers
+/// dropped.
 fn assign_indices(model: &mut Model) {
-    let (mut nq, mut nv) = (0, 0);
-    for joint in &mut model.joints {
-        joint.q_start = nq;
-        joint.v_start = nv;
-        let (dq, dv) = joint.dimensions();
-        nq += dq;
-        nv += dv;
-    }
-    for i in 0..model.joints.len() {
-        if let Some(m) = model.joints[i].mimic {
-            let (q, v) = (
-                model.joints[m.leader].q_start,
-                model.joints[m.leader].v_start,
-            );
-            model.joints[i].q_start = q;
-            model.joints[i].v_start = v;
-        }
-    }
-    model.nq = nq;
-    model.nv = nv;
+    model.assign_indices();
     // Followers' limits no longer constrain anything; drop the warnings
     // they raised as independent joints.
     let followers: Vec<&str> = model
