@@ -108,6 +108,7 @@ pub use nalgebra;
 pub mod bcap;
 pub mod constraints;
 mod error;
+pub mod geometry;
 pub mod model;
 pub mod prelude;
 pub mod solver;

@@ -1,7 +1,9 @@
 //! The paper trial end to end, headless (no plots), in both formulations.
 //!
-//! * `robust` (vector RCM + insertion-depth bounds, image point, posture):
-//!   reaches M1, M2, M3, keeps the RCM error under 0.001 mm, the joints inside
+//! * `robust` (vector RCM with its step correction + insertion-depth
+//!   bounds, image point, posture): reaches M1, M2, M3, keeps the RCM error
+//!   under 0.0002 mm (observed 0.00014 mm; 0.00061 mm without the
+//!   correction), the joints inside
 //!   their limits and the insertion depth inside [45, 55] mm. The depth bound
 //!   is a first-order (velocity-damper) row: one explicit Euler step adds a
 //!   second-order residual, so at the lower bound the depth settles about
@@ -36,7 +38,7 @@ fn robust_formulation_visits_all_markers_through_the_trocar() {
     let o = run(Formulation::Robust);
     all_reached(&o);
     assert!(
-        o.rcm_error_max_mm() < 0.001,
+        o.rcm_error_max_mm() <= 0.0002,
         "RCM error max {} mm",
         o.rcm_error_max_mm()
     );

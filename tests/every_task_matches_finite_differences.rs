@@ -11,6 +11,15 @@
 //! * The joint-limit constraints: their rows are `v` itself, their bounds
 //!   follow `q` as documented.
 //!
+//! * Distance rows (`DistanceTask`, `DistanceConstraint`) between random
+//!   shapes (spheres, capsules, capsules across two frames, lines, planes)
+//!   on random frames of random trees, plus the hard cases built on
+//!   purpose: near-parallel capsules and axes 1 um to 100 um apart (with a
+//!   step scaled to the distance).
+//! * The keep-in-view rows (camera and point on different frames, so both
+//!   motions enter) and the RCM task's step correction against a second
+//!   difference.
+//!
 //! `every_exported_task_and_constraint_is_covered` reads the crate's
 //! `pub use` lists: a new task or constraint cannot be exported without
 //! being added here.
@@ -22,15 +31,16 @@ use std::sync::Arc;
 use common::{Lcg, Mount, endoscope};
 use faer::Mat;
 use hqp::constraints::{
-    Constraint, ConstraintContext, ConstraintRows, InsertionDepthConstraint,
-    JointAccelerationLimit, JointPositionLimit, JointVelocityLimit,
+    Constraint, ConstraintContext, ConstraintRows, DistanceConstraint, InsertionDepthConstraint,
+    JointAccelerationLimit, JointPositionLimit, JointVelocityLimit, KeepInViewConstraint,
 };
+use hqp::geometry::{Shape, ShapePair};
 use hqp::model::{FrameId, KinematicState, Model, RootJoint, UrdfOptions};
 use hqp::nalgebra::{Isometry3, Point3, Translation3, UnitQuaternion, Vector3};
 use hqp::tasks::{
-    FrameOrientationTask, FramePoseTask, FramePositionTask, ImagePointTask, ImageTarget,
-    InsertionDepthTask, PinholeCamera, PoseAxes, PostureTask, RcmForm, RcmTask,
-    RelativeFramePoseTask, RelativePositionTask, Task,
+    DistanceTask, FrameOrientationTask, FramePoint, FramePoseTask, FramePositionTask,
+    ImagePointTask, ImageTarget, InsertionDepthTask, PinholeCamera, PoseAxes, PostureTask, RcmForm,
+    RcmTask, RelativeFramePoseTask, RelativePositionTask, Task,
 };
 use proptest::prelude::*;
 
@@ -52,6 +62,9 @@ const COVERED: &[&str] = &[
     "JointPositionLimit",
     "JointVelocityLimit",
     "JointAccelerationLimit",
+    "DistanceTask",
+    "DistanceConstraint",
+    "KeepInViewConstraint",
 ];
 
 fn tree(seed: u64, links: usize, root: usize) -> Arc<Model> {
@@ -105,6 +118,323 @@ fn two_frames(model: &Model, rng: &mut Lcg) -> (FrameId, FrameId) {
         if b != a {
             return (a, b);
         }
+    }
+}
+
+fn random_point(rng: &mut Lcg) -> Vector3<f64> {
+    Vector3::new(
+        rng.range(-0.3, 0.3),
+        rng.range(-0.3, 0.3),
+        rng.range(-0.3, 0.3),
+    )
+}
+
+/// A random shape of `kind` on random frames: 0 sphere, 1 capsule on one
+/// frame, 2 capsule whose ends sit on two frames, 3 line, 4 plane.
+fn random_shape(kind: usize, model: &Model, rng: &mut Lcg) -> Shape {
+    let on = |rng: &mut Lcg| FramePoint::new(frame(model, rng), random_point(rng));
+    let radius = rng.range(0.0, 0.05);
+    match kind {
+        0 => Shape::sphere(on(rng), radius).unwrap(),
+        1 => {
+            let f = frame(model, rng);
+            let (a, b) = (random_point(rng), random_point(rng));
+            Shape::capsule(FramePoint::new(f, a), FramePoint::new(f, b), radius).unwrap()
+        }
+        2 => Shape::capsule(on(rng), on(rng), radius).unwrap(),
+        3 => {
+            let f = frame(model, rng);
+            let (a, b) = (random_point(rng), random_point(rng));
+            Shape::line(FramePoint::new(f, a), FramePoint::new(f, b)).unwrap()
+        }
+        _ => Shape::plane(frame(model, rng), random_point(rng), random_point(rng)).unwrap(),
+    }
+}
+
+/// `DistanceTask`'s Jacobian against central differences with step `h`,
+/// relative to the largest entry (distances of trees up to metres).
+fn distance_fd_error(a: Shape, b: Shape, model: &Arc<Model>, q: &[f64], h: f64) -> f64 {
+    let mut task = DistanceTask::new(a, b, 0.0).unwrap();
+    common::task_fd_error(&mut task, model, q, h)
+}
+
+/// The separation of `a` and `b` at `q`.
+fn separation(a: Shape, b: Shape, model: &Arc<Model>, q: &[f64]) -> hqp::geometry::Separation {
+    let mut pair = ShapePair::new(a, b).unwrap();
+    pair.prepare(model).unwrap();
+    let mut state = KinematicState::new(model.clone());
+    state.update(q).unwrap();
+    pair.separation(&state).unwrap()
+}
+
+/// The point `p` (base frame) in `frame`'s coordinates at `q`.
+fn to_frame(model: &Arc<Model>, q: &[f64], frame: FrameId, p: &Vector3<f64>) -> Vector3<f64> {
+    pose(model, q, frame)
+        .inverse_transform_point(&Point3::from(*p))
+        .coords
+}
+
+/// A unit vector orthogonal to `d`.
+fn orthogonal(d: &Vector3<f64>, rng: &mut Lcg) -> Vector3<f64> {
+    let r = random_point(rng) + Vector3::new(0.01, 0.02, 0.03);
+    let o = r - d * (d.dot(&r) / d.norm_squared());
+    o.normalize()
+}
+
+proptest! {
+    #![proptest_config(common::config(48))]
+
+    /// Every pair of shape kinds on random frames of random trees.
+    #[test]
+    fn distance_rows_between_random_shapes(
+        seed in any::<u64>(), links in 3usize..10, root in 0usize..3,
+        kind_a in 0usize..4, kind_b in 0usize..5,
+    ) {
+        let model = tree(seed, links, root);
+        let mut rng = Lcg(seed ^ 0xd157);
+        let q = common::random_configuration(&model, &mut rng);
+        let (a, b) = (random_shape(kind_a, &model, &mut rng), random_shape(kind_b, &model, &mut rng));
+        prop_assume!(ShapePair::new(a, b).is_ok());
+        let sep = separation(a, b, &model, &q);
+        // Where the distance is smooth: axes apart (the curvature of a
+        // distance is ~ 1/d) and a unique closest pair.
+        let axis = sep.distance + a.radius() + b.radius();
+        let plane = matches!(b, Shape::Plane { .. });
+        prop_assume!(sep.unique && (plane || axis > 1e-2));
+        let err = distance_fd_error(a, b, &model, &q, H);
+        prop_assert!(err < TOL, "{kind_a} vs {kind_b}: {err:e} (d = {})", sep.distance);
+        // Swapping the pair changes nothing but the normal's sign.
+        let swapped = separation(b, a, &model, &q);
+        prop_assert!((swapped.distance - sep.distance).abs() < 1e-12);
+        prop_assert!((swapped.normal + sep.normal).norm() < 1e-12);
+    }
+
+    /// Capsules 1e-4 to 1e-2 rad from parallel, 5 to 50 mm apart, on two
+    /// frames of a random tree: the closest pair slides far along the axes
+    /// for a small rotation, but the row stays the derivative.
+    #[test]
+    fn distance_rows_of_near_parallel_capsules(
+        seed in any::<u64>(), links in 3usize..10,
+        angle in 1e-4f64..1e-2, gap in 5e-3f64..5e-2, overlap in 0.1f64..0.9,
+    ) {
+        let model = tree(seed, links, 0);
+        let mut rng = Lcg(seed ^ 0x9a7a);
+        let q = common::random_configuration(&model, &mut rng);
+        let (fa, fb) = two_frames(&model, &mut rng);
+        let (p0, dir) = (random_point(&mut rng), random_point(&mut rng).normalize() * 0.3);
+        let side = orthogonal(&dir, &mut rng);
+        let tilt = UnitQuaternion::from_axis_angle(&hqp::nalgebra::Unit::new_normalize(dir.cross(&side)), angle);
+        let q0 = p0 + side * gap + dir * overlap;
+        let q1 = q0 + tilt * dir;
+        let a = Shape::capsule(
+            FramePoint::new(fa, to_frame(&model, &q, fa, &p0)),
+            FramePoint::new(fa, to_frame(&model, &q, fa, &(p0 + dir))),
+            0.0025,
+        ).unwrap();
+        let b = Shape::capsule(
+            FramePoint::new(fb, to_frame(&model, &q, fb, &q0)),
+            FramePoint::new(fb, to_frame(&model, &q, fb, &q1)),
+            0.005,
+        ).unwrap();
+        let sep = separation(a, b, &model, &q);
+        prop_assert!(sep.distance > gap * 0.5 - 0.0075 - 1e-9);
+        // Second derivatives grow like 1 / (gap * angle): a step to match.
+        let h = (1e-3 * gap * angle).max(1e-9);
+        let err = distance_fd_error(a, b, &model, &q, h);
+        prop_assert!(err < 1e-5, "angle {angle:e}, gap {gap}: {err:e}");
+    }
+
+    /// Axes that cross 1 um to 100 um apart (capsules deep in each other):
+    /// the row is still the derivative of the distance, with a step well
+    /// below the distance.
+    #[test]
+    fn distance_rows_near_touching_axes(
+        seed in any::<u64>(), links in 3usize..10, gap in 1e-6f64..1e-4, sphere in any::<bool>(),
+    ) {
+        let model = tree(seed, links, 0);
+        let mut rng = Lcg(seed ^ 0x7a7a);
+        let q = common::random_configuration(&model, &mut rng);
+        let (fa, fb) = two_frames(&model, &mut rng);
+        let (p0, dir) = (random_point(&mut rng), random_point(&mut rng).normalize() * 0.2);
+        let other = orthogonal(&dir, &mut rng);
+        let normal = dir.cross(&other).normalize();
+        let centre = p0 + dir * 0.5;
+        let a = Shape::capsule(
+            FramePoint::new(fa, to_frame(&model, &q, fa, &p0)),
+            FramePoint::new(fa, to_frame(&model, &q, fa, &(p0 + dir))),
+            0.0025,
+        ).unwrap();
+        let near = centre + normal * gap;
+        let b = if sphere {
+            Shape::sphere(FramePoint::new(fb, to_frame(&model, &q, fb, &near)), 0.005).unwrap()
+        } else {
+            Shape::capsule(
+                FramePoint::new(fb, to_frame(&model, &q, fb, &(near - other * 0.1))),
+                FramePoint::new(fb, to_frame(&model, &q, fb, &(near + other * 0.1))),
+                0.005,
+            ).unwrap()
+        };
+        let sep = separation(a, b, &model, &q);
+        prop_assert!((sep.distance + 0.0075 - gap).abs() < 1e-9 * (1.0 + gap), "{sep:?}");
+        prop_assert!(!sep.touching);
+        let err = distance_fd_error(a, b, &model, &q, gap * 1e-3);
+        prop_assert!(err < 1e-5, "gap {gap:e}: {err:e}");
+    }
+
+    /// The constraint's row is the task's Jacobian; its bound is the damper
+    /// `-min(eta, 1/dt) (d - d_safe)` inside the influence distance and
+    /// nothing (no coefficients, infinite bounds) beyond it.
+    #[test]
+    fn distance_constraint_rows_and_bounds(
+        seed in any::<u64>(), links in 3usize..10, kind_a in 0usize..3, kind_b in 0usize..5,
+        gain in 0.1f64..2000.0, margin in -0.5f64..0.5,
+    ) {
+        let model = tree(seed, links, 0);
+        let mut rng = Lcg(seed ^ 0xc0c0);
+        let q = common::random_configuration(&model, &mut rng);
+        let (a, b) = (random_shape(kind_a, &model, &mut rng), random_shape(kind_b, &model, &mut rng));
+        let sep = separation(a, b, &model, &q);
+        let d_safe = sep.distance - margin.abs() * 0.5;
+        let influence = d_safe + margin.abs() + 1e-3 * margin.signum();
+        let dt = 0.002;
+        let mut c = DistanceConstraint::new(a, b, d_safe).unwrap()
+            .with_influence(influence.max(d_safe + 1e-6)).unwrap()
+            .with_gain(gain).unwrap();
+        c.prepare(&model).unwrap();
+        let mut state = KinematicState::new(model.clone());
+        state.update(&q).unwrap();
+        let nv = model.nv();
+        let zeros = vec![0.0; nv];
+        let ctx = ConstraintContext { state: &state, dt, previous_qdot: &zeros };
+        let (mut row, mut lo, mut hi) = (Mat::zeros(1, nv), [f64::NEG_INFINITY], [f64::INFINITY]);
+        c.evaluate(&ctx, ConstraintRows { a: row.as_mut(), lower: &mut lo, upper: &mut hi }).unwrap();
+        prop_assert_eq!(hi[0], f64::INFINITY);
+        if sep.distance < c.influence() {
+            let mut task = DistanceTask::new(a, b, 0.0).unwrap();
+            task.prepare(&model).unwrap();
+            let (mut e, mut jac) = ([0.0], Mat::zeros(1, nv));
+            task.evaluate(&state, &mut e, jac.as_mut()).unwrap();
+            for j in 0..nv {
+                prop_assert_eq!(row[(0, j)], jac[(0, j)]);
+            }
+            let expect = -gain.min(1.0 / dt) * (sep.distance - d_safe);
+            prop_assert!((lo[0] - expect).abs() <= 1e-12 * (1.0 + expect.abs()), "{} vs {expect}", lo[0]);
+        } else {
+            prop_assert_eq!(lo[0], f64::NEG_INFINITY);
+            prop_assert!((0..nv).all(|j| row[(0, j)] == 0.0));
+        }
+    }
+
+    /// Keep-in-view rows are the derivative of the point's pixel, with the
+    /// camera and the point on different frames (both move), and the bounds
+    /// are the damped pixels left to each margin.
+    #[test]
+    fn keep_in_view_rows(
+        seed in any::<u64>(), links in 3usize..10,
+        xy in prop::array::uniform2(-0.8f64..0.8), depth in 0.05f64..0.5, gain in 0.1f64..1000.0,
+    ) {
+        let model = tree(seed, links, 0);
+        let mut rng = Lcg(seed ^ 0xca3e);
+        let q = common::random_configuration(&model, &mut rng);
+        let (fc, fp) = two_frames(&model, &mut rng);
+        let camera = PinholeCamera::new(fc, 1100.0, 1000.0, 1024.0, 544.0, 2048.0, 1088.0).unwrap();
+        let world = (pose(&model, &q, fc) * Point3::new(xy[0] * depth, xy[1] * depth, depth)).coords;
+        let point = FramePoint::new(fp, to_frame(&model, &q, fp, &world));
+        let dt = 0.002;
+        let mut c = KeepInViewConstraint::new(camera, point, 40.0).unwrap().with_gain(gain).unwrap();
+        c.prepare(&model).unwrap();
+        let nv = model.nv();
+        let probe = c.clone();
+        let pixel_at = |q: &[f64]| {
+            let mut st = KinematicState::new(model.clone());
+            st.update(q).unwrap();
+            probe.projection(&st).unwrap().pixel
+        };
+        let mut state = KinematicState::new(model.clone());
+        state.update(&q).unwrap();
+        let zeros = vec![0.0; nv];
+        let ctx = ConstraintContext { state: &state, dt, previous_qdot: &zeros };
+        let (mut rows, mut lo, mut hi) = (Mat::zeros(2, nv), [0.0; 2], [0.0; 2]);
+        c.evaluate(&ctx, ConstraintRows { a: rows.as_mut(), lower: &mut lo, upper: &mut hi }).unwrap();
+        let (mut qp, mut qm) = (vec![0.0; model.nq()], vec![0.0; model.nq()]);
+        for j in 0..nv {
+            let mut dir = vec![0.0; nv];
+            dir[j] = 1.0;
+            model.integrate(&q, &dir, H, &mut qp).unwrap();
+            model.integrate(&q, &dir, -H, &mut qm).unwrap();
+            let (up, um) = (pixel_at(&qp), pixel_at(&qm));
+            for r in 0..2 {
+                let fd = (up[r] - um[r]) / (2.0 * H);
+                prop_assert!((fd - rows[(r, j)]).abs() < TOL * 1e4 * (1.0 + fd.abs() * 1e-3),
+                    "row {r}, joint {j}: {} vs {fd}", rows[(r, j)]);
+            }
+        }
+        let [u, v] = pixel_at(&q);
+        let rate = gain.min(1.0 / dt);
+        let close = |x: f64, y: f64| (x - y).abs() <= 1e-9 * (1.0 + y.abs());
+        prop_assert!(close(lo[0], -rate * (u - 40.0)) && close(hi[0], rate * (2048.0 - 40.0 - u)));
+        prop_assert!(close(lo[1], -rate * (v - 40.0)) && close(hi[1], rate * (1088.0 - 40.0 - v)));
+    }
+
+    /// The RCM step correction is the second-order term of one Euler step:
+    /// `-f dt = e(q + dt v) - e(q) - dt J v`, which equals
+    /// `dt^2 / 2 v^T (d^2 e / dq^2) v` (a central second difference) up to
+    /// third order in `dt v`.
+    #[test]
+    fn rcm_step_correction_is_the_second_order_term(
+        dq in prop::collection::vec(-0.3f64..0.3, 6),
+        v in prop::collection::vec(-1.0f64..1.0, 6),
+        off_radius in 1e-3f64..1e-2, along in 0.3f64..0.9, orthogonal_form in any::<bool>(),
+    ) {
+        let (model, shaft, _) = endoscope(Mount::Axial);
+        let q: Vec<f64> = common::Q0.iter().zip(&dq).map(|(a, b)| a + b).collect();
+        let mut state = KinematicState::new(model.clone());
+        state.update(&q).unwrap();
+        let pre = state.point_position(shaft.pre.frame, &shaft.pre.point).unwrap();
+        let post = state.point_position(shaft.post.frame, &shaft.post.point).unwrap();
+        let s = (post - pre).normalize();
+        let trocar = pre + (post - pre) * along + s.cross(&Vector3::x()).normalize() * off_radius;
+        let form = if orthogonal_form { RcmForm::Orthogonal } else { RcmForm::Full };
+        let mut task = RcmTask::new(shaft, trocar, form).unwrap().with_step_correction();
+        task.prepare(&model).unwrap();
+        let m = task.dim();
+        let dt = 0.002;
+        let (mut e, mut jac) = (vec![0.0; m], Mat::zeros(m, 6));
+        task.evaluate(&state, &mut e, jac.as_mut()).unwrap();
+        let ctx = ConstraintContext { state: &state, dt, previous_qdot: &v };
+        let mut f = vec![0.0; m];
+        prop_assert!(task.has_feedforward());
+        task.feedforward(&ctx, &mut f).unwrap();
+        // The second difference of e along v, on a copy of the task (its
+        // orthogonal basis must stay the one chosen at q).
+        let mut probe = task.clone();
+        let error_at = |probe: &mut RcmTask, t: f64| {
+            let qt: Vec<f64> = q.iter().zip(&v).map(|(a, b)| a + t * b).collect();
+            let mut st = KinematicState::new(model.clone());
+            st.update(&qt).unwrap();
+            let (mut et, mut scratch) = (vec![0.0; m], Mat::zeros(m, 6));
+            probe.evaluate(&st, &mut et, scratch.as_mut()).unwrap();
+            et
+        };
+        // Second and third differences (the third-order term is a few
+        // percent of the second where the second nearly cancels).
+        let hs = 1e-3;
+        let (ep, em) = (error_at(&mut probe, hs), error_at(&mut probe, -hs));
+        let (ep2, em2) = (error_at(&mut probe, 2.0 * hs), error_at(&mut probe, -2.0 * hs));
+        for r in 0..m {
+            let second = (ep[r] - 2.0 * e[r] + em[r]) / (hs * hs);
+            let third = (ep2[r] - 2.0 * ep[r] + 2.0 * em[r] - em2[r]) / (2.0 * hs * hs * hs);
+            let expect = 0.5 * dt * dt * second + dt * dt * dt / 6.0 * third;
+            let delta = -f[r] * dt;
+            // What is left is of fourth order: dt^4 / 24 e'''' ~ 1e-12.
+            prop_assert!((delta - expect).abs() <= 1e-2 * expect.abs() + 1e-12,
+                "row {r}: delta {delta:e}, dt^2/2 e'' + dt^3/6 e''' {expect:e}");
+        }
+        // Without a previous command there is nothing to correct.
+        let ctx = ConstraintContext { state: &state, dt, previous_qdot: &[0.0; 6] };
+        f.fill(0.0); // as the hierarchy passes it
+        task.feedforward(&ctx, &mut f).unwrap();
+        prop_assert!(f.iter().all(|x| *x == 0.0));
     }
 }
 

@@ -171,10 +171,40 @@ fn scalar_rcm_at_exact_zero_keeps_its_previous_direction() {
     let on_line = shaft.geometry(&state, &near_trocar).unwrap().rcm_point;
     task.set_trocar(on_line).unwrap();
     hqp::tasks::Task::evaluate(&mut task, &state, &mut e, j2.as_mut()).unwrap();
-    if e[0] == 0.0 {
-        // At exactly zero the last direction is kept: the row is unchanged.
-        assert!(common::max_abs_diff(&j1, &j2) < 1e-12);
-    } else {
-        assert!(e[0] < 1e-15);
-    }
+    // At rounding level the error counts as zero and the last direction
+    // (orthogonal to the shaft already) is kept: the row is unchanged.
+    assert_eq!(e[0], 0.0);
+    assert!(common::max_abs_diff(&j1, &j2) < 1e-12);
+}
+
+/// At the paper trial's start the RCM error is at rounding level (about
+/// 1e-16 m), whose direction is noise. It counts as zero, and the row's
+/// direction is orthogonal to the shaft (it used to be the noise: cosine
+/// 0.087 with the shaft).
+#[test]
+fn scalar_rcm_at_rounding_level_uses_a_direction_orthogonal_to_the_shaft() {
+    let (model, shaft, _) = common::endoscope(Mount::Axial);
+    let mut state = KinematicState::new(model.clone());
+    state.update(&common::Q0).unwrap();
+    let trocar = Vector3::from(common::TROCAR);
+    let g = shaft.geometry(&state, &trocar).unwrap();
+    let e = g.rcm_error.norm();
+    assert!(e > 0.0 && e < RcmTask::ZERO_ERROR * g.length, "e = {e:e}");
+    let mut task = RcmTask::new(shaft, trocar, RcmForm::Scalar).unwrap();
+    hqp::tasks::Task::prepare(&mut task, &model).unwrap();
+    let (mut err, mut j) = ([1.0], Mat::zeros(1, 6));
+    hqp::tasks::Task::evaluate(&mut task, &state, &mut err, j.as_mut()).unwrap();
+    assert_eq!(err[0], 0.0);
+    let p_e = task.scalar_direction().unwrap();
+    assert!((p_e.norm() - 1.0).abs() < 1e-15);
+    assert!(
+        p_e.dot(&g.direction).abs() < 1e-15,
+        "cosine {}",
+        p_e.dot(&g.direction)
+    );
+    // Just above the threshold the error is its own direction again.
+    let above = trocar + g.rcm_error / e * (2.0 * RcmTask::ZERO_ERROR * g.length);
+    task.set_trocar(above).unwrap();
+    hqp::tasks::Task::evaluate(&mut task, &state, &mut err, j.as_mut()).unwrap();
+    assert!(err[0] > RcmTask::ZERO_ERROR * g.length);
 }

@@ -19,11 +19,15 @@
 //! are relaxed the same way (minimal violation first), and the level's status
 //! says so.
 
+mod distance;
 mod insertion_depth;
 mod joint_limits;
+mod keep_in_view;
 
+pub use distance::DistanceConstraint;
 pub use insertion_depth::InsertionDepthConstraint;
 pub use joint_limits::{JointAccelerationLimit, JointPositionLimit, JointVelocityLimit};
+pub use keep_in_view::KeepInViewConstraint;
 
 use faer::MatMut;
 

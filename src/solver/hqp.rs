@@ -314,7 +314,7 @@ impl Hqp {
         self.rows
             .evaluate(&mut self.levels, &context, &mut self.failures)?;
         for k in 0..self.levels.len() {
-            let failure = self.tasks.evaluate(k, &mut self.levels[k], state)?;
+            let failure = self.tasks.evaluate(k, &mut self.levels[k], &context)?;
             if let Some(f) = failure {
                 self.failures[k].get_or_insert(f);
             }

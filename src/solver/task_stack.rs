@@ -7,7 +7,7 @@ use super::SolveError;
 use super::builder::LevelSpec;
 use super::info::{ItemKind, LevelFailure};
 use super::kernels::{axpy, norm2, zeros_padded};
-use crate::model::KinematicState;
+use crate::tasks::TickContext;
 
 /// One level's tasks, stacked.
 #[derive(Debug)]
@@ -24,6 +24,8 @@ pub(super) struct LevelTasks {
     pub(super) a: Mat<f64>,
     pub(super) b: Vec<f64>,
     error: Vec<f64>,
+    /// The tasks' feed-forward terms (this tick).
+    feedforward: Vec<f64>,
     /// `||A_k||_F` (this tick).
     pub(super) a_norm: f64,
 }
@@ -58,6 +60,7 @@ impl TaskStack {
                     a: zeros_padded(rows, n),
                     b: vec![0.0; rows],
                     error: vec![0.0; rows],
+                    feedforward: vec![0.0; rows],
                     a_norm: 0.0,
                 }
             })
@@ -82,8 +85,9 @@ impl TaskStack {
         &mut self,
         k: usize,
         spec: &mut LevelSpec,
-        state: &KinematicState,
+        context: &TickContext<'_>,
     ) -> Result<Option<LevelFailure>, SolveError> {
+        let state = context.state;
         let n = self.n;
         let w = &mut self.levels[k];
         let mut row = 0;
@@ -109,19 +113,31 @@ impl TaskStack {
                 w.clear();
                 return Ok(Some(LevelFailure::Task { index, cause }));
             }
+            let feedforward = &mut w.feedforward[row..row + dim];
+            feedforward.fill(0.0);
+            if task.has_feedforward() {
+                if let Err(cause) = task.feedforward(context, feedforward) {
+                    w.clear();
+                    return Ok(Some(LevelFailure::Task { index, cause }));
+                }
+            }
             // Each row's weight and gain (a pose task's position and
             // orientation rows differ); all must be finite and >= 0.
             let mut finite = err.iter().all(|v| v.is_finite());
             let sqrt_weight = &mut w.sqrt_weight[row..row + dim];
-            for (r, (sw, (b, e))) in sqrt_weight
+            for (r, (sw, (b, (e, f)))) in sqrt_weight
                 .iter_mut()
-                .zip(w.b[row..row + dim].iter_mut().zip(err.iter()))
+                .zip(
+                    w.b[row..row + dim]
+                        .iter_mut()
+                        .zip(err.iter().zip(feedforward.iter())),
+                )
                 .enumerate()
             {
                 let (weight, gain) = (task.row_weight(r), task.row_gain(r));
                 finite &= weight.is_finite() && weight >= 0.0 && gain.is_finite() && gain >= 0.0;
                 *sw = weight.sqrt();
-                *b = -*sw * gain * e;
+                *b = *sw * (f - gain * e);
                 finite &= b.is_finite();
             }
             for j in 0..n {

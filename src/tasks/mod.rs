@@ -18,6 +18,7 @@
 //! task off without changing the hierarchy's shape.
 
 mod camera;
+mod distance;
 mod frame;
 mod image_point;
 mod insertion;
@@ -29,6 +30,7 @@ mod se3;
 pub(crate) mod shaft;
 
 pub use camera::{PinholeCamera, Projection};
+pub use distance::DistanceTask;
 pub use frame::{FrameOrientationTask, FramePositionTask};
 pub use image_point::{ImagePointTask, ImageTarget};
 pub use insertion::InsertionDepthTask;
@@ -42,6 +44,11 @@ use faer::MatMut;
 use nalgebra::UnitQuaternion;
 
 use crate::model::{FrameId, KinematicState, Model, ModelError};
+
+/// What a task's [`Task::feedforward`] may read each tick: the state, the
+/// control period \[s\] and the solver's previous output \[rad/s\] (the
+/// same as a constraint reads).
+pub type TickContext<'a> = crate::constraints::ConstraintContext<'a>;
 
 /// Errors of tasks and constraints. No variant allocates, so they can be
 /// returned from the per-tick path.
@@ -176,6 +183,32 @@ pub trait Task: std::fmt::Debug + Send + std::any::Any {
     fn row_weight(&self, row: usize) -> f64 {
         let _ = row;
         self.weight()
+    }
+
+    /// Whether the task has a feed-forward term ([`Task::feedforward`]);
+    /// read once per tick. Default: `false`.
+    fn has_feedforward(&self) -> bool {
+        false
+    }
+
+    /// Feed-forward part of the desired rate, called after
+    /// [`Task::evaluate`] at the same state when [`Task::has_feedforward`]
+    /// says so: the hierarchy then asks for
+    ///
+    /// ```text
+    /// J qdot = -gain * e + f
+    /// ```
+    ///
+    /// with `f` written into `out` (`dim` entries, zeroed before the call,
+    /// in the task's unit per second). A moving target's velocity, or a
+    /// discretisation correction such as [`RcmTask::with_step_correction`].
+    /// Default: nothing.
+    ///
+    /// # Errors
+    /// As [`Task::evaluate`].
+    fn feedforward(&mut self, context: &TickContext<'_>, out: &mut [f64]) -> Result<(), TaskError> {
+        let _ = (context, out);
+        Ok(())
     }
 
     /// Called once by [`HqpBuilder::build`](crate::solver::HqpBuilder::build)

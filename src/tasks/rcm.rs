@@ -2,7 +2,7 @@ use faer::MatMut;
 use nalgebra::Vector3;
 
 use super::shaft::{ShaftJacobians, check_trocar};
-use super::{Shaft, ShaftGeometry, Task, TaskError, TaskGains, gains_setters};
+use super::{Shaft, ShaftGeometry, Task, TaskError, TaskGains, TickContext, gains_setters};
 use crate::model::{KinematicState, Model};
 
 /// Which rows an [`RcmTask`] has.
@@ -12,12 +12,15 @@ pub enum RcmForm {
     /// `e = |p_rcm - p_trocar|` \[m\], `J = p_e^T dp_rcm/dq` with
     /// `p_e = (p_rcm - p_trocar) / e`.
     ///
-    /// The gradient of a distance does not exist at zero distance. This task
-    /// uses `p_e` wherever `e > 0` (however small: no threshold), and at
-    /// exactly `e = 0` keeps the direction of its previous evaluation (the
+    /// The gradient of a distance does not exist at zero distance, and an
+    /// error at rounding level points in the direction of the rounding
+    /// noise (at the seed trial's start, 1.6e-16 m, not even orthogonal to
+    /// the shaft). So an error `e <= RcmTask::ZERO_ERROR * |p_post - p_pre|`
+    /// counts as zero: the task reports `e = 0` and keeps the direction of
+    /// its previous evaluation made orthogonal to the current shaft (the
     /// one-sided limit along the path it came from); before any direction
-    /// was seen it uses a unit vector orthogonal to the shaft, which is one
-    /// valid subgradient. The row constrains only the current error
+    /// was seen it uses a unit vector orthogonal to the shaft. Both are
+    /// valid subgradients. The row constrains only the current error
     /// direction, so the shaft may drift sideways: prefer a vector form.
     Scalar,
     /// Two rows: the components of `e_v = p_rcm - p_trocar` \[m\] along a unit
@@ -55,6 +58,20 @@ pub struct RcmTask {
     last_direction: Option<Vector3<f64>>,
     /// Reference axis of the orthogonal form.
     reference: Option<Vector3<f64>>,
+    /// The second-order step correction, when enabled.
+    step: Option<StepCorrection>,
+    /// The last evaluation's error and Jacobian rows (per joint), for the
+    /// step correction.
+    last_error: [f64; 3],
+    last_rows: Vec<[f64; 3]>,
+}
+
+/// Scratch of [`RcmTask::with_step_correction`]: a second kinematic state
+/// for the configuration one step ahead.
+#[derive(Debug, Clone)]
+struct StepCorrection {
+    predicted: Option<KinematicState>,
+    q_next: Vec<f64>,
 }
 
 gains_setters!(RcmTask);
@@ -76,7 +93,62 @@ impl RcmTask {
             drcm: Vec::new(),
             last_direction: None,
             reference: None,
+            step: None,
+            last_error: [0.0; 3],
+            last_rows: Vec::new(),
         })
+    }
+
+    /// Errors below this fraction of the shaft length count as zero in the
+    /// scalar form (see [`RcmForm::Scalar`]): 1e-12, i.e. 0.3 pm on a 0.3 m
+    /// shaft, well above the rounding of `e_v` (about 1e-16 of the
+    /// coordinates) and far below any physical error.
+    pub const ZERO_ERROR: f64 = 1e-12;
+
+    /// Adds the second-order correction of one explicit Euler step (builder
+    /// style).
+    ///
+    /// With `q_{k+1} = q_k + dt qdot_k`, the RCM error after the step is
+    /// `e_{k+1} = e_k + dt J qdot_k + delta`, where `delta` is of second
+    /// order in `dt qdot`: the shaft rotates within the tick, so the
+    /// closest shaft point moves on an arc, not the line `J` predicts. The
+    /// first-order row leaves `delta` in the error every tick, which a
+    /// gain `k` settles at about `delta / (k dt)` (in the seed trial:
+    /// 0.0006 mm after each target switch). This correction estimates
+    /// `delta` with the previous tick's command `qdot_{k-1}` (the solver's
+    /// previous output, [`TickContext::previous_qdot`](crate::constraints::ConstraintContext::previous_qdot)):
+    ///
+    /// ```text
+    /// delta_hat = e(q_k (+) dt qdot_{k-1}) - e(q_k) - dt J(q_k) qdot_{k-1}
+    /// f = -delta_hat / dt            (the task's feed-forward)
+    /// ```
+    ///
+    /// so the hierarchy asks for `J qdot = -gain e - delta_hat / dt`, and
+    /// `e_{k+1} = (1 - gain dt) e_k + (delta(qdot_k) - delta_hat)`: what is
+    /// left is the change of the second-order term between two ticks.
+    /// `e` at the predicted configuration is exact (forward kinematics of a
+    /// second state, in the same rows: the orthogonal form's basis at the
+    /// predicted shaft, the scalar form projected on its current
+    /// direction), so `delta_hat` has no truncation of its own. Costs one
+    /// forward-kinematics pass per tick. Zero before the first solve (no
+    /// previous command).
+    pub fn with_step_correction(mut self) -> Self {
+        self.step = Some(StepCorrection {
+            predicted: None,
+            q_next: Vec::new(),
+        });
+        self
+    }
+
+    /// The unit direction `p_e` \[base axes\] the scalar form's row used at
+    /// its last evaluation (`None` before one, and for the vector forms).
+    pub fn scalar_direction(&self) -> Option<Vector3<f64>> {
+        self.last_direction
+    }
+
+    /// Whether the step correction is on.
+    pub fn has_step_correction(&self) -> bool {
+        self.step.is_some()
     }
 
     /// The form chosen at construction.
@@ -166,6 +238,11 @@ impl Task for RcmTask {
         self.shaft.check(model)?;
         self.jac = ShaftJacobians::new(model.nv());
         self.drcm = vec![Vector3::zeros(); model.nv()];
+        self.last_rows = vec![[0.0; 3]; model.nv()];
+        if let Some(step) = &mut self.step {
+            step.predicted = Some(KinematicState::new(std::sync::Arc::new(model.clone())));
+            step.q_next = vec![0.0; model.nq()];
+        }
         Ok(())
     }
     fn evaluate(
@@ -192,18 +269,12 @@ impl Task for RcmTask {
                 }
             }
             RcmForm::Scalar => {
-                let e = e_v.norm();
-                let p_e = if e > 0.0 {
+                let mut e = e_v.norm();
+                let p_e = if e > Self::ZERO_ERROR * g.length {
                     e_v / e
                 } else {
-                    match self.last_direction {
-                        Some(p) => p,
-                        // Any unit vector orthogonal to the shaft.
-                        None => {
-                            let w = Vector3::ith(s.iamin(), 1.0);
-                            (w - s * s.dot(&w)).normalize()
-                        }
-                    }
+                    e = 0.0;
+                    orthogonal_direction(self.last_direction, &s)
                 };
                 self.last_direction = Some(p_e);
                 error[0] = e;
@@ -231,6 +302,71 @@ impl Task for RcmTask {
                 }
             }
         }
+        if self.step.is_some() {
+            let dim = self.dim();
+            self.last_error[..dim].copy_from_slice(&error[..dim]);
+            for (j, rows) in self.last_rows.iter_mut().enumerate() {
+                for (r, v) in rows[..dim].iter_mut().enumerate() {
+                    *v = jacobian[(r, j)];
+                }
+            }
+        }
+        Ok(())
+    }
+
+    fn has_feedforward(&self) -> bool {
+        self.step.is_some()
+    }
+
+    fn feedforward(&mut self, context: &TickContext<'_>, out: &mut [f64]) -> Result<(), TaskError> {
+        let Some(step) = &mut self.step else {
+            return Ok(());
+        };
+        let (state, dt, v) = (context.state, context.dt, context.previous_qdot);
+        if v.iter().all(|x| *x == 0.0) {
+            return Ok(());
+        }
+        let Some(predicted) = &mut step.predicted else {
+            return Err(TaskError::WrongLength {
+                name: "rcm step-correction scratch (call prepare with the model)",
+                expected: state.dof(),
+                actual: 0,
+            });
+        };
+        state
+            .model()
+            .integrate(state.q(), v, dt, &mut step.q_next)?;
+        predicted.update(&step.q_next)?;
+        let g = self.shaft.geometry(predicted, &self.trocar)?;
+        let e_v = g.rcm_error;
+        // The rows at the predicted configuration, in the same form.
+        let mut next = [0.0; 3];
+        match self.form {
+            RcmForm::Full => next.copy_from_slice(e_v.as_slice()),
+            RcmForm::Scalar => {
+                next[0] = self.last_direction.map_or(0.0, |p| p.dot(&e_v));
+            }
+            RcmForm::Orthogonal => {
+                let s = g.direction;
+                let w = self
+                    .reference
+                    .unwrap_or_else(|| Vector3::ith(s.iamin(), 1.0));
+                let u1 = (w - s * s.dot(&w)).normalize();
+                next[0] = u1.dot(&e_v);
+                next[1] = s.cross(&u1).dot(&e_v);
+            }
+        }
+        let dim = self.dim();
+        for (r, o) in out[..dim].iter_mut().enumerate() {
+            let linear: f64 = self
+                .last_rows
+                .iter()
+                .zip(v)
+                .map(|(rows, vj)| rows[r] * vj * dt)
+                .sum();
+            let delta = next[r] - self.last_error[r] - linear;
+            *o = -delta / dt;
+        }
         Ok(())
     }
 
@@ -239,4 +375,18 @@ impl Task for RcmTask {
     fn name(&self) -> &str {
         "rcm"
     }
+}
+
+/// A unit vector orthogonal to the shaft direction `s`: `previous` made
+/// orthogonal to `s` when it has a part orthogonal to it, else the base
+/// axis least aligned with `s` made orthogonal to it.
+fn orthogonal_direction(previous: Option<Vector3<f64>>, s: &Vector3<f64>) -> Vector3<f64> {
+    if let Some(p) = previous {
+        let o = p - s * s.dot(&p);
+        if o.norm() > 1e-6 {
+            return o.normalize();
+        }
+    }
+    let w = Vector3::ith(s.iamin(), 1.0);
+    (w - s * s.dot(&w)).normalize()
 }

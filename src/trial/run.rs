@@ -320,7 +320,8 @@ fn hierarchy(
             b.task(1, image_task)
         }
         Formulation::Robust => {
-            let rcm = RcmTask::new(rig.shaft, rig.trocar, RcmForm::Orthogonal)?;
+            let rcm =
+                RcmTask::new(rig.shaft, rig.trocar, RcmForm::Orthogonal)?.with_step_correction();
             b.task(0, rcm.with_gain(scenario.gains.rcm)?);
             let bounds = scenario.depth_bounds()?;
             b.constraint(

@@ -1,0 +1,511 @@
+//! Shapes fixed on model frames, and the distance between two of them with
+//! its Jacobian.
+
+use nalgebra::{Point3, Vector3};
+
+use super::closest::{Closest, Piece, Plane, closest_between, closest_to_plane};
+use crate::model::{FrameId, KinematicState, Model};
+use crate::tasks::{FramePoint, TaskError};
+
+/// A convex shape fixed on the model, for distance constraints.
+///
+/// Every point is a [`FramePoint`] (any frame, coordinates in that frame
+/// \[m\]); the two ends of a capsule may sit on different frames (a shaft
+/// from the flange to a tool frame). Radii are in \[m\].
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Shape {
+    /// A ball of radius `radius` about `center` (a point when the radius is
+    /// 0).
+    Sphere {
+        /// The centre.
+        center: FramePoint,
+        /// Radius (>= 0) \[m\].
+        radius: f64,
+    },
+    /// The segment from `a` to `b` swept by a ball of radius `radius` (a
+    /// plain segment when the radius is 0): a link, a shaft.
+    Capsule {
+        /// One end of the axis.
+        a: FramePoint,
+        /// The other end of the axis.
+        b: FramePoint,
+        /// Radius (>= 0) \[m\].
+        radius: f64,
+    },
+    /// The infinite line through `a` and `b` (`a != b` at every
+    /// configuration): an instrument's axis beyond its tip.
+    Line {
+        /// A point of the line.
+        a: FramePoint,
+        /// A second point of the line.
+        b: FramePoint,
+    },
+    /// The half-space on the normal's side of a plane fixed on `frame`: the
+    /// plane through `point` with unit normal `normal` (both in frame
+    /// coordinates), free side towards the normal. Tissue, a table, a wall.
+    Plane {
+        /// The frame carrying the plane.
+        frame: FrameId,
+        /// A point of the plane, frame coordinates \[m\].
+        point: Vector3<f64>,
+        /// Unit normal towards the free side, frame axes.
+        normal: Vector3<f64>,
+    },
+}
+
+impl Shape {
+    /// A point (a sphere of radius 0).
+    pub fn point(p: FramePoint) -> Self {
+        Shape::Sphere {
+            center: p,
+            radius: 0.0,
+        }
+    }
+
+    /// A sphere.
+    ///
+    /// # Errors
+    /// [`TaskError::InvalidParameter`] for a negative or non-finite radius
+    /// or a non-finite centre.
+    pub fn sphere(center: FramePoint, radius: f64) -> Result<Self, TaskError> {
+        check_point(&center)?;
+        check_radius(radius)?;
+        Ok(Shape::Sphere { center, radius })
+    }
+
+    /// A segment (a capsule of radius 0).
+    ///
+    /// # Errors
+    /// [`TaskError::InvalidParameter`] for a non-finite end.
+    pub fn segment(a: FramePoint, b: FramePoint) -> Result<Self, TaskError> {
+        Self::capsule(a, b, 0.0)
+    }
+
+    /// A capsule.
+    ///
+    /// # Errors
+    /// [`TaskError::InvalidParameter`] for a negative or non-finite radius
+    /// or a non-finite end.
+    pub fn capsule(a: FramePoint, b: FramePoint, radius: f64) -> Result<Self, TaskError> {
+        check_point(&a)?;
+        check_point(&b)?;
+        check_radius(radius)?;
+        Ok(Shape::Capsule { a, b, radius })
+    }
+
+    /// A line through two points.
+    ///
+    /// # Errors
+    /// [`TaskError::InvalidParameter`] for a non-finite point or two equal
+    /// points on one frame.
+    pub fn line(a: FramePoint, b: FramePoint) -> Result<Self, TaskError> {
+        check_point(&a)?;
+        check_point(&b)?;
+        if a == b {
+            return Err(TaskError::InvalidParameter {
+                name: "line",
+                reason: "needs two distinct points",
+            });
+        }
+        Ok(Shape::Line { a, b })
+    }
+
+    /// A half-space bounded by the plane through `point` (frame
+    /// coordinates \[m\]) with normal `normal` (frame axes, normalised
+    /// here), free side towards the normal.
+    ///
+    /// # Errors
+    /// [`TaskError::InvalidParameter`] for a non-finite point or a zero or
+    /// non-finite normal.
+    pub fn plane(
+        frame: FrameId,
+        point: Vector3<f64>,
+        normal: Vector3<f64>,
+    ) -> Result<Self, TaskError> {
+        crate::tasks::check_finite3(&point, "plane point")?;
+        let norm = normal.norm();
+        if !(norm.is_finite() && norm > 0.0) {
+            return Err(TaskError::InvalidParameter {
+                name: "plane normal",
+                reason: "must be finite and nonzero",
+            });
+        }
+        Ok(Shape::Plane {
+            frame,
+            point,
+            normal: normal / norm,
+        })
+    }
+
+    /// The radius swept about the shape's axis \[m\] (0 for lines and
+    /// planes).
+    pub fn radius(&self) -> f64 {
+        match *self {
+            Shape::Sphere { radius, .. } | Shape::Capsule { radius, .. } => radius,
+            Shape::Line { .. } | Shape::Plane { .. } => 0.0,
+        }
+    }
+
+    /// The frames the shape is fixed on.
+    fn frames(&self) -> [FrameId; 2] {
+        match *self {
+            Shape::Sphere { center, .. } => [center.frame, center.frame],
+            Shape::Capsule { a, b, .. } | Shape::Line { a, b } => [a.frame, b.frame],
+            Shape::Plane { frame, .. } => [frame, frame],
+        }
+    }
+
+    /// The axis ends `(start, end)` of a sphere, capsule or line.
+    fn ends(&self) -> Option<(FramePoint, FramePoint)> {
+        match *self {
+            Shape::Sphere { center, .. } => Some((center, center)),
+            Shape::Capsule { a, b, .. } | Shape::Line { a, b } => Some((a, b)),
+            Shape::Plane { .. } => None,
+        }
+    }
+
+    /// The shape's axis in base coordinates.
+    fn piece(&self, state: &KinematicState) -> Result<Piece, TaskError> {
+        let (a, b) = self.ends().ok_or(TaskError::InvalidParameter {
+            name: "shape",
+            reason: "a plane has no axis",
+        })?;
+        let pa = state.point_position(a.frame, &a.point)?;
+        let pb = state.point_position(b.frame, &b.point)?;
+        Ok(match self {
+            Shape::Line { .. } => Piece::line(pa, pb),
+            _ => Piece::segment(pa, pb),
+        })
+    }
+}
+
+fn check_point(p: &FramePoint) -> Result<(), TaskError> {
+    crate::tasks::check_finite3(&p.point, "shape point")
+}
+
+fn check_radius(radius: f64) -> Result<(), TaskError> {
+    if radius.is_finite() && radius >= 0.0 {
+        Ok(())
+    } else {
+        Err(TaskError::InvalidParameter {
+            name: "radius",
+            reason: "must be finite and >= 0 [m]",
+        })
+    }
+}
+
+/// The distance between two shapes at one configuration, and where it is
+/// taken.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Separation {
+    /// Distance between the surfaces \[m\]: the axes' distance minus both
+    /// radii, so negative when two capsules overlap; for a plane, the
+    /// signed distance of the other shape's lowest point minus its radius
+    /// (negative below the plane).
+    pub distance: f64,
+    /// Unit normal from shape B towards shape A, base axes: `d` grows when
+    /// A moves along it.
+    pub normal: Vector3<f64>,
+    /// The witness point on A's axis (centre, axis point or line point)
+    /// \[m\], base frame; the surface point is `axis_a - radius_a normal`.
+    pub axis_a: Vector3<f64>,
+    /// The witness point on B's axis, or B's plane point under `axis_a`
+    /// \[m\], base frame.
+    pub axis_b: Vector3<f64>,
+    /// Parameter of `axis_a` along A's axis (0 at its first point, 1 at its
+    /// second).
+    pub s_a: f64,
+    /// Parameter of `axis_b` along B's axis (0 for a sphere or plane).
+    pub s_b: f64,
+    /// `false` where the closest pair is not unique (parallel overlapping
+    /// axes, an axis parallel to the plane): the distance is right, its
+    /// gradient is one valid one-sided gradient.
+    pub unique: bool,
+    /// `true` where the axes touch (axis distance at rounding level, see
+    /// [`ShapePair`]): the normal is then not the direction between the
+    /// witness points but the last valid one.
+    pub touching: bool,
+}
+
+/// Axes closer than this times the scale of the coordinates (>= 1 m)
+/// "touch": the direction between the witness points is rounding noise.
+pub const TOUCHING: f64 = 1e-12;
+
+/// Two shapes and the scratch to differentiate their distance.
+///
+/// # Distance and Jacobian
+///
+/// With witness points `p_A`, `p_B` (the closest points of the two axes,
+/// see [`closest`](super::closest)) and `n = (p_A - p_B) / |p_A - p_B|`:
+///
+/// * `d = |p_A - p_B| - r_A - r_B`; for a plane B with unit normal `n_B`:
+///   `d = n_B . (p_A - x_B) - r_A` and `n = n_B`;
+/// * `J_d = n^T (J_A(p_A) - J_B(p_B))` (`1 x nv`), where `J_X(p)` is the
+///   Jacobian of the material point of shape X at `p`: for an axis point at
+///   parameter `s` between ends on frames `F0`, `F1`,
+///   `(1 - s) J(p0) + s J(p1)` (exact for a rigid body, whose velocity field
+///   is affine); for a plane, the point Jacobian of the plane's frame at
+///   `p_B`. The witness points' sliding along the shapes adds nothing to
+///   first order (the pair is a minimum), and the radii add nothing (a
+///   rotation moves a surface point orthogonally to `n`).
+///
+/// Both shapes may move: two arms in one model give the self-collision row
+/// of both arms at once.
+///
+/// # Degenerate cases
+///
+/// * **Touching axes** (`|p_A - p_B| <= TOUCHING * scale`): the gradient of
+///   `d` does not exist. The pair keeps the normal of its previous
+///   evaluation (the one-sided limit along the path it came from); before
+///   any, it takes `d1 x d2` of two crossing axes, else a direction
+///   orthogonal to the axis, else base +z. [`Separation::touching`] says
+///   so. (The same care as the scalar RCM at zero error.)
+/// * **Parallel axes**: one closest pair is chosen (middle of the overlap),
+///   [`Separation::unique`] is `false`.
+/// * **Zero-length axes** are points.
+#[derive(Debug, Clone)]
+pub struct ShapePair {
+    a: Shape,
+    b: Shape,
+    /// Whether `a` is the plane (the pair is evaluated as (b, a)).
+    swapped: bool,
+    last_normal: Option<Vector3<f64>>,
+    ja: Vec<Vector3<f64>>,
+    jb: Vec<Vector3<f64>>,
+    scratch: Vec<Vector3<f64>>,
+}
+
+impl ShapePair {
+    /// The pair (A, B).
+    ///
+    /// # Errors
+    /// [`TaskError::InvalidParameter`] for two planes or a line and a plane
+    /// (their distance is unbounded below).
+    pub fn new(a: Shape, b: Shape) -> Result<Self, TaskError> {
+        let plane = |s: &Shape| matches!(s, Shape::Plane { .. });
+        let line = |s: &Shape| matches!(s, Shape::Line { .. });
+        if plane(&a) && plane(&b) {
+            return Err(TaskError::InvalidParameter {
+                name: "shape pair",
+                reason: "two planes have no finite distance",
+            });
+        }
+        if (plane(&a) && line(&b)) || (line(&a) && plane(&b)) {
+            return Err(TaskError::InvalidParameter {
+                name: "shape pair",
+                reason: "a line crosses a plane without bound: use a capsule",
+            });
+        }
+        Ok(Self {
+            a,
+            b,
+            swapped: plane(&a),
+            last_normal: None,
+            ja: Vec::new(),
+            jb: Vec::new(),
+            scratch: Vec::new(),
+        })
+    }
+
+    /// Shape A.
+    pub fn a(&self) -> &Shape {
+        &self.a
+    }
+
+    /// Shape B.
+    pub fn b(&self) -> &Shape {
+        &self.b
+    }
+
+    /// Checks the frames against `model` and sizes the scratch (called by
+    /// the constraint's or task's `prepare`).
+    ///
+    /// # Errors
+    /// [`TaskError::Model`] for a frame of another model.
+    pub fn prepare(&mut self, model: &Model) -> Result<(), TaskError> {
+        crate::tasks::check_frames(model, &self.a.frames())?;
+        crate::tasks::check_frames(model, &self.b.frames())?;
+        let nv = model.nv();
+        self.ja = vec![Vector3::zeros(); nv];
+        self.jb = vec![Vector3::zeros(); nv];
+        self.scratch = vec![Vector3::zeros(); nv];
+        Ok(())
+    }
+
+    /// The separation at the configuration of `state` (remembers its
+    /// normal for the touching case).
+    ///
+    /// # Errors
+    /// [`TaskError::Model`] for a frame of another model;
+    /// [`TaskError::Degenerate`] for a line whose two points coincide.
+    pub fn separation(&mut self, state: &KinematicState) -> Result<Separation, TaskError> {
+        let (first, second) = if self.swapped {
+            (&self.b, &self.a)
+        } else {
+            (&self.a, &self.b)
+        };
+        let p = first.piece(state)?;
+        check_line(first, &p)?;
+        let (c, normal, touching) = match *second {
+            Shape::Plane {
+                frame,
+                point,
+                normal,
+            } => {
+                let pose = state.frame_pose(frame)?;
+                let n = pose.rotation * normal;
+                let x = (pose * Point3::from(point)).coords;
+                let c = closest_to_plane(&p, &Plane::through(&x, n));
+                (c, n, false)
+            }
+            _ => {
+                let q = second.piece(state)?;
+                check_line(second, &q)?;
+                let c = closest_between(&p, &q);
+                let scale = scale(&c);
+                if c.distance > TOUCHING * scale {
+                    (c, (c.a - c.b) / c.distance, false)
+                } else {
+                    let fallback = self.last_normal.unwrap_or_else(|| fallback_normal(&p, &q));
+                    (c, fallback, true)
+                }
+            }
+        };
+        let distance = if matches!(second, Shape::Plane { .. }) {
+            c.distance - first.radius()
+        } else {
+            c.distance - first.radius() - second.radius()
+        };
+        let sep = if self.swapped {
+            Separation {
+                distance,
+                normal: -normal,
+                axis_a: c.b,
+                axis_b: c.a,
+                s_a: c.t,
+                s_b: c.s,
+                unique: c.unique,
+                touching,
+            }
+        } else {
+            Separation {
+                distance,
+                normal,
+                axis_a: c.a,
+                axis_b: c.b,
+                s_a: c.s,
+                s_b: c.t,
+                unique: c.unique,
+                touching,
+            }
+        };
+        self.last_normal = Some(sep.normal);
+        Ok(sep)
+    }
+
+    /// Writes `J_d = n^T (J_A(p_A) - J_B(p_B))` (`nv` entries, \[m/rad\]
+    /// or \[m/m\] per joint) for the separation `sep` returned by
+    /// [`separation`](Self::separation) at the same state.
+    ///
+    /// # Errors
+    /// [`TaskError::WrongLength`] for an unprepared pair or `out` of the
+    /// wrong length; [`TaskError::Model`] for a frame of another model.
+    pub fn jacobian(
+        &mut self,
+        state: &KinematicState,
+        sep: &Separation,
+        out: &mut [f64],
+    ) -> Result<(), TaskError> {
+        crate::tasks::check_scratch(
+            "shape pair scratch (call prepare with the model)",
+            state.dof(),
+            self.ja.len(),
+        )?;
+        crate::tasks::check_scratch("distance Jacobian row", state.dof(), out.len())?;
+        material_jacobian(
+            state,
+            &self.a,
+            sep.s_a,
+            &sep.axis_a,
+            &mut self.ja,
+            &mut self.scratch,
+        )?;
+        material_jacobian(
+            state,
+            &self.b,
+            sep.s_b,
+            &sep.axis_b,
+            &mut self.jb,
+            &mut self.scratch,
+        )?;
+        for ((o, ja), jb) in out.iter_mut().zip(&self.ja).zip(&self.jb) {
+            *o = sep.normal.dot(&(ja - jb));
+        }
+        Ok(())
+    }
+}
+
+fn check_line(shape: &Shape, p: &Piece) -> Result<(), TaskError> {
+    if matches!(shape, Shape::Line { .. }) && p.start == p.end {
+        return Err(TaskError::Degenerate {
+            reason: "the two points of a line coincide",
+        });
+    }
+    Ok(())
+}
+
+fn scale(c: &Closest) -> f64 {
+    c.a.amax().max(c.b.amax()).max(1.0)
+}
+
+/// A normal for touching axes with no history: the common normal of two
+/// crossing axes, else one orthogonal to an axis, else +z.
+fn fallback_normal(p: &Piece, q: &Piece) -> Vector3<f64> {
+    let (d1, d2) = (p.end - p.start, q.end - q.start);
+    let cross = d1.cross(&d2);
+    if cross.norm() > 1e-9 * d1.norm() * d2.norm() && cross.norm() > 0.0 {
+        return cross.normalize();
+    }
+    let d = if d1.norm() >= d2.norm() { d1 } else { d2 };
+    if d.norm() > 0.0 {
+        let w = Vector3::ith(d.iamin(), 1.0);
+        return (w - d * (d.dot(&w) / d.norm_squared())).normalize();
+    }
+    Vector3::z()
+}
+
+/// Columns of the Jacobian of the material point of `shape` at `at` (base
+/// frame), at axis parameter `s`.
+fn material_jacobian(
+    state: &KinematicState,
+    shape: &Shape,
+    s: f64,
+    at: &Vector3<f64>,
+    out: &mut [Vector3<f64>],
+    scratch: &mut [Vector3<f64>],
+) -> Result<(), TaskError> {
+    if let Shape::Plane { frame, .. } = *shape {
+        let local = state
+            .frame_pose(frame)?
+            .inverse_transform_point(&Point3::from(*at))
+            .coords;
+        state.point_jacobian_columns(frame, &local, out)?;
+        return Ok(());
+    }
+    match shape.ends() {
+        None => {}
+        Some((a, b)) if a.frame == b.frame => {
+            // One rigid body: the point itself, in frame coordinates.
+            let local = a.point * (1.0 - s) + b.point * s;
+            state.point_jacobian_columns(a.frame, &local, out)?;
+        }
+        Some((a, b)) => {
+            state.point_jacobian_columns(a.frame, &a.point, out)?;
+            state.point_jacobian_columns(b.frame, &b.point, scratch)?;
+            for (o, j1) in out.iter_mut().zip(scratch.iter()) {
+                *o = *o * (1.0 - s) + j1 * s;
+            }
+        }
+    }
+    Ok(())
+}
