@@ -1,8 +1,14 @@
 //! The hierarchy solve per tick, for every QP backend: the full control tick
 //! of the paper trial in both formulations (kinematics update + every task,
 //! constraint and level), on states sampled along the trial; 1, 2 and 3
-//! levels on the VS050; 1 to 4 levels on random 7-, 12- and 30-DOF problems.
+//! levels on the VS050; 1 to 4 levels on random 7-, 12- and 30-DOF problems;
+//! and the two-arm surgical scene's tick (`hqp/scene`: 12 DOF, two RCMs,
+//! image point, distance and keep-in-view rows; `examples/surgical_scene`).
 //! (`hqp/trial` needs the `trial` feature, on by default.)
+
+#[path = "../examples/surgical_scene/scene.rs"]
+#[allow(dead_code)]
+mod scene;
 
 use std::hint::black_box;
 use std::sync::Arc;
@@ -232,8 +238,19 @@ fn random_group(c: &mut Criterion, name: &str, velocity_fraction: f64) {
     group.finish();
 }
 
+/// One tick of the surgical scene (kinematics update, targets, the
+/// four-level solve and the Euler step), run continuously along its
+/// figure-eight: each iteration is the next control tick, through the parts
+/// where the shaft-shaft row acts and where it does not.
+fn surgical_scene(c: &mut Criterion) {
+    let mut group = c.benchmark_group("hqp/scene");
+    let mut s = scene::Scene::new(scene::SceneOptions::default()).expect("scene");
+    group.bench_function("tick/dense", |bench| bench.iter(|| s.tick().expect("tick")));
+    group.finish();
+}
+
 #[cfg(feature = "trial")]
-criterion_group!(benches, paper_trial, vs050, random);
+criterion_group!(benches, paper_trial, surgical_scene, vs050, random);
 #[cfg(not(feature = "trial"))]
-criterion_group!(benches, vs050, random);
+criterion_group!(benches, surgical_scene, vs050, random);
 criterion_main!(benches);

@@ -40,7 +40,7 @@ use hqp::nalgebra::{Isometry3, Point3, Translation3, UnitQuaternion, Vector3};
 use hqp::tasks::{
     DistanceTask, FrameOrientationTask, FramePoint, FramePoseTask, FramePositionTask,
     ImagePointTask, ImageTarget, InsertionDepthTask, PinholeCamera, PoseAxes, PostureTask, RcmForm,
-    RcmTask, RelativeFramePoseTask, RelativePositionTask, Task,
+    RcmTask, RelativeFramePoseTask, RelativePositionTask, Task, TickContext,
 };
 use proptest::prelude::*;
 
@@ -401,9 +401,14 @@ proptest! {
         let dt = 0.002;
         let (mut e, mut jac) = (vec![0.0; m], Mat::zeros(m, 6));
         task.evaluate(&state, &mut e, jac.as_mut()).unwrap();
-        let ctx = ConstraintContext { state: &state, dt, previous_qdot: &v };
+        // The state one step ahead, as the hierarchy computes it.
+        let mut q_next = vec![0.0; 6];
+        model.integrate(&q, &v, dt, &mut q_next).unwrap();
+        let mut predicted = KinematicState::new(model.clone());
+        predicted.update(&q_next).unwrap();
+        let ctx = TickContext { state: &state, dt, previous_qdot: &v, predicted: Some(&predicted) };
         let mut f = vec![0.0; m];
-        prop_assert!(task.has_feedforward());
+        prop_assert!(task.has_feedforward() && task.needs_prediction());
         task.feedforward(&ctx, &mut f).unwrap();
         // The second difference of e along v, on a copy of the task (its
         // orthogonal basis must stay the one chosen at q).
@@ -431,7 +436,7 @@ proptest! {
                 "row {r}: delta {delta:e}, dt^2/2 e'' + dt^3/6 e''' {expect:e}");
         }
         // Without a previous command there is nothing to correct.
-        let ctx = ConstraintContext { state: &state, dt, previous_qdot: &[0.0; 6] };
+        let ctx = TickContext { state: &state, dt, previous_qdot: &[0.0; 6], predicted: None };
         f.fill(0.0); // as the hierarchy passes it
         task.feedforward(&ctx, &mut f).unwrap();
         prop_assert!(f.iter().all(|x| *x == 0.0));

@@ -3,6 +3,7 @@
 
 use std::marker::PhantomData;
 
+use super::hqp::Prediction;
 use super::info::ItemKind;
 use super::{Hqp, HqpSettings, SolveError};
 use crate::constraints::Constraint;
@@ -172,7 +173,19 @@ impl HqpBuilder {
             }
         }
         let base: FrameId = self.model.base();
-        Hqp::new(self.model.nv(), base, self.owner, self.levels, settings)
+        let predict = self
+            .levels
+            .iter()
+            .any(|l| l.tasks.iter().any(|t| t.needs_prediction()));
+        let prediction = predict.then(|| Prediction::new(&self.model));
+        Hqp::new(
+            self.model.nv(),
+            base,
+            self.owner,
+            self.levels,
+            settings,
+            prediction,
+        )
     }
 }
 

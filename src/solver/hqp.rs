@@ -19,7 +19,7 @@ use super::task_stack::TaskStack;
 use super::{AfterFailure, BackendKind, HqpSettings, SolveError};
 use crate::constraints::{Constraint, ConstraintContext};
 use crate::model::{FrameId, KinematicState, Model};
-use crate::tasks::Task;
+use crate::tasks::{Task, TickContext};
 
 /// A hierarchical QP: owns its tasks, constraints, workspace and QP backend.
 /// Built by [`HqpBuilder`].
@@ -57,6 +57,39 @@ pub struct Hqp {
     /// `M = A_k Z` and the residual `A_k qdot - b_k` (any level).
     m_k: Mat<f64>,
     residual: Vec<f64>,
+    /// The state one step ahead, when a task needs it.
+    prediction: Option<Prediction>,
+}
+
+/// The state one explicit Euler step ahead under the previous output
+/// ([`TickContext::predicted`]), computed once per tick when some task
+/// asks for it.
+#[derive(Debug)]
+pub(super) struct Prediction {
+    state: KinematicState,
+    q_next: Vec<f64>,
+}
+
+impl Prediction {
+    pub(super) fn new(model: &Model) -> Self {
+        Self {
+            state: KinematicState::new(std::sync::Arc::new(model.clone())),
+            q_next: vec![0.0; model.nq()],
+        }
+    }
+
+    /// `q (+) dt v` at `state`'s configuration; `false` (nothing predicted)
+    /// when `v` is zero or the step fails (a non-finite `v`).
+    fn update(&mut self, state: &KinematicState, v: &[f64], dt: f64) -> bool {
+        if v.iter().all(|x| *x == 0.0) {
+            return false;
+        }
+        state
+            .model()
+            .integrate(state.q(), v, dt, &mut self.q_next)
+            .and_then(|()| self.state.update(&self.q_next))
+            .is_ok()
+    }
 }
 
 impl Hqp {
@@ -71,6 +104,7 @@ impl Hqp {
         owner: u64,
         levels: Vec<LevelSpec>,
         settings: HqpSettings,
+        prediction: Option<Prediction>,
     ) -> Result<Self, SolveError> {
         let n = dof;
         let backend: Box<dyn QpBackend> = match settings.backend {
@@ -124,6 +158,7 @@ impl Hqp {
             step: vec![0.0; n],
             m_k: zeros_padded(max_rows, n),
             residual: vec![0.0; max_rows],
+            prediction,
         })
     }
 
@@ -313,8 +348,18 @@ impl Hqp {
         };
         self.rows
             .evaluate(&mut self.levels, &context, &mut self.failures)?;
+        let predicted = match &mut self.prediction {
+            Some(p) => p.update(state, &self.previous_qdot, dt).then_some(&p.state),
+            None => None,
+        };
+        let task_context = TickContext {
+            state,
+            dt,
+            previous_qdot: &self.previous_qdot,
+            predicted,
+        };
         for k in 0..self.levels.len() {
-            let failure = self.tasks.evaluate(k, &mut self.levels[k], &context)?;
+            let failure = self.tasks.evaluate(k, &mut self.levels[k], &task_context)?;
             if let Some(f) = failure {
                 self.failures[k].get_or_insert(f);
             }

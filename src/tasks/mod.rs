@@ -45,10 +45,22 @@ use nalgebra::UnitQuaternion;
 
 use crate::model::{FrameId, KinematicState, Model, ModelError};
 
-/// What a task's [`Task::feedforward`] may read each tick: the state, the
-/// control period \[s\] and the solver's previous output \[rad/s\] (the
-/// same as a constraint reads).
-pub type TickContext<'a> = crate::constraints::ConstraintContext<'a>;
+/// What a task's [`Task::feedforward`] may read each tick.
+#[derive(Debug, Clone, Copy)]
+pub struct TickContext<'a> {
+    /// The kinematic state of this tick.
+    pub state: &'a KinematicState,
+    /// Control period \[s\].
+    pub dt: f64,
+    /// The solver's previous output \[rad/s\] (zeros before the first
+    /// solve).
+    pub previous_qdot: &'a [f64],
+    /// The state one explicit Euler step ahead under the previous output,
+    /// `q (+) dt previous_qdot`, computed once per tick by the hierarchy when
+    /// some task asks for it ([`Task::needs_prediction`]); `None` otherwise,
+    /// and while the previous output is zero.
+    pub predicted: Option<&'a KinematicState>,
+}
 
 /// Errors of tasks and constraints. No variant allocates, so they can be
 /// returned from the per-tick path.
@@ -188,6 +200,14 @@ pub trait Task: std::fmt::Debug + Send + std::any::Any {
     /// Whether the task has a feed-forward term ([`Task::feedforward`]);
     /// read once per tick. Default: `false`.
     fn has_feedforward(&self) -> bool {
+        false
+    }
+
+    /// Whether the feed-forward reads [`TickContext::predicted`]; read once
+    /// when the hierarchy is built, which then computes that state (one
+    /// forward-kinematics pass per tick, shared by every task that asks).
+    /// Default: `false`.
+    fn needs_prediction(&self) -> bool {
         false
     }
 

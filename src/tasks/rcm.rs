@@ -58,20 +58,12 @@ pub struct RcmTask {
     last_direction: Option<Vector3<f64>>,
     /// Reference axis of the orthogonal form.
     reference: Option<Vector3<f64>>,
-    /// The second-order step correction, when enabled.
-    step: Option<StepCorrection>,
+    /// Whether the second-order step correction is on.
+    step: bool,
     /// The last evaluation's error and Jacobian rows (per joint), for the
     /// step correction.
     last_error: [f64; 3],
     last_rows: Vec<[f64; 3]>,
-}
-
-/// Scratch of [`RcmTask::with_step_correction`]: a second kinematic state
-/// for the configuration one step ahead.
-#[derive(Debug, Clone)]
-struct StepCorrection {
-    predicted: Option<KinematicState>,
-    q_next: Vec<f64>,
 }
 
 gains_setters!(RcmTask);
@@ -93,7 +85,7 @@ impl RcmTask {
             drcm: Vec::new(),
             last_direction: None,
             reference: None,
-            step: None,
+            step: false,
             last_error: [0.0; 3],
             last_rows: Vec::new(),
         })
@@ -116,7 +108,7 @@ impl RcmTask {
     /// gain `k` settles at about `delta / (k dt)` (in the seed trial:
     /// 0.0006 mm after each target switch). This correction estimates
     /// `delta` with the previous tick's command `qdot_{k-1}` (the solver's
-    /// previous output, [`TickContext::previous_qdot`](crate::constraints::ConstraintContext::previous_qdot)):
+    /// previous output, [`TickContext::previous_qdot`]):
     ///
     /// ```text
     /// delta_hat = e(q_k (+) dt qdot_{k-1}) - e(q_k) - dt J(q_k) qdot_{k-1}
@@ -126,17 +118,15 @@ impl RcmTask {
     /// so the hierarchy asks for `J qdot = -gain e - delta_hat / dt`, and
     /// `e_{k+1} = (1 - gain dt) e_k + (delta(qdot_k) - delta_hat)`: what is
     /// left is the change of the second-order term between two ticks.
-    /// `e` at the predicted configuration is exact (forward kinematics of a
-    /// second state, in the same rows: the orthogonal form's basis at the
-    /// predicted shaft, the scalar form projected on its current
-    /// direction), so `delta_hat` has no truncation of its own. Costs one
-    /// forward-kinematics pass per tick. Zero before the first solve (no
-    /// previous command).
+    /// `e` at the predicted configuration is exact (the hierarchy's
+    /// [`TickContext::predicted`] state, one forward-kinematics pass per
+    /// tick shared by every task that asks; read in the same rows: the
+    /// orthogonal form's basis at the predicted shaft, the scalar form
+    /// projected on its current direction), so `delta_hat` has no
+    /// truncation of its own. Zero before the first solve (no previous
+    /// command) and when the context has no predicted state.
     pub fn with_step_correction(mut self) -> Self {
-        self.step = Some(StepCorrection {
-            predicted: None,
-            q_next: Vec::new(),
-        });
+        self.step = true;
         self
     }
 
@@ -148,7 +138,7 @@ impl RcmTask {
 
     /// Whether the step correction is on.
     pub fn has_step_correction(&self) -> bool {
-        self.step.is_some()
+        self.step
     }
 
     /// The form chosen at construction.
@@ -239,10 +229,6 @@ impl Task for RcmTask {
         self.jac = ShaftJacobians::new(model.nv());
         self.drcm = vec![Vector3::zeros(); model.nv()];
         self.last_rows = vec![[0.0; 3]; model.nv()];
-        if let Some(step) = &mut self.step {
-            step.predicted = Some(KinematicState::new(std::sync::Arc::new(model.clone())));
-            step.q_next = vec![0.0; model.nq()];
-        }
         Ok(())
     }
     fn evaluate(
@@ -302,7 +288,7 @@ impl Task for RcmTask {
                 }
             }
         }
-        if self.step.is_some() {
+        if self.step {
             let dim = self.dim();
             self.last_error[..dim].copy_from_slice(&error[..dim]);
             for (j, rows) in self.last_rows.iter_mut().enumerate() {
@@ -315,28 +301,26 @@ impl Task for RcmTask {
     }
 
     fn has_feedforward(&self) -> bool {
-        self.step.is_some()
+        self.step
+    }
+
+    fn needs_prediction(&self) -> bool {
+        self.step
     }
 
     fn feedforward(&mut self, context: &TickContext<'_>, out: &mut [f64]) -> Result<(), TaskError> {
-        let Some(step) = &mut self.step else {
+        let (dt, v) = (context.dt, context.previous_qdot);
+        let Some(predicted) = context.predicted else {
             return Ok(());
         };
-        let (state, dt, v) = (context.state, context.dt, context.previous_qdot);
-        if v.iter().all(|x| *x == 0.0) {
+        if !self.step || v.iter().all(|x| *x == 0.0) {
             return Ok(());
         }
-        let Some(predicted) = &mut step.predicted else {
-            return Err(TaskError::WrongLength {
-                name: "rcm step-correction scratch (call prepare with the model)",
-                expected: state.dof(),
-                actual: 0,
-            });
-        };
-        state
-            .model()
-            .integrate(state.q(), v, dt, &mut step.q_next)?;
-        predicted.update(&step.q_next)?;
+        super::check_scratch(
+            "rcm step-correction scratch (call prepare with the model)",
+            v.len(),
+            self.last_rows.len(),
+        )?;
         let g = self.shaft.geometry(predicted, &self.trocar)?;
         let e_v = g.rcm_error;
         // The rows at the predicted configuration, in the same form.
