@@ -2,6 +2,10 @@
 //! Properties of the HQP cascade on random problems: strict priority,
 //! constraint satisfaction, the damped least-squares closed form, graceful
 //! infeasibility, the unconstrained shortcut and typed errors for misuse.
+//! Strict priority and constraint satisfaction are checked with a distance
+//! row (a sphere on the chain's last link against a plane, or two capsules
+//! on the chain) among the constraints, at level 1 or level 2, at a random
+//! configuration.
 
 mod common;
 
@@ -10,9 +14,14 @@ use std::sync::Arc;
 use common::{ConstantRows, ConstantTask, Lcg};
 use faer::Mat;
 use faer::linalg::solvers::Solve;
-use hqp::constraints::ConstraintKind;
-use hqp::model::KinematicState;
+use hqp::constraints::{
+    Constraint, ConstraintContext, ConstraintKind, ConstraintRows, DistanceConstraint,
+};
+use hqp::geometry::{Shape, ShapePair};
+use hqp::model::{KinematicState, Model};
+use hqp::nalgebra::Vector3;
 use hqp::solver::{Hqp, HqpSettings, LevelFailure, LevelStatus, SolveError};
+use hqp::tasks::FramePoint;
 use proptest::prelude::*;
 
 const DT: f64 = 0.002;
@@ -25,6 +34,102 @@ struct Problem {
     /// Velocity box (hard) and general rows feasible at 0 (hard).
     bound: f64,
     rows: ConstantRows,
+    /// A distance row at a level (0 or 1) and the configuration it is
+    /// evaluated at.
+    distance: Option<Distance>,
+}
+
+#[derive(Debug, Clone)]
+struct Distance {
+    /// The chain the row's frame ids belong to.
+    model: Arc<Model>,
+    level: usize,
+    q: Vec<f64>,
+    constraint: DistanceConstraint,
+}
+
+/// A distance row on the serial chain at a random configuration, active
+/// (inside its influence distance) and satisfied at `qdot = 0`: the gap to
+/// `d_safe` is 0.1 to 10 mm and the gain 0.5 to 20 1/s, so the row's bound
+/// (0.05 um/s to 0.2 m/s of approach) binds in a good share of the cases
+/// (about one in seven of `feasible_constraints_hold`'s).
+fn distance(model: &Arc<Model>, seed: u64, level: usize) -> Distance {
+    let mut rng = Lcg(seed ^ 0xd15);
+    let n = model.nv();
+    let q: Vec<f64> = (0..n).map(|_| rng.range(-1.5, 1.5)).collect();
+    let mut state = KinematicState::new(model.clone());
+    state.update(&q).unwrap();
+    let link = |i: usize| model.frame_id(&format!("l{i}")).unwrap();
+    let gap = rng.range(1e-4, 1e-2);
+    let (a, b) = if rng.range(0.0, 1.0) < 0.5 {
+        let tip = Shape::sphere(FramePoint::origin(link(n)), 0.01).unwrap();
+        let normal = Vector3::new(
+            rng.range(-1.0, 1.0),
+            rng.range(-1.0, 1.0),
+            rng.range(-1.0, 1.0),
+        )
+        .normalize();
+        let centre = state.frame_pose(link(n)).unwrap().translation.vector;
+        // The plane 0.01 + 0.01 + gap below the sphere's centre along its normal.
+        let plane = Shape::plane(model.base(), centre - normal * (0.02 + gap), normal).unwrap();
+        (tip, plane)
+    } else {
+        let capsule = |i: usize, j: usize| {
+            Shape::capsule(
+                FramePoint::origin(link(i)),
+                FramePoint::origin(link(j)),
+                0.01,
+            )
+            .unwrap()
+        };
+        (capsule(1, 3), capsule(n - 2, n))
+    };
+    let mut pair = ShapePair::new(a, b).unwrap();
+    pair.prepare(model).unwrap();
+    let d = pair.separation(&state).unwrap().distance;
+    let d_safe = if matches!(b, Shape::Plane { .. }) {
+        0.01
+    } else {
+        d - gap
+    };
+    let constraint = DistanceConstraint::new(a, b, d_safe)
+        .unwrap()
+        .with_gain(rng.range(0.5, 20.0))
+        .unwrap()
+        .with_influence(d_safe + 0.05)
+        .unwrap();
+    Distance {
+        model: model.clone(),
+        level,
+        q,
+        constraint,
+    }
+}
+
+/// `(J_d qdot, lower bound)` of the distance row at its configuration.
+fn distance_row(p: &Distance, model: &Arc<Model>, qdot: &[f64]) -> (f64, f64) {
+    let n = model.nv();
+    let mut state = KinematicState::new(model.clone());
+    state.update(&p.q).unwrap();
+    let mut c = p.constraint.clone();
+    c.prepare(model).unwrap();
+    let (mut a, mut lo, mut hi) = (Mat::zeros(1, n), [0.0], [0.0]);
+    let zeros = vec![0.0; n];
+    let ctx = ConstraintContext {
+        state: &state,
+        dt: DT,
+        previous_qdot: &zeros,
+    };
+    c.evaluate(
+        &ctx,
+        ConstraintRows {
+            a: a.as_mut(),
+            lower: &mut lo,
+            upper: &mut hi,
+        },
+    )
+    .unwrap();
+    ((0..n).map(|j| a[(0, j)] * qdot[j]).sum(), lo[0])
 }
 
 fn problem(seed: u64, n: usize, level_rows: &[usize]) -> Problem {
@@ -48,7 +153,16 @@ fn problem(seed: u64, n: usize, level_rows: &[usize]) -> Problem {
         levels,
         bound: rng.range(0.2, 2.0),
         rows,
+        distance: None,
     }
+}
+
+/// [`problem`] with a distance row at level `level`.
+fn problem_with_distance(seed: u64, n: usize, level_rows: &[usize], level: usize) -> Problem {
+    let mut p = problem(seed, n, level_rows);
+    let model = Arc::new(common::serial_chain(n));
+    p.distance = Some(distance(&model, seed, level));
+    p
 }
 
 fn velocity_box(n: usize, bound: f64) -> ConstantRows {
@@ -88,8 +202,11 @@ fn solve_with(
     constrained: bool,
     settings: HqpSettings,
 ) -> (Vec<f64>, Vec<f64>, Vec<LevelStatus>) {
-    let model = Arc::new(common::serial_chain(p.n));
-    let state = KinematicState::new(model);
+    let model = match &p.distance {
+        Some(d) => d.model.clone(),
+        None => Arc::new(common::serial_chain(p.n)),
+    };
+    let mut state = KinematicState::new(model);
     let mut b = Hqp::builder(state.model());
     for (k, task) in p.levels.iter().take(levels).enumerate() {
         b.task(k, task.clone());
@@ -97,6 +214,12 @@ fn solve_with(
     if constrained {
         b.constraint(0, velocity_box(p.n, p.bound));
         b.constraint(0, p.rows.clone());
+    }
+    if let Some(d) = &p.distance {
+        state.update(&d.q).unwrap();
+        if d.level < levels {
+            b.constraint(d.level, d.constraint.clone());
+        }
     }
     let mut hqp = b.build(settings).unwrap();
     let mut qdot = vec![0.0; p.n];
@@ -120,8 +243,12 @@ proptest! {
         rows in prop::collection::vec(1usize..5, 2..4),
         constrained in any::<bool>(),
         shortcut in any::<bool>(),
+        distance_level in prop::option::of(0usize..2),
     ) {
-        let p = problem(seed, n, &rows);
+        let p = match distance_level {
+            Some(level) => problem_with_distance(seed, n, &rows, level),
+            None => problem(seed, n, &rows),
+        };
         let (_, full, _) = solve_with(&p, rows.len(), constrained, dense(shortcut));
         for j in 1..rows.len() {
             let (_, partial, _) = solve_with(&p, j, constrained, dense(shortcut));
@@ -140,8 +267,16 @@ proptest! {
         n in prop::sample::select(vec![7usize, 12]),
         rows in prop::collection::vec(1usize..6, 1..4),
         shortcut in any::<bool>(),
+        // At level 1, where it holds at qdot = 0 with the other rows (at a
+        // lower level it may conflict with a higher level's result: an
+        // honest InfeasibleRelaxed, not this property).
+        with_distance in any::<bool>(),
     ) {
-        let p = problem(seed, n, &rows);
+        let p = if with_distance {
+            problem_with_distance(seed, n, &rows, 0)
+        } else {
+            problem(seed, n, &rows)
+        };
         let (qdot, _, status) = solve_with(&p, rows.len(), true, dense(shortcut));
         prop_assert!(status.iter().all(|s| matches!(s, LevelStatus::Optimal | LevelStatus::ReducedAccuracy)), "{status:?}");
         for (i, v) in qdot.iter().enumerate() {
@@ -151,6 +286,13 @@ proptest! {
         for i in 0..cq.len() {
             prop_assert!(cq[i] <= p.rows.upper[i] + 1e-9 && cq[i] >= p.rows.lower[i] - 1e-9,
                 "row {i}: {} not in [{}, {}]", cq[i], p.rows.lower[i], p.rows.upper[i]);
+        }
+        // The distance row holds where its level exists.
+        if let Some(d) = p.distance.as_ref().filter(|d| d.level < rows.len()) {
+            let (jq, lower) = distance_row(d, &d.model, &qdot);
+            prop_assert!(lower < 0.0 && lower > f64::NEG_INFINITY, "the row is active: {lower}");
+            prop_assert!(jq >= lower - 1e-9 * (1.0 + lower.abs()),
+                "distance row at level {}: J_d qdot = {jq} < {lower}", d.level);
         }
     }
 
