@@ -107,12 +107,26 @@ fn odd_visuals_load() {
         r#"<visual><geometry><sphere radius="1"/></geometry>
            <material name="a"/><material name="b"><color rgba="1 0 0 1"/></material></visual>"#,
         r#"<visual><geometry><teapot size="3"/></geometry></visual>"#,
-        r#"<visual><geometry/></visual><collision><geometry><blob/></geometry></collision>"#,
     ] {
         let model = load(&one_joint_with_link(link_a));
         assert_eq!(model.nv(), 1, "{link_a}");
         assert_eq!(model.warnings(), &[], "{link_a}");
     }
+    // A collision the distance shapes cannot use loads too, with a warning
+    // (collisions are read for distance constraints; visuals are not).
+    let model = load(&one_joint_with_link(
+        r#"<visual><geometry/></visual><collision><geometry><blob/></geometry></collision>"#,
+    ));
+    assert_eq!(model.nv(), 1);
+    assert_eq!(model.collisions().count(), 0);
+    assert!(
+        matches!(
+            model.warnings(),
+            [hqp::model::ModelWarning::CollisionSkipped { reason, .. }] if reason.contains("<blob>")
+        ),
+        "{:?}",
+        model.warnings()
+    );
 }
 
 // ------------------------------------------------------ unknown elements

@@ -10,6 +10,8 @@
 //! keeps a well-defined normal while the surfaces overlap.
 
 pub mod closest;
+mod pairs;
 mod shape;
 
+pub use pairs::self_collision_pairs;
 pub use shape::{Separation, Shape, ShapePair, TOUCHING};

@@ -4,7 +4,7 @@
 use nalgebra::{Point3, Vector3};
 
 use super::closest::{Closest, Piece, Plane, closest_between, closest_to_plane};
-use crate::model::{FrameId, KinematicState, Model};
+use crate::model::{Collision, CollisionGeometry, FrameId, KinematicState, Model};
 use crate::tasks::{FramePoint, TaskError};
 
 /// A convex shape fixed on the model, for distance constraints.
@@ -146,8 +146,31 @@ impl Shape {
         }
     }
 
+    /// A distance shape for a link's URDF collision element: a sphere as
+    /// itself; a cylinder as the capsule along its axis with the same
+    /// radius and axis length (it contains the cylinder, and is up to the
+    /// radius longer at each end: conservative); a capsule as itself.
+    /// `None` for boxes and meshes (no closest-point routine for them: give
+    /// a capsule or sphere that bounds them).
+    pub fn from_collision(c: &Collision) -> Option<Shape> {
+        let at = |z: f64| FramePoint::new(c.link, (c.origin * Point3::new(0.0, 0.0, z)).coords);
+        match c.geometry {
+            CollisionGeometry::Sphere { radius } => Some(Shape::Sphere {
+                center: at(0.0),
+                radius,
+            }),
+            CollisionGeometry::Cylinder { radius, length }
+            | CollisionGeometry::Capsule { radius, length } => Some(Shape::Capsule {
+                a: at(-0.5 * length),
+                b: at(0.5 * length),
+                radius,
+            }),
+            _ => None,
+        }
+    }
+
     /// The frames the shape is fixed on.
-    fn frames(&self) -> [FrameId; 2] {
+    pub(crate) fn frames(&self) -> [FrameId; 2] {
         match *self {
             Shape::Sphere { center, .. } => [center.frame, center.frame],
             Shape::Capsule { a, b, .. } | Shape::Line { a, b } => [a.frame, b.frame],

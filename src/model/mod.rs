@@ -35,6 +35,7 @@
 //!   axes. The reference point is the frame origin. Columns of joints that do
 //!   not move the frame are exactly zero.
 
+mod collision;
 mod error;
 mod group;
 mod lie;
@@ -42,6 +43,7 @@ mod state;
 mod urdf;
 mod warning;
 
+pub use collision::{Collision, CollisionGeometry};
 pub use error::ModelError;
 pub use state::{JacobianFrame, KinematicState, RelativeAxes};
 pub use urdf::{MimicJoints, RootJoint, UrdfOptions};
@@ -289,6 +291,8 @@ pub struct Model {
     pub(crate) tip: Option<usize>,
     pub(crate) warnings: Vec<ModelWarning>,
     pub(crate) lineage: Lineage,
+    /// The links' `<collision>` elements (URDF text only).
+    pub(crate) collisions: Vec<collision::StoredCollision>,
 }
 
 impl PartialEq for Model {
@@ -299,6 +303,7 @@ impl PartialEq for Model {
             && self.joint_frame == other.joint_frame
             && (self.nq, self.nv, self.tip) == (other.nq, other.nv, other.tip)
             && self.warnings == other.warnings
+            && self.collisions == other.collisions
     }
 }
 
@@ -312,6 +317,18 @@ impl Model {
             generation,
             root: self.lineage.root(),
         }
+    }
+
+    /// The links' `<collision>` elements, in file order (read from URDF
+    /// text; [`Model::from_urdf_robot`] keeps none). Turn spheres,
+    /// cylinders and capsules into distance shapes with
+    /// [`Shape::from_collision`](crate::geometry::Shape::from_collision).
+    pub fn collisions(&self) -> impl Iterator<Item = Collision> + '_ {
+        self.collisions.iter().map(|c| Collision {
+            link: self.id(c.frame),
+            origin: c.origin,
+            geometry: c.geometry,
+        })
     }
 
     /// Robot name from the URDF.

@@ -47,11 +47,28 @@ pub enum ModelWarning {
     },
     /// The `<robot>` element has no `name`.
     MissingRobotName,
+    /// A `<collision>` element that could not be read (no `<geometry>`, an
+    /// unknown or malformed shape, a negative or non-finite size): skipped,
+    /// since kinematics does not need it.
+    CollisionSkipped {
+        /// Link name.
+        link: String,
+        /// Line of the element.
+        line: usize,
+        /// What was wrong.
+        reason: String,
+    },
 }
 
 impl std::fmt::Display for ModelWarning {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         match self {
+            Self::CollisionSkipped { link, line, reason } => {
+                write!(
+                    f,
+                    "line {line}: a <collision> of link `{link}` skipped: {reason}"
+                )
+            }
             Self::ZeroAxis { joint } => {
                 write!(f, "joint `{joint}` has a zero axis: it never moves")
             }

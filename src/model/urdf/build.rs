@@ -10,6 +10,7 @@ use nalgebra::{Isometry3, Vector3};
 
 use super::raw::{RawJoint, RawJointType, RawRobot};
 use super::{MimicJoints, RootJoint, UrdfOptions};
+use crate::model::collision::StoredCollision;
 use crate::model::{
     Frame, Joint, JointKind, KinematicState, Lineage, Mimic, Model, ModelError, ModelWarning, list,
 };
@@ -201,6 +202,7 @@ pub(crate) fn build(raw: &RawRobot, options: &UrdfOptions) -> Result<Model, Mode
         tip: None,
         warnings: Vec::new(),
         lineage: Lineage::new(0),
+        collisions: Vec::new(),
     };
     let base_name = raw.links[base].name.clone();
     let root_kind = match options.root_joint {
@@ -292,6 +294,22 @@ pub(crate) fn build(raw: &RawRobot, options: &UrdfOptions) -> Result<Model, Mode
         None => single_leaf(&model),
     };
     check_poses(&model)?;
+    for link in &raw.links {
+        let Some(frame) = model
+            .frames
+            .iter()
+            .position(|f| f.is_link && f.name == link.name)
+        else {
+            continue; // a link the tree does not reach (reported elsewhere)
+        };
+        model
+            .collisions
+            .extend(link.collisions.iter().map(|c| StoredCollision {
+                frame,
+                origin: c.origin,
+                geometry: c.geometry,
+            }));
+    }
     model.lineage = Lineage::new(model.frames.len());
     Ok(model)
 }

@@ -22,6 +22,15 @@ pub(crate) struct RawLink {
     pub(crate) name: String,
     /// Line of the element, when read from text.
     pub(crate) line: Option<usize>,
+    /// Its `<collision>` elements with a geometry.
+    pub(crate) collisions: Vec<RawCollision>,
+}
+
+/// A `<collision>` element: origin and geometry.
+#[derive(Debug, Clone)]
+pub(crate) struct RawCollision {
+    pub(crate) origin: Isometry3<f64>,
+    pub(crate) geometry: crate::model::CollisionGeometry,
 }
 
 /// The URDF joint types.
@@ -89,6 +98,7 @@ impl RawRobot {
             .map(|l| RawLink {
                 name: l.name.clone(),
                 line: None,
+                collisions: Vec::new(),
             })
             .collect();
         let mut joints = Vec::with_capacity(robot.joints.len());

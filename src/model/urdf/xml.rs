@@ -9,8 +9,11 @@
 //!
 //! * under `<robot>` only `<link name>` and `<joint>` are read; under a joint
 //!   only `<origin>`, `<parent>`, `<child>`, `<axis>`, `<limit>` and
-//!   `<mimic>`. Everything else (visual, collision, inertial, material,
-//!   gazebo, transmission, unknown or namespaced elements) is skipped unread;
+//!   `<mimic>`; under a link only `<collision>` (its `<origin>` and the
+//!   shape in its `<geometry>`; a collision that cannot be read is skipped
+//!   with a warning, since kinematics does not need it). Everything else
+//!   (visual, inertial, material, gazebo, transmission, unknown or
+//!   namespaced elements) is skipped unread;
 //! * a repeated element keeps its first copy (urdfdom), with a warning;
 //! * defaults follow the URDF specification and urdfdom (see
 //!   [`RawJoint`](super::raw::RawJoint));
@@ -27,8 +30,10 @@ use quick_xml::Reader;
 use quick_xml::events::{BytesStart, Event};
 
 use super::raw::{
-    RawJoint, RawJointType, RawLimit, RawLink, RawMimic, RawRobot, origin_from_xyz_rpy,
+    RawCollision, RawJoint, RawJointType, RawLimit, RawLink, RawMimic, RawRobot,
+    origin_from_xyz_rpy,
 };
+use crate::model::CollisionGeometry;
 use crate::model::{ModelError, ModelWarning};
 
 /// Deepest element nesting accepted. tinyxml2, which urdfdom uses, refuses
@@ -182,6 +187,7 @@ pub(crate) fn read(xml: &str) -> Result<RawRobot, ModelError> {
     // Elements at depths > skip_above are ignored.
     let mut skip_above = usize::MAX;
     let mut joint: Option<JointDraft> = None;
+    let mut open = OpenLink::default();
 
     loop {
         let before = reader.buffer_position() as usize;
@@ -198,6 +204,7 @@ pub(crate) fn read(xml: &str) -> Result<RawRobot, ModelError> {
                 {
                     robot.joints.push(finish_joint(draft)?);
                 }
+                open.close(depth, &mut robot);
                 if depth == skip_above {
                     skip_above = usize::MAX;
                 }
@@ -243,8 +250,9 @@ pub(crate) fn read(xml: &str) -> Result<RawRobot, ModelError> {
                 robot.links.push(RawLink {
                     name: attrs.required("name")?.to_owned(),
                     line: Some(line),
+                    collisions: Vec::new(),
                 });
-                skip_above = depth;
+                open.link = true;
             }
             (2, b"joint") => {
                 let attrs = attributes(&reader, &start, "<joint>".into(), line)?;
@@ -290,6 +298,45 @@ pub(crate) fn read(xml: &str) -> Result<RawRobot, ModelError> {
                 )?;
                 skip_above = depth;
             }
+            (3, b"collision") if open.link => {
+                open.collision = Some(CollisionDraft {
+                    line,
+                    origin: None,
+                    geometry: None,
+                    problem: None,
+                });
+            }
+            (4, b"origin") if open.collision.is_some() => {
+                let attrs = attributes(&reader, &start, "<origin> of a <collision>".into(), line)?;
+                let draft = open.collision.as_mut().expect("checked");
+                match (attrs.numbers::<3>("xyz"), attrs.numbers::<3>("rpy")) {
+                    (Ok(xyz), Ok(rpy)) if draft.origin.is_none() => {
+                        draft.origin = Some(origin_from_xyz_rpy(
+                            xyz.unwrap_or_default(),
+                            rpy.unwrap_or_default(),
+                        ));
+                    }
+                    (Ok(_), Ok(_)) => {}
+                    (Err(e), _) | (_, Err(e)) => draft.problem = Some(e.to_string()),
+                }
+                skip_above = depth;
+            }
+            (4, b"geometry") if open.collision.is_some() => open.geometry = true,
+            (5, shape) if open.geometry => {
+                let attrs =
+                    attributes(&reader, &start, "<geometry> of a <collision>".into(), line)?;
+                let draft = open
+                    .collision
+                    .as_mut()
+                    .expect("geometry is inside a collision");
+                if draft.geometry.is_none() {
+                    match collision_geometry(shape, &attrs) {
+                        Ok(g) => draft.geometry = Some(g),
+                        Err(reason) => draft.problem = Some(reason),
+                    }
+                }
+                skip_above = depth;
+            }
             _ => skip_above = depth,
         }
         if empty {
@@ -299,6 +346,7 @@ pub(crate) fn read(xml: &str) -> Result<RawRobot, ModelError> {
             {
                 robot.joints.push(finish_joint(draft)?);
             }
+            open.close(depth, &mut robot);
             if depth == skip_above {
                 skip_above = usize::MAX;
             }
@@ -317,6 +365,87 @@ pub(crate) fn read(xml: &str) -> Result<RawRobot, ModelError> {
         });
     }
     Ok(robot)
+}
+
+/// What of a `<link>` is open while reading it.
+#[derive(Debug, Default)]
+struct OpenLink {
+    link: bool,
+    collision: Option<CollisionDraft>,
+    geometry: bool,
+}
+
+#[derive(Debug)]
+struct CollisionDraft {
+    line: usize,
+    origin: Option<nalgebra::Isometry3<f64>>,
+    geometry: Option<CollisionGeometry>,
+    problem: Option<String>,
+}
+
+impl OpenLink {
+    /// The element at `depth` closes.
+    fn close(&mut self, depth: usize, robot: &mut RawRobot) {
+        match depth {
+            2 => self.link = false,
+            3 => {
+                let (Some(draft), Some(link)) = (self.collision.take(), robot.links.last_mut())
+                else {
+                    return;
+                };
+                match (draft.geometry, draft.problem) {
+                    (Some(geometry), None) => link.collisions.push(RawCollision {
+                        origin: draft.origin.unwrap_or_else(nalgebra::Isometry3::identity),
+                        geometry,
+                    }),
+                    (_, problem) => robot.warnings.push(ModelWarning::CollisionSkipped {
+                        link: link.name.clone(),
+                        line: draft.line,
+                        reason: problem.unwrap_or_else(|| "no <geometry> shape".into()),
+                    }),
+                }
+            }
+            4 => self.geometry = false,
+            _ => {}
+        }
+    }
+}
+
+/// The shape element `tag` of a collision's `<geometry>`.
+fn collision_geometry(tag: &[u8], attrs: &Attributes) -> Result<CollisionGeometry, String> {
+    let size = |key: &str| -> Result<f64, String> {
+        match attrs.number(key) {
+            Ok(Some(v)) if v >= 0.0 => Ok(v),
+            Ok(Some(v)) => Err(format!("negative {key} {v}")),
+            Ok(None) => Err(format!("missing {key}")),
+            Err(e) => Err(e.to_string()),
+        }
+    };
+    Ok(match tag {
+        b"sphere" => CollisionGeometry::Sphere {
+            radius: size("radius")?,
+        },
+        b"cylinder" => CollisionGeometry::Cylinder {
+            radius: size("radius")?,
+            length: size("length")?,
+        },
+        b"capsule" => CollisionGeometry::Capsule {
+            radius: size("radius")?,
+            length: size("length")?,
+        },
+        b"box" => match attrs.numbers::<3>("size") {
+            Ok(Some(size)) if size.iter().all(|v| *v >= 0.0) => CollisionGeometry::Box { size },
+            Ok(_) => return Err("box needs three sizes >= 0".into()),
+            Err(e) => return Err(e.to_string()),
+        },
+        b"mesh" => CollisionGeometry::Mesh,
+        other => {
+            return Err(format!(
+                "unknown shape <{}>",
+                String::from_utf8_lossy(other)
+            ));
+        }
+    })
 }
 
 fn attributes(
