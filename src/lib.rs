@@ -52,11 +52,15 @@
 //!   joint groups), forward kinematics and frame, point and relative
 //!   Jacobians without allocation per tick.
 //! * [`tasks`]: the [`Task`](tasks::Task) trait and the tasks: frame pose,
-//!   position and orientation, relative pose and position, posture, and the
-//!   surgical ones (remote centre of motion, insertion depth, image point).
+//!   position and orientation, relative pose and position, posture, the
+//!   distance between two shapes, and the surgical ones (remote centre of
+//!   motion, insertion depth, image point).
 //! * [`constraints`]: joint position, velocity and acceleration limits, the
-//!   insertion depth, and the [`Constraint`](constraints::Constraint)
-//!   trait.
+//!   insertion depth, distances between shapes (collision avoidance, self
+//!   collision), keeping a point in view, and the
+//!   [`Constraint`](constraints::Constraint) trait.
+//! * [`geometry`]: shapes fixed on model frames (spheres, capsules, lines,
+//!   planes), their closest points and the Jacobian of their distance.
 //! * [`solver`]: the hierarchy, its settings, its per-level report and the
 //!   standalone dense QP solver.
 //! * `bcap` (feature `bcap`): Denso's b-CAP protocol and, with `bcap-sim`,

@@ -11,12 +11,13 @@
 
 pub use crate::Error;
 pub use crate::constraints::{
-    Constraint, JointAccelerationLimit, JointPositionLimit, JointVelocityLimit,
+    Constraint, DistanceConstraint, JointAccelerationLimit, JointPositionLimit, JointVelocityLimit,
 };
+pub use crate::geometry::Shape;
 pub use crate::model::{FrameId, KinematicState, Model, UrdfOptions};
 pub use crate::solver::{Hqp, HqpSettings, LevelInfo, LevelStatus, TaskHandle};
 pub use crate::tasks::{
-    FrameOrientationTask, FramePoseTask, FramePositionTask, PoseAxes, PostureTask,
+    FrameOrientationTask, FramePoint, FramePoseTask, FramePositionTask, PoseAxes, PostureTask,
     RelativeFramePoseTask, RelativePositionTask, Task,
 };
 pub use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};

@@ -123,3 +123,89 @@ fn absurd_durations_are_refused() {
         );
     }
 }
+
+/// The README's scene table is the committed run (`docs/scene/summary.json`)
+/// to the digits it prints, and that run is what the code gives today
+/// (every figure but the solve times, which depend on the machine).
+#[test]
+fn the_readme_table_is_the_committed_run_and_the_committed_run_is_the_code() {
+    let root = env!("CARGO_MANIFEST_DIR");
+    let committed: serde_json::Value = serde_json::from_str(
+        &std::fs::read_to_string(format!("{root}/docs/scene/summary.json")).unwrap(),
+    )
+    .unwrap();
+    let readme = std::fs::read_to_string(format!("{root}/README.md")).unwrap();
+    let runs = ["with_distance", "without_distance"];
+    let rows: [(&str, &[&[&str]]); 7] = [
+        (
+            "min shaft-shaft distance (mm)",
+            &[&["shaft_distance_min_mm"]],
+        ),
+        ("min lens-tissue distance (mm)", &[&["lens_tissue_min_mm"]]),
+        (
+            "RCM error max, scope / instrument (mm)",
+            &[
+                &["rcm_error_mm", "scope", "max"],
+                &["rcm_error_mm", "instrument", "max"],
+            ],
+        ),
+        (
+            "scope insertion depth min / max (mm)",
+            &[&["scope_depth_mm", "min"], &["scope_depth_mm", "max"]],
+        ),
+        ("tip in view, 100 px margin (%)", &[&["visibility"]]),
+        (
+            "centring error median / p95 (px)",
+            &[
+                &["centring_error_px", "median"],
+                &["centring_error_px", "p95"],
+            ],
+        ),
+        (
+            "solve time per scene tick, median (us)",
+            &[&["solve_time_us", "median"]],
+        ),
+    ];
+    for (label, keys) in rows {
+        let line = readme
+            .lines()
+            .find(|l| l.starts_with(&format!("| {label} |")))
+            .unwrap_or_else(|| panic!("no README row `{label}`"));
+        let cells: Vec<&str> = line.split('|').map(str::trim).collect();
+        for (column, run) in runs.iter().enumerate() {
+            for (printed, key) in cells[2 + column].split('/').zip(keys.iter()) {
+                let printed = printed.trim();
+                let decimals = printed.split('.').nth(1).map_or(0, str::len);
+                let x: f64 = printed.parse().unwrap();
+                let mut v = &committed[run];
+                for k in key.iter() {
+                    v = &v[k];
+                }
+                let mut value = v.as_f64().unwrap();
+                if key[0] == "visibility" {
+                    value *= 100.0;
+                }
+                let half_unit = 0.5 * 10f64.powi(-(decimals as i32));
+                assert!(
+                    (x - value).abs() <= half_unit * (1.0 + 1e-9),
+                    "README says {x} for {label}, {run}; summary.json {value}"
+                );
+            }
+        }
+    }
+    // The committed run is today's code.
+    for (run, distance) in runs.iter().zip([true, false]) {
+        let options = SceneOptions {
+            distance,
+            ..SceneOptions::default()
+        };
+        let mut today = simulate(options, SECONDS).unwrap().summary();
+        let mut saved = committed[run].clone();
+        today["solve_time_us"] = serde_json::Value::Null;
+        saved["solve_time_us"] = serde_json::Value::Null;
+        assert_eq!(
+            today, saved,
+            "{run}: regenerate with `cargo run --release --example surgical_scene -- --quiet --out docs/scene`"
+        );
+    }
+}

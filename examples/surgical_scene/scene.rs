@@ -506,3 +506,56 @@ pub fn simulate(options: SceneOptions, seconds: f64) -> Result<Run, Box<dyn Erro
     }
     Ok(Run { options, samples })
 }
+
+/// Median, p95, p99 and max of `values` (NaN-free).
+fn quantiles(values: &mut [f64]) -> [f64; 4] {
+    values.sort_by(f64::total_cmp);
+    let at = |p: f64| {
+        if values.is_empty() {
+            return f64::NAN;
+        }
+        values[((values.len() - 1) as f64 * p).round() as usize]
+    };
+    [at(0.5), at(0.95), at(0.99), at(1.0)]
+}
+
+impl Run {
+    /// The figures of the run, as `summary.json` holds them.
+    pub fn summary(&self) -> serde_json::Value {
+        let run = self;
+        let s = &run.samples;
+        let n = s.len().max(1) as f64;
+        let max = |f: fn(&Sample) -> f64| s.iter().map(f).fold(0.0, f64::max);
+        let min = |f: fn(&Sample) -> f64| s.iter().map(f).fold(f64::INFINITY, f64::min);
+        let mean = |f: fn(&Sample) -> f64| s.iter().map(f).sum::<f64>() / n;
+        let mut centring: Vec<f64> = s
+            .iter()
+            .map(|x| x.centring)
+            .filter(|c| c.is_finite())
+            .collect();
+        let mut times: Vec<f64> = s.iter().map(|x| x.solve_time * 1e6).collect();
+        let [c50, c95, _, _] = quantiles(&mut centring);
+        let [t50, _, t99, tmax] = quantiles(&mut times);
+        serde_json::json!({
+            "distance_constraints": run.options.distance,
+            "ticks": s.len(),
+            "duration_s": s.len() as f64 * DT,
+            "rcm_error_mm": {
+                "scope": {"max": max(|x| x.rcm[0]) * 1e3, "mean": mean(|x| x.rcm[0]) * 1e3},
+                "instrument": {"max": max(|x| x.rcm[1]) * 1e3, "mean": mean(|x| x.rcm[1]) * 1e3},
+            },
+            "shaft_distance_min_mm": min(|x| x.shafts) * 1e3,
+            "shaft_safe_mm": SHAFT_SAFE * 1e3,
+            "lens_tissue_min_mm": min(|x| x.lens) * 1e3,
+            "lens_safe_mm": LENS_SAFE * 1e3,
+            "tip_tissue_min_mm": min(|x| x.tip) * 1e3,
+            "scope_depth_mm": {"min": min(|x| x.depth[0]) * 1e3, "max": max(|x| x.depth[0]) * 1e3},
+            "visibility": s.iter().filter(|x| x.in_view).count() as f64 / n,
+            "view_margin_px": VIEW_MARGIN,
+            "centring_error_px": {"median": c50, "p95": c95},
+            "path_error_mm": {"max": max(|x| x.path_error) * 1e3, "mean": mean(|x| x.path_error) * 1e3},
+            "solve_time_us": {"median": t50, "p99": t99, "max": tmax},
+            "non_optimal_ticks": s.iter().filter(|x| !x.optimal).count(),
+        })
+    }
+}

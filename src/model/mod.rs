@@ -320,7 +320,7 @@ impl Model {
     }
 
     /// The links' `<collision>` elements, in file order (read from URDF
-    /// text; [`Model::from_urdf_robot`] keeps none). Turn spheres,
+    /// text; `Model::from_urdf_robot` keeps none). Turn spheres,
     /// cylinders and capsules into distance shapes with
     /// [`Shape::from_collision`](crate::geometry::Shape::from_collision).
     pub fn collisions(&self) -> impl Iterator<Item = Collision> + '_ {
