@@ -43,7 +43,7 @@ pub fn self_collision_pairs(
 }
 
 /// The first frame at or above `frame` that a joint moves (or the base).
-fn body(model: &Model, mut frame: FrameId) -> Result<FrameId, TaskError> {
+pub(crate) fn body(model: &Model, mut frame: FrameId) -> Result<FrameId, TaskError> {
     loop {
         if model.frame_joint(frame)?.is_some() {
             return Ok(frame);

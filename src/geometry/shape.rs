@@ -293,6 +293,9 @@ pub struct ShapePair {
     /// Whether `a` is the plane (the pair is evaluated as (b, a)).
     swapped: bool,
     last_normal: Option<Vector3<f64>>,
+    /// Whether each shape's two ends sit on one rigid body (then one point
+    /// Jacobian serves for any axis point).
+    rigid: [bool; 2],
     ja: Vec<Vector3<f64>>,
     jb: Vec<Vector3<f64>>,
     scratch: Vec<Vector3<f64>>,
@@ -324,6 +327,7 @@ impl ShapePair {
             b,
             swapped: plane(&a),
             last_normal: None,
+            rigid: [false; 2],
             ja: Vec::new(),
             jb: Vec::new(),
             scratch: Vec::new(),
@@ -348,6 +352,11 @@ impl ShapePair {
     pub fn prepare(&mut self, model: &Model) -> Result<(), TaskError> {
         crate::tasks::check_frames(model, &self.a.frames())?;
         crate::tasks::check_frames(model, &self.b.frames())?;
+        let rigid = |s: &Shape| -> Result<bool, TaskError> {
+            let [f0, f1] = s.frames();
+            Ok(super::pairs::body(model, f0)? == super::pairs::body(model, f1)?)
+        };
+        self.rigid = [rigid(&self.a)?, rigid(&self.b)?];
         let nv = model.nv();
         self.ja = vec![Vector3::zeros(); nv];
         self.jb = vec![Vector3::zeros(); nv];
@@ -445,9 +454,11 @@ impl ShapePair {
             self.ja.len(),
         )?;
         crate::tasks::check_scratch("distance Jacobian row", state.dof(), out.len())?;
+        let [rigid_a, rigid_b] = self.rigid;
         material_jacobian(
             state,
             &self.a,
+            rigid_a,
             sep.s_a,
             &sep.axis_a,
             &mut self.ja,
@@ -456,6 +467,7 @@ impl ShapePair {
         material_jacobian(
             state,
             &self.b,
+            rigid_b,
             sep.s_b,
             &sep.axis_b,
             &mut self.jb,
@@ -498,10 +510,12 @@ fn fallback_normal(p: &Piece, q: &Piece) -> Vector3<f64> {
 }
 
 /// Columns of the Jacobian of the material point of `shape` at `at` (base
-/// frame), at axis parameter `s`.
+/// frame), at axis parameter `s`; `rigid` when both ends are on one rigid
+/// body (the point is then a point of that body).
 fn material_jacobian(
     state: &KinematicState,
     shape: &Shape,
+    rigid: bool,
     s: f64,
     at: &Vector3<f64>,
     out: &mut [Vector3<f64>],
@@ -518,8 +532,16 @@ fn material_jacobian(
     match shape.ends() {
         None => {}
         Some((a, b)) if a.frame == b.frame => {
-            // One rigid body: the point itself, in frame coordinates.
+            // One frame: the point itself, in frame coordinates.
             let local = a.point * (1.0 - s) + b.point * s;
+            state.point_jacobian_columns(a.frame, &local, out)?;
+        }
+        Some((a, _)) if rigid => {
+            // Two frames of one rigid body: the point in a's coordinates.
+            let local = state
+                .frame_pose(a.frame)?
+                .inverse_transform_point(&Point3::from(*at))
+                .coords;
             state.point_jacobian_columns(a.frame, &local, out)?;
         }
         Some((a, b)) => {
