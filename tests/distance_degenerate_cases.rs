@@ -150,6 +150,23 @@ fn bad_shapes_and_settings_are_typed_errors() {
         Shape::plane(base, Vector3::zeros(), Vector3::new(f64::NAN, 0.0, 1.0)).map(|_| ())
     ));
     assert!(invalid(Shape::line(a, a).map(|_| ())));
+    // The enum's fields skip the constructors: the pair checks again.
+    let raw = Shape::Sphere {
+        center: a,
+        radius: -0.1,
+    };
+    assert!(invalid(ShapePair::new(raw, ball).map(|_| ())));
+    let tilted = Shape::Plane {
+        frame: base,
+        point: Vector3::zeros(),
+        normal: Vector3::z() * 4.0,
+    };
+    let mut pair = ShapePair::new(ball, tilted).unwrap();
+    pair.prepare(&model).unwrap();
+    assert!(
+        (pair.separation(&state).unwrap().distance - (0.0 - 0.01)).abs() < 1e-15,
+        "normal normalised"
+    );
     assert!(invalid(
         DistanceConstraint::new(ball, plane, f64::NAN).map(|_| ())
     ));

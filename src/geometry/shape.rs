@@ -137,6 +137,21 @@ impl Shape {
         })
     }
 
+    /// The shape as its constructor would have made it (a plane's normal
+    /// normalised), or the constructor's error.
+    fn checked(self) -> Result<Shape, TaskError> {
+        match self {
+            Shape::Sphere { center, radius } => Shape::sphere(center, radius),
+            Shape::Capsule { a, b, radius } => Shape::capsule(a, b, radius),
+            Shape::Line { a, b } => Shape::line(a, b),
+            Shape::Plane {
+                frame,
+                point,
+                normal,
+            } => Shape::plane(frame, point, normal),
+        }
+    }
+
     /// The radius swept about the shape's axis \[m\] (0 for lines and
     /// planes).
     pub fn radius(&self) -> f64 {
@@ -306,8 +321,12 @@ impl ShapePair {
     ///
     /// # Errors
     /// [`TaskError::InvalidParameter`] for two planes or a line and a plane
-    /// (their distance is unbounded below).
+    /// (their distance is unbounded below), and for a shape its
+    /// constructor would refuse (built from the enum's fields: a negative
+    /// radius, a non-finite point, a zero normal).
     pub fn new(a: Shape, b: Shape) -> Result<Self, TaskError> {
+        // Shapes built from the enum's fields skip the constructors' checks.
+        let (a, b) = (a.checked()?, b.checked()?);
         let plane = |s: &Shape| matches!(s, Shape::Plane { .. });
         let line = |s: &Shape| matches!(s, Shape::Line { .. });
         if plane(&a) && plane(&b) {
