@@ -40,7 +40,6 @@ pub struct DistanceConstraint {
     influence: f64,
     gain: f64,
     kind: ConstraintKind,
-    row: Vec<f64>,
     last: Option<Separation>,
 }
 
@@ -70,7 +69,6 @@ impl DistanceConstraint {
             influence: d_safe + Self::DEFAULT_INFLUENCE_MARGIN,
             gain: Self::DEFAULT_GAIN,
             kind: ConstraintKind::Hard,
-            row: Vec::new(),
             last: None,
         })
     }
@@ -118,10 +116,7 @@ impl DistanceConstraint {
     /// # Errors
     /// [`TaskError::InvalidGain`] unless finite and > 0.
     pub fn with_gain(mut self, gain: f64) -> Result<Self, TaskError> {
-        if !(gain.is_finite() && gain > 0.0) {
-            return Err(TaskError::InvalidGain { value: gain });
-        }
-        self.gain = gain;
+        self.gain = super::damper_gain(gain)?;
         Ok(self)
     }
 
@@ -130,10 +125,7 @@ impl DistanceConstraint {
     /// # Errors
     /// [`TaskError::InvalidWeight`] unless finite and > 0.
     pub fn soft(mut self, weight: f64) -> Result<Self, TaskError> {
-        if !(weight.is_finite() && weight > 0.0) {
-            return Err(TaskError::InvalidWeight { value: weight });
-        }
-        self.kind = ConstraintKind::Soft { weight };
+        self.kind = ConstraintKind::soft(weight)?;
         Ok(self)
     }
 
@@ -181,9 +173,7 @@ impl Constraint for DistanceConstraint {
     }
 
     fn prepare(&mut self, model: &Model) -> Result<(), TaskError> {
-        self.pair.prepare(model)?;
-        self.row = vec![0.0; model.nv()];
-        Ok(())
+        self.pair.prepare(model)
     }
 
     fn evaluate(
@@ -196,8 +186,7 @@ impl Constraint for DistanceConstraint {
         if sep.distance >= self.influence {
             return Ok(()); // no coefficients, infinite bounds
         }
-        self.pair.jacobian(state, &sep, &mut self.row)?;
-        for (j, v) in self.row.iter().enumerate() {
+        for (j, v) in self.pair.jacobian_row(state, &sep)?.iter().enumerate() {
             rows.a[(0, j)] = *v;
         }
         let rate = self.gain.min(1.0 / context.dt);

@@ -61,10 +61,7 @@ impl InsertionDepthConstraint {
     /// # Errors
     /// [`TaskError::InvalidGain`] unless finite and > 0.
     pub fn with_gain(mut self, gain: f64) -> Result<Self, TaskError> {
-        if !(gain.is_finite() && gain > 0.0) {
-            return Err(TaskError::InvalidGain { value: gain });
-        }
-        self.gain = gain;
+        self.gain = super::damper_gain(gain)?;
         Ok(self)
     }
 
@@ -73,10 +70,7 @@ impl InsertionDepthConstraint {
     /// # Errors
     /// [`TaskError::InvalidWeight`] unless finite and > 0.
     pub fn soft(mut self, weight: f64) -> Result<Self, TaskError> {
-        if !(weight.is_finite() && weight > 0.0) {
-            return Err(TaskError::InvalidWeight { value: weight });
-        }
-        self.kind = ConstraintKind::Soft { weight };
+        self.kind = ConstraintKind::soft(weight)?;
         Ok(self)
     }
 

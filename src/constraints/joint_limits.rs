@@ -50,10 +50,7 @@ impl JointPositionLimit {
     /// # Errors
     /// [`TaskError::InvalidWeight`] unless finite and > 0.
     pub fn soft(mut self, weight: f64) -> Result<Self, TaskError> {
-        if !(weight.is_finite() && weight > 0.0) {
-            return Err(TaskError::InvalidWeight { value: weight });
-        }
-        self.kind = ConstraintKind::Soft { weight };
+        self.kind = ConstraintKind::soft(weight)?;
         Ok(self)
     }
 

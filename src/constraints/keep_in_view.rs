@@ -81,10 +81,7 @@ impl KeepInViewConstraint {
     /// # Errors
     /// [`TaskError::InvalidGain`] unless finite and > 0.
     pub fn with_gain(mut self, gain: f64) -> Result<Self, TaskError> {
-        if !(gain.is_finite() && gain > 0.0) {
-            return Err(TaskError::InvalidGain { value: gain });
-        }
-        self.gain = gain;
+        self.gain = super::damper_gain(gain)?;
         Ok(self)
     }
 
@@ -93,10 +90,7 @@ impl KeepInViewConstraint {
     /// # Errors
     /// [`TaskError::InvalidWeight`] unless finite and > 0.
     pub fn soft(mut self, weight: f64) -> Result<Self, TaskError> {
-        if !(weight.is_finite() && weight > 0.0) {
-            return Err(TaskError::InvalidWeight { value: weight });
-        }
-        self.kind = ConstraintKind::Soft { weight };
+        self.kind = ConstraintKind::soft(weight)?;
         Ok(self)
     }
 
@@ -168,8 +162,7 @@ impl Constraint for KeepInViewConstraint {
         let (fx, fy) = self.camera.focal();
         let z = proj.point.z;
         let (x, y) = (proj.point.x / z, proj.point.y / z);
-        let lu = [-1.0 / z, 0.0, x / z, x * y, -(1.0 + x * x), y];
-        let lv = [0.0, -1.0 / z, y / z, 1.0 + y * y, -x * y, -x];
+        let [lu, lv] = crate::tasks::camera::interaction_rows(&proj.point);
         for j in 0..state.dof() {
             let (mut du, mut dv) = (0.0, 0.0);
             for r in 0..6 {

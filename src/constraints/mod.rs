@@ -47,6 +47,29 @@ pub enum ConstraintKind {
     },
 }
 
+impl ConstraintKind {
+    /// Soft rows with slack weight `weight` (units of the row squared).
+    ///
+    /// # Errors
+    /// [`TaskError::InvalidWeight`] unless finite and > 0.
+    pub fn soft(weight: f64) -> Result<Self, TaskError> {
+        if weight.is_finite() && weight > 0.0 {
+            Ok(ConstraintKind::Soft { weight })
+        } else {
+            Err(TaskError::InvalidWeight { value: weight })
+        }
+    }
+}
+
+/// A velocity damper's gain \[1/s\], checked: finite and > 0.
+pub(crate) fn damper_gain(gain: f64) -> Result<f64, TaskError> {
+    if gain.is_finite() && gain > 0.0 {
+        Ok(gain)
+    } else {
+        Err(TaskError::InvalidGain { value: gain })
+    }
+}
+
 /// What a constraint of plain per-joint bounds bounds, which decides who
 /// wins when hard joint bounds of one level conflict.
 ///

@@ -314,6 +314,7 @@ pub struct ShapePair {
     ja: Vec<Vector3<f64>>,
     jb: Vec<Vector3<f64>>,
     scratch: Vec<Vector3<f64>>,
+    row: Vec<f64>,
 }
 
 impl ShapePair {
@@ -350,6 +351,7 @@ impl ShapePair {
             ja: Vec::new(),
             jb: Vec::new(),
             scratch: Vec::new(),
+            row: Vec::new(),
         })
     }
 
@@ -380,6 +382,7 @@ impl ShapePair {
         self.ja = vec![Vector3::zeros(); nv];
         self.jb = vec![Vector3::zeros(); nv];
         self.scratch = vec![Vector3::zeros(); nv];
+        self.row = vec![0.0; nv];
         Ok(())
     }
 
@@ -496,6 +499,24 @@ impl ShapePair {
             *o = sep.normal.dot(&(ja - jb));
         }
         Ok(())
+    }
+}
+
+impl ShapePair {
+    /// [`jacobian`](Self::jacobian) into the pair's own buffer: `J_d`
+    /// (`nv` entries) for `sep`, valid until the next call.
+    ///
+    /// # Errors
+    /// As [`jacobian`](Self::jacobian).
+    pub fn jacobian_row(
+        &mut self,
+        state: &KinematicState,
+        sep: &Separation,
+    ) -> Result<&[f64], TaskError> {
+        let mut row = std::mem::take(&mut self.row);
+        let result = self.jacobian(state, sep, &mut row);
+        self.row = row;
+        result.map(|()| &self.row[..])
     }
 }
 

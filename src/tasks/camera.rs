@@ -134,3 +134,16 @@ impl PinholeCamera {
         })
     }
 }
+
+/// The point interaction matrix of Chaumette & Hutchinson, *Visual servo
+/// control, Part I* (IEEE RAM 2006), eq. (11), for a static point at `p`
+/// in the optical frame (`x = X/Z`, `y = Y/Z`): the rows of
+/// `d(x, y)/dt = L (v, w)` for the camera twist in its own axes.
+pub(crate) fn interaction_rows(p: &Vector3<f64>) -> [[f64; 6]; 2] {
+    let z = p.z;
+    let (x, y) = (p.x / z, p.y / z);
+    [
+        [-1.0 / z, 0.0, x / z, x * y, -(1.0 + x * x), y],
+        [0.0, -1.0 / z, y / z, 1.0 + y * y, -x * y, -x],
+    ]
+}

@@ -18,7 +18,6 @@ pub struct DistanceTask {
     pair: ShapePair,
     target: f64,
     gains: TaskGains,
-    row: Vec<f64>,
     last: Option<Separation>,
 }
 
@@ -36,7 +35,6 @@ impl DistanceTask {
             pair: ShapePair::new(a, b)?,
             target,
             gains: TaskGains::default(),
-            row: Vec::new(),
             last: None,
         })
     }
@@ -79,9 +77,7 @@ impl Task for DistanceTask {
     }
 
     fn prepare(&mut self, model: &Model) -> Result<(), TaskError> {
-        self.pair.prepare(model)?;
-        self.row = vec![0.0; model.nv()];
-        Ok(())
+        self.pair.prepare(model)
     }
 
     fn evaluate(
@@ -92,9 +88,8 @@ impl Task for DistanceTask {
     ) -> Result<(), TaskError> {
         let sep = self.pair.separation(state)?;
         self.last = Some(sep);
-        self.pair.jacobian(state, &sep, &mut self.row)?;
         error[0] = sep.distance - self.target;
-        for (j, v) in self.row.iter().enumerate() {
+        for (j, v) in self.pair.jacobian_row(state, &sep)?.iter().enumerate() {
             jacobian[(0, j)] = *v;
         }
         Ok(())

@@ -192,10 +192,7 @@ impl Task for ImagePointTask {
             self.camera_jacobian.as_mut(),
         )?;
         let (fx, fy) = self.camera.focal();
-        let z = p.point.z;
-        let (x, y) = (p.point.x / z, p.point.y / z);
-        let lu = [-1.0 / z, 0.0, x / z, x * y, -(1.0 + x * x), y];
-        let lv = [0.0, -1.0 / z, y / z, 1.0 + y * y, -x * y, -x];
+        let [lu, lv] = super::camera::interaction_rows(&p.point);
         for j in 0..state.dof() {
             let (mut du, mut dv) = (0.0, 0.0);
             for r in 0..6 {

@@ -17,7 +17,7 @@
 //! `sum_i weight_i ||J_i qdot + gain_i e_i||^2`); a zero weight switches a
 //! task off without changing the hierarchy's shape.
 
-mod camera;
+pub(crate) mod camera;
 mod distance;
 mod frame;
 mod image_point;
