@@ -12,7 +12,10 @@
 //! ```
 //!
 //! so that, when the task is achieved exactly, the error decays as
-//! `e(t) = e(0) exp(-gain t)`. `gain` is in \[1/s\]. Tasks in one level are
+//! `e(t) = e(0) exp(-gain t)`. `gain` is in \[1/s\]. A task may add a
+//! feed-forward term `f` to that rate (`J qdot = -gain e + f`,
+//! [`Task::feedforward`]): a moving target's velocity, or the RCM task's
+//! second-order step correction. Tasks in one level are
 //! stacked with their `weight` (the level minimises
 //! `sum_i weight_i ||J_i qdot + gain_i e_i||^2`); a zero weight switches a
 //! task off without changing the hierarchy's shape.
