@@ -116,7 +116,7 @@ fn run(args: &Args) -> Result<(), Box<dyn Error>> {
         Client::connect_tcp(addr, ClientSettings::default())?
     };
     client.service_start(",WDT=400,InvokeTimeout=180000")?;
-    let ctrl = client.controller_connect("", "CaoProv.DENSO.RC8", "localhost", "")?;
+    let ctrl = client.controller_connect("", hqp::bcap::DEFAULT_PROVIDER, "localhost", "")?;
     let robot = client.controller_get_robot(ctrl, "Arm", "")?;
     let settings = SessionSettings {
         period: cycle,

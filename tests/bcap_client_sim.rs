@@ -42,7 +42,7 @@ fn open_robot(client: &mut Client) -> (ControllerHandle, RobotHandle) {
 fn session_settings(mode: SlaveMode) -> SessionSettings {
     let period = match mode {
         SlaveMode::SyncWait => Duration::from_millis(8),
-        SlaveMode::Async => Duration::from_millis(4),
+        SlaveMode::Async | SlaveMode::Buffered => Duration::from_millis(4),
     };
     SessionSettings {
         command_timeout: Duration::from_millis(500),
@@ -97,7 +97,7 @@ fn full_slave_sequence(transport: Transport, mode: SlaveMode) {
     assert!(!status.arm_taken);
     let lag = match mode {
         SlaveMode::SyncWait => 1e-9,
-        SlaveMode::Async => 0.05,
+        SlaveMode::Async | SlaveMode::Buffered => 0.05,
     };
     for (j, t) in status.joints.iter().zip(&last) {
         assert!((j - t).abs() < lag, "{j} vs {t}");
@@ -250,6 +250,8 @@ fn late_command_leaves_slave_mode_and_gives_the_arm_back() {
         SlaveSession::start(&mut client, robot, session_settings(SlaveMode::SyncWait)).unwrap();
     let q = session.measured().to_vec();
     session.command(&q).unwrap();
+    // A cycle with no target: at least two 8 ms cycles without a slvMove.
+    std::thread::sleep(Duration::from_millis(30));
     let err = session.command(&q).unwrap_err();
     assert_eq!(
         err,
@@ -278,8 +280,10 @@ fn controller_leaves_slave_mode_when_targets_stop_arriving() {
         SlaveSession::start(&mut client, robot, session_settings(SlaveMode::Async)).unwrap();
     let q = session.measured().to_vec();
     session.command(&q).unwrap();
-    // No further target: by now the 1 ns deadline has passed.
+    // No further target: two cycles later the 1 ns deadline has passed.
+    std::thread::sleep(Duration::from_millis(30));
     assert_eq!(sim.status().slave_mode, None);
+    assert_eq!(sim.status().error_code, Some(Hresult::E_SLAVE_COMMAND_LATE));
     let err = session.command(&q).unwrap_err();
     assert!(matches!(
         err,
@@ -338,7 +342,32 @@ fn simulator_enforces_pose_length_and_velocity_limits() {
             hresult: Hresult::joint_velocity_too_large(3)
         }
     );
-    assert_eq!(sim.status().slave_mode, None);
+    let status = sim.status();
+    assert_eq!(status.slave_mode, None);
+    // The controller error is latched: re-entry and motor on are refused
+    // with it until ClearError.
+    assert_eq!(
+        status.error_code,
+        Some(Hresult::joint_velocity_too_large(3))
+    );
+    assert!(!status.motor_on);
+    let err = client
+        .robot_execute(robot, "slvChangeMode", Variant::I4(0x202))
+        .unwrap_err();
+    assert_eq!(
+        err,
+        BcapError::Controller {
+            func: FuncId::RobotExecute,
+            hresult: Hresult::joint_velocity_too_large(3)
+        }
+    );
+    client
+        .controller_execute(ControllerHandle(1), "ClearError", Variant::Empty)
+        .unwrap();
+    client
+        .robot_execute(robot, "Motor", Variant::I4Array(vec![1, 0]))
+        .unwrap();
+    assert_eq!(sim.status().error_code, None);
 
     // Without the arm, slave mode is refused.
     client

@@ -99,6 +99,45 @@ pub enum Transport {
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
 pub struct ControllerHandle(pub i32);
 
+/// A variable object handle, as returned by Controller_GetVariable or
+/// Robot_GetVariable.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub struct VariableHandle(pub i32);
+
+/// The provider name Denso's samples and the ROS driver pass to
+/// Controller_Connect for an RC8 (`"CaoProv.DENSO.VRC9"` for an RC9).
+/// `"CaoProv.DENSO.RC8"` is what PC-side ORiN uses; no Denso b-CAP code
+/// sends it to a controller (protocol reference, section 6.1).
+pub const DEFAULT_PROVIDER: &str = "CaoProv.DENSO.VRC";
+
+/// The names [`Client::open`] sends.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct ControllerSettings {
+    /// Service_Start option. Default `",WDT=400,InvokeTimeout=180000"`
+    /// (the ROS driver's: 400 ms heartbeats).
+    pub service_option: String,
+    /// Controller name. Default `""` (ROS leaves it empty).
+    pub name: String,
+    /// Provider. Default [`DEFAULT_PROVIDER`], `"CaoProv.DENSO.VRC"`.
+    pub provider: String,
+    /// Machine. Default `"localhost"` (the controller itself).
+    pub machine: String,
+    /// Robot name for Controller_GetRobot. Default `"Arm"` (Denso's samples).
+    pub robot: String,
+}
+
+impl Default for ControllerSettings {
+    fn default() -> Self {
+        ControllerSettings {
+            service_option: ",WDT=400,InvokeTimeout=180000".into(),
+            name: String::new(),
+            provider: DEFAULT_PROVIDER.into(),
+            machine: "localhost".into(),
+            robot: "Arm".into(),
+        }
+    }
+}
+
 /// A robot object handle, as returned by Controller_GetRobot.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
 pub struct RobotHandle(pub i32);
@@ -115,6 +154,8 @@ pub struct Client {
     transport: Transport,
     peer: SocketAddr,
     settings: ClientSettings,
+    /// No call runs past this instant (transmissions, retries, heartbeats).
+    deadline: Option<Instant>,
     last_serial: u16,
     serials_issued: u64,
     tx: Vec<u8>,
@@ -187,6 +228,7 @@ impl Client {
             transport,
             peer,
             settings,
+            deadline: None,
             last_serial: 0,
             serials_issued: 0,
             tx: Vec::with_capacity(256),
@@ -230,6 +272,20 @@ impl Client {
         })?;
         self.settings = settings;
         Ok(())
+    }
+
+    /// Sets (or clears) an absolute deadline that bounds every later call:
+    /// each transmission waits at most until then, UDP retries stop there,
+    /// and heartbeats cannot keep a call alive past it. A call cut short
+    /// fails with [`LinkError::Timeout`] (`after` = the time it waited).
+    /// [`SlaveSession`](super::SlaveSession) uses it to bound its clean-up.
+    pub fn set_call_deadline(&mut self, deadline: Option<Instant>) {
+        self.deadline = deadline;
+    }
+
+    /// The deadline set by [`Client::set_call_deadline`], if any.
+    pub fn call_deadline(&self) -> Option<Instant> {
+        self.deadline
     }
 
     /// The serial of the last transmission (0 before the first).
@@ -308,6 +364,101 @@ impl Client {
         Ok(reply.args.pop().unwrap_or(Variant::Empty))
     }
 
+    /// Controller_Execute(controller, command, param), e.g. `"ClearError"`
+    /// with [`Variant::Empty`]. Returns the value, or [`Variant::Empty`].
+    pub fn controller_execute(
+        &mut self,
+        controller: ControllerHandle,
+        command: &str,
+        param: Variant,
+    ) -> Result<Variant, BcapError> {
+        let args = [
+            Variant::I4(controller.0),
+            Variant::Bstr(command.into()),
+            param,
+        ];
+        let mut reply = self.call(FuncId::ControllerExecute, &args)?;
+        Ok(reply.args.pop().unwrap_or(Variant::Empty))
+    }
+
+    /// Controller_GetVariable(controller, name, ""), e.g. `"@ERROR_CODE"`.
+    pub fn controller_get_variable(
+        &mut self,
+        controller: ControllerHandle,
+        name: &str,
+    ) -> Result<VariableHandle, BcapError> {
+        let args = [
+            Variant::I4(controller.0),
+            Variant::Bstr(name.into()),
+            Variant::Bstr(String::new()),
+        ];
+        let reply = self.call(FuncId::ControllerGetVariable, &args)?;
+        handle_of(FuncId::ControllerGetVariable, &reply).map(VariableHandle)
+    }
+
+    /// Robot_GetVariable(robot, name, ""), e.g. `"@CURRENT_ANGLE"`.
+    pub fn robot_get_variable(
+        &mut self,
+        robot: RobotHandle,
+        name: &str,
+    ) -> Result<VariableHandle, BcapError> {
+        let args = [
+            Variant::I4(robot.0),
+            Variant::Bstr(name.into()),
+            Variant::Bstr(String::new()),
+        ];
+        let reply = self.call(FuncId::RobotGetVariable, &args)?;
+        handle_of(FuncId::RobotGetVariable, &reply).map(VariableHandle)
+    }
+
+    /// Variable_GetValue.
+    pub fn variable_get_value(&mut self, variable: VariableHandle) -> Result<Variant, BcapError> {
+        let mut reply = self.call(FuncId::VariableGetValue, &[Variant::I4(variable.0)])?;
+        Ok(reply.args.pop().unwrap_or(Variant::Empty))
+    }
+
+    /// Variable_PutValue.
+    pub fn variable_put_value(
+        &mut self,
+        variable: VariableHandle,
+        value: Variant,
+    ) -> Result<(), BcapError> {
+        self.call(FuncId::VariablePutValue, &[Variant::I4(variable.0), value])
+            .map(drop)
+    }
+
+    /// Variable_Release.
+    pub fn variable_release(&mut self, variable: VariableHandle) -> Result<(), BcapError> {
+        self.call(FuncId::VariableRelease, &[Variant::I4(variable.0)])
+            .map(drop)
+    }
+
+    /// Service_Start, Controller_Connect and Controller_GetRobot with the
+    /// names of `settings`: the usual opening of a controller connection.
+    pub fn open(
+        &mut self,
+        settings: &ControllerSettings,
+    ) -> Result<(ControllerHandle, RobotHandle), BcapError> {
+        self.service_start(&settings.service_option)?;
+        let ctrl =
+            self.controller_connect(&settings.name, &settings.provider, &settings.machine, "")?;
+        let robot = self.controller_get_robot(ctrl, &settings.robot, "")?;
+        Ok((ctrl, robot))
+    }
+
+    /// Robot_Release, Controller_Disconnect and Service_Stop, all tried;
+    /// reports the first failure.
+    pub fn close_objects(
+        &mut self,
+        controller: ControllerHandle,
+        robot: RobotHandle,
+    ) -> Result<(), BcapError> {
+        let a = self.robot_release(robot);
+        let b = self.controller_disconnect(controller);
+        let c = self.service_stop();
+        a.and(b).and(c)
+    }
+
     /// Robot_Release.
     pub fn robot_release(&mut self, robot: RobotHandle) -> Result<(), BcapError> {
         self.call(FuncId::RobotRelease, &[Variant::I4(robot.0)])
@@ -318,17 +469,38 @@ impl Client {
     /// [`BcapError::Controller`]; success codes other than `S_OK` (e.g.
     /// `S_BUF_FULL`) are returned in the [`Reply`].
     pub fn call(&mut self, func: FuncId, args: &[Variant]) -> Result<Reply, BcapError> {
-        let reply = match self.transport {
-            Transport::Tcp => self.call_tcp(func, args)?,
-            Transport::Udp => self.call_udp(func, args)?,
+        let mut reply = Reply {
+            serial: 0,
+            reserved: 0,
+            hresult: Hresult::S_OK,
+            args: Vec::new(),
         };
+        self.call_into(func, args, &mut reply)?;
+        Ok(reply)
+    }
+
+    /// [`Client::call`] decoding into `reply`, whose buffers are reused
+    /// ([`codec::decode_reply_into`]): once `reply` has held an answer of
+    /// the same shape, and the receive buffer has grown to the frame size,
+    /// a call allocates nothing. On a controller error `reply` holds the
+    /// failing reply (e.g. the `VT_EMPTY` value of a refused slvMove).
+    pub fn call_into(
+        &mut self,
+        func: FuncId,
+        args: &[Variant],
+        reply: &mut Reply,
+    ) -> Result<(), BcapError> {
+        match self.transport {
+            Transport::Tcp => self.call_tcp(func, args, reply)?,
+            Transport::Udp => self.call_udp(func, args, reply)?,
+        }
         if reply.hresult.is_failure() {
             return Err(BcapError::Controller {
                 func,
                 hresult: reply.hresult,
             });
         }
-        Ok(reply)
+        Ok(())
     }
 
     // ------------------------------------------------------------ serials
@@ -353,13 +525,14 @@ impl Client {
         distance != 0 && u64::from(distance) <= sent_before.min(u64::from(STALE_SERIAL_WINDOW))
     }
 
-    /// Classifies a decoded reply for the request with `serial`.
-    fn classify(&self, serial: u16, reply: Reply) -> Result<Option<Reply>, LinkError> {
+    /// Classifies a decoded reply for the request with `serial`: `true` if
+    /// it answers it, `false` if it is a stale one to drop.
+    fn classify(&self, serial: u16, reply: &Reply) -> Result<bool, LinkError> {
         if reply.serial == serial {
-            return Ok(Some(reply));
+            return Ok(true);
         }
         if self.is_stale(serial, reply.serial) {
-            return Ok(None);
+            return Ok(false);
         }
         Err(LinkError::UnexpectedSerial {
             expected: serial,
@@ -369,21 +542,28 @@ impl Client {
 
     // ------------------------------------------------------------ TCP
 
-    fn call_tcp(&mut self, func: FuncId, args: &[Variant]) -> Result<Reply, LinkError> {
+    fn call_tcp(
+        &mut self,
+        func: FuncId,
+        args: &[Variant],
+        reply: &mut Reply,
+    ) -> Result<(), LinkError> {
         if !self.is_connected() {
             return Err(LinkError::NotConnected);
         }
+        let mut timer = ReplyTimer::start(&self.settings, self.deadline)?;
         let serial = self.next_serial();
         self.tx.clear();
         codec::encode_request_parts(serial, 0, func, args, &mut self.tx)?;
         self.send_tcp()?;
-        let mut timer = ReplyTimer::start(&self.settings);
         loop {
-            let reply = self.read_tcp_frame(timer.deadline)?;
-            match self.classify(serial, reply)? {
-                Some(r) if r.hresult == Hresult::S_EXECUTING => timer.heartbeat()?,
-                Some(r) => return Ok(r),
-                None => {}
+            self.read_tcp_frame(timer.deadline, reply)
+                .map_err(|e| timer.explain(e))?;
+            if self.classify(serial, reply)? {
+                if reply.hresult != Hresult::S_EXECUTING {
+                    return Ok(());
+                }
+                timer.heartbeat()?;
             }
         }
     }
@@ -402,13 +582,13 @@ impl Client {
     }
 
     /// Reads until one whole frame is buffered and decodes it.
-    fn read_tcp_frame(&mut self, deadline: Instant) -> Result<Reply, LinkError> {
+    fn read_tcp_frame(&mut self, deadline: Instant, reply: &mut Reply) -> Result<(), LinkError> {
         let mut chunk = [0u8; 4096];
         loop {
-            match codec::decode_reply(&self.rx) {
-                Ok(Decoded::Complete { message, consumed }) => {
+            match codec::decode_reply_into(&self.rx, reply) {
+                Ok(Decoded::Complete { consumed, .. }) => {
                     self.rx.drain(..consumed);
-                    return Ok(message);
+                    return Ok(());
                 }
                 Ok(Decoded::Incomplete { .. }) => {}
                 Err(e) => {
@@ -476,10 +656,18 @@ impl Client {
 
     // ------------------------------------------------------------ UDP
 
-    fn call_udp(&mut self, func: FuncId, args: &[Variant]) -> Result<Reply, LinkError> {
+    fn call_udp(
+        &mut self,
+        func: FuncId,
+        args: &[Variant],
+        reply: &mut Reply,
+    ) -> Result<(), LinkError> {
         if !self.is_connected() {
             return Err(LinkError::NotConnected);
         }
+        let started = Instant::now();
+        // Refuse at once when the deadline has passed.
+        ReplyTimer::start(&self.settings, self.deadline)?;
         let first = self.next_serial();
         self.tx.clear();
         codec::encode_request_parts(first, first, func, args, &mut self.tx)?;
@@ -492,18 +680,25 @@ impl Client {
         let mut serial = first;
         for attempt in 0..self.settings.udp_attempts {
             if attempt > 0 {
+                if self.deadline.is_some_and(|d| Instant::now() >= d) {
+                    break;
+                }
                 serial = self.next_serial();
                 self.tx[5..7].copy_from_slice(&serial.to_le_bytes());
             }
             self.send_udp()?;
-            match self.await_udp(serial) {
+            match self.await_udp(serial, reply) {
                 Err(LinkError::Timeout { .. }) => continue,
                 other => return other,
             }
         }
+        let after = match self.deadline {
+            Some(_) => started.elapsed(),
+            None => self.settings.receive_timeout * u32::from(self.settings.udp_attempts),
+        };
         Err(LinkError::Timeout {
             op: Operation::Receive,
-            after: self.settings.receive_timeout * u32::from(self.settings.udp_attempts),
+            after,
         })
     }
 
@@ -520,19 +715,20 @@ impl Client {
     }
 
     /// Waits for the reply to one transmission.
-    fn await_udp(&mut self, serial: u16) -> Result<Reply, LinkError> {
-        let mut timer = ReplyTimer::start(&self.settings);
+    fn await_udp(&mut self, serial: u16, reply: &mut Reply) -> Result<(), LinkError> {
+        let mut timer = ReplyTimer::start(&self.settings, self.deadline)?;
         loop {
-            let reply = self.recv_udp_frame(timer.deadline)?;
-            match self.classify(serial, reply)? {
-                Some(r) if r.hresult == Hresult::S_EXECUTING => timer.heartbeat()?,
-                Some(r) => return Ok(r),
-                None => {}
+            self.recv_udp_frame(timer.deadline, reply)?;
+            if self.classify(serial, reply)? {
+                if reply.hresult != Hresult::S_EXECUTING {
+                    return Ok(());
+                }
+                timer.heartbeat()?;
             }
         }
     }
 
-    fn recv_udp_frame(&mut self, deadline: Instant) -> Result<Reply, LinkError> {
+    fn recv_udp_frame(&mut self, deadline: Instant, reply: &mut Reply) -> Result<(), LinkError> {
         let after = self.settings.receive_timeout;
         let timeout = LinkError::Timeout {
             op: Operation::Receive,
@@ -558,12 +754,12 @@ impl Client {
                 Err(e) => return Err(io_error(Operation::Receive, &e, after)),
             }
         };
-        decode_datagram(&buf[..n])
+        decode_datagram(&buf[..n], reply)
     }
 }
 
-/// Decodes a datagram that must hold exactly one frame.
-fn decode_datagram(datagram: &[u8]) -> Result<Reply, LinkError> {
+/// Decodes a datagram that must hold exactly one frame into `reply`.
+fn decode_datagram(datagram: &[u8], reply: &mut Reply) -> Result<(), LinkError> {
     let received = datagram.len();
     if received > MAX_UDP_FRAME_LEN {
         return Err(LinkError::DatagramTooLong {
@@ -571,8 +767,8 @@ fn decode_datagram(datagram: &[u8]) -> Result<Reply, LinkError> {
             max: MAX_UDP_FRAME_LEN,
         });
     }
-    match codec::decode_reply(datagram)? {
-        Decoded::Complete { message, consumed } if consumed == received => Ok(message),
+    match codec::decode_reply_into(datagram, reply)? {
+        Decoded::Complete { consumed, .. } if consumed == received => Ok(()),
         Decoded::Complete { consumed, .. } => Err(LinkError::DatagramSize {
             received,
             declared: consumed,
@@ -586,20 +782,46 @@ fn decode_datagram(datagram: &[u8]) -> Result<Reply, LinkError> {
 
 /// The receive deadline of one transmission, pushed back by heartbeats.
 struct ReplyTimer {
+    started: Instant,
     deadline: Instant,
     call_deadline: Instant,
     receive_timeout: Duration,
     max_call: Duration,
+    /// The caller's hard deadline ([`Client::set_call_deadline`]).
+    hard: Option<Instant>,
 }
 
 impl ReplyTimer {
-    fn start(settings: &ClientSettings) -> ReplyTimer {
+    /// Fails at once if the hard deadline has already passed.
+    fn start(settings: &ClientSettings, hard: Option<Instant>) -> Result<ReplyTimer, LinkError> {
         let now = Instant::now();
-        ReplyTimer {
-            deadline: now + settings.receive_timeout,
-            call_deadline: now + settings.max_call_duration,
+        if hard.is_some_and(|h| now >= h) {
+            return Err(LinkError::Timeout {
+                op: Operation::Send,
+                after: Duration::ZERO,
+            });
+        }
+        let cap = |t: Instant| hard.map_or(t, |h| t.min(h));
+        Ok(ReplyTimer {
+            started: now,
+            deadline: cap(now + settings.receive_timeout),
+            call_deadline: cap(now + settings.max_call_duration),
             receive_timeout: settings.receive_timeout,
             max_call: settings.max_call_duration,
+            hard,
+        })
+    }
+
+    /// A timeout cut short by the hard deadline reports the time waited.
+    fn explain(&self, e: LinkError) -> LinkError {
+        match e {
+            LinkError::Timeout { op, .. } if self.hard.is_some_and(|h| self.deadline >= h) => {
+                LinkError::Timeout {
+                    op,
+                    after: self.started.elapsed(),
+                }
+            }
+            other => other,
         }
     }
 
@@ -607,9 +829,13 @@ impl ReplyTimer {
     fn heartbeat(&mut self) -> Result<(), LinkError> {
         let now = Instant::now();
         if now >= self.call_deadline {
+            let after = match self.hard {
+                Some(h) if h <= self.call_deadline => self.started.elapsed(),
+                _ => self.max_call,
+            };
             return Err(LinkError::Timeout {
                 op: Operation::Receive,
-                after: self.max_call,
+                after,
             });
         }
         self.deadline = (now + self.receive_timeout).min(self.call_deadline);
@@ -641,6 +867,16 @@ mod tests {
         assert_eq!(s.udp_attempts, 5);
         assert_eq!(s.max_call_duration, Duration::from_secs(180));
         assert!(s.validate().is_ok());
+    }
+
+    #[test]
+    fn controller_settings_defaults_match_their_docs() {
+        let s = ControllerSettings::default();
+        assert_eq!(s.provider, "CaoProv.DENSO.VRC");
+        assert_eq!(s.provider, DEFAULT_PROVIDER);
+        assert_eq!(s.service_option, ",WDT=400,InvokeTimeout=180000");
+        assert_eq!((s.name.as_str(), s.machine.as_str()), ("", "localhost"));
+        assert_eq!(s.robot, "Arm");
     }
 
     #[test]

@@ -355,6 +355,33 @@ pub fn decode_reply(bytes: &[u8]) -> Result<Decoded<Reply>, DecodeError> {
     })
 }
 
+/// Decodes one reply from the start of `bytes` into `reply`, reusing its
+/// buffers: the argument vector and, when the new value has the same array
+/// type as the old one (e.g. `VT_R8` array into `Variant::R8Array`), the
+/// array's own vector. Once `reply` has held a reply of the same shape, this
+/// allocates nothing (the slave-mode loop relies on it).
+///
+/// Accepts and rejects exactly what [`decode_reply`] does. On
+/// `Ok(Decoded::Complete { message: (), consumed })` `reply` holds the
+/// frame; on `Incomplete` or an error its contents are unspecified.
+pub fn decode_reply_into(bytes: &[u8], reply: &mut Reply) -> Result<Decoded<()>, DecodeError> {
+    let (frame, header) = match split_frame(bytes)? {
+        Split::Frame(frame, header) => (frame, header),
+        Split::Incomplete(needed) => return Ok(Decoded::Incomplete { needed }),
+    };
+    if header.argc > 1 {
+        return Err(DecodeError::TooManyReplyValues { argc: header.argc });
+    }
+    read_args_into(frame, header.argc, &mut reply.args)?;
+    reply.serial = header.serial;
+    reply.reserved = header.reserved;
+    reply.hresult = Hresult(header.id);
+    Ok(Decoded::Complete {
+        message: (),
+        consumed: frame.len(),
+    })
+}
+
 /// Decodes one frame of the given direction from the start of `bytes`.
 pub fn decode(bytes: &[u8], direction: Direction) -> Result<Decoded<Message>, DecodeError> {
     fn wrap<T>(d: Decoded<T>, f: fn(T) -> Message) -> Decoded<Message> {
@@ -442,6 +469,50 @@ fn read_args(frame: &[u8], argc: u16) -> Result<Vec<Variant>, DecodeError> {
     Ok(args)
 }
 
+/// [`read_args`] into an existing vector, reusing its elements.
+fn read_args_into(frame: &[u8], argc: u16, args: &mut Vec<Variant>) -> Result<(), DecodeError> {
+    let body = &frame[HEADER_LEN..frame.len() - 1];
+    let mut r = Reader::new(body);
+    let argc = usize::from(argc);
+    args.truncate(argc);
+    for index in 0..argc {
+        let (body, declared) = arg_body(&mut r, index as u16)?;
+        let mut inner = Reader::new(body);
+        match args.get_mut(index) {
+            Some(slot) => read_variant_into(&mut inner, 0, slot)?,
+            None => args.push(read_variant(&mut inner, 0)?),
+        }
+        if inner.remaining() != 0 {
+            return Err(DecodeError::ArgumentLengthMismatch {
+                index: index as u16,
+                declared,
+                used: inner.pos,
+            });
+        }
+    }
+    if r.remaining() != 0 {
+        return Err(DecodeError::TrailingBytes {
+            count: r.remaining(),
+        });
+    }
+    Ok(())
+}
+
+/// The u32 length prefix of argument `index` and the body it covers.
+fn arg_body<'a>(r: &mut Reader<'a>, index: u16) -> Result<(&'a [u8], u32), DecodeError> {
+    let truncated = |needed: usize, available: usize| DecodeError::ArgumentTruncated {
+        index,
+        needed,
+        available,
+    };
+    let prefix = r.take(4).map_err(|_| truncated(4, r.remaining()))?;
+    let declared = u32::get(prefix)?;
+    let body = r
+        .take(declared as usize)
+        .map_err(|_| truncated(declared as usize, r.remaining()))?;
+    Ok((body, declared))
+}
+
 fn read_arg(r: &mut Reader<'_>, index: u16) -> Result<Variant, DecodeError> {
     let truncated = |needed: usize, available: usize| DecodeError::ArgumentTruncated {
         index,
@@ -514,6 +585,81 @@ fn read_variant(r: &mut Reader<'_>, depth: u8) -> Result<Variant, DecodeError> {
         return Err(DecodeError::ScalarCount { vt, count });
     }
     read_scalar(r, vt)
+}
+
+/// [`read_variant`] into `slot`, reusing its vector when the wire type
+/// matches the slot's array type (or BSTR); otherwise replaces it.
+fn read_variant_into(r: &mut Reader<'_>, depth: u8, slot: &mut Variant) -> Result<(), DecodeError> {
+    let start = r.pos;
+    let code: u16 = r.fixed(0)?;
+    let count: u32 = r.fixed(code)?;
+    if code & vt::ARRAY != 0 && count <= MAX_ARRAY_LEN {
+        let n = count as usize;
+        macro_rules! reuse {
+            ($($vt:path => $variant:ident),* $(,)?) => {
+                match (code & !vt::ARRAY, &mut *slot) {
+                    $(($vt, Variant::$variant(v)) => return fill_fixed_array(r, code, n, v),)*
+                    (vt::VARIANT, Variant::VariantArray(v)) => {
+                        return fill_variant_array(r, code, n, depth, v)
+                    }
+                    _ => {}
+                }
+            };
+        }
+        reuse!(
+            vt::R8 => R8Array,
+            vt::I4 => I4Array,
+            vt::I2 => I2Array,
+            vt::R4 => R4Array,
+            vt::UI1 => Ui1Array,
+            vt::BOOL => BoolArray,
+        );
+    }
+    if code == vt::BSTR && count == 1 {
+        if let Variant::Bstr(s) = slot {
+            return read_bstr_into(r, s);
+        }
+    }
+    r.pos = start;
+    *slot = read_variant(r, depth)?;
+    Ok(())
+}
+
+fn fill_fixed_array<T: Fixed>(
+    r: &mut Reader<'_>,
+    code: u16,
+    n: usize,
+    out: &mut Vec<T>,
+) -> Result<(), DecodeError> {
+    let bytes = r.take_for(n * T::SIZE, code)?;
+    out.clear();
+    for chunk in bytes.chunks_exact(T::SIZE) {
+        out.push(T::get(chunk)?);
+    }
+    Ok(())
+}
+
+fn fill_variant_array(
+    r: &mut Reader<'_>,
+    code: u16,
+    n: usize,
+    depth: u8,
+    out: &mut Vec<Variant>,
+) -> Result<(), DecodeError> {
+    if depth >= MAX_NESTING_DEPTH {
+        return Err(DecodeError::NestingTooDeep {
+            max: MAX_NESTING_DEPTH,
+        });
+    }
+    ensure_room(r, code, n, 6)?;
+    out.truncate(n);
+    for i in 0..n {
+        match out.get_mut(i) {
+            Some(slot) => read_variant_into(r, depth + 1, slot)?,
+            None => out.push(read_variant(r, depth + 1)?),
+        }
+    }
+    Ok(())
 }
 
 fn read_scalar(r: &mut Reader<'_>, code: u16) -> Result<Variant, DecodeError> {
@@ -638,6 +784,23 @@ fn read_bstr(r: &mut Reader<'_>) -> Result<String, DecodeError> {
         s.push(ch.map_err(|_| DecodeError::InvalidUtf16)?);
     }
     Ok(s)
+}
+
+/// [`read_bstr`] into an existing string.
+fn read_bstr_into(r: &mut Reader<'_>, s: &mut String) -> Result<(), DecodeError> {
+    let len: u32 = r.fixed(vt::BSTR)?;
+    if len % 2 != 0 {
+        return Err(DecodeError::OddStringLength { len });
+    }
+    let bytes = r.take_for(len as usize, vt::BSTR)?;
+    let units = bytes
+        .chunks_exact(2)
+        .map(|c| u16::from_le_bytes([c[0], c[1]]));
+    s.clear();
+    for ch in char::decode_utf16(units) {
+        s.push(ch.map_err(|_| DecodeError::InvalidUtf16)?);
+    }
+    Ok(())
 }
 
 #[cfg(test)]

@@ -343,4 +343,18 @@ pub enum SessionError {
     /// The session already left slave mode (after an error or `finish`).
     #[error("the session has left slave mode")]
     Closed,
+    /// Mode 0 only: the controller's buffer is full (`E_BUF_FULL`); the
+    /// target was not taken, the session stays in slave mode: try again
+    /// next cycle.
+    #[error("the controller's slave buffer is full (E_BUF_FULL): try again next cycle")]
+    BufferFull,
+    /// The controller refused a slvMove with `hresult`; the session left
+    /// slave mode and, as its [`Recovery`](super::Recovery) setting asked,
+    /// ran ClearError, Motor on and slvChangeMode: it is in slave mode
+    /// again, at the pose the controller reported (the target was not run).
+    #[error("slvMove refused ({hresult}); recovered: back in slave mode")]
+    Recovered {
+        /// The controller's code for the refused slvMove.
+        hresult: Hresult,
+    },
 }

@@ -55,8 +55,14 @@ mod session;
 pub mod sim;
 mod variant;
 
-pub use client::{Client, ClientSettings, ControllerHandle, RobotHandle, Transport};
+pub use client::{
+    Client, ClientSettings, ControllerHandle, ControllerSettings, DEFAULT_PROVIDER, RobotHandle,
+    Transport, VariableHandle,
+};
 pub use error::{BcapError, DecodeError, EncodeError, LinkError, Operation, SessionError};
 pub use message::{Direction, FuncId, Hresult, Message, Reply, Request};
-pub use session::{ArmLimits, SessionSettings, SlaveMode, SlaveSession};
+pub use session::{
+    ArmLimits, J_POSE_LEN, RECV_FORMAT_EXTRAS, Recovery, SessionSettings, SessionStats, SlaveMode,
+    SlaveSession,
+};
 pub use variant::{Variant, vt};

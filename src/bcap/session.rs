@@ -1,51 +1,124 @@
 //! Slave-mode streaming: joint targets in \[rad\] in, measured joints in \[rad\] out.
 //!
 //! [`SlaveSession::start`] follows the sequence of the protocol reference
-//! (section 6): read the start pose (`HighCurJntEx`), `TakeArm [0, 1]`,
-//! `Motor [1, 0]`, `slvChangeMode` with the chosen [`SlaveMode`], then
-//! switch the client to the short slave-mode timeouts. Each
-//! [`SlaveSession::command`] sends `slvMove` with a `VT_R8` array of 8
-//! values \[deg\] (J1..J6, then 0 for J7 and J8) and returns the joints of
-//! the reply. The send and receive formats are left at the controller
-//! defaults (send 0: bare pose; receive 0x0002: bare J pose of 8 \[deg\]).
+//! (section 6): read the start pose (`HighCurJntEx`), set the formats
+//! explicitly (`slvSendFormat 0`: bare pose; `slvRecvFormat` from
+//! [`SessionSettings::recv_format`], so a controller left in another format
+//! by an earlier client, e.g. the ROS driver's 0x0124, is put back),
+//! `TakeArm [0, 1]`, `Motor [1, 0]`, `slvChangeMode` with the mode word of
+//! [`SessionSettings::mode_word`], then switch the client to the short
+//! slave-mode timeouts. Each [`SlaveSession::command`] sends `slvMove`
+//! with a `VT_R8` array of 8 values \[deg\] (J1..J6, then 0 for J7 and J8)
+//! and checks the reply against the receive format's layout.
+//!
+//! Modes (section 6.3, 6.5): [`SlaveMode::SyncWait`] (0x202) blocks each
+//! command until the controller's next 8 ms cycle takes it, so the loop
+//! runs at 125 Hz on an RC8 and needs no timer; [`SlaveMode::Async`]
+//! (0x102) replies at once and the newest target wins, so the caller runs
+//! its own rate (e.g. 500 Hz) and the controller still takes one target
+//! per cycle; [`SlaveMode::Buffered`] (mode 0, 0x002) queues a few
+//! targets, and a full queue is [`SessionError::BufferFull`]: the session
+//! stays in slave mode and the caller tries again next cycle.
 //!
 //! A target outside the position limits, or farther from the previous
 //! target than `velocity × period` allows, is refused with a typed error
-//! before anything is sent; the session stays in slave mode. Any failed
-//! call, or dropping the session, restores the client settings, sends
-//! `slvChangeMode 0` and `GiveArm` (best effort). The motor is left on.
-//! Leaving runs with the client's own restored timeouts, so against a
-//! controller that has gone silent it can block for two calls' worth of them.
+//! before anything is sent; the session stays in slave mode. Any other
+//! failed call, or dropping the session, restores the client settings,
+//! sends `slvChangeMode 0` and `GiveArm`, all within
+//! [`SessionSettings::cleanup_budget`] (default 1 s, over TCP and UDP:
+//! [`Client::set_call_deadline`]). A controller that refuses a slvMove is
+//! recovered when [`SessionSettings::recovery`] asks for it (ClearError,
+//! Motor on, slvChangeMode, as the ROS driver does). The motor is left on.
+//!
+//! Time to report a silent controller: one slvMove waits
+//! `command_timeout × command_attempts` on UDP and `command_timeout` on TCP
+//! (plus the controller cycle in 0x202), then the clean-up takes at most
+//! `cleanup_budget`.
 
-use std::time::Duration;
+use std::time::{Duration, Instant};
 
-use super::client::{Client, ClientSettings, RobotHandle};
+use super::client::{Client, ClientSettings, ControllerHandle, RobotHandle};
 use super::error::{BcapError, SessionError};
-use super::message::FuncId;
+use super::message::{FuncId, Hresult, Reply};
 use super::variant::Variant;
 
 /// Values in a J pose on the wire (J1..J8).
 pub const J_POSE_LEN: usize = 8;
 
-/// The slave mode word sent with `slvChangeMode`.
+/// Receive-format bits a session can parse besides the pose kind:
+/// timestamp 0x0010, HandIO 0x0020, motor current 0x0040, MiniIO 0x0100.
+pub const RECV_FORMAT_EXTRAS: i32 = 0x0010 | 0x0020 | 0x0040 | 0x0100;
+
+/// How the controller takes slave targets (the mode bits of the
+/// `slvChangeMode` word; the session always sends J poses).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum SlaveMode {
-    /// 0x202: J pose, mode 2. slvMove blocks until the controller's next
-    /// 8 ms cycle takes the target, so the loop needs no timer.
+    /// Mode 2, 0x202 with a J pose: slvMove blocks until the controller's
+    /// next cycle (8 ms on an RC8) takes the target, so the loop needs no
+    /// timer and runs at the controller's rate.
     SyncWait,
-    /// 0x102: J pose, mode 1. The newest target overwrites the buffer and
-    /// the reply returns at once; the caller paces the loop (any rate).
+    /// Mode 1, 0x102 with a J pose: the newest target overwrites the
+    /// buffer and the reply returns at once; the caller paces the loop
+    /// (any rate; the controller still takes one target per cycle).
     Async,
+    /// Mode 0, 0x002 with a J pose: the controller queues a few targets
+    /// (3 in Denso's samples) and answers `E_BUF_FULL` when full
+    /// ([`SessionError::BufferFull`]); replies return at once.
+    Buffered,
 }
 
 impl SlaveMode {
-    /// The `slvChangeMode` argument: 0x202 or 0x102.
-    pub const fn word(self) -> i32 {
+    /// The mode bits: 0x200, 0x100 or 0x000.
+    pub const fn bits(self) -> i32 {
         match self {
-            SlaveMode::SyncWait => 0x202,
-            SlaveMode::Async => 0x102,
+            SlaveMode::SyncWait => 0x200,
+            SlaveMode::Async => 0x100,
+            SlaveMode::Buffered => 0x000,
         }
     }
+
+    /// The `slvChangeMode` word with a J pose: 0x202, 0x102 or 0x002.
+    pub const fn word(self) -> i32 {
+        self.bits() | 0x2
+    }
+
+    /// The mode for a word with a J pose (0x202, 0x102, 0x002).
+    pub const fn from_word(word: i32) -> Option<SlaveMode> {
+        match word {
+            0x202 => Some(SlaveMode::SyncWait),
+            0x102 => Some(SlaveMode::Async),
+            0x002 => Some(SlaveMode::Buffered),
+            _ => None,
+        }
+    }
+}
+
+/// What a session does when the controller refuses a slvMove.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Recovery {
+    /// Leave slave mode, give the arm back and close (the default).
+    Off,
+    /// Leave slave mode, then run the ROS driver's recovery: Controller
+    /// Execute `ClearError`, `Motor [1, 0]`, read the pose
+    /// (`HighCurJntEx`), `slvChangeMode` again; the command returns
+    /// [`SessionError::Recovered`] and the session stays open.
+    Reenter {
+        /// The controller the robot belongs to (for ClearError).
+        controller: ControllerHandle,
+    },
+}
+
+/// What a session has done so far.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct SessionStats {
+    /// slvMoves the controller accepted.
+    pub commands: u64,
+    /// Mode 0 slvMoves answered `E_BUF_FULL`.
+    pub buffer_full: u64,
+    /// slvMoves the controller refused with another code.
+    pub controller_errors: u64,
+    /// Recoveries run to the end ([`Recovery::Reenter`]).
+    pub recoveries: u64,
 }
 
 /// Joint position and velocity limits of the arm, one entry per joint.
@@ -129,8 +202,8 @@ pub struct SessionSettings {
     pub mode: SlaveMode,
     /// Command period used for the step check \[s\]: at most
     /// `velocity × period` per joint between two targets. 8 ms (the RC8
-    /// slave cycle) for [`SlaveMode::SyncWait`]; the caller's loop period
-    /// for [`SlaveMode::Async`].
+    /// slave cycle) for [`SlaveMode::SyncWait`] and [`SlaveMode::Buffered`];
+    /// the caller's loop period for [`SlaveMode::Async`].
     pub period: Duration,
     /// Joint limits the targets are checked against.
     pub limits: ArmLimits,
@@ -142,14 +215,30 @@ pub struct SessionSettings {
     pub command_attempts: u8,
     /// Absolute slack added to each step bound, for rounding \[rad\]. Default 1e-9.
     pub step_tolerance: f64,
+    /// The `slvRecvFormat` the session sets on entry; the layout of every
+    /// slvMove reply is checked against it. Pose kind 2 (J), 4 (P then J) or
+    /// 5 (T then J), optionally with [`RECV_FORMAT_EXTRAS`] bits. Default
+    /// 0x0002 (bare J pose). [`SlaveSession::measured_pose`] holds the P
+    /// or T part, [`SlaveSession::timestamp`] the timestamp.
+    pub recv_format: i32,
+    /// Longest the whole clean-up after a fault or at the end may take
+    /// (`slvChangeMode 0`, `GiveArm`, over TCP or UDP) \[s\]. Default 1 s.
+    pub cleanup_budget: Duration,
+    /// What to do when the controller refuses a slvMove. Default [`Recovery::Off`].
+    pub recovery: Recovery,
+    /// Longest a recovery may take (Motor on can be slow; heartbeats keep
+    /// it alive within this) \[s\]. Default 5 s.
+    pub recovery_budget: Duration,
 }
 
 impl SessionSettings {
-    /// VS050 limits, the ROS slave-mode timeouts, period 8 ms.
+    /// VS050 limits, the ROS slave-mode timeouts (16 ms for 0x202, 8 ms
+    /// otherwise, 3 UDP attempts), period 8 ms, receive format 0x0002,
+    /// clean-up budget 1 s, no recovery, recovery budget 5 s.
     pub fn vs050(mode: SlaveMode) -> SessionSettings {
         let command_timeout = match mode {
             SlaveMode::SyncWait => Duration::from_millis(16),
-            SlaveMode::Async => Duration::from_millis(8),
+            SlaveMode::Async | SlaveMode::Buffered => Duration::from_millis(8),
         };
         SessionSettings {
             mode,
@@ -158,15 +247,28 @@ impl SessionSettings {
             command_timeout,
             command_attempts: 3,
             step_tolerance: 1e-9,
+            recv_format: 0x0002,
+            cleanup_budget: Duration::from_secs(1),
+            recovery: Recovery::Off,
+            recovery_budget: Duration::from_secs(5),
         }
     }
 
-    /// Checks the limits, a non-zero period and timeout, attempts in 1..=7.
+    /// The `slvChangeMode` word: `mode.bits() | 2` (J pose).
+    pub fn mode_word(&self) -> i32 {
+        self.mode.word()
+    }
+
+    /// Checks the limits, a non-zero period, timeout and budgets, attempts
+    /// in 1..=7, a receive format the session can parse.
     pub fn validate(&self) -> Result<(), SessionError> {
         self.limits.validate()?;
         let invalid = |reason| Err(SessionError::InvalidSettings { reason });
         if self.period.is_zero() || self.command_timeout.is_zero() {
             return invalid("period and command_timeout must be greater than zero");
+        }
+        if self.cleanup_budget.is_zero() || self.recovery_budget.is_zero() {
+            return invalid("cleanup_budget and recovery_budget must be greater than zero");
         }
         if !(1..=7).contains(&self.command_attempts) {
             return invalid("command_attempts must be in 1..=7");
@@ -174,7 +276,94 @@ impl SessionSettings {
         if !(self.step_tolerance.is_finite() && self.step_tolerance >= 0.0) {
             return invalid("step_tolerance must be finite and non-negative");
         }
+        if ReplyLayout::of(self.recv_format).is_none() {
+            return invalid(
+                "recv_format must be pose kind 2, 4 or 5 (with J) plus timestamp/HandIO/current/MiniIO bits",
+            );
+        }
         Ok(())
+    }
+}
+
+/// Where the joints and the rest sit in a slvMove reply.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+struct ReplyLayout {
+    /// Values in the pose array (8, 15 or 18).
+    pose_len: usize,
+    /// Index of J1 in it (0, 7 or 10).
+    joints_at: usize,
+    timestamp: bool,
+    /// VARIANT-array elements after the pose (MiniIO, HandIO, current).
+    extras: usize,
+}
+
+impl ReplyLayout {
+    fn of(format: i32) -> Option<ReplyLayout> {
+        if format & !(0xF | RECV_FORMAT_EXTRAS) != 0 {
+            return None;
+        }
+        let (pose_len, joints_at) = match format & 0xF {
+            2 => (J_POSE_LEN, 0),
+            4 => (7 + J_POSE_LEN, 7),
+            5 => (10 + J_POSE_LEN, 10),
+            _ => return None,
+        };
+        let extras = [0x0020, 0x0040, 0x0100]
+            .iter()
+            .filter(|b| format & **b != 0)
+            .count();
+        Some(ReplyLayout {
+            pose_len,
+            joints_at,
+            timestamp: format & 0x0010 != 0,
+            extras,
+        })
+    }
+
+    fn bare(self) -> bool {
+        !self.timestamp && self.extras == 0
+    }
+
+    /// Fills joints \[rad\], the P/T part (wire units) and the timestamp
+    /// from `value`; `None` if the layout differs. Allocates nothing once
+    /// `pose` has room for 10 values.
+    fn read(
+        self,
+        value: Option<&Variant>,
+        joints: &mut [f64],
+        pose: &mut Vec<f64>,
+        timestamp: &mut Option<i64>,
+    ) -> Option<()> {
+        let value = value?;
+        let values = if self.bare() {
+            value.as_r8_slice()?
+        } else {
+            let Variant::VariantArray(items) = value else {
+                return None;
+            };
+            if items.len() != usize::from(self.timestamp) + 1 + self.extras {
+                return None;
+            }
+            if self.timestamp {
+                *timestamp = Some(match items[0] {
+                    Variant::I4(t) => i64::from(t),
+                    Variant::Ui4(t) => i64::from(t),
+                    Variant::I8(t) => t,
+                    _ => return None,
+                });
+            }
+            items[usize::from(self.timestamp)].as_r8_slice()?
+        };
+        if values.len() != self.pose_len {
+            return None;
+        }
+        let degrees = values.get(self.joints_at..self.joints_at + joints.len())?;
+        for (q, deg) in joints.iter_mut().zip(degrees) {
+            *q = deg.to_radians();
+        }
+        pose.clear();
+        pose.extend_from_slice(&values[..self.joints_at]);
+        Some(())
     }
 }
 
@@ -184,12 +373,19 @@ pub struct SlaveSession<'c> {
     client: &'c mut Client,
     robot: RobotHandle,
     settings: SessionSettings,
+    layout: ReplyLayout,
     /// `[hRobot, "slvMove", R8 × 8]`, reused every command \[deg\].
     move_args: [Variant; 3],
+    /// The last slvMove reply, decoded in place every command.
+    reply: Reply,
     /// Previous accepted target (the start pose at first) \[rad\].
     last_target: Vec<f64>,
     /// Joints of the last reply \[rad\].
     measured: Vec<f64>,
+    /// P or T part of the last reply (wire units: mm, deg or unit vectors).
+    measured_pose: Vec<f64>,
+    timestamp: Option<i64>,
+    stats: SessionStats,
     saved_settings: Option<ClientSettings>,
     arm_taken: bool,
     in_slave_mode: bool,
@@ -197,26 +393,43 @@ pub struct SlaveSession<'c> {
 }
 
 impl<'c> SlaveSession<'c> {
-    /// Reads the start pose, takes the arm, turns the motor on and enters slave mode.
+    /// Reads the start pose, sets the send and receive formats, takes the
+    /// arm, turns the motor on and enters slave mode.
     pub fn start(
         client: &'c mut Client,
         robot: RobotHandle,
         settings: SessionSettings,
     ) -> Result<SlaveSession<'c>, SessionError> {
         settings.validate()?;
+        let layout =
+            ReplyLayout::of(settings.recv_format).ok_or(SessionError::InvalidSettings {
+                reason: "recv_format",
+            })?;
         let dof = settings.limits.dof();
         let start = read_joints(client, robot, dof)?;
+        client.robot_execute(robot, "slvSendFormat", Variant::I4(0))?;
+        client.robot_execute(robot, "slvRecvFormat", Variant::I4(settings.recv_format))?;
         client.robot_execute(robot, "TakeArm", Variant::I4Array(vec![0, 1]))?;
         let mut session = SlaveSession {
             client,
             robot,
+            layout,
             move_args: [
                 Variant::I4(robot.0),
                 Variant::Bstr("slvMove".into()),
                 Variant::R8Array(vec![0.0; J_POSE_LEN]),
             ],
+            reply: Reply {
+                serial: 0,
+                reserved: 0,
+                hresult: Hresult::S_OK,
+                args: Vec::with_capacity(1),
+            },
             last_target: start.clone(),
             measured: start,
+            measured_pose: Vec::with_capacity(10),
+            timestamp: None,
+            stats: SessionStats::default(),
             settings,
             saved_settings: None,
             arm_taken: true,
@@ -232,8 +445,14 @@ impl<'c> SlaveSession<'c> {
         let robot = self.robot;
         self.client
             .robot_execute(robot, "Motor", Variant::I4Array(vec![1, 0]))?;
-        let mode = Variant::I4(self.settings.mode.word());
-        self.client.robot_execute(robot, "slvChangeMode", mode)?;
+        self.change_mode()
+    }
+
+    /// slvChangeMode with the mode word, then the short slave timeouts.
+    fn change_mode(&mut self) -> Result<(), SessionError> {
+        let word = Variant::I4(self.settings.mode_word());
+        self.client
+            .robot_execute(self.robot, "slvChangeMode", word)?;
         self.in_slave_mode = true;
         let saved = self.client.settings().clone();
         let slave = ClientSettings {
@@ -248,10 +467,20 @@ impl<'c> SlaveSession<'c> {
 
     /// Sends one target \[rad\] and returns the measured joints of the reply \[rad\].
     ///
+    /// In 0x202 the reply comes when the controller's cycle takes the
+    /// target and carries the pose then; in 0x102 and mode 0 it comes at
+    /// once with the pose before the target is consumed (the controller
+    /// lags by up to a cycle).
+    ///
     /// Refused before sending (session unchanged): wrong length, non-finite
     /// values, a joint outside its limits, or a step above
     /// `velocity × period + step_tolerance` from the previous target.
-    /// Any failure of the call itself leaves slave mode and closes the session.
+    /// Mode 0 and a full buffer: [`SessionError::BufferFull`], the session
+    /// stays in slave mode and the target counts as not sent. A reply whose
+    /// layout is not the receive format's, a link failure, or a controller
+    /// error leaves slave mode within the clean-up budget and closes the
+    /// session, unless [`Recovery::Reenter`] brings it back
+    /// ([`SessionError::Recovered`]). Allocates nothing.
     pub fn command(&mut self, target: &[f64]) -> Result<&[f64], SessionError> {
         if self.closed {
             return Err(SessionError::Closed);
@@ -265,19 +494,47 @@ impl<'c> SlaveSession<'c> {
         }
         let result = self
             .client
-            .call(FuncId::RobotExecute, &self.move_args)
-            .and_then(|reply| {
-                joints_from(reply.value(), 0, &mut self.measured).ok_or(
-                    BcapError::UnexpectedReply {
+            .call_into(FuncId::RobotExecute, &self.move_args, &mut self.reply);
+        match result {
+            Ok(()) => {
+                let parsed = self.layout.read(
+                    self.reply.value(),
+                    &mut self.measured,
+                    &mut self.measured_pose,
+                    &mut self.timestamp,
+                );
+                if parsed.is_none() {
+                    let _ = self.leave();
+                    return Err(BcapError::UnexpectedReply {
                         func: FuncId::RobotExecute,
-                        expected: "slvMove: VT_R8 array of the J pose [deg]",
-                    },
-                )
-            });
-        if let Err(e) = result {
-            let _ = self.leave();
-            return Err(e.into());
+                        expected: "slvMove: the layout of the receive format set on entry",
+                    }
+                    .into());
+                }
+            }
+            Err(BcapError::Controller { hresult, .. })
+                if hresult == Hresult::E_BUF_FULL && self.settings.mode == SlaveMode::Buffered =>
+            {
+                self.stats.buffer_full += 1;
+                return Err(SessionError::BufferFull);
+            }
+            Err(BcapError::Controller { func, hresult }) => {
+                self.stats.controller_errors += 1;
+                if let Recovery::Reenter { controller } = self.settings.recovery {
+                    if self.recover(controller).is_ok() {
+                        self.stats.recoveries += 1;
+                        return Err(SessionError::Recovered { hresult });
+                    }
+                }
+                let _ = self.leave();
+                return Err(BcapError::Controller { func, hresult }.into());
+            }
+            Err(e) => {
+                let _ = self.leave();
+                return Err(e.into());
+            }
         }
+        self.stats.commands += 1;
         self.last_target.copy_from_slice(target);
         Ok(&self.measured)
     }
@@ -285,6 +542,19 @@ impl<'c> SlaveSession<'c> {
     /// Joints of the last reply (the start pose before the first command) \[rad\].
     pub fn measured(&self) -> &[f64] {
         &self.measured
+    }
+
+    /// The P (7 values: X, Y, Z \[mm\], RX, RY, RZ \[deg\], figure) or T (10
+    /// values: X, Y, Z \[mm\], O and A unit vectors, figure) part of the
+    /// last reply, as on the wire; empty for receive formats without one.
+    pub fn measured_pose(&self) -> &[f64] {
+        &self.measured_pose
+    }
+
+    /// The controller's timestamp in the last reply (receive-format bit
+    /// 0x0010; \[ms\] unless the controller was set to µs), if any.
+    pub fn timestamp(&self) -> Option<i64> {
+        self.timestamp
     }
 
     /// The last target sent (the start pose before the first command) \[rad\].
@@ -297,12 +567,18 @@ impl<'c> SlaveSession<'c> {
         &self.settings
     }
 
+    /// Counts of accepted, buffer-full and refused commands and of recoveries.
+    pub fn stats(&self) -> SessionStats {
+        self.stats
+    }
+
     /// False once the session has left slave mode.
     pub fn is_active(&self) -> bool {
         !self.closed
     }
 
-    /// Leaves slave mode and gives the arm back, reporting the first failure.
+    /// Leaves slave mode and gives the arm back (within the clean-up
+    /// budget), reporting the first failure.
     pub fn finish(mut self) -> Result<(), SessionError> {
         self.leave()
     }
@@ -342,30 +618,77 @@ impl<'c> SlaveSession<'c> {
         Ok(())
     }
 
-    /// Restores the client settings, `slvChangeMode 0`, `GiveArm`; idempotent.
-    fn leave(&mut self) -> Result<(), SessionError> {
-        self.closed = true;
-        let mut first_error: Option<SessionError> = None;
-        let mut note = |r: Result<(), BcapError>| {
-            if let Err(e) = r {
-                first_error.get_or_insert(e.into());
-            }
-        };
-        if let Some(saved) = self.saved_settings.take() {
-            note(self.client.set_settings(saved));
+    /// Runs `f` with every call bounded by `budget` from now (or an earlier
+    /// deadline already set), then restores the previous deadline.
+    fn within<T>(&mut self, budget: Duration, f: impl FnOnce(&mut Self) -> T) -> T {
+        let previous = self.client.call_deadline();
+        let deadline = Instant::now() + budget;
+        let bounded = previous.map_or(deadline, |p| p.min(deadline));
+        self.client.set_call_deadline(Some(bounded));
+        let out = f(self);
+        self.client.set_call_deadline(previous);
+        out
+    }
+
+    /// Restores the client's own settings (slave-mode timeouts off).
+    fn restore_settings(&mut self) -> Result<(), BcapError> {
+        match self.saved_settings.take() {
+            Some(saved) => self.client.set_settings(saved),
+            None => Ok(()),
         }
-        let robot = self.robot;
-        if std::mem::take(&mut self.in_slave_mode) && self.client.is_connected() {
-            let r = self
+    }
+
+    /// The ROS driver's recovery after a refused slvMove: slvChangeMode 0,
+    /// ClearError, Motor on, read the pose, slvChangeMode again.
+    fn recover(&mut self, controller: ControllerHandle) -> Result<(), SessionError> {
+        let budget = self.settings.recovery_budget;
+        self.within(budget, |s| {
+            s.restore_settings()?;
+            let robot = s.robot;
+            // The controller has left slave mode already; say so anyway.
+            let _ = s
                 .client
                 .robot_execute(robot, "slvChangeMode", Variant::I4(0));
-            note(r.map(drop));
-        }
-        if std::mem::take(&mut self.arm_taken) && self.client.is_connected() {
-            let r = self.client.robot_execute(robot, "GiveArm", Variant::Empty);
-            note(r.map(drop));
-        }
-        first_error.map_or(Ok(()), Err)
+            s.in_slave_mode = false;
+            s.client
+                .controller_execute(controller, "ClearError", Variant::Empty)?;
+            s.client
+                .robot_execute(robot, "Motor", Variant::I4Array(vec![1, 0]))?;
+            let dof = s.settings.limits.dof();
+            let joints = read_joints(s.client, robot, dof)?;
+            s.change_mode()?;
+            s.last_target.copy_from_slice(&joints);
+            s.measured.copy_from_slice(&joints);
+            Ok(())
+        })
+    }
+
+    /// Restores the client settings, `slvChangeMode 0`, `GiveArm`, all
+    /// within the clean-up budget; idempotent.
+    fn leave(&mut self) -> Result<(), SessionError> {
+        self.closed = true;
+        let budget = self.settings.cleanup_budget;
+        self.within(budget, |s| {
+            let mut first_error: Option<SessionError> = None;
+            let mut note = |r: Result<(), BcapError>| {
+                if let Err(e) = r {
+                    first_error.get_or_insert(e.into());
+                }
+            };
+            note(s.restore_settings());
+            let robot = s.robot;
+            if std::mem::take(&mut s.in_slave_mode) && s.client.is_connected() {
+                let r = s
+                    .client
+                    .robot_execute(robot, "slvChangeMode", Variant::I4(0));
+                note(r.map(drop));
+            }
+            if std::mem::take(&mut s.arm_taken) && s.client.is_connected() {
+                let r = s.client.robot_execute(robot, "GiveArm", Variant::Empty);
+                note(r.map(drop));
+            }
+            first_error.map_or(Ok(()), Err)
+        })
     }
 }
 
@@ -383,21 +706,15 @@ fn read_joints(
     dof: usize,
 ) -> Result<Vec<f64>, SessionError> {
     let value = client.robot_execute(robot, "HighCurJntEx", Variant::Empty)?;
-    let mut joints = vec![0.0; dof];
-    joints_from(Some(&value), 1, &mut joints).ok_or(BcapError::UnexpectedReply {
-        func: FuncId::RobotExecute,
-        expected: "HighCurJntEx: VT_R8 array of 9 [deg]",
-    })?;
-    Ok(joints)
-}
-
-/// Copies `out.len()` joints \[deg → rad\] from an R8 array, skipping `skip` leading values.
-fn joints_from(value: Option<&Variant>, skip: usize, out: &mut [f64]) -> Option<()> {
-    let values = value?.as_r8_slice()?.get(skip..skip + out.len())?;
-    for (q, deg) in out.iter_mut().zip(values) {
-        *q = deg.to_radians();
-    }
-    Some(())
+    let values =
+        value
+            .as_r8_slice()
+            .and_then(|v| v.get(1..1 + dof))
+            .ok_or(BcapError::UnexpectedReply {
+                func: FuncId::RobotExecute,
+                expected: "HighCurJntEx: VT_R8 array of 9 [deg]",
+            })?;
+    Ok(values.iter().map(|d| d.to_radians()).collect())
 }
 
 #[cfg(test)]
@@ -417,9 +734,51 @@ mod tests {
         );
         assert_eq!(SlaveMode::SyncWait.word(), 0x202);
         assert_eq!(SlaveMode::Async.word(), 0x102);
+        assert_eq!(SlaveMode::Buffered.word(), 0x002);
+        assert_eq!(s.recv_format, 0x0002);
+        assert_eq!(s.cleanup_budget, Duration::from_secs(1));
+        assert_eq!(s.recovery, Recovery::Off);
+        assert_eq!(s.recovery_budget, Duration::from_secs(5));
+        assert_eq!(
+            SessionSettings::vs050(SlaveMode::Buffered).command_timeout,
+            Duration::from_millis(8)
+        );
         assert!(s.validate().is_ok());
         assert_eq!(s.limits.dof(), 6);
         assert_eq!(s.limits.upper[2], 2.635447171);
+    }
+
+    #[test]
+    fn reply_layouts_follow_the_receive_format() {
+        let mut q = [0.0; 6];
+        let (mut pose, mut ts) = (Vec::new(), None);
+        let bare = ReplyLayout::of(0x0002).unwrap();
+        let j: Vec<f64> = (0..8).map(f64::from).collect();
+        assert!(
+            bare.read(
+                Some(&Variant::R8Array(j.clone())),
+                &mut q,
+                &mut pose,
+                &mut ts
+            )
+            .is_some()
+        );
+        assert_eq!(q[5], 5f64.to_radians());
+        // 0x0124 (ROS): [P7 + J8, MiniIO, HandIO].
+        let ros = ReplyLayout::of(0x0124).unwrap();
+        let mut pj: Vec<f64> = vec![100.0; 7];
+        pj.extend(&j);
+        let v = Variant::VariantArray(vec![Variant::R8Array(pj), Variant::I4(0), Variant::I4(0)]);
+        assert!(ros.read(Some(&v), &mut q, &mut pose, &mut ts).is_some());
+        assert_eq!((pose.len(), q[1]), (7, 1f64.to_radians()));
+        // The same reply read with the bare layout is refused, and back.
+        assert!(bare.read(Some(&v), &mut q, &mut pose, &mut ts).is_none());
+        assert!(
+            ros.read(Some(&Variant::R8Array(j)), &mut q, &mut pose, &mut ts)
+                .is_none()
+        );
+        assert!(ReplyLayout::of(0x0001).is_none(), "no J part");
+        assert!(ReplyLayout::of(0x0202).is_none(), "UserIO");
     }
 
     #[test]
