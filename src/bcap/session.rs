@@ -23,16 +23,18 @@
 //! A target outside the position limits, or farther from the previous
 //! target than `velocity × period` allows, is refused with a typed error
 //! before anything is sent; the session stays in slave mode. Any other
-//! failed call, or dropping the session, restores the client settings,
-//! sends `slvChangeMode 0` and `GiveArm`, all within
+//! failed call closes the session at once; [`SlaveSession::finish`] or
+//! dropping the session then restores the client settings and sends
+//! `slvChangeMode 0` and `GiveArm`, all within
 //! [`SessionSettings::cleanup_budget`] (default 1 s, over TCP and UDP:
 //! [`Client::set_call_deadline`]). A controller that refuses a slvMove is
 //! recovered when [`SessionSettings::recovery`] asks for it (ClearError,
 //! Motor on, slvChangeMode, as the ROS driver does). The motor is left on.
 //!
-//! Time to report a silent controller: one slvMove waits
-//! `command_timeout × command_attempts` on UDP and `command_timeout` on TCP
-//! (plus the controller cycle in 0x202), then the clean-up takes at most
+//! Time to report a silent controller: the failing [`SlaveSession::command`]
+//! returns after `command_timeout × command_attempts` on UDP and
+//! `command_timeout` on TCP (in 0x202 the reply also waits up to one
+//! cycle, within that timeout); the clean-up after it takes at most
 //! `cleanup_budget`.
 
 use std::time::{Duration, Instant};
@@ -478,9 +480,12 @@ impl<'c> SlaveSession<'c> {
     /// Mode 0 and a full buffer: [`SessionError::BufferFull`], the session
     /// stays in slave mode and the target counts as not sent. A reply whose
     /// layout is not the receive format's, a link failure, or a controller
-    /// error leaves slave mode within the clean-up budget and closes the
-    /// session, unless [`Recovery::Reenter`] brings it back
-    /// ([`SessionError::Recovered`]). Allocates nothing.
+    /// error closes the session and returns at once (so a silent controller
+    /// is reported after `command_timeout`, times the attempts on UDP),
+    /// unless [`Recovery::Reenter`] brings it back
+    /// ([`SessionError::Recovered`]); the clean-up (slvChangeMode 0,
+    /// GiveArm) then runs in [`SlaveSession::finish`] or on drop, within
+    /// the clean-up budget. Allocates nothing.
     pub fn command(&mut self, target: &[f64]) -> Result<&[f64], SessionError> {
         if self.closed {
             return Err(SessionError::Closed);
@@ -504,7 +509,7 @@ impl<'c> SlaveSession<'c> {
                     &mut self.timestamp,
                 );
                 if parsed.is_none() {
-                    let _ = self.leave();
+                    self.closed = true;
                     return Err(BcapError::UnexpectedReply {
                         func: FuncId::RobotExecute,
                         expected: "slvMove: the layout of the receive format set on entry",
@@ -526,11 +531,11 @@ impl<'c> SlaveSession<'c> {
                         return Err(SessionError::Recovered { hresult });
                     }
                 }
-                let _ = self.leave();
+                self.closed = true;
                 return Err(BcapError::Controller { func, hresult }.into());
             }
             Err(e) => {
-                let _ = self.leave();
+                self.closed = true;
                 return Err(e.into());
             }
         }
