@@ -106,6 +106,54 @@ proptest! {
     }
 }
 
+/// `decode_reply_into` over a reply that held `prior` agrees with `decode_reply`.
+fn into_agrees(bytes: &[u8], prior: Option<Variant>) {
+    let mut into = Reply {
+        serial: 0,
+        reserved: 0,
+        hresult: Hresult::S_OK,
+        args: prior.into_iter().collect(),
+    };
+    let fresh = codec::decode_reply(bytes);
+    let reused = codec::decode_reply_into(bytes, &mut into);
+    match (fresh, reused) {
+        (
+            Ok(Decoded::Complete { message, consumed }),
+            Ok(Decoded::Complete { consumed: c, .. }),
+        ) => {
+            assert_eq!(consumed, c);
+            assert_eq!(format!("{message:?}"), format!("{into:?}"));
+        }
+        (Ok(Decoded::Incomplete { needed }), Ok(Decoded::Incomplete { needed: n })) => {
+            assert_eq!(needed, n)
+        }
+        (Err(a), Err(b)) => assert_eq!(a, b),
+        (a, b) => panic!("decode_reply {a:?} but decode_reply_into {b:?}"),
+    }
+}
+
+proptest! {
+    #![proptest_config(config())]
+
+    #[test]
+    fn decoding_into_a_used_reply_agrees_with_the_fresh_decoder(
+        value in proptest::option::of(variant()),
+        prior in proptest::option::of(variant()),
+        flip in proptest::option::of((any::<prop::sample::Index>(), any::<u8>())),
+    ) {
+        let reply = Reply { serial: 9, reserved: 0, hresult: Hresult::S_OK, args: value.into_iter().collect() };
+        let mut bytes = Vec::new();
+        codec::encode_reply(&reply, &mut bytes).unwrap();
+        if let Some((at, v)) = flip {
+            let i = at.index(bytes.len());
+            bytes[i] = v;
+        }
+        into_agrees(&bytes, prior.clone());
+        // A reply of the same shape as before: the buffers are reused.
+        into_agrees(&bytes, reply.args.first().cloned());
+    }
+}
+
 /// A frame around one raw argument body.
 fn frame_with_arg(body: &[u8]) -> Vec<u8> {
     let mut f = vec![codec::SOH, 0, 0, 0, 0, 1, 0, 0, 0];
