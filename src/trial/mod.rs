@@ -50,7 +50,7 @@ pub use cli::{
     ArgError, EXIT_BAD_INPUT, EXIT_RUN_FAILED, backend, parse_duration, parse_wall_duration,
     run_main,
 };
-pub use outcome::{Outcome, Tick, print_summary};
+pub use outcome::{Outcome, Tick, print_summary, summary_json};
 pub use rig::Rig;
 pub use run::{Formulation, Plant, PlantError, Trial, euler};
 pub use scenario::{

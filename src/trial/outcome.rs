@@ -126,3 +126,30 @@ pub fn print_summary(o: &Outcome) {
         "  per-tick solve time (kinematics + HQP): median {median:.1} us, p99 {p99:.1} us, max {max:.1} us"
     );
 }
+
+/// The figures of `endoscope_tracking`'s `summary.json`, as a JSON value
+/// (formulation, completed, targets with their times \[s\], duration \[s\],
+/// ticks, RCM error \[mm\], insertion depth \[mm\], joint-limit violations,
+/// final pixel error \[px\], solve time \[us\]); `bcap_endoscope` adds its
+/// own figures to it.
+pub fn summary_json(o: &Outcome) -> serde_json::Value {
+    let (median, p99, max) = o.solve_time_us();
+    let (dmin, dmax) = o.insertion_depth_mm();
+    let targets: Vec<_> = o
+        .reached
+        .iter()
+        .map(|(name, t)| serde_json::json!({"name": name, "reached_at_s": t}))
+        .collect();
+    serde_json::json!({
+        "formulation": o.formulation.name(),
+        "completed": o.completed,
+        "targets": targets,
+        "duration_s": o.duration_s,
+        "ticks": o.ticks(),
+        "rcm_error_mm": {"max": o.rcm_error_max_mm(), "mean": o.rcm_error_mean_mm()},
+        "insertion_depth_mm": {"min": dmin, "max": dmax},
+        "joint_limit_violations": o.joint_limit_violations,
+        "final_pixel_error_px": o.final_pixel_error_px,
+        "solve_time_us": {"median": median, "p99": p99, "max": max},
+    })
+}
