@@ -39,7 +39,7 @@
 
 use std::time::{Duration, Instant};
 
-use super::client::{Client, ClientSettings, ControllerHandle, RobotHandle};
+use super::client::{Client, ClientSettings, ControllerHandle, RobotHandle, Transport};
 use super::error::{BcapError, SessionError};
 use super::message::{FuncId, Hresult, Reply};
 use super::variant::Variant;
@@ -681,6 +681,22 @@ impl<'c> SlaveSession<'c> {
                 }
             };
             note(s.restore_settings());
+            // Share the budget between the calls and their UDP attempts, so
+            // each call and each retry gets its turn within it.
+            let own = s.client.settings().clone();
+            let calls = u32::from(s.in_slave_mode) + u32::from(s.arm_taken);
+            let attempts = match s.client.transport() {
+                Transport::Udp => u32::from(own.udp_attempts),
+                Transport::Tcp => 1,
+            };
+            let share = (budget / (calls * attempts).max(1)).max(Duration::from_millis(1));
+            if share < own.receive_timeout && s.client.is_connected() {
+                let shared = ClientSettings {
+                    receive_timeout: share,
+                    ..own.clone()
+                };
+                note(s.client.set_settings(shared));
+            }
             let robot = s.robot;
             if std::mem::take(&mut s.in_slave_mode) && s.client.is_connected() {
                 let r = s
@@ -691,6 +707,9 @@ impl<'c> SlaveSession<'c> {
             if std::mem::take(&mut s.arm_taken) && s.client.is_connected() {
                 let r = s.client.robot_execute(robot, "GiveArm", Variant::Empty);
                 note(r.map(drop));
+            }
+            if s.client.settings() != &own {
+                note(s.client.set_settings(own));
             }
             first_error.map_or(Ok(()), Err)
         })
