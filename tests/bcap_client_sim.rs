@@ -10,8 +10,8 @@ use hqp::bcap::codec::{self, Decoded};
 use hqp::bcap::sim::{SimController, SimSettings};
 use hqp::bcap::{
     ArmLimits, BcapError, Client, ClientSettings, ControllerHandle, FuncId, Hresult, LinkError,
-    Request, RobotHandle, SessionError, SessionSettings, SlaveMode, SlaveSession, Transport,
-    Variant,
+    PoseType, Request, RobotHandle, SessionError, SessionSettings, SlaveMode, SlaveSession,
+    Transport, Variant,
 };
 
 fn sim(settings: SimSettings) -> SimController {
@@ -510,4 +510,71 @@ fn shutdown_joins_and_closes_open_connections() {
     assert!(matches!(err, BcapError::Link(_)), "{err:?}");
     // Dropping a never-used simulator also returns.
     drop(self::sim(SimSettings::default()));
+}
+
+/// A flange pose from the P or T part of a reply (wire units).
+fn flange_of(pose: &[f64]) -> nalgebra::Isometry3<f64> {
+    let t = nalgebra::Translation3::new(pose[0] * 1e-3, pose[1] * 1e-3, pose[2] * 1e-3);
+    let r = if pose.len() == 7 {
+        nalgebra::UnitQuaternion::from_euler_angles(
+            pose[3].to_radians(),
+            pose[4].to_radians(),
+            pose[5].to_radians(),
+        )
+    } else {
+        let o = nalgebra::Vector3::new(pose[3], pose[4], pose[5]);
+        let a = nalgebra::Vector3::new(pose[6], pose[7], pose[8]);
+        let m = nalgebra::Matrix3::from_columns(&[o.cross(&a), o, a]);
+        nalgebra::UnitQuaternion::from_matrix(&m)
+    };
+    nalgebra::Isometry3::from_parts(t, r)
+}
+
+#[test]
+fn p_and_t_targets_stream_through_the_session() {
+    for (pose, recv_format, axis) in [(PoseType::P, 0x0014, 0), (PoseType::T, 0x0015, 2)] {
+        let sim = sim(SimSettings {
+            initial_joints: vec![0.0, 0.3, 1.6, 0.0, 0.8, 0.0],
+            ..SimSettings::default()
+        });
+        let mut client = connect(&sim, Transport::Tcp, ClientSettings::default());
+        let (_, robot) = open_robot(&mut client);
+        let cur_pos = client
+            .robot_execute(robot, "CurPos", Variant::Empty)
+            .unwrap();
+        let start = flange_of(cur_pos.as_r8_slice().unwrap());
+        let settings = SessionSettings {
+            pose,
+            recv_format,
+            ..session_settings(SlaveMode::SyncWait)
+        };
+        let mut session = SlaveSession::start(&mut client, robot, settings).unwrap();
+        assert_eq!(sim.status().slave_mode, Some(0x200 | pose.code()));
+        // Joints are refused on a P/T session, before anything is sent.
+        let q = session.measured().to_vec();
+        assert!(matches!(
+            session.command(&q),
+            Err(SessionError::InvalidSettings { .. })
+        ));
+        let mut target = start;
+        for _ in 0..10 {
+            target.translation.vector[axis] += 0.5e-3;
+            session.command_pose(&target).unwrap();
+        }
+        assert_eq!(session.measured_pose().len(), pose.values());
+        let reached = flange_of(session.measured_pose());
+        let moved = reached.translation.vector - start.translation.vector;
+        assert!(
+            (moved[axis] - 5e-3).abs() < 1e-9,
+            "{pose:?}: moved {moved:?}"
+        );
+        assert!(
+            moved.norm() - moved[axis].abs() < 1e-9,
+            "along one axis only"
+        );
+        assert!(reached.rotation.angle_to(&start.rotation) < 1e-9);
+        assert!(session.timestamp().is_some());
+        assert_ne!(session.measured(), q.as_slice(), "the joints moved");
+        session.finish().unwrap();
+    }
 }

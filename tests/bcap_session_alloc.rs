@@ -12,8 +12,8 @@ use counting_allocator::count as allocations_in;
 use hqp::bcap::codec::{self, Decoded};
 use hqp::bcap::sim::{SimController, SimSettings};
 use hqp::bcap::{
-    Client, ClientSettings, ControllerSettings, Hresult, Reply, SessionSettings, SlaveMode,
-    SlaveSession, Transport, Variant,
+    Client, ClientSettings, ControllerSettings, Hresult, PoseType, Reply, SessionSettings,
+    SlaveMode, SlaveSession, Transport, Variant,
 };
 
 fn run(transport: Transport, mode: SlaveMode, recv_format: i32) -> usize {
@@ -66,6 +66,52 @@ fn slave_commands_allocate_nothing_per_tick() {
             "{transport:?} {mode:?} recv format {format:#06x}: {n} allocations in 50 commands"
         );
     }
+}
+
+#[test]
+fn p_pose_commands_allocate_nothing_per_tick() {
+    let sim = SimController::start(
+        "127.0.0.1:0".parse().unwrap(),
+        SimSettings {
+            initial_joints: vec![0.0, 0.3, 1.6, 0.0, 0.8, 0.0],
+            ..SimSettings::default()
+        },
+    )
+    .unwrap();
+    let mut client = Client::connect_udp(sim.udp_addr(), ClientSettings::default()).unwrap();
+    let (_, robot) = client.open(&ControllerSettings::default()).unwrap();
+    let p = client
+        .robot_execute(robot, "CurPos", Variant::Empty)
+        .unwrap();
+    let p = p.as_r8_slice().unwrap().to_vec();
+    let mut target = nalgebra::Isometry3::from_parts(
+        nalgebra::Translation3::new(p[0] * 1e-3, p[1] * 1e-3, p[2] * 1e-3),
+        nalgebra::UnitQuaternion::from_euler_angles(
+            p[3].to_radians(),
+            p[4].to_radians(),
+            p[5].to_radians(),
+        ),
+    );
+    let settings = SessionSettings {
+        command_timeout: Duration::from_millis(500),
+        pose: PoseType::P,
+        recv_format: 0x0014,
+        ..SessionSettings::vs050(SlaveMode::SyncWait)
+    };
+    let mut session = SlaveSession::start(&mut client, robot, settings).unwrap();
+    let mut tick = || {
+        target.translation.vector.x += 0.1e-3;
+        session.command_pose(&target).unwrap();
+    };
+    for _ in 0..5 {
+        tick();
+    }
+    let (n, ()) = allocations_in(|| {
+        for _ in 0..20 {
+            tick();
+        }
+    });
+    assert_eq!(n, 0, "{n} allocations in 20 P commands");
 }
 
 #[test]

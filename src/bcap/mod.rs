@@ -65,7 +65,7 @@ pub use client::{
 pub use error::{BcapError, DecodeError, EncodeError, LinkError, Operation, SessionError};
 pub use message::{Direction, FuncId, Hresult, Message, Reply, Request};
 pub use session::{
-    ArmLimits, J_POSE_LEN, RECV_FORMAT_EXTRAS, Recovery, SessionSettings, SessionStats, SlaveMode,
-    SlaveSession,
+    ArmLimits, J_POSE_LEN, PoseType, RECV_FORMAT_EXTRAS, Recovery, SessionSettings, SessionStats,
+    SlaveMode, SlaveSession,
 };
 pub use variant::{Variant, vt};

@@ -43,6 +43,7 @@ use super::client::{Client, ClientSettings, ControllerHandle, RobotHandle, Trans
 use super::error::{BcapError, SessionError};
 use super::message::{FuncId, Hresult, Reply};
 use super::variant::Variant;
+use nalgebra::Isometry3;
 
 /// Values in a J pose on the wire (J1..J8).
 pub const J_POSE_LEN: usize = 8;
@@ -91,6 +92,40 @@ impl SlaveMode {
             0x102 => Some(SlaveMode::Async),
             0x002 => Some(SlaveMode::Buffered),
             _ => None,
+        }
+    }
+}
+
+/// What a slvMove target is (the `slvChangeMode` word's low nibble).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum PoseType {
+    /// 2: joints J1..J8 \[deg\] on the wire; [`SlaveSession::command`].
+    J,
+    /// 1: X, Y, Z \[mm\], RX, RY, RZ \[deg\], figure;
+    /// [`SlaveSession::command_pose`]. The angles are read as
+    /// `Rz(RZ) Ry(RY) Rx(RX)` [?]: the protocol notes do not define them.
+    P,
+    /// 3: X, Y, Z \[mm\], O vector (flange y axis), A vector (flange z
+    /// axis), figure; [`SlaveSession::command_pose`].
+    T,
+}
+
+impl PoseType {
+    /// The low nibble of the mode word: 2, 1 or 3.
+    pub const fn code(self) -> i32 {
+        match self {
+            PoseType::J => 2,
+            PoseType::P => 1,
+            PoseType::T => 3,
+        }
+    }
+
+    /// Values in a target of this type on the wire: 8, 7 or 10.
+    pub const fn values(self) -> usize {
+        match self {
+            PoseType::J => J_POSE_LEN,
+            PoseType::P => 7,
+            PoseType::T => 10,
         }
     }
 }
@@ -231,6 +266,12 @@ pub struct SessionSettings {
     /// Longest a recovery may take (Motor on can be slow; heartbeats keep
     /// it alive within this) \[s\]. Default 5 s.
     pub recovery_budget: Duration,
+    /// What slvMove targets are. Default [`PoseType::J`].
+    pub pose: PoseType,
+    /// The figure (arm configuration code) sent with P and T targets.
+    /// Default 0 [?]: the simulator ignores it; a real arm needs the figure
+    /// of its current configuration.
+    pub figure: i32,
 }
 
 impl SessionSettings {
@@ -253,12 +294,15 @@ impl SessionSettings {
             cleanup_budget: Duration::from_secs(1),
             recovery: Recovery::Off,
             recovery_budget: Duration::from_secs(5),
+            pose: PoseType::J,
+            figure: 0,
         }
     }
 
-    /// The `slvChangeMode` word: `mode.bits() | 2` (J pose).
+    /// The `slvChangeMode` word: `mode.bits() | pose.code()` (0x202 for
+    /// 0x200 with a J pose).
     pub fn mode_word(&self) -> i32 {
-        self.mode.word()
+        self.mode.bits() | self.pose.code()
     }
 
     /// Checks the limits, a non-zero period, timeout and budgets, attempts
@@ -419,7 +463,7 @@ impl<'c> SlaveSession<'c> {
             move_args: [
                 Variant::I4(robot.0),
                 Variant::Bstr("slvMove".into()),
-                Variant::R8Array(vec![0.0; J_POSE_LEN]),
+                Variant::R8Array(vec![0.0; settings.pose.values()]),
             ],
             reply: Reply {
                 serial: 0,
@@ -490,6 +534,11 @@ impl<'c> SlaveSession<'c> {
         if self.closed {
             return Err(SessionError::Closed);
         }
+        if self.settings.pose != PoseType::J {
+            return Err(SessionError::InvalidSettings {
+                reason: "command takes joints: this session sends P or T poses (command_pose)",
+            });
+        }
         self.check_target(target)?;
         if let Variant::R8Array(pose) = &mut self.move_args[2] {
             pose.fill(0.0);
@@ -497,6 +546,73 @@ impl<'c> SlaveSession<'c> {
                 *wire = q.to_degrees();
             }
         }
+        self.send()?;
+        self.last_target.copy_from_slice(target);
+        Ok(&self.measured)
+    }
+
+    /// Sends one flange pose in the robot's base frame (\[m\]) as a P or T
+    /// target ([`SessionSettings::pose`]) and returns the measured joints of
+    /// the reply \[rad\]. Only finiteness is checked here; the controller
+    /// checks the joint step the pose implies. Errors and modes as
+    /// [`SlaveSession::command`]. Allocates nothing.
+    pub fn command_pose(&mut self, flange: &Isometry3<f64>) -> Result<&[f64], SessionError> {
+        if self.closed {
+            return Err(SessionError::Closed);
+        }
+        let t = flange.translation.vector * 1e3;
+        let figure = f64::from(self.settings.figure);
+        let kind = self.settings.pose;
+        let Variant::R8Array(pose) = &mut self.move_args[2] else {
+            return Err(SessionError::Closed);
+        };
+        match kind {
+            PoseType::J => {
+                return Err(SessionError::InvalidSettings {
+                    reason: "command_pose needs a P or T session (SessionSettings::pose)",
+                });
+            }
+            PoseType::P => {
+                let (rx, ry, rz) = flange.rotation.euler_angles();
+                let p = [
+                    t.x,
+                    t.y,
+                    t.z,
+                    rx.to_degrees(),
+                    ry.to_degrees(),
+                    rz.to_degrees(),
+                    figure,
+                ];
+                pose.copy_from_slice(&p);
+            }
+            PoseType::T => {
+                let r = flange.rotation.to_rotation_matrix();
+                let m = r.matrix();
+                let v = [
+                    t.x,
+                    t.y,
+                    t.z,
+                    m[(0, 1)],
+                    m[(1, 1)],
+                    m[(2, 1)],
+                    m[(0, 2)],
+                    m[(1, 2)],
+                    m[(2, 2)],
+                    figure,
+                ];
+                pose.copy_from_slice(&v);
+            }
+        }
+        if let Some(joint) = pose.iter().position(|v| !v.is_finite()) {
+            return Err(SessionError::NotFinite { joint });
+        }
+        self.send()?;
+        self.last_target.copy_from_slice(&self.measured);
+        Ok(&self.measured)
+    }
+
+    /// Sends the slvMove in `move_args` and reads the reply.
+    fn send(&mut self) -> Result<(), SessionError> {
         let result = self
             .client
             .call_into(FuncId::RobotExecute, &self.move_args, &mut self.reply);
@@ -540,8 +656,7 @@ impl<'c> SlaveSession<'c> {
             }
         }
         self.stats.commands += 1;
-        self.last_target.copy_from_slice(target);
-        Ok(&self.measured)
+        Ok(())
     }
 
     /// Joints of the last reply (the start pose before the first command) \[rad\].
@@ -562,7 +677,8 @@ impl<'c> SlaveSession<'c> {
         self.timestamp
     }
 
-    /// The last target sent (the start pose before the first command) \[rad\].
+    /// The last target sent (the start pose before the first command;
+    /// for P and T sessions, the measured joints of the last reply) \[rad\].
     pub fn last_target(&self) -> &[f64] {
         &self.last_target
     }
