@@ -1,5 +1,7 @@
 //! Codec benchmarks. Group `bcap/codec`: encode + decode of one slave-mode
-//! `Robot_Execute("slvMove", R8 × 8)` request and its R8 × 8 reply.
+//! `Robot_Execute("slvMove", R8 × 8)` request and its R8 × 8 reply, and the
+//! reply decoded into a reused `Reply` (`decode_reply_into`, the session's
+//! per-tick path).
 
 use std::hint::black_box;
 
@@ -44,6 +46,17 @@ fn bench_codec(c: &mut Criterion) {
             codec::encode_reply(black_box(&reply), &mut buf).expect("within caps");
             match codec::decode_reply(black_box(&buf)) {
                 Ok(Decoded::Complete { message, .. }) => black_box(message),
+                other => panic!("{other:?}"),
+            }
+        })
+    });
+    let mut into = reply.clone();
+    group.bench_function("slvmove_reply_encode_decode_into", |b| {
+        b.iter(|| {
+            buf.clear();
+            codec::encode_reply(black_box(&reply), &mut buf).expect("within caps");
+            match codec::decode_reply_into(black_box(&buf), &mut into) {
+                Ok(Decoded::Complete { .. }) => black_box(&into).serial,
                 other => panic!("{other:?}"),
             }
         })
