@@ -234,3 +234,45 @@ fn idle_connections_are_closed_after_the_idle_timeout() {
     assert!(client.service_stop().is_err());
     assert!(!client.is_connected());
 }
+
+#[test]
+fn a_held_udp_reply_does_not_hold_up_another_peer() {
+    let sim = sim();
+    let addr = sim.udp_addr();
+    // Peer A streams 0x202 over UDP: each of its replies is held until the
+    // next 8 ms cycle.
+    let streamer = std::thread::spawn(move || {
+        let mut client = Client::connect_udp(addr, ClientSettings::default()).unwrap();
+        let (_, robot) = client.open(&ControllerSettings::default()).unwrap();
+        let settings = SessionSettings {
+            command_timeout: Duration::from_millis(500),
+            ..SessionSettings::vs050(SlaveMode::SyncWait)
+        };
+        let mut session = SlaveSession::start(&mut client, robot, settings).unwrap();
+        let mut q = session.measured().to_vec();
+        for _ in 0..50 {
+            q[0] += 0.01;
+            session.command(&q).unwrap();
+        }
+        session.finish().unwrap();
+    });
+    // Peer B meanwhile: its calls are answered at once, not at A's cycles.
+    let mut b = Client::connect_udp(addr, ClientSettings::default()).unwrap();
+    let (_, robot) = b.open(&ControllerSettings::default()).unwrap();
+    let mut rtts = Vec::new();
+    for _ in 0..40 {
+        let t0 = Instant::now();
+        b.robot_execute(robot, "CurJnt", Variant::Empty).unwrap();
+        rtts.push(t0.elapsed());
+        std::thread::sleep(Duration::from_millis(3));
+    }
+    streamer.join().unwrap();
+    rtts.sort();
+    let median = rtts[rtts.len() / 2];
+    println!(
+        "peer B round trip while A's 0x202 replies are held: median {median:?}, max {:?}",
+        rtts[rtts.len() - 1]
+    );
+    // Waiting for A's cycles would make it about 4 ms.
+    assert!(median < Duration::from_millis(2), "median {median:?}");
+}

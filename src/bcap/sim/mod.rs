@@ -583,7 +583,10 @@ fn finish_udp(
         return;
     }
     if let Some(peer) = peers.get_mut(&to) {
-        peer.pending_key = None;
+        // A newer request may be held meanwhile: keep its mark.
+        if peer.pending_key == Some(key) {
+            peer.pending_key = None;
+        }
         peer.cached_key = Some(key);
         peer.cached_reply = bytes;
     }
