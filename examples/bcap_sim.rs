@@ -4,7 +4,12 @@
 //! cargo run --example bcap_sim -- --listen 127.0.0.1:5007
 //! cargo run --example bcap_sim -- --listen 127.0.0.1:0 --duration 2     # CI short mode
 //! cargo run --example bcap_sim -- --listen 127.0.0.1:0 --max-clients 1
+//! cargo run --example bcap_sim -- --recv-format 0x0124 --cycle-ms 8
 //! ```
+//!
+//! `--recv-format HEX` starts the controller in another slvRecvFormat (as
+//! the ROS driver leaves it: 0x0124); `--cycle-ms MS` sets the slave cycle
+//! (1..=100, default 8, the RC8's).
 //!
 //! Prints `listening tcp=ADDR udp=ADDR` once bound, then serves TCP and UDP
 //! until Ctrl-C, until `--duration S` seconds have passed, or until
@@ -21,6 +26,7 @@ use hqp::bcap::sim::{SimController, SimSettings};
 
 struct Args {
     listen: SocketAddr,
+    settings: SimSettings,
     max_clients: Option<u64>,
     duration: Option<Duration>,
 }
@@ -28,11 +34,12 @@ struct Args {
 /// The longest `--duration` \[s\]: one day.
 const MAX_DURATION_S: f64 = 86_400.0;
 
-const USAGE: &str = "usage: bcap_sim [--listen ADDR] [--max-clients N] [--duration SECONDS]";
+const USAGE: &str = "usage: bcap_sim [--listen ADDR] [--max-clients N] [--duration SECONDS] [--recv-format HEX] [--cycle-ms MS]";
 
 fn parse_args() -> Result<Args, String> {
     let mut args = Args {
         listen: SocketAddr::from(([127, 0, 0, 1], 5007)),
+        settings: SimSettings::default(),
         max_clients: None,
         duration: None,
     };
@@ -59,6 +66,22 @@ fn parse_args() -> Result<Args, String> {
                 }
                 // In range (NaN and infinities refused above): cannot panic.
                 args.duration = Some(Duration::from_secs_f64(s));
+            }
+            "--recv-format" => {
+                let v = value()?;
+                let hex = v.trim().trim_start_matches("0x");
+                args.settings.initial_recv_format = i32::from_str_radix(hex, 16)
+                    .map_err(|e| format!("--recv-format `{v}`: {e}\n{USAGE}"))?;
+            }
+            "--cycle-ms" => {
+                let v = value()?;
+                let ms: f64 = v
+                    .parse()
+                    .map_err(|e| format!("--cycle-ms `{v}`: {e}\n{USAGE}"))?;
+                if !(1.0..=100.0).contains(&ms) {
+                    return Err(format!("--cycle-ms must be in [1, 100], got {ms}\n{USAGE}"));
+                }
+                args.settings.cycle = Duration::from_secs_f64(ms * 1e-3);
             }
             "-h" | "--help" => return Err(USAGE.into()),
             other => return Err(format!("unknown argument {other}\n{USAGE}")),
@@ -87,7 +110,11 @@ fn main() -> ExitCode {
             return ExitCode::from(2);
         }
     };
-    let sim = match SimController::start(args.listen, SimSettings::default()) {
+    if let Err(e) = args.settings.validate() {
+        eprintln!("{e}\n{USAGE}");
+        return ExitCode::from(2);
+    }
+    let sim = match SimController::start(args.listen, args.settings.clone()) {
         Ok(sim) => sim,
         Err(e) => {
             eprintln!("cannot listen on {}: {e}", args.listen);
@@ -107,6 +134,16 @@ fn main() -> ExitCode {
         status.tcp_connections,
         status.requests_executed,
         status.joints
+    );
+    println!(
+        "slave targets: {} received, {} consumed in {} cycles, {} dropped, {} buffer full, {} starved cycles, {} errors",
+        status.targets_received,
+        status.targets_consumed,
+        status.cycles,
+        status.targets_dropped,
+        status.buffer_full,
+        status.starved_cycles,
+        status.slave_errors
     );
     ExitCode::SUCCESS
 }
