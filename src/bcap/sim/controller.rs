@@ -574,12 +574,12 @@ impl Controller {
             FuncId::ControllerGetRobot => self.controller_get_robot(conn, args).map(Some),
             FuncId::ControllerGetVariable => self.get_variable(conn, args, true).map(Some),
             FuncId::RobotGetVariable => self.get_variable(conn, args, false).map(Some),
-            FuncId::ControllerExecute => self.controller_execute(conn, args, now).map(Some),
+            FuncId::ControllerExecute => self.controller_execute(conn, args).map(Some),
             FuncId::RobotExecute => self
                 .robot_execute(conn, args, now, &mut release_at)
                 .map(Some),
             FuncId::RobotRelease => self.robot_release(conn, args).map(|()| None),
-            FuncId::VariableGetValue => self.variable_get(conn, args, now).map(Some),
+            FuncId::VariableGetValue => self.variable_get(conn, args).map(Some),
             FuncId::VariablePutValue => self
                 .variable_put(conn, args, now, &mut release_at)
                 .map(|()| None),
@@ -839,12 +839,7 @@ impl Controller {
         Ok(id)
     }
 
-    fn variable_get(
-        &mut self,
-        conn: ConnId,
-        args: &[Variant],
-        _now: Duration,
-    ) -> Result<Variant, Hresult> {
+    fn variable_get(&mut self, conn: ConnId, args: &[Variant]) -> Result<Variant, Hresult> {
         Ok(match self.open_variable(conn, args, 1)? {
             ERROR_CODE_VARIABLE => Variant::I4(self.robot.error_code.map_or(0, |h| h.0)),
             CURRENT_ANGLE_VARIABLE => Variant::R8Array(self.robot.joints_deg.to_vec()),
@@ -878,12 +873,7 @@ impl Controller {
     /// `GetErrorDescription`. All refused with `E_ACCESSDENIED` in slave
     /// mode (the ROS driver marks them "do not call in b-CAP slave"; the
     /// code is this simulator's choice).
-    fn controller_execute(
-        &mut self,
-        conn: ConnId,
-        args: &[Variant],
-        _now: Duration,
-    ) -> Result<Variant, Hresult> {
+    fn controller_execute(&mut self, conn: ConnId, args: &[Variant]) -> Result<Variant, Hresult> {
         expect_argc(args, 3)?;
         if i4(args, 0)? != CONTROLLER_HANDLE || !self.conn(conn).controller_open {
             return Err(Hresult::E_HANDLE);
