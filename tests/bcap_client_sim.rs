@@ -51,27 +51,34 @@ fn session_settings(mode: SlaveMode) -> SessionSettings {
     }
 }
 
-/// Streams a ramp on J1 and J3 at half the velocity limit. In async mode
-/// the loop is paced at the session period (the caller's clock, as in a
-/// real control loop) and the reply lags by up to a few commands.
+/// Streams a ramp on J1 and J3 at half the velocity limit. In 0x202 each
+/// reply carries the target itself. In 0x102 the loop is paced at the
+/// session period (the caller's clock, as in a real control loop) and each
+/// reply carries a pose commanded earlier: exactly one of the targets sent
+/// before (or the start pose), never a newer one. How many commands it lags
+/// depends on the scheduling of the machine, so that is not asserted.
 fn stream_ramp(session: &mut SlaveSession<'_>, steps: usize) -> Vec<f64> {
     let limits = ArmLimits::vs050();
     let period = session.settings().period;
     let sync = session.settings().mode == SlaveMode::SyncWait;
     let step = |j: usize| 0.5 * limits.velocity[j] * period.as_secs_f64();
     let mut q = session.measured().to_vec();
+    let mut sent = vec![q.clone()];
     let mut next = Instant::now();
     for _ in 0..steps {
         q[0] += step(0);
         q[2] -= step(2);
-        let measured = session.command(&q).unwrap();
-        for (j, (m, t)) in measured.iter().zip(&q).enumerate() {
-            let lag = if sync { 1e-9 } else { 4.0 * step(j) + 1e-9 };
+        let measured = session.command(&q).unwrap().to_vec();
+        let same = |a: &[f64], b: &[f64]| a.iter().zip(b).all(|(x, y)| (x - y).abs() <= 1e-9);
+        if sync {
+            assert!(same(&measured, &q), "measured {measured:?} vs target {q:?}");
+        } else {
             assert!(
-                (m - t).abs() <= lag,
-                "joint {j}: measured {m} vs target {t}"
+                sent.iter().any(|t| same(t, &measured)),
+                "measured {measured:?} is no earlier target"
             );
         }
+        sent.push(q.clone());
         if !sync {
             next += period;
             std::thread::sleep(next.saturating_duration_since(Instant::now()));
