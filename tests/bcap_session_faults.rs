@@ -62,6 +62,22 @@ fn stream(session: &mut SlaveSession<'_>, n: usize) -> Vec<f64> {
     q
 }
 
+/// Sends one more target to a controller that has failed; returns the
+/// error, how long it took to come, the clean-up's result and its time.
+fn fail_then_finish(
+    mut session: SlaveSession<'_>,
+    q: &mut [f64],
+) -> (SessionError, Duration, Result<(), SessionError>, Duration) {
+    q[0] += 0.002;
+    let t0 = Instant::now();
+    let err = session.command(q).unwrap_err();
+    let reported = t0.elapsed();
+    assert!(!session.is_active());
+    let t1 = Instant::now();
+    let cleanup = session.finish();
+    (err, reported, cleanup, t1.elapsed())
+}
+
 fn frozen_controller(transport: Transport) {
     let sim = sim(SimSettings::default());
     let (mut client, ctrl, robot) = connect(&sim, transport);
@@ -70,10 +86,7 @@ fn frozen_controller(transport: Transport) {
     let mut session = SlaveSession::start(&mut client, robot, s).unwrap();
     let mut q = stream(&mut session, 20);
     sim.set_frozen(true);
-    q[0] += 0.002;
-    let t0 = Instant::now();
-    let err = session.command(&q).unwrap_err();
-    let reported = t0.elapsed();
+    let (err, reported, cleanup, cleaned) = fail_then_finish(session, &mut q);
     assert!(
         matches!(
             err,
@@ -81,10 +94,6 @@ fn frozen_controller(transport: Transport) {
         ),
         "{err:?}"
     );
-    assert!(!session.is_active());
-    let t1 = Instant::now();
-    let cleanup = session.finish();
-    let cleaned = t1.elapsed();
     println!(
         "frozen controller over {transport:?}: `{err}` reported after {reported:?} (bound {detect:?}), clean-up `{cleanup:?}` took {cleaned:?} (budget {budget:?})"
     );
@@ -129,18 +138,11 @@ fn killed_controller(transport: Transport) {
     let mut session = SlaveSession::start(&mut client, robot, s).unwrap();
     let mut q = stream(&mut session, 10);
     sim.shutdown();
-    q[0] += 0.002;
-    let t0 = Instant::now();
-    let err = session.command(&q).unwrap_err();
-    let reported = t0.elapsed();
+    let (err, reported, cleanup, cleaned) = fail_then_finish(session, &mut q);
     assert!(
         matches!(err, SessionError::Bcap(BcapError::Link(_))),
         "{err:?}"
     );
-    assert!(!session.is_active());
-    let t1 = Instant::now();
-    let cleanup = session.finish();
-    let cleaned = t1.elapsed();
     println!(
         "killed controller over {transport:?}: `{err}` reported after {reported:?} (bound {detect:?}), clean-up `{cleanup:?}` took {cleaned:?} (budget {budget:?})"
     );

@@ -482,13 +482,7 @@ fn read_args_into(frame: &[u8], argc: u16, args: &mut Vec<Variant>) -> Result<()
             Some(slot) => read_variant_into(&mut inner, 0, slot)?,
             None => args.push(read_variant(&mut inner, 0)?),
         }
-        if inner.remaining() != 0 {
-            return Err(DecodeError::ArgumentLengthMismatch {
-                index: index as u16,
-                declared,
-                used: inner.pos,
-            });
-        }
+        check_arg_used(&inner, index as u16, declared)?;
     }
     if r.remaining() != 0 {
         return Err(DecodeError::TrailingBytes {
@@ -514,18 +508,15 @@ fn arg_body<'a>(r: &mut Reader<'a>, index: u16) -> Result<(&'a [u8], u32), Decod
 }
 
 fn read_arg(r: &mut Reader<'_>, index: u16) -> Result<Variant, DecodeError> {
-    let truncated = |needed: usize, available: usize| DecodeError::ArgumentTruncated {
-        index,
-        needed,
-        available,
-    };
-    let prefix = r.take(4).map_err(|_| truncated(4, r.remaining()))?;
-    let declared = u32::get(prefix)?;
-    let body = r
-        .take(declared as usize)
-        .map_err(|_| truncated(declared as usize, r.remaining()))?;
+    let (body, declared) = arg_body(r, index)?;
     let mut inner = Reader::new(body);
     let value = read_variant(&mut inner, 0)?;
+    check_arg_used(&inner, index, declared)?;
+    Ok(value)
+}
+
+/// An argument's VARIANT must use exactly the bytes its prefix declares.
+fn check_arg_used(inner: &Reader<'_>, index: u16, declared: u32) -> Result<(), DecodeError> {
     if inner.remaining() != 0 {
         return Err(DecodeError::ArgumentLengthMismatch {
             index,
@@ -533,7 +524,7 @@ fn read_arg(r: &mut Reader<'_>, index: u16) -> Result<Variant, DecodeError> {
             used: inner.pos,
         });
     }
-    Ok(value)
+    Ok(())
 }
 
 /// A bounds-checked cursor; every read fails with `VariantTruncated` at the end.
@@ -771,22 +762,12 @@ fn read_variant_array(
 
 /// BSTR payload: u32 byte length (even), then UTF-16LE.
 fn read_bstr(r: &mut Reader<'_>) -> Result<String, DecodeError> {
-    let len: u32 = r.fixed(vt::BSTR)?;
-    if len % 2 != 0 {
-        return Err(DecodeError::OddStringLength { len });
-    }
-    let bytes = r.take_for(len as usize, vt::BSTR)?;
-    let units = bytes
-        .chunks_exact(2)
-        .map(|c| u16::from_le_bytes([c[0], c[1]]));
-    let mut s = String::with_capacity(bytes.len() / 2);
-    for ch in char::decode_utf16(units) {
-        s.push(ch.map_err(|_| DecodeError::InvalidUtf16)?);
-    }
+    let mut s = String::new();
+    read_bstr_into(r, &mut s)?;
     Ok(s)
 }
 
-/// [`read_bstr`] into an existing string.
+/// [`read_bstr`] into an existing string (no allocation when it has room).
 fn read_bstr_into(r: &mut Reader<'_>, s: &mut String) -> Result<(), DecodeError> {
     let len: u32 = r.fixed(vt::BSTR)?;
     if len % 2 != 0 {
@@ -797,6 +778,7 @@ fn read_bstr_into(r: &mut Reader<'_>, s: &mut String) -> Result<(), DecodeError>
         .chunks_exact(2)
         .map(|c| u16::from_le_bytes([c[0], c[1]]));
     s.clear();
+    s.reserve(bytes.len() / 2);
     for ch in char::decode_utf16(units) {
         s.push(ch.map_err(|_| DecodeError::InvalidUtf16)?);
     }

@@ -53,6 +53,7 @@ mod client;
 pub mod codec;
 mod error;
 mod message;
+pub mod pose;
 mod session;
 #[cfg(feature = "bcap-sim")]
 pub mod sim;

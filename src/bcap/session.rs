@@ -560,8 +560,7 @@ impl<'c> SlaveSession<'c> {
         if self.closed {
             return Err(SessionError::Closed);
         }
-        let t = flange.translation.vector * 1e3;
-        let figure = f64::from(self.settings.figure);
+        let figure = self.settings.figure;
         let kind = self.settings.pose;
         let Variant::R8Array(pose) = &mut self.move_args[2] else {
             return Err(SessionError::Closed);
@@ -572,36 +571,8 @@ impl<'c> SlaveSession<'c> {
                     reason: "command_pose needs a P or T session (SessionSettings::pose)",
                 });
             }
-            PoseType::P => {
-                let (rx, ry, rz) = flange.rotation.euler_angles();
-                let p = [
-                    t.x,
-                    t.y,
-                    t.z,
-                    rx.to_degrees(),
-                    ry.to_degrees(),
-                    rz.to_degrees(),
-                    figure,
-                ];
-                pose.copy_from_slice(&p);
-            }
-            PoseType::T => {
-                let r = flange.rotation.to_rotation_matrix();
-                let m = r.matrix();
-                let v = [
-                    t.x,
-                    t.y,
-                    t.z,
-                    m[(0, 1)],
-                    m[(1, 1)],
-                    m[(2, 1)],
-                    m[(0, 2)],
-                    m[(1, 2)],
-                    m[(2, 2)],
-                    figure,
-                ];
-                pose.copy_from_slice(&v);
-            }
+            PoseType::P => pose.copy_from_slice(&super::pose::to_p(flange, figure)),
+            PoseType::T => pose.copy_from_slice(&super::pose::to_t(flange, figure)),
         }
         if let Some(joint) = pose.iter().position(|v| !v.is_finite()) {
             return Err(SessionError::NotFinite { joint });

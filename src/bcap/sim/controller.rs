@@ -15,9 +15,10 @@ use std::collections::{HashMap, VecDeque};
 use std::sync::Arc;
 use std::time::Duration;
 
-use nalgebra::{Isometry3, Matrix6, Rotation3, Translation3, UnitQuaternion, Vector3, Vector6};
+use nalgebra::{Isometry3, Matrix6, Vector6};
 
 use super::super::message::{FuncId, Hresult, Reply, Request};
+use super::super::pose;
 use super::super::session::{ArmLimits, J_POSE_LEN, RECV_FORMAT_EXTRAS};
 use super::super::variant::Variant;
 use crate::model::{FrameId, KinematicState, Model};
@@ -388,55 +389,6 @@ fn pose_error(target: &Isometry3<f64>, at: &Isometry3<f64>) -> Vector6<f64> {
     let dp = target.translation.vector - at.translation.vector;
     let dr = (target.rotation * at.rotation.inverse()).scaled_axis();
     Vector6::new(dp.x, dp.y, dp.z, dr.x, dr.y, dr.z)
-}
-
-/// P pose: X, Y, Z \[mm\], RX, RY, RZ \[deg\], figure. The rotation is
-/// `Rz(RZ) Ry(RY) Rx(RX)` (fixed axes X, then Y, then Z) [?]: the
-/// protocol notes do not say; this is Denso's usual RPY reading.
-fn to_p(pose: &Isometry3<f64>) -> [f64; 7] {
-    let t = pose.translation.vector * 1e3;
-    let (rx, ry, rz) = pose.rotation.euler_angles();
-    [
-        t.x,
-        t.y,
-        t.z,
-        rx.to_degrees(),
-        ry.to_degrees(),
-        rz.to_degrees(),
-        0.0,
-    ]
-}
-
-/// T pose: X, Y, Z \[mm\], the O vector (flange y axis), the A vector
-/// (flange z axis, approach), figure [?].
-fn to_t(pose: &Isometry3<f64>) -> [f64; 10] {
-    let t = pose.translation.vector * 1e3;
-    let r = pose.rotation.to_rotation_matrix();
-    let (o, a) = (r.matrix().column(1), r.matrix().column(2));
-    [t.x, t.y, t.z, o[0], o[1], o[2], a[0], a[1], a[2], 0.0]
-}
-
-fn from_p(p: &[f64]) -> Option<Isometry3<f64>> {
-    let rot = Rotation3::from_euler_angles(p[3].to_radians(), p[4].to_radians(), p[5].to_radians());
-    Some(Isometry3::from_parts(
-        Translation3::new(p[0] * 1e-3, p[1] * 1e-3, p[2] * 1e-3),
-        UnitQuaternion::from_rotation_matrix(&rot),
-    ))
-}
-
-fn from_t(p: &[f64]) -> Option<Isometry3<f64>> {
-    let o = Vector3::new(p[3], p[4], p[5]);
-    let a = Vector3::new(p[6], p[7], p[8]);
-    if (o.norm() - 1.0).abs() > 1e-6 || (a.norm() - 1.0).abs() > 1e-6 || o.dot(&a).abs() > 1e-6 {
-        return None;
-    }
-    let n = o.cross(&a);
-    let m = nalgebra::Matrix3::from_columns(&[n, o, a]);
-    let rot = Rotation3::from_matrix_unchecked(m);
-    Some(Isometry3::from_parts(
-        Translation3::new(p[0] * 1e-3, p[1] * 1e-3, p[2] * 1e-3),
-        UnitQuaternion::from_rotation_matrix(&rot),
-    ))
 }
 
 /// The simulated controller's state machine. See the module docs.
@@ -946,7 +898,7 @@ impl Controller {
                 let joints = self.robot.joints_deg;
                 let kin = self.kinematics.as_mut().ok_or(Hresult::E_NOTIMPL)?;
                 let pose = kin.pose(&joints).ok_or(Hresult::E_FAIL)?;
-                Ok(Variant::R8Array(to_p(&pose).to_vec()))
+                Ok(Variant::R8Array(pose::to_p(&pose, 0).to_vec()))
             }
             "slvSendFormat" => {
                 let f = param.as_i4().ok_or(Hresult::E_INVALIDARG)?;
@@ -1183,9 +1135,9 @@ impl Controller {
             PoseKind::J => joints.copy_from_slice(values),
             PoseKind::P | PoseKind::T => {
                 let target = if kind == PoseKind::P {
-                    from_p(values)
+                    pose::from_p(values)
                 } else {
-                    from_t(values)
+                    pose::from_t(values)
                 }
                 .ok_or(Hresult::E_INVALIDARG)?;
                 let start = self.robot.joints_deg;
@@ -1215,8 +1167,8 @@ impl Controller {
             let kin = self.kinematics.as_mut().ok_or(Hresult::E_FAIL)?;
             let flange = kin.pose(joints).ok_or(Hresult::E_FAIL)?;
             match layout.kind {
-                1 | 4 => pose.extend_from_slice(&to_p(&flange)),
-                _ => pose.extend_from_slice(&to_t(&flange)),
+                1 | 4 => pose.extend_from_slice(&pose::to_p(&flange, 0)),
+                _ => pose.extend_from_slice(&pose::to_t(&flange, 0)),
             }
         }
         if matches!(layout.kind, 2 | 4 | 5) {
@@ -1317,11 +1269,11 @@ mod tests {
         let mut kin = Kinematics::vs050(6).unwrap();
         let q = [10.0, 20.0, 70.0, 5.0, 30.0, -40.0, 0.0, 0.0];
         let pose = kin.pose(&q).unwrap();
-        let p = to_p(&pose);
-        let back = from_p(&p).unwrap();
+        let p = pose::to_p(&pose, 0);
+        let back = pose::from_p(&p).unwrap();
         assert!(pose_error(&pose, &back).norm() < 1e-12);
-        let t = to_t(&pose);
-        assert!(pose_error(&pose, &from_t(&t).unwrap()).norm() < 1e-12);
+        let t = pose::to_t(&pose, 0);
+        assert!(pose_error(&pose, &pose::from_t(&t).unwrap()).norm() < 1e-12);
         let start = [11.0, 19.0, 71.0, 4.0, 31.0, -41.0, 0.0, 0.0];
         let solved = kin.inverse(&back, &start).unwrap();
         for j in 0..6 {
