@@ -10,8 +10,8 @@ use hqp::bcap::codec::{self, Decoded};
 use hqp::bcap::sim::{SimController, SimSettings};
 use hqp::bcap::{
     ArmLimits, BcapError, Client, ClientSettings, ControllerHandle, FuncId, Hresult, LinkError,
-    Request, RobotHandle, SessionError, SessionSettings, SlaveMode, SlaveSession, Transport,
-    Variant,
+    PoseType, Request, RobotHandle, SessionError, SessionSettings, SlaveMode, SlaveSession,
+    Transport, Variant,
 };
 
 fn sim(settings: SimSettings) -> SimController {
@@ -42,7 +42,7 @@ fn open_robot(client: &mut Client) -> (ControllerHandle, RobotHandle) {
 fn session_settings(mode: SlaveMode) -> SessionSettings {
     let period = match mode {
         SlaveMode::SyncWait => Duration::from_millis(8),
-        SlaveMode::Async => Duration::from_millis(4),
+        SlaveMode::Async | SlaveMode::Buffered => Duration::from_millis(4),
     };
     SessionSettings {
         command_timeout: Duration::from_millis(500),
@@ -51,27 +51,34 @@ fn session_settings(mode: SlaveMode) -> SessionSettings {
     }
 }
 
-/// Streams a ramp on J1 and J3 at half the velocity limit. In async mode
-/// the loop is paced at the session period (the caller's clock, as in a
-/// real control loop) and the reply lags by up to a few commands.
+/// Streams a ramp on J1 and J3 at half the velocity limit. In 0x202 each
+/// reply carries the target itself. In 0x102 the loop is paced at the
+/// session period (the caller's clock, as in a real control loop) and each
+/// reply carries a pose commanded earlier: exactly one of the targets sent
+/// before (or the start pose), never a newer one. How many commands it lags
+/// depends on the scheduling of the machine, so that is not asserted.
 fn stream_ramp(session: &mut SlaveSession<'_>, steps: usize) -> Vec<f64> {
     let limits = ArmLimits::vs050();
     let period = session.settings().period;
     let sync = session.settings().mode == SlaveMode::SyncWait;
     let step = |j: usize| 0.5 * limits.velocity[j] * period.as_secs_f64();
     let mut q = session.measured().to_vec();
+    let mut sent = vec![q.clone()];
     let mut next = Instant::now();
     for _ in 0..steps {
         q[0] += step(0);
         q[2] -= step(2);
-        let measured = session.command(&q).unwrap();
-        for (j, (m, t)) in measured.iter().zip(&q).enumerate() {
-            let lag = if sync { 1e-9 } else { 4.0 * step(j) + 1e-9 };
+        let measured = session.command(&q).unwrap().to_vec();
+        let same = |a: &[f64], b: &[f64]| a.iter().zip(b).all(|(x, y)| (x - y).abs() <= 1e-9);
+        if sync {
+            assert!(same(&measured, &q), "measured {measured:?} vs target {q:?}");
+        } else {
             assert!(
-                (m - t).abs() <= lag,
-                "joint {j}: measured {m} vs target {t}"
+                sent.iter().any(|t| same(t, &measured)),
+                "measured {measured:?} is no earlier target"
             );
         }
+        sent.push(q.clone());
         if !sync {
             next += period;
             std::thread::sleep(next.saturating_duration_since(Instant::now()));
@@ -97,7 +104,7 @@ fn full_slave_sequence(transport: Transport, mode: SlaveMode) {
     assert!(!status.arm_taken);
     let lag = match mode {
         SlaveMode::SyncWait => 1e-9,
-        SlaveMode::Async => 0.05,
+        SlaveMode::Async | SlaveMode::Buffered => 0.05,
     };
     for (j, t) in status.joints.iter().zip(&last) {
         assert!((j - t).abs() < lag, "{j} vs {t}");
@@ -250,6 +257,8 @@ fn late_command_leaves_slave_mode_and_gives_the_arm_back() {
         SlaveSession::start(&mut client, robot, session_settings(SlaveMode::SyncWait)).unwrap();
     let q = session.measured().to_vec();
     session.command(&q).unwrap();
+    // A cycle with no target: at least two 8 ms cycles without a slvMove.
+    std::thread::sleep(Duration::from_millis(30));
     let err = session.command(&q).unwrap_err();
     assert_eq!(
         err,
@@ -278,8 +287,10 @@ fn controller_leaves_slave_mode_when_targets_stop_arriving() {
         SlaveSession::start(&mut client, robot, session_settings(SlaveMode::Async)).unwrap();
     let q = session.measured().to_vec();
     session.command(&q).unwrap();
-    // No further target: by now the 1 ns deadline has passed.
+    // No further target: two cycles later the 1 ns deadline has passed.
+    std::thread::sleep(Duration::from_millis(30));
     assert_eq!(sim.status().slave_mode, None);
+    assert_eq!(sim.status().error_code, Some(Hresult::E_SLAVE_COMMAND_LATE));
     let err = session.command(&q).unwrap_err();
     assert!(matches!(
         err,
@@ -338,7 +349,32 @@ fn simulator_enforces_pose_length_and_velocity_limits() {
             hresult: Hresult::joint_velocity_too_large(3)
         }
     );
-    assert_eq!(sim.status().slave_mode, None);
+    let status = sim.status();
+    assert_eq!(status.slave_mode, None);
+    // The controller error is latched: re-entry and motor on are refused
+    // with it until ClearError.
+    assert_eq!(
+        status.error_code,
+        Some(Hresult::joint_velocity_too_large(3))
+    );
+    assert!(!status.motor_on);
+    let err = client
+        .robot_execute(robot, "slvChangeMode", Variant::I4(0x202))
+        .unwrap_err();
+    assert_eq!(
+        err,
+        BcapError::Controller {
+            func: FuncId::RobotExecute,
+            hresult: Hresult::joint_velocity_too_large(3)
+        }
+    );
+    client
+        .controller_execute(ControllerHandle(1), "ClearError", Variant::Empty)
+        .unwrap();
+    client
+        .robot_execute(robot, "Motor", Variant::I4Array(vec![1, 0]))
+        .unwrap();
+    assert_eq!(sim.status().error_code, None);
 
     // Without the arm, slave mode is refused.
     client
@@ -481,4 +517,71 @@ fn shutdown_joins_and_closes_open_connections() {
     assert!(matches!(err, BcapError::Link(_)), "{err:?}");
     // Dropping a never-used simulator also returns.
     drop(self::sim(SimSettings::default()));
+}
+
+/// A flange pose from the P or T part of a reply (wire units).
+fn flange_of(pose: &[f64]) -> nalgebra::Isometry3<f64> {
+    let t = nalgebra::Translation3::new(pose[0] * 1e-3, pose[1] * 1e-3, pose[2] * 1e-3);
+    let r = if pose.len() == 7 {
+        nalgebra::UnitQuaternion::from_euler_angles(
+            pose[3].to_radians(),
+            pose[4].to_radians(),
+            pose[5].to_radians(),
+        )
+    } else {
+        let o = nalgebra::Vector3::new(pose[3], pose[4], pose[5]);
+        let a = nalgebra::Vector3::new(pose[6], pose[7], pose[8]);
+        let m = nalgebra::Matrix3::from_columns(&[o.cross(&a), o, a]);
+        nalgebra::UnitQuaternion::from_matrix(&m)
+    };
+    nalgebra::Isometry3::from_parts(t, r)
+}
+
+#[test]
+fn p_and_t_targets_stream_through_the_session() {
+    for (pose, recv_format, axis) in [(PoseType::P, 0x0014, 0), (PoseType::T, 0x0015, 2)] {
+        let sim = sim(SimSettings {
+            initial_joints: vec![0.0, 0.3, 1.6, 0.0, 0.8, 0.0],
+            ..SimSettings::default()
+        });
+        let mut client = connect(&sim, Transport::Tcp, ClientSettings::default());
+        let (_, robot) = open_robot(&mut client);
+        let cur_pos = client
+            .robot_execute(robot, "CurPos", Variant::Empty)
+            .unwrap();
+        let start = flange_of(cur_pos.as_r8_slice().unwrap());
+        let settings = SessionSettings {
+            pose,
+            recv_format,
+            ..session_settings(SlaveMode::SyncWait)
+        };
+        let mut session = SlaveSession::start(&mut client, robot, settings).unwrap();
+        assert_eq!(sim.status().slave_mode, Some(0x200 | pose.code()));
+        // Joints are refused on a P/T session, before anything is sent.
+        let q = session.measured().to_vec();
+        assert!(matches!(
+            session.command(&q),
+            Err(SessionError::InvalidSettings { .. })
+        ));
+        let mut target = start;
+        for _ in 0..10 {
+            target.translation.vector[axis] += 0.5e-3;
+            session.command_pose(&target).unwrap();
+        }
+        assert_eq!(session.measured_pose().len(), pose.values());
+        let reached = flange_of(session.measured_pose());
+        let moved = reached.translation.vector - start.translation.vector;
+        assert!(
+            (moved[axis] - 5e-3).abs() < 1e-9,
+            "{pose:?}: moved {moved:?}"
+        );
+        assert!(
+            moved.norm() - moved[axis].abs() < 1e-9,
+            "along one axis only"
+        );
+        assert!(reached.rotation.angle_to(&start.rotation) < 1e-9);
+        assert!(session.timestamp().is_some());
+        assert_ne!(session.measured(), q.as_slice(), "the joints moved");
+        session.finish().unwrap();
+    }
 }
