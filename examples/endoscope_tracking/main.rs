@@ -87,23 +87,6 @@ fn arg(e: trial::ArgError) -> String {
     format!("{e}\n{USAGE}")
 }
 
-fn summary_json(o: &Outcome) -> serde_json::Value {
-    let (median, p99, max) = o.solve_time_us();
-    let (dmin, dmax) = o.insertion_depth_mm();
-    serde_json::json!({
-        "formulation": o.formulation.name(),
-        "completed": o.completed,
-        "targets": o.reached.iter().map(|(name, t)| serde_json::json!({"name": name, "reached_at_s": t})).collect::<Vec<_>>(),
-        "duration_s": o.duration_s,
-        "ticks": o.ticks(),
-        "rcm_error_mm": {"max": o.rcm_error_max_mm(), "mean": o.rcm_error_mean_mm()},
-        "insertion_depth_mm": {"min": dmin, "max": dmax},
-        "joint_limit_violations": o.joint_limit_violations,
-        "final_pixel_error_px": o.final_pixel_error_px,
-        "solve_time_us": {"median": median, "p99": p99, "max": max},
-    })
-}
-
 fn write_trace(o: &Outcome, path: &std::path::Path) -> Result<(), Box<dyn Error>> {
     let mut f = std::io::BufWriter::new(std::fs::File::create(path)?);
     write!(f, "t")?;
@@ -141,7 +124,7 @@ fn run(args: &Args) -> Result<(), Box<dyn Error>> {
     std::fs::create_dir_all(&args.out)
         .map_err(|e| format!("cannot create output folder {}: {e}", args.out.display()))?;
     let outcome = trial.run(args.duration, &mut trial::euler)?;
-    let summary = serde_json::to_string_pretty(&summary_json(&outcome))?;
+    let summary = serde_json::to_string_pretty(&trial::summary_json(&outcome))?;
     let write = |name: &str, text: &str| {
         let path = args.out.join(name);
         std::fs::write(&path, text).map_err(|e| format!("cannot write {}: {e}", path.display()))
