@@ -230,7 +230,15 @@ fn idle_connections_are_closed_after_the_idle_timeout() {
     let closed = time_to_close(&mut raw);
     println!("idle connection closed after {closed:?}");
     assert!(closed >= Duration::from_millis(300) && closed < Duration::from_millis(300) + SLACK);
-    // The client that went idle too was closed; it says so on its next call.
+    // The client went idle before the raw connection did. Its connection
+    // thread may wake a little later than the raw one's under load, so wait
+    // (bounded) until the simulator has timed out both, then the client says
+    // so on its next call.
+    let start = std::time::Instant::now();
+    while sim.status().timed_out_connections < 2 && start.elapsed() < SLACK {
+        std::thread::sleep(Duration::from_millis(2));
+    }
+    assert_eq!(sim.status().timed_out_connections, 2);
     assert!(client.service_stop().is_err());
     assert!(!client.is_connected());
 }
