@@ -403,7 +403,9 @@ fn long_chains_load() {
 const SMALL: &str = r#"<?xml version="1.0"?>
 <robot name="r" version="1.1">
   <link name="base"><visual><geometry><box size="1 1 1"/></geometry></visual></link>
-  <link name="a"/><link name="b"/>
+  <link name="a"><collision><origin xyz="0 0 0.05" rpy="0.1 0 0"/>
+    <geometry><cylinder radius="0.02" length="0.1"/></geometry></collision></link>
+  <link name="b"><collision><geometry><sphere radius="0.03"/></geometry></collision></link>
   <joint name="j1" type="revolute"><parent link="base"/><child link="a"/>
     <origin xyz="0 0 0.1" rpy="0 0 0.5"/><axis xyz="0 0 1"/>
     <limit lower="-1" upper="1" effort="1" velocity="1"/></joint>
@@ -460,6 +462,29 @@ fn apply(text: &mut Vec<u8>, m: &Mutation) {
 fn the_unmutated_file_loads() {
     let model = Model::from_urdf_str(SMALL).unwrap();
     assert_eq!(model.nv(), 1, "j2 follows j1");
+    assert_eq!(model.collisions().count(), 2);
+}
+
+/// What a loaded model's collisions must be, whatever the text: finite
+/// origins and finite, non-negative sizes, and a usable distance shape.
+fn collisions_are_sane(model: &Model) -> Result<(), TestCaseError> {
+    use hqp::model::CollisionGeometry as G;
+    for c in model.collisions() {
+        let o = c.origin.to_homogeneous();
+        prop_assert!(o.iter().all(|v| v.is_finite()), "{c:?}");
+        let sizes: Vec<f64> = match c.geometry {
+            G::Sphere { radius } => vec![radius],
+            G::Cylinder { radius, length } | G::Capsule { radius, length } => vec![radius, length],
+            G::Box { size } => size.to_vec(),
+            _ => vec![],
+        };
+        prop_assert!(sizes.iter().all(|v| v.is_finite() && *v >= 0.0), "{c:?}");
+        if let Some(shape) = hqp::geometry::Shape::from_collision(&c) {
+            let other = hqp::geometry::Shape::point(hqp::tasks::FramePoint::origin(model.base()));
+            prop_assert!(hqp::geometry::ShapePair::new(shape, other).is_ok(), "{c:?}");
+        }
+    }
+    Ok(())
 }
 
 proptest! {
@@ -476,6 +501,33 @@ proptest! {
         if let Ok(model) = Model::from_urdf_str(&text) {
             let mut state = KinematicState::new(Arc::new(model.clone()));
             prop_assert!(state.update(&model.neutral()).is_ok());
+            collisions_are_sane(&model)?;
         }
+    }
+
+    /// Hostile numbers in a collision (huge, tiny, negative, non-finite,
+    /// junk, missing) never refuse the file: the collision is kept with
+    /// sane sizes or skipped with a warning.
+    #[test]
+    fn hostile_collision_numbers_load_or_warn(
+        radius in prop::sample::select(vec!["0.01", "1e308", "1e-320", "-0.5", "nan", "inf", "1e999", "abc", ""]),
+        length in prop::sample::select(vec!["0.1", "0", "-1", "NaN", "-inf", "1 2"]),
+        kind in prop::sample::select(vec!["sphere", "cylinder", "capsule", "box", "cone"]),
+    ) {
+        let shape = if kind == "box" {
+            format!(r#"<box size="{radius} {length} 1"/>"#)
+        } else {
+            format!(r#"<{kind} radius="{radius}" length="{length}"/>"#)
+        };
+        let text = SMALL.replace(r#"<sphere radius="0.03"/>"#, &shape);
+        let model = Model::from_urdf_str(&text).unwrap();
+        prop_assert_eq!(model.nv(), 1);
+        collisions_are_sane(&model)?;
+        let skipped = model
+            .warnings()
+            .iter()
+            .filter(|w| matches!(w, hqp::model::ModelWarning::CollisionSkipped { .. }))
+            .count();
+        prop_assert_eq!(model.collisions().count() + skipped, 2);
     }
 }

@@ -308,16 +308,17 @@ pub(crate) fn read(xml: &str) -> Result<RawRobot, ModelError> {
             }
             (4, b"origin") if open.collision.is_some() => {
                 let attrs = attributes(&reader, &start, "<origin> of a <collision>".into(), line)?;
-                let draft = open.collision.as_mut().expect("checked");
-                match (attrs.numbers::<3>("xyz"), attrs.numbers::<3>("rpy")) {
-                    (Ok(xyz), Ok(rpy)) if draft.origin.is_none() => {
-                        draft.origin = Some(origin_from_xyz_rpy(
-                            xyz.unwrap_or_default(),
-                            rpy.unwrap_or_default(),
-                        ));
+                if let Some(draft) = open.collision.as_mut() {
+                    match (attrs.numbers::<3>("xyz"), attrs.numbers::<3>("rpy")) {
+                        (Ok(xyz), Ok(rpy)) if draft.origin.is_none() => {
+                            draft.origin = Some(origin_from_xyz_rpy(
+                                xyz.unwrap_or_default(),
+                                rpy.unwrap_or_default(),
+                            ));
+                        }
+                        (Ok(_), Ok(_)) => {}
+                        (Err(e), _) | (_, Err(e)) => draft.problem = Some(e.to_string()),
                     }
-                    (Ok(_), Ok(_)) => {}
-                    (Err(e), _) | (_, Err(e)) => draft.problem = Some(e.to_string()),
                 }
                 skip_above = depth;
             }
@@ -325,11 +326,9 @@ pub(crate) fn read(xml: &str) -> Result<RawRobot, ModelError> {
             (5, shape) if open.geometry => {
                 let attrs =
                     attributes(&reader, &start, "<geometry> of a <collision>".into(), line)?;
-                let draft = open
-                    .collision
-                    .as_mut()
-                    .expect("geometry is inside a collision");
-                if draft.geometry.is_none() {
+                if let Some(draft) = open.collision.as_mut()
+                    && draft.geometry.is_none()
+                {
                     match collision_geometry(shape, &attrs) {
                         Ok(g) => draft.geometry = Some(g),
                         Err(reason) => draft.problem = Some(reason),
