@@ -660,6 +660,25 @@ impl Controller {
         self.conns.entry(conn).or_default()
     }
 
+    /// `E_HANDLE` unless argument `index` is this connection's open
+    /// controller handle (`controller`) or robot handle.
+    fn check_handle(
+        &mut self,
+        conn: ConnId,
+        args: &[Variant],
+        index: usize,
+        controller: bool,
+    ) -> Result<(), Hresult> {
+        let handle = i4(args, index)?;
+        let c = self.conn(conn);
+        let open = if controller {
+            handle == CONTROLLER_HANDLE && c.controller_open
+        } else {
+            handle == ROBOT_HANDLE && c.robot_open
+        };
+        if open { Ok(()) } else { Err(Hresult::E_HANDLE) }
+    }
+
     fn close_all(&mut self, conn: ConnId) {
         let c = self.conn(conn);
         c.robot_open = false;
@@ -712,18 +731,14 @@ impl Controller {
 
     fn controller_disconnect(&mut self, conn: ConnId, args: &[Variant]) -> Result<(), Hresult> {
         expect_argc(args, 1)?;
-        if i4(args, 0)? != CONTROLLER_HANDLE || !self.conn(conn).controller_open {
-            return Err(Hresult::E_HANDLE);
-        }
+        self.check_handle(conn, args, 0, true)?;
         self.close_all(conn);
         Ok(())
     }
 
     fn controller_get_robot(&mut self, conn: ConnId, args: &[Variant]) -> Result<Variant, Hresult> {
         expect_argc(args, 3)?;
-        if i4(args, 0)? != CONTROLLER_HANDLE || !self.conn(conn).controller_open {
-            return Err(Hresult::E_HANDLE);
-        }
+        self.check_handle(conn, args, 0, true)?;
         let name = bstr(args, 1)?;
         bstr(args, 2)?;
         if !(name.is_empty() || name.eq_ignore_ascii_case("Arm")) {
@@ -735,9 +750,7 @@ impl Controller {
 
     fn robot_release(&mut self, conn: ConnId, args: &[Variant]) -> Result<(), Hresult> {
         expect_argc(args, 1)?;
-        if i4(args, 0)? != ROBOT_HANDLE || !self.conn(conn).robot_open {
-            return Err(Hresult::E_HANDLE);
-        }
+        self.check_handle(conn, args, 0, false)?;
         self.conn(conn).robot_open = false;
         self.release_owner(conn);
         Ok(())
@@ -752,18 +765,9 @@ impl Controller {
         on_controller: bool,
     ) -> Result<Variant, Hresult> {
         expect_argc(args, 3)?;
-        let handle = i4(args, 0)?;
         let name = bstr(args, 1)?;
         bstr(args, 2)?;
-        let c = self.conn(conn);
-        let open = if on_controller {
-            handle == CONTROLLER_HANDLE && c.controller_open
-        } else {
-            handle == ROBOT_HANDLE && c.robot_open
-        };
-        if !open {
-            return Err(Hresult::E_HANDLE);
-        }
+        self.check_handle(conn, args, 0, on_controller)?;
         let known: &[(&str, i32)] = if on_controller {
             &[("@ERROR_CODE", ERROR_CODE_VARIABLE)]
         } else {
@@ -776,6 +780,7 @@ impl Controller {
             .iter()
             .find(|(n, _)| n.eq_ignore_ascii_case(name))
             .ok_or(Hresult::E_INVALIDARG)?;
+        let c = self.conn(conn);
         if !c.variables.contains(id) {
             c.variables.push(*id);
         }
@@ -827,9 +832,7 @@ impl Controller {
     /// code is this simulator's choice).
     fn controller_execute(&mut self, conn: ConnId, args: &[Variant]) -> Result<Variant, Hresult> {
         expect_argc(args, 3)?;
-        if i4(args, 0)? != CONTROLLER_HANDLE || !self.conn(conn).controller_open {
-            return Err(Hresult::E_HANDLE);
-        }
+        self.check_handle(conn, args, 0, true)?;
         let command = bstr(args, 1)?;
         if self.robot.slave.is_some() {
             return Err(Hresult::E_ACCESSDENIED);
@@ -865,9 +868,7 @@ impl Controller {
         release_at: &mut Duration,
     ) -> Result<Variant, Hresult> {
         expect_argc(args, 3)?;
-        if i4(args, 0)? != ROBOT_HANDLE || !self.conn(conn).robot_open {
-            return Err(Hresult::E_HANDLE);
-        }
+        self.check_handle(conn, args, 0, false)?;
         let command = bstr(args, 1)?;
         let param = &args[2];
         let empty = Ok(Variant::Empty);
