@@ -9,7 +9,9 @@ use std::cell::Cell;
 use hqp::bcap::DecodeError;
 use hqp::bcap::codec::{self, MAX_FRAME_LEN};
 use proptest::prelude::*;
-use proptest::test_runner::FileFailurePersistence;
+
+#[path = "common/proptest_config.rs"]
+mod proptest_config;
 
 thread_local! {
     static TRACKING: Cell<bool> = const { Cell::new(false) };
@@ -113,13 +115,7 @@ fn huge_counts_inside_a_small_frame_do_not_allocate_them() {
 }
 
 proptest! {
-    #![proptest_config(ProptestConfig {
-        cases: 512,
-        failure_persistence: Some(Box::new(FileFailurePersistence::Direct(
-            "tests/proptest-regressions/bcap.txt",
-        ))),
-        ..ProptestConfig::default()
-    })]
+    #![proptest_config(proptest_config::config_in(512, "tests/proptest-regressions/bcap.txt"))]
 
     #[test]
     fn decoding_arbitrary_bytes_stays_within_the_bound(

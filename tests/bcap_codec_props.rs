@@ -8,16 +8,12 @@ use bcap_common::{request, variant};
 use hqp::bcap::codec::{self, Decoded, MAX_ARRAY_LEN, MAX_FRAME_LEN};
 use hqp::bcap::{DecodeError, FuncId, Hresult, Reply, Request, Variant};
 use proptest::prelude::*;
-use proptest::test_runner::FileFailurePersistence;
+
+#[path = "common/proptest_config.rs"]
+mod proptest_config;
 
 fn config() -> ProptestConfig {
-    ProptestConfig {
-        cases: 512,
-        failure_persistence: Some(Box::new(FileFailurePersistence::Direct(
-            "tests/proptest-regressions/bcap.txt",
-        ))),
-        ..ProptestConfig::default()
-    }
+    proptest_config::config_in(512, "tests/proptest-regressions/bcap.txt")
 }
 
 fn encode_req(r: &Request) -> Vec<u8> {

@@ -8,6 +8,9 @@ use common::{Problem, Shape, brute_force, kkt, random_problem, solve_default};
 use hqp::solver::dense_qp::{DenseQpSettings, DenseQpSolver, DenseQpStatus};
 use proptest::prelude::*;
 
+#[path = "common/proptest_config.rs"]
+mod proptest_config;
+
 /// Tolerances of the KKT checks (relative, see `common::Kkt`).
 const PRIMAL_TOL: f64 = 1e-9;
 const COMPL_TOL: f64 = 1e-9;
@@ -42,7 +45,7 @@ fn assert_kkt(p: &Problem, x: &[f64], solver: &DenseQpSolver) -> Result<(), Test
 }
 
 proptest! {
-    #![proptest_config(ProptestConfig { cases: 400, ..ProptestConfig::default() })]
+    #![proptest_config(proptest_config::config_in(400, "tests/proptest-regressions/dense_qp_kkt.txt"))]
 
     /// Small problems: KKT and objective equal to brute force to 1e-8 relative.
     #[test]

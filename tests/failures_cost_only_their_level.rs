@@ -254,68 +254,149 @@ proptest! {
         clarabel in prop::bool::weighted(0.2),
         solve_lower in any::<bool>(),
     ) {
-        let k = failing % levels;
-        let mut p = problem(seed, n, levels);
-        let after = if solve_lower { AfterFailure::SolveLower } else { AfterFailure::SkipLower };
-        let s = settings(shortcut, clarabel, after);
-        // At level 0 the velocity box is constraint 0.
-        let expected = if in_constraint {
-            p.rows[k].fault = cfault;
-            match cfault {
-                Fault::Error => LevelFailure::Constraint {
-                    index: if k == 0 { 1 } else { 0 },
-                    cause: TaskError::Degenerate { reason: "test" },
-                },
-                _ => LevelFailure::InvalidConstraintRows { index: if k == 0 { 1 } else { 0 } },
-            }
-        } else {
-            p.tasks[k][which].fault = tfault;
-            match tfault {
-                Fault::Error => LevelFailure::Task {
-                    index: which,
-                    cause: TaskError::BehindCamera { depth: -0.1 },
-                },
-                _ => LevelFailure::InvalidTaskOutput { index: which },
-            }
-        };
-        let failed = solve(&p, levels, s, k);
-        prop_assert!(failed.qdot.iter().all(|v| v.is_finite()), "{:?}", failed.qdot);
-        prop_assert_eq!(failed.statuses[k], LevelStatus::Failed(expected));
-        let name = if in_constraint { "faulty rows" } else { "faulty task" };
-        prop_assert_eq!(failed.culprit.as_deref(), Some(name));
-        for j in k + 1..levels {
-            if solve_lower {
-                // Solved, or failed on its own (an interior point may miss
-                // an inherited row by more than the hard-row tolerance).
-                prop_assert!(
-                    failed.statuses[j] != LevelStatus::Skipped && failed.statuses[j] != LevelStatus::NotSolved,
-                    "level {j}: {:?}", failed.statuses[j]
-                );
-            } else {
-                prop_assert_eq!(failed.statuses[j], LevelStatus::Skipped);
-            }
+        failing_item_case(FailingItem {
+            seed, n, levels, failing, in_constraint, which, tfault, cfault, shortcut, clarabel,
+            solve_lower,
+        })?;
+    }
+}
+
+/// One case of [`a_failing_item_costs_only_its_level_and_below`].
+#[derive(Debug, Clone, Copy)]
+struct FailingItem {
+    seed: u64,
+    n: usize,
+    levels: usize,
+    failing: usize,
+    in_constraint: bool,
+    which: usize,
+    tfault: Fault,
+    cfault: Fault,
+    shortcut: bool,
+    clarabel: bool,
+    solve_lower: bool,
+}
+
+fn failing_item_case(c: FailingItem) -> Result<(), TestCaseError> {
+    let FailingItem {
+        seed,
+        n,
+        levels,
+        failing,
+        in_constraint,
+        which,
+        tfault,
+        cfault,
+        shortcut,
+        clarabel,
+        solve_lower,
+    } = c;
+    let k = failing % levels;
+    let mut p = problem(seed, n, levels);
+    let after = if solve_lower {
+        AfterFailure::SolveLower
+    } else {
+        AfterFailure::SkipLower
+    };
+    let s = settings(shortcut, clarabel, after);
+    // At level 0 the velocity box is constraint 0.
+    let expected = if in_constraint {
+        p.rows[k].fault = cfault;
+        match cfault {
+            Fault::Error => LevelFailure::Constraint {
+                index: if k == 0 { 1 } else { 0 },
+                cause: TaskError::Degenerate { reason: "test" },
+            },
+            _ => LevelFailure::InvalidConstraintRows {
+                index: if k == 0 { 1 } else { 0 },
+            },
         }
-        if k > 0 {
-            let above = solve(&p, k, s, 0);
-            for i in 0..k {
-                prop_assert!(failed.statuses[i].is_solved());
-                let scale = 1.0 + above.residuals[i];
-                prop_assert!(
-                    (failed.residuals[i] - above.residuals[i]).abs() <= 1e-9 * scale,
-                    "level {i}: residual {} with the failure, {} without the levels >= {k}",
-                    failed.residuals[i], above.residuals[i]
-                );
-            }
-            if !solve_lower {
-                // Nothing below the failure moved the robot.
-                let d = failed.qdot.iter().zip(&above.qdot).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max);
-                let norm = above.qdot.iter().map(|v| v * v).sum::<f64>().sqrt();
-                prop_assert!(d <= 1e-9 * (1.0 + norm), "qdot differs by {d:e}");
-            }
-        } else if !solve_lower {
-            prop_assert!(failed.qdot.iter().all(|v| *v == 0.0), "{:?}", failed.qdot);
+    } else {
+        p.tasks[k][which].fault = tfault;
+        match tfault {
+            Fault::Error => LevelFailure::Task {
+                index: which,
+                cause: TaskError::BehindCamera { depth: -0.1 },
+            },
+            _ => LevelFailure::InvalidTaskOutput { index: which },
+        }
+    };
+    let failed = solve(&p, levels, s, k);
+    prop_assert!(
+        failed.qdot.iter().all(|v| v.is_finite()),
+        "{:?}",
+        failed.qdot
+    );
+    prop_assert_eq!(failed.statuses[k], LevelStatus::Failed(expected));
+    let name = if in_constraint {
+        "faulty rows"
+    } else {
+        "faulty task"
+    };
+    prop_assert_eq!(failed.culprit.as_deref(), Some(name));
+    for j in k + 1..levels {
+        if solve_lower {
+            // Solved, or failed on its own (an interior point may miss
+            // an inherited row by more than the hard-row tolerance).
+            prop_assert!(
+                failed.statuses[j] != LevelStatus::Skipped
+                    && failed.statuses[j] != LevelStatus::NotSolved,
+                "level {j}: {:?}",
+                failed.statuses[j]
+            );
+        } else {
+            prop_assert_eq!(failed.statuses[j], LevelStatus::Skipped);
         }
     }
+    if k > 0 {
+        let above = solve(&p, k, s, 0);
+        for i in 0..k {
+            prop_assert!(failed.statuses[i].is_solved());
+            let scale = 1.0 + above.residuals[i];
+            prop_assert!(
+                (failed.residuals[i] - above.residuals[i]).abs() <= 1e-9 * scale,
+                "level {i}: residual {} with the failure, {} without the levels >= {k}",
+                failed.residuals[i],
+                above.residuals[i]
+            );
+        }
+        if !solve_lower {
+            // Nothing below the failure moved the robot.
+            let d = failed
+                .qdot
+                .iter()
+                .zip(&above.qdot)
+                .map(|(a, b)| (a - b).abs())
+                .fold(0.0, f64::max);
+            let norm = above.qdot.iter().map(|v| v * v).sum::<f64>().sqrt();
+            prop_assert!(d <= 1e-9 * (1.0 + norm), "qdot differs by {d:e}");
+        }
+    } else if !solve_lower {
+        prop_assert!(failed.qdot.iter().all(|v| *v == 0.0), "{:?}", failed.qdot);
+    }
+    Ok(())
+}
+
+/// Found by a fresh `cargo test` (issue 22): the dense backend reported
+/// `Failed(Backend)` at level 3 of this feasible problem (statuses
+/// `[Optimal, Optimal, Failed(Backend), Skipped]`), whose failing item is at
+/// level 4.
+#[test]
+fn regression_the_dense_backend_solved_a_feasible_level_it_called_failed() {
+    failing_item_case(FailingItem {
+        seed: 1218818166107242952,
+        n: 12,
+        levels: 4,
+        failing: 3,
+        in_constraint: false,
+        which: 0,
+        tfault: Fault::Error,
+        cfault: Fault::Error,
+        shortcut: false,
+        clarabel: false,
+        solve_lower: false,
+    })
+    .unwrap();
 }
 
 #[test]

@@ -141,6 +141,7 @@ impl Hqp {
                     rank_tolerance: settings.rank_tolerance,
                     relaxation_weight: settings.relaxation_weight,
                     active_tolerance: settings.active_tolerance,
+                    feasibility_tolerance: settings.feasibility_tolerance(),
                 },
             ),
             shortcut: Shortcut::new(n, max_rows, levels.len(), settings.feasibility_tolerance()),

@@ -8,6 +8,7 @@
 use faer::Mat;
 
 use super::dense_qp::DenseQp;
+use super::fallback_qp::FallbackQp;
 use super::kernels::{dot, zeros_padded};
 use super::nullspace::Nullspace;
 use super::qp::{QpBackend, QpOutcome, QpStatus};
@@ -33,6 +34,9 @@ pub(super) struct QpSettings {
     pub(super) rank_tolerance: f64,
     pub(super) relaxation_weight: f64,
     pub(super) active_tolerance: f64,
+    /// The relative feasibility tolerance of the dense QP (the fallback's
+    /// check of its start point).
+    pub(super) feasibility_tolerance: f64,
 }
 
 /// How the level's QP ended: the mode of the final solve, the backend's
@@ -65,6 +69,9 @@ pub(super) struct LevelQp {
     joint_row: Vec<Option<usize>>,
     /// `C Z` for the active rows, and `||C_r Z||^2`.
     cn: Mat<f64>,
+    /// The fallback when the backend gives up, and its start point.
+    fallback: FallbackQp,
+    start: Vec<f64>,
     cz2: Vec<f64>,
 }
 
@@ -101,6 +108,8 @@ impl LevelQp {
             last_shape: (0, 0),
             joint_row: vec![None; n],
             cn: zeros_padded(stack.len(), n),
+            fallback: FallbackQp::new(max_nx, max_m),
+            start: vec![0.0; max_nx],
             cz2: vec![0.0; stack.len()],
         }
     }
@@ -354,7 +363,41 @@ impl LevelQp {
             xlo: &self.xlo[..nx],
             xhi: &self.xhi[..nx],
         };
-        self.backend.solve(mode.slot(k), &qp, &mut self.x[..nx])
+        let outcome = self.backend.solve(mode.slot(k), &qp, &mut self.x[..nx]);
+        if !matches!(
+            outcome.status,
+            QpStatus::Infeasible | QpStatus::NumericalError | QpStatus::IterationLimit
+        ) {
+            return outcome;
+        }
+        // The backend gave up: the fallback tries again on the equilibrated
+        // problem, and from the feasible point `z = 0` with each slack at
+        // its row's violation there, when that is one.
+        let start = &mut self.start[..nx];
+        start.fill(0.0);
+        for (q, row) in self.rows[..mq].iter().enumerate() {
+            if let Some((col, coefficient)) = row.slack {
+                let need = if coefficient > 0.0 {
+                    qp.lo[q]
+                } else {
+                    -qp.hi[q]
+                };
+                if need.is_finite() {
+                    start[col] = start[col].max(need);
+                }
+            }
+        }
+        let x = &mut self.x[..nx];
+        match self
+            .fallback
+            .solve(&qp, Some(start), x, settings.feasibility_tolerance)
+        {
+            Some(iterations) => QpOutcome {
+                status: QpStatus::Optimal,
+                iterations: outcome.iterations + iterations,
+            },
+            None => outcome,
+        }
     }
 
     /// Remembers the rows at a bound in level `k`'s solution (`active`, at
@@ -465,6 +508,7 @@ mod tests {
         rank_tolerance: 1e-9,
         relaxation_weight: 1e6,
         active_tolerance: 1e-7,
+        feasibility_tolerance: 1e-9,
     };
 
     /// The step of the level QP written out row by row.

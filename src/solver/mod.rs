@@ -109,6 +109,7 @@ mod builder;
 mod clarabel_backend;
 pub mod dense_qp;
 mod error;
+mod fallback_qp;
 mod hqp;
 mod info;
 mod kernels;

@@ -210,6 +210,9 @@ mod tests {
     fn config() -> Config {
         Config {
             cases: 96,
+            // Fixed, as in tests/common/proptest_config.rs: the same result
+            // every run.
+            rng_seed: proptest::test_runner::RngSeed::Fixed(20261221),
             failure_persistence: Some(Box::new(FileFailurePersistence::Direct(
                 "tests/proptest-regressions/persisted.txt",
             ))),

@@ -193,21 +193,22 @@ impl Shortcut {
         true
     }
 
-    /// Checks the first `w` rows of the level's guessed working set (each
-    /// held at the bound of its side) by the KKT conditions. With the
-    /// normals `c_i = Z^T C_i^T` of the set, `U = H^{-1} [c_i]` and
-    /// `S = [c_i]^T U`, the minimiser on the set is `z = z_u + U nu` with
-    /// `S nu = t - [c_i]^T z_u` (`t` the targets relative to the current row
-    /// values); `nu_i` is the multiplier times the side (`+1` lower, `-1`
-    /// upper, `0` equality).
-    fn check(
+    /// The minimiser of the level's QP with the first `w` rows of its
+    /// working set held at their bounds, in `z`, and the multipliers (times
+    /// the side) in `kkt_rhs[..w]`. With the normals `c_i = Z^T C_i^T` of
+    /// the set, `U = H^{-1} [c_i]` and `S = [c_i]^T U`, the minimiser is
+    /// `z = z_u + U nu` with `S nu = t - [c_i]^T z_u` (`t` the targets
+    /// relative to the current row values); `nu_i` is the multiplier times
+    /// the side (`+1` lower, `-1` upper, `0` equality). `false` when the set
+    /// cannot be solved (singular, an unbounded target, a soft row of the
+    /// level). Needs [`Self::factor`] first.
+    fn solve_set(
         &mut self,
         p: &LevelProblem<'_>,
         w: usize,
         stack: &ConstraintStack,
         basis: &Nullspace,
-        step: &mut [f64],
-    ) -> SetCheck {
+    ) -> bool {
         let k = p.level;
         let nz = basis.free();
         let guess = &self.guesses[k];
@@ -216,7 +217,7 @@ impl Shortcut {
             let (lo, hi) = stack.level_bounds(k, r);
             let target = if side > 0.0 || lo == hi { lo } else { hi };
             if !target.is_finite() || (stack.info[r].level == k && stack.info[r].soft.is_some()) {
-                return SetCheck::Refused;
+                return false;
             }
             self.kkt_t[i] = target - stack.val[r];
             self.kkt_rhs[i] = self.kkt_t[i];
@@ -252,7 +253,7 @@ impl Shortcut {
             }
         }
         if cholesky(s, w, PIVOT_TOL).is_err() {
-            return SetCheck::Refused;
+            return false;
         }
         let nu = &mut self.kkt_rhs[..w];
         cholesky_solve(s, w, nu);
@@ -275,6 +276,27 @@ impl Shortcut {
                 axpy(ei, &self.kkt_u[i * nz..(i + 1) * nz], x);
             }
         }
+        true
+    }
+
+    /// Checks the first `w` rows of the level's guessed working set (each
+    /// held at the bound of its side) by the KKT conditions (see
+    /// [`Self::solve_set`]): multipliers of the right sign, the set's rows at
+    /// their bounds, every other row held.
+    fn check(
+        &mut self,
+        p: &LevelProblem<'_>,
+        w: usize,
+        stack: &ConstraintStack,
+        basis: &Nullspace,
+        step: &mut [f64],
+    ) -> SetCheck {
+        let k = p.level;
+        if !self.solve_set(p, w, stack, basis) {
+            return SetCheck::Refused;
+        }
+        let guess = &self.guesses[k];
+        let nu = &self.kkt_rhs[..w];
         // An equality's multiplier may have either sign.
         let wrong_sign = |i: usize| {
             let lambda = guess[i].1 * nu[i];

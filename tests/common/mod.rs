@@ -8,7 +8,9 @@ use faer::Mat;
 use hqp::model::{FrameId, JacobianFrame, KinematicState, Model};
 use nalgebra::Vector3;
 use proptest::prelude::*;
-use proptest::test_runner::{Config, FileFailurePersistence};
+
+#[path = "proptest_config.rs"]
+mod proptest_config;
 
 /// Path of the crate's VS050 model.
 pub const VS050_URDF: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/data/vs050.urdf");
@@ -18,21 +20,7 @@ pub fn vs050() -> Model {
     Model::from_urdf_file(VS050_URDF).expect("data/vs050.urdf loads")
 }
 
-/// proptest configuration: `cases` cases (or `PROPTEST_CASES` when set, for
-/// deeper runs), failures persisted under tests/.
-pub fn config(cases: u32) -> Config {
-    let cases = std::env::var("PROPTEST_CASES")
-        .ok()
-        .and_then(|v| v.parse().ok())
-        .unwrap_or(cases);
-    Config {
-        cases,
-        failure_persistence: Some(Box::new(FileFailurePersistence::Direct(
-            "tests/proptest-regressions/persisted.txt",
-        ))),
-        ..Config::default()
-    }
-}
+pub use proptest_config::{PROPTEST_SEED, config, config_in};
 
 /// Configurations within the model's position limits (continuous joints in
 /// [-pi, pi]).

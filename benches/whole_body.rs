@@ -1,0 +1,190 @@
+//! The cascade at whole-body scale: a 29-joint humanoid on a free flyer
+//! (`whole_body/humanoid_g1`), serial chains of 24, 48 and 96 DOF with 1, 2,
+//! 4 and 8 levels, targets compatible and conflicting
+//! (`whole_body/chain_<n>dof_<levels>_levels_<kind>`), the UR5 five-pose
+//! reach and the paper trial's tick. Every iteration is the next tick of a
+//! closed loop at 500 Hz (kinematics update, hierarchy solve, integration);
+//! the loop restarts from its first configuration every 500 ticks, so the
+//! measurement covers the motion, not only the converged state. The cases
+//! are in `benches/support/whole_body.rs`.
+//!
+//! **Instructions per tick** (the figures to report: they do not depend on
+//! the machine's load): `benches/callgrind.sh` runs this binary under
+//! callgrind with `HQP_CALLGRIND_CASE=<case>` and `HQP_TICKS=0` and `=500`,
+//! and prints the difference over 500.
+
+#[path = "support/whole_body.rs"]
+mod whole_body;
+
+use std::hint::black_box;
+
+use criterion::{Criterion, criterion_group};
+use hqp::solver::HqpSettings;
+use whole_body::Case;
+
+/// Ticks of one closed-loop run.
+const RUN: usize = 500;
+
+/// A case by its name, as in the bench ids. With `stats`, each tick adds
+/// its levels' statistics to `stats` (see [`Stats`]).
+fn case(name: &str) -> Option<Box<dyn FnMut()>> {
+    case_with_stats(name, None)
+}
+
+/// Per level: ticks that went to the QP backend, backend iterations,
+/// ticks not `Optimal` (by status name).
+#[derive(Debug, Default, Clone)]
+struct Stats {
+    backend: Vec<usize>,
+    iterations: Vec<u64>,
+    statuses: Vec<std::collections::BTreeMap<String, usize>>,
+}
+
+fn case_with_stats(
+    name: &str,
+    stats: Option<std::rc::Rc<std::cell::RefCell<Stats>>>,
+) -> Option<Box<dyn FnMut()>> {
+    let settings = HqpSettings::default();
+    let mut case = match name {
+        "humanoid_g1" => whole_body::humanoid(settings),
+        "ur5_reach" => whole_body::ur5(settings),
+        #[cfg(feature = "trial")]
+        "paper_trial" => return Some(trial_ticks()),
+        _ => whole_body::chain_cases()
+            .into_iter()
+            .map(|(n, levels, conflicting)| (n, levels, conflicting))
+            .find(|&(n, levels, conflicting)| chain_name(n, levels, conflicting) == name)
+            .map(|(n, levels, conflicting)| whole_body::chain(n, levels, conflicting, settings))?,
+    };
+    let start = case.q.clone();
+    Some(Box::new(move || {
+        if case.ticks % RUN == 0 && case.ticks > 0 {
+            restart(&mut case, &start);
+        }
+        let info = black_box(case.tick());
+        if let Some(stats) = &stats {
+            let mut s = stats.borrow_mut();
+            s.backend.resize(info.len(), 0);
+            s.iterations.resize(info.len(), 0);
+            s.statuses.resize(info.len(), Default::default());
+            for (k, level) in info.iter().enumerate() {
+                s.backend[k] += usize::from(level.used_backend);
+                s.iterations[k] += u64::from(level.iterations);
+                *s.statuses[k]
+                    .entry(format!("{:?}", level.status))
+                    .or_default() += 1;
+            }
+        }
+    }))
+}
+
+fn restart(case: &mut Case, start: &[f64]) {
+    case.q.copy_from_slice(start);
+}
+
+fn chain_name(n: usize, levels: usize, conflicting: bool) -> String {
+    let kind = if conflicting {
+        "conflicting"
+    } else {
+        "compatible"
+    };
+    format!("chain_{n}dof_{levels}_levels_{kind}")
+}
+
+/// Every case name, in the order of the table.
+fn names() -> Vec<String> {
+    let mut names = vec!["humanoid_g1".to_owned(), "ur5_reach".to_owned()];
+    if cfg!(feature = "trial") {
+        names.push("paper_trial".to_owned());
+    }
+    names.extend(
+        whole_body::chain_cases()
+            .into_iter()
+            .map(|(n, l, c)| chain_name(n, l, c)),
+    );
+    names
+}
+
+/// The paper trial's full tick (kinematics update + the robust
+/// formulation's three levels), replaying the states of a reference run in
+/// order, as `hqp/trial` does.
+#[cfg(feature = "trial")]
+fn trial_ticks() -> Box<dyn FnMut()> {
+    use hqp::model::KinematicState;
+    use hqp::solver::BackendKind;
+    use hqp::trial;
+    let scenario = trial::Scenario::load(trial::SCENARIO).expect("scenario");
+    let formulation = trial::Formulation::Robust;
+    let mut reference =
+        trial::Trial::new(scenario.clone(), formulation, BackendKind::default()).expect("trial");
+    let outcome = reference.run(None, &mut trial::euler).expect("trial run");
+    let samples: Vec<_> = outcome
+        .trace
+        .iter()
+        .map(|t| {
+            let name = &scenario.targets[t.target.min(scenario.targets.len() - 1)];
+            (t.q, scenario.marker(name).expect("marker"))
+        })
+        .collect();
+    let mut tr = trial::Trial::new(scenario, formulation, BackendKind::default()).expect("trial");
+    let mut state = KinematicState::new(tr.rig.model.clone());
+    let mut qdot = [0.0; 6];
+    let mut k = 0;
+    Box::new(move || {
+        let (q, target) = &samples[k % samples.len()];
+        k += 1;
+        state.update(black_box(q)).expect("valid q");
+        tr.control(&state, *target, &mut qdot).expect("tick");
+    })
+}
+
+fn whole_body(c: &mut Criterion) {
+    let mut group = c.benchmark_group("whole_body");
+    for name in names() {
+        let mut tick = case(&name).expect("case");
+        group.bench_function(&name, |bench| bench.iter(&mut tick));
+    }
+    group.finish();
+}
+
+criterion_group!(benches, whole_body);
+
+fn main() {
+    // Under callgrind: build one case and run it for HQP_TICKS ticks.
+    if let Ok(name) = std::env::var("HQP_CALLGRIND_CASE") {
+        let ticks: usize = std::env::var("HQP_TICKS")
+            .ok()
+            .and_then(|t| t.parse().ok())
+            .unwrap_or(RUN);
+        if name == "list" {
+            for name in names() {
+                println!("{name}");
+            }
+            return;
+        }
+        let stats = std::env::var_os("HQP_STATS")
+            .map(|_| std::rc::Rc::new(std::cell::RefCell::new(Stats::default())));
+        let Some(mut tick) = case_with_stats(&name, stats.clone()) else {
+            eprintln!("unknown case {name}; HQP_CALLGRIND_CASE=list lists them");
+            std::process::exit(2);
+        };
+        for _ in 0..ticks {
+            tick();
+        }
+        if let Some(stats) = stats {
+            let s = stats.borrow();
+            for k in 0..s.backend.len() {
+                println!(
+                    "level {}: backend {} of {ticks} ticks, {:.1} iterations per tick; {:?}",
+                    k + 1,
+                    s.backend[k],
+                    s.iterations[k] as f64 / ticks.max(1) as f64,
+                    s.statuses[k]
+                );
+            }
+        }
+        return;
+    }
+    benches();
+    Criterion::default().configure_from_args().final_summary();
+}

@@ -1,0 +1,381 @@
+// Dense matrix loops over explicit indices read best here.
+#![allow(clippy::needless_range_loop)]
+
+//! The level QP's fallback when its backend gives up (infeasible, a
+//! numerical error, the iteration cap) on a [`DenseQp`].
+//!
+//! The dual method of the dense backend (Goldfarb-Idnani) can call a
+//! feasible problem infeasible at a degenerate vertex, where rounding makes
+//! a dependent row look violated; the level QPs make that likely, since
+//! they mix slack weights of 1e6 with a damping of 1e-6 (a Hessian
+//! conditioned like 1e12). So the fallback first equilibrates the problem
+//! (`x = D y`, `D = diag(H)^{-1/2}`, unit diagonal) and runs the dual method
+//! again, cold. If that fails too and the level knows a feasible point (its
+//! relaxed QPs always do: `z = 0` with each slack at the violation its row
+//! has there), the primal active-set method runs from it. Every answer is
+//! checked against the original rows before it is used; otherwise the
+//! backend's failure stands, so a failure is reported only when neither
+//! method found a point. From the feasible point the primal method
+//! keeps every iterate feasible: a step towards the minimiser on the
+//! working set stops at the first constraint it would cross, which joins
+//! the set; at the minimiser, a member with a multiplier of the wrong sign
+//! leaves it. The objective never rises, and the iteration cap bounds the
+//! zero-length steps of a degenerate vertex.
+//!
+//! Each iteration solves the equality-constrained problem on the working
+//! set afresh by its Schur complement (`H = L L^T` once; `U = H^{-1} A_W^T`,
+//! `S = A_W U`): O(w n^2) per iteration, fine for a fallback.
+
+use super::dense_qp::{DenseQp, DenseQpSettings, DenseQpSolver, DenseQpStatus};
+use super::kernels::{axpy, cholesky, cholesky_solve, dot};
+
+/// A Cholesky pivot must exceed this times its diagonal entry.
+const PIVOT_TOL: f64 = 4.0 * f64::EPSILON;
+
+/// A row whose rate along the step is at most this times its norm and the
+/// step's is moved only by rounding (the step is orthogonal to it up to
+/// that): it does not block, so the set's normals stay independent.
+const DEPENDENT: f64 = 1e-12;
+
+/// One constraint of the working set: general row `i < m` or variable
+/// `i - m`, on its lower (`+1`) or upper (`-1`) side.
+#[derive(Debug, Clone, Copy)]
+struct Member {
+    index: usize,
+    side: f64,
+}
+
+/// The fallback for problems of at most `n` variables and `m` general rows:
+/// the equilibrated copy of the problem, a dual solver for it, and the
+/// primal iterations' workspace.
+#[derive(Debug)]
+pub(super) struct FallbackQp {
+    /// `D = diag(H)^{-1/2}`, and the problem in `y = D^{-1} x`.
+    d: Vec<f64>,
+    hs: Vec<f64>,
+    gs: Vec<f64>,
+    cs: Vec<f64>,
+    xlo: Vec<f64>,
+    xhi: Vec<f64>,
+    /// The dense dual method, for the equilibrated problem.
+    dual: DenseQpSolver,
+    work: Work,
+}
+
+/// The iterations' workspace.
+#[derive(Debug)]
+struct Work {
+    l: Vec<f64>,
+    set: Vec<Member>,
+    /// Constraints set aside at the current vertex (dependent on the set).
+    skipped: Vec<bool>,
+    /// Normals of the set (`n` each), `U = H^{-1} A_W^T`, `S`, multipliers,
+    /// gradient, direction.
+    normals: Vec<f64>,
+    u: Vec<f64>,
+    s: Vec<f64>,
+    lambda: Vec<f64>,
+    grad: Vec<f64>,
+    p: Vec<f64>,
+}
+
+impl FallbackQp {
+    pub(super) fn new(n: usize, m: usize) -> Self {
+        Self {
+            d: vec![0.0; n],
+            hs: vec![0.0; n * n],
+            gs: vec![0.0; n],
+            cs: vec![0.0; m * n],
+            xlo: vec![0.0; n],
+            xhi: vec![0.0; n],
+            dual: DenseQpSolver::new(n, m),
+            work: Work::new(n, m),
+        }
+    }
+
+    /// Whether `x` satisfies every row and box of `qp` to `tol` (relative to
+    /// the bound and the row's norm times `||x||`).
+    pub(super) fn is_feasible(qp: &DenseQp<'_>, x: &[f64], tol: f64) -> bool {
+        let (n, m) = (qp.n, qp.m);
+        let xn = x.iter().fold(0.0f64, |a, v| a.max(v.abs()));
+        for i in 0..m {
+            let (v, norm) = row(qp, i, x);
+            let t = tol * (1.0 + norm * xn);
+            if !(v >= qp.lo[i] - t * (1.0 + finite(qp.lo[i]))
+                && v <= qp.hi[i] + t * (1.0 + finite(qp.hi[i])))
+            {
+                return false;
+            }
+        }
+        (0..n).all(|j| {
+            let t = tol * (1.0 + xn);
+            x[j] >= qp.xlo[j] - t * (1.0 + finite(qp.xlo[j]))
+                && x[j] <= qp.xhi[j] + t * (1.0 + finite(qp.xhi[j]))
+        })
+    }
+
+    /// Solves `qp` after its backend gave up: the dual method again, cold,
+    /// on the equilibrated problem (see the module docs), then, if `start`
+    /// is a feasible point, the primal method from there. On success `x` is
+    /// the optimum and the iterations are returned. `None` when both fail,
+    /// or when an answer does not hold every row to `tol` (rounding in an
+    /// ill-conditioned problem): the backend's failure then stands.
+    pub(super) fn solve(
+        &mut self,
+        qp: &DenseQp<'_>,
+        start: Option<&[f64]>,
+        x: &mut [f64],
+        tol: f64,
+    ) -> Option<u32> {
+        let (n, m) = (qp.n, qp.m);
+        if !self.equilibrate(qp) {
+            return None;
+        }
+        let scaled = DenseQp {
+            n,
+            m,
+            h: &self.hs[..n * n],
+            g: &self.gs[..n],
+            c: &self.cs[..m * n],
+            lo: qp.lo,
+            hi: qp.hi,
+            xlo: &self.xlo[..n],
+            xhi: &self.xhi[..n],
+        };
+        let d = &self.d[..n];
+        let dual = self
+            .dual
+            .solve(&scaled, &DenseQpSettings::default(), x)
+            .ok()
+            .filter(|info| info.status == DenseQpStatus::Optimal);
+        if let Some(info) = dual {
+            unscale(d, x);
+            if Self::is_feasible(qp, x, tol) {
+                return Some(info.iterations as u32);
+            }
+        }
+        let start = start.filter(|s| Self::is_feasible(qp, s, tol))?;
+        for j in 0..n {
+            x[j] = start[j] / d[j];
+        }
+        let iterations = self.work.run(&scaled, x);
+        unscale(d, x);
+        iterations.filter(|_| Self::is_feasible(qp, x, tol))
+    }
+
+    /// `D = diag(H)^{-1/2}` and the problem in `y = D^{-1} x`; `false` for a
+    /// diagonal entry that is not positive and finite.
+    fn equilibrate(&mut self, qp: &DenseQp<'_>) -> bool {
+        let (n, m) = (qp.n, qp.m);
+        let d = &mut self.d[..n];
+        for j in 0..n {
+            let hjj = qp.h[j + j * n];
+            if !(hjj > 0.0 && hjj.is_finite()) {
+                return false;
+            }
+            d[j] = 1.0 / hjj.sqrt();
+        }
+        for j in 0..n {
+            for i in 0..n {
+                self.hs[i + j * n] = qp.h[i + j * n] * d[i] * d[j];
+            }
+            self.gs[j] = qp.g[j] * d[j];
+            self.xlo[j] = qp.xlo[j] / d[j];
+            self.xhi[j] = qp.xhi[j] / d[j];
+            for i in 0..m {
+                self.cs[i + j * m] = qp.c[i + j * m] * d[j];
+            }
+        }
+        true
+    }
+}
+
+/// `x <- D y` in place.
+fn unscale(d: &[f64], x: &mut [f64]) {
+    for (x, d) in x.iter_mut().zip(d) {
+        *x *= d;
+    }
+}
+
+impl Work {
+    fn new(n: usize, m: usize) -> Self {
+        Self {
+            l: vec![0.0; n * n],
+            set: Vec::with_capacity(n),
+            skipped: vec![false; n + m],
+            normals: vec![0.0; n * n],
+            u: vec![0.0; n * n],
+            s: vec![0.0; n * n],
+            lambda: vec![0.0; n],
+            grad: vec![0.0; n],
+            p: vec![0.0; n],
+        }
+    }
+}
+
+impl Work {
+    /// The primal iterations from the feasible point `x`.
+    fn run(&mut self, qp: &DenseQp<'_>, x: &mut [f64]) -> Option<u32> {
+        let (n, m) = (qp.n, qp.m);
+        let l = &mut self.l[..n * n];
+        l.copy_from_slice(qp.h);
+        cholesky(l, n, PIVOT_TOL).ok()?;
+        self.set.clear();
+        self.skipped[..n + m].fill(false);
+        let cap = 4 * (n + m) + 10;
+        for iteration in 0..cap {
+            if !self.newton_step(qp, x) {
+                // The member just added is (numerically) in the span of the
+                // others, at its bound: set it aside; the set's rows keep
+                // it there to rounding.
+                let member = self.set.pop()?;
+                self.skipped[member.index] = true;
+                continue;
+            }
+            // Ratio test along p: the first constraint outside the set it
+            // would cross.
+            let p = &self.p[..n];
+            let p_norm = p.iter().fold(0.0f64, |a, v| a.max(v.abs()));
+            let mut alpha = 1.0;
+            let mut blocking = None;
+            for i in 0..m + n {
+                if self.skipped[i] || self.set.iter().any(|s| s.index == i) {
+                    continue;
+                }
+                let (lo, hi) = bounds(qp, i);
+                let (v, (d, norm)) = if i < m {
+                    (row(qp, i, x).0, row(qp, i, p))
+                } else {
+                    (x[i - m], (p[i - m], 1.0))
+                };
+                let (bound, side) = if d > 0.0 { (hi, -1.0) } else { (lo, 1.0) };
+                // A row the step moves along only by rounding is (nearly) in
+                // the span of the set's normals: it stays where it is.
+                if d.abs() <= DEPENDENT * norm * p_norm || !bound.is_finite() {
+                    continue;
+                }
+                let a = ((bound - v) / d).max(0.0);
+                if a < alpha {
+                    alpha = a;
+                    blocking = Some(Member { index: i, side });
+                }
+            }
+            axpy(alpha, &self.p[..n], x);
+            if let Some(member) = blocking {
+                if self.set.len() >= n {
+                    return None;
+                }
+                self.set.push(member);
+                continue;
+            }
+            // At the set's minimiser: drop the most negative multiplier, or
+            // stop.
+            let worst = (0..self.set.len())
+                .filter(|&i| {
+                    let (lo, hi) = bounds(qp, self.set[i].index);
+                    lo != hi
+                })
+                .map(|i| (i, self.lambda[i]))
+                .filter(|&(_, lambda)| lambda < 0.0 || lambda.is_nan())
+                .min_by(|a, b| a.1.total_cmp(&b.1));
+            match worst {
+                None => return Some(iteration as u32 + 1),
+                Some((i, _)) => {
+                    self.set.remove(i);
+                    // Leaving the vertex: the rows set aside there may block
+                    // again.
+                    self.skipped[..n + m].fill(false);
+                }
+            }
+        }
+        None
+    }
+
+    /// The step `p` from `x` to the minimiser on the working set, and the
+    /// multipliers (times the side) in `lambda`: with `g_x = H x + g`,
+    /// `p = -H^{-1} g_x + U lambda`, `S lambda = A_W H^{-1} g_x` (the step
+    /// keeps `A_W p = 0`).
+    fn newton_step(&mut self, qp: &DenseQp<'_>, x: &[f64]) -> bool {
+        let (n, m) = (qp.n, qp.m);
+        let w = self.set.len();
+        let l = &self.l[..n * n];
+        // g_x = H x + g, then H^{-1} g_x into p (negated below).
+        let grad = &mut self.grad[..n];
+        for i in 0..n {
+            grad[i] = qp.g[i];
+        }
+        for j in 0..n {
+            axpy(x[j], &qp.h[j * n..(j + 1) * n], grad);
+        }
+        let p = &mut self.p[..n];
+        p.copy_from_slice(grad);
+        cholesky_solve(l, n, p);
+        // Normals (signed) and U = H^{-1} A_W^T.
+        for (k, member) in self.set.iter().enumerate() {
+            let c = &mut self.normals[k * n..(k + 1) * n];
+            c.fill(0.0);
+            if member.index < m {
+                for j in 0..n {
+                    c[j] = member.side * qp.c[member.index + j * m];
+                }
+            } else {
+                c[member.index - m] = member.side;
+            }
+            let u = &mut self.u[k * n..(k + 1) * n];
+            u.copy_from_slice(c);
+            cholesky_solve(l, n, u);
+        }
+        let s = &mut self.s[..w * w];
+        for b in 0..w {
+            for a in b..w {
+                s[a + b * w] = dot(
+                    &self.normals[a * n..(a + 1) * n],
+                    &self.u[b * n..(b + 1) * n],
+                );
+            }
+        }
+        if w > 0 && cholesky(s, w, PIVOT_TOL).is_err() {
+            return false;
+        }
+        // lambda = S^{-1} A_W H^{-1} g_x (for the signed normals).
+        let lambda = &mut self.lambda[..w];
+        for k in 0..w {
+            lambda[k] = dot(&self.normals[k * n..(k + 1) * n], p);
+        }
+        if w > 0 {
+            cholesky_solve(s, w, lambda);
+        }
+        for v in p.iter_mut() {
+            *v = -*v;
+        }
+        for k in 0..w {
+            axpy(lambda[k], &self.u[k * n..(k + 1) * n], p);
+        }
+        p.iter().all(|v| v.is_finite())
+    }
+}
+
+/// Lower and upper bound of constraint `i` (general rows, then variables).
+fn bounds(qp: &DenseQp<'_>, i: usize) -> (f64, f64) {
+    if i < qp.m {
+        (qp.lo[i], qp.hi[i])
+    } else {
+        (qp.xlo[i - qp.m], qp.xhi[i - qp.m])
+    }
+}
+
+/// `C_i x` and `||C_i||` for general row `i`.
+fn row(qp: &DenseQp<'_>, i: usize, x: &[f64]) -> (f64, f64) {
+    let m = qp.m;
+    let (mut v, mut norm) = (0.0, 0.0);
+    for j in 0..qp.n {
+        let c = qp.c[i + j * m];
+        v += c * x[j];
+        norm += c * c;
+    }
+    (v, norm.sqrt())
+}
+
+fn finite(b: f64) -> f64 {
+    if b.is_finite() { b.abs() } else { 0.0 }
+}
