@@ -305,3 +305,38 @@ fn tree_with_a_floating_base_and_pose_tasks_solves_without_allocating() {
     assert_eq!(n, 0, "{n} allocations in 50 ticks");
     assert_ne!(q, model.neutral(), "the robot moved");
 }
+
+#[path = "../benches/support/whole_body.rs"]
+#[allow(dead_code)]
+mod whole_body;
+
+/// The whole-body ticks of `benches/whole_body.rs` (kinematics update,
+/// hierarchy solve, integration): the G1 humanoid on a free flyer, and a
+/// 48-DOF chain with 4 conflicting levels, where most joints sit at a
+/// velocity bound and levels go to the QP backend (and its fallback) every
+/// tick. One tick before the count.
+#[test]
+fn whole_body_ticks_do_not_allocate() {
+    let cases = [
+        whole_body::humanoid(hqp::solver::HqpSettings::default()),
+        whole_body::chain(48, 4, true, hqp::solver::HqpSettings::default()),
+        whole_body::chain(24, 8, true, hqp::solver::HqpSettings::default()),
+    ];
+    for mut case in cases {
+        case.tick();
+        let mut backend_levels = 0;
+        let n = allocations_in(|| {
+            for _ in 0..100 {
+                backend_levels += case.tick().iter().filter(|l| l.used_backend).count();
+            }
+        });
+        assert_eq!(n, 0, "{}: {n} heap allocations in 100 ticks", case.name);
+        if case.name.contains("conflicting") {
+            assert!(
+                backend_levels > 0,
+                "{}: the backend path was not exercised",
+                case.name
+            );
+        }
+    }
+}

@@ -187,12 +187,56 @@ pub fn chain_model(n: usize) -> Model {
 /// otherwise every target is the pose of one configuration, reachable by
 /// all levels at once. Hard position and velocity limits at level 1.
 pub fn chain(n: usize, levels: usize, conflicting: bool, settings: HqpSettings) -> Case {
-    assert!(levels >= 1);
+    chain_with(
+        &ChainSpec {
+            n,
+            levels,
+            conflicting,
+            phase: 0.0,
+            pull: 0.3,
+            keep: levels,
+        },
+        settings,
+    )
+}
+
+/// A chain case in full (see [`chain`]).
+#[derive(Debug, Clone, Copy)]
+pub struct ChainSpec {
+    /// Joints.
+    pub n: usize,
+    /// Levels of the full hierarchy (>= 1).
+    pub levels: usize,
+    /// Lower levels pulled away from the tip's solution.
+    pub conflicting: bool,
+    /// Phase of the start and goal configurations \[rad\] (0 in the bench).
+    pub phase: f64,
+    /// How far conflicting intermediate targets are pulled sideways \[m\].
+    pub pull: f64,
+    /// Build only the first `keep` levels (<= `levels`) of the hierarchy, as
+    /// they are in the full one: the reference for strict priority.
+    pub keep: usize,
+}
+
+/// The case of `spec`.
+pub fn chain_with(spec: &ChainSpec, settings: HqpSettings) -> Case {
+    let &ChainSpec {
+        n,
+        levels,
+        conflicting,
+        phase,
+        pull,
+        keep,
+    } = spec;
+    assert!(levels >= 1 && keep >= 1 && keep <= levels);
     let model = Arc::new(chain_model(n));
-    let start: Vec<f64> = (0..n).map(|i| 0.3 * (0.9 * i as f64).sin()).collect();
+    let start: Vec<f64> = (0..n)
+        .map(|i| 0.3 * (0.9 * i as f64 + phase).sin())
+        .collect();
     let goal: Vec<f64> = (0..n)
         .map(|i| {
-            0.3 * (0.9 * i as f64).sin() + 0.4 * (0.5 * i as f64).cos() / (1.0 + i as f64 / 8.0)
+            0.3 * (0.9 * i as f64 + phase).sin()
+                + 0.4 * (0.5 * i as f64 + 2.0 * phase).cos() / (1.0 + i as f64 / 8.0)
         })
         .collect();
     let mut at_goal = KinematicState::new(model.clone());
@@ -208,11 +252,14 @@ pub fn chain(n: usize, levels: usize, conflicting: bool, settings: HqpSettings) 
     );
     let middle = levels.saturating_sub(2);
     for j in 0..middle {
+        if 1 + j >= keep {
+            break;
+        }
         let link = ((j + 1) * n) / (middle + 1);
         let frame = model.frame_id(&format!("l{link}")).expect("link");
         let mut target = at_goal.frame_pose(frame).unwrap().translation.vector;
         if conflicting {
-            target += Vector3::new(0.0, if j % 2 == 0 { 0.3 } else { -0.3 }, 0.0);
+            target += Vector3::new(0.0, if j % 2 == 0 { pull } else { -pull }, 0.0);
         }
         b.task(
             1 + j,
@@ -222,7 +269,7 @@ pub fn chain(n: usize, levels: usize, conflicting: bool, settings: HqpSettings) 
                 .unwrap(),
         );
     }
-    if levels >= 2 {
+    if levels >= 2 && keep == levels {
         let posture: Vec<f64> = if conflicting {
             vec![1.5; n]
         } else {

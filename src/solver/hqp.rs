@@ -142,6 +142,7 @@ impl Hqp {
                     relaxation_weight: settings.relaxation_weight,
                     active_tolerance: settings.active_tolerance,
                     feasibility_tolerance: settings.feasibility_tolerance(),
+                    verify: matches!(settings.backend, BackendKind::DenseActiveSet(_)),
                 },
             ),
             shortcut: Shortcut::new(n, max_rows, levels.len(), settings.feasibility_tolerance()),

@@ -35,8 +35,12 @@ pub(super) struct QpSettings {
     pub(super) relaxation_weight: f64,
     pub(super) active_tolerance: f64,
     /// The relative feasibility tolerance of the dense QP (the fallback's
-    /// check of its start point).
+    /// check of its start point and answers).
     pub(super) feasibility_tolerance: f64,
+    /// Check an optimum the backend reports against the QP's rows (the
+    /// dense backend, whose answers are exact to rounding; not the
+    /// interior-point and ADMM backends, exact only to their tolerances).
+    pub(super) verify: bool,
 }
 
 /// How the level's QP ended: the mode of the final solve, the backend's
@@ -364,10 +368,17 @@ impl LevelQp {
             xhi: &self.xhi[..nx],
         };
         let outcome = self.backend.solve(mode.slot(k), &qp, &mut self.x[..nx]);
-        if !matches!(
+        let solved = matches!(
             outcome.status,
-            QpStatus::Infeasible | QpStatus::NumericalError | QpStatus::IterationLimit
-        ) {
+            QpStatus::Optimal | QpStatus::ReducedAccuracy
+        );
+        // An exact backend's optimum must hold its rows: the dual method
+        // sets aside rows it finds dependent at a degenerate vertex, and a
+        // later step can take one of them far out.
+        if solved
+            && (!settings.verify
+                || FallbackQp::is_feasible(&qp, &self.x[..nx], settings.feasibility_tolerance))
+        {
             return outcome;
         }
         // The backend gave up: the fallback tries again on the equilibrated
@@ -509,6 +520,7 @@ mod tests {
         relaxation_weight: 1e6,
         active_tolerance: 1e-7,
         feasibility_tolerance: 1e-9,
+        verify: true,
     };
 
     /// The step of the level QP written out row by row.

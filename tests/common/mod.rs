@@ -20,6 +20,7 @@ pub fn vs050() -> Model {
     Model::from_urdf_file(VS050_URDF).expect("data/vs050.urdf loads")
 }
 
+#[allow(unused_imports)]
 pub use proptest_config::{PROPTEST_SEED, config, config_in};
 
 /// Configurations within the model's position limits (continuous joints in

@@ -1,0 +1,92 @@
+//! The cascade at whole-body scale: deep hierarchies (up to 8 levels) on
+//! chains of up to 60 DOF with hard position and velocity limits, targets
+//! compatible and conflicting, run in closed loop. No level fails (every
+//! level's problem is feasible by construction: the limits are boxes that
+//! contain zero velocity, and the task rows are soft), the hard limits
+//! hold, and strict priority holds: each level's residual equals the one it
+//! has when the levels below it are left out. The cases are those of
+//! `benches/whole_body.rs`.
+
+mod common;
+#[path = "../benches/support/whole_body.rs"]
+#[allow(dead_code)]
+mod whole_body;
+
+use hqp::solver::{HqpSettings, LevelStatus};
+use proptest::prelude::*;
+use whole_body::{ChainSpec, chain_with};
+
+fn check(spec: ChainSpec, ticks: usize) -> Result<(), TestCaseError> {
+    let settings = HqpSettings::default();
+    let mut full = chain_with(&spec, settings);
+    // The first `keep` levels alone, for keep = 1 .. levels - 1.
+    let mut truncated: Vec<_> = (1..spec.levels)
+        .map(|keep| chain_with(&ChainSpec { keep, ..spec }, settings))
+        .collect();
+    let mut q = full.q.clone();
+    for tick in 0..ticks {
+        let info = full.tick().to_vec();
+        for (k, level) in info.iter().enumerate() {
+            prop_assert!(
+                !matches!(level.status, LevelStatus::Failed(_) | LevelStatus::Skipped),
+                "tick {tick}, level {}: {:?}",
+                k + 1,
+                level.status
+            );
+        }
+        for (i, v) in full.qdot.iter().enumerate() {
+            prop_assert!(
+                v.abs() <= 2.0 * (1.0 + 1e-9),
+                "tick {tick}: qdot[{i}] = {v}"
+            );
+        }
+        for (i, x) in full.q.iter().enumerate() {
+            prop_assert!(x.abs() <= 2.0 + 1e-9, "tick {tick}: q[{i}] = {x}");
+        }
+        for (keep, case) in truncated.iter_mut().enumerate() {
+            case.q.copy_from_slice(&q);
+            let alone = case.tick();
+            let k = keep; // the lowest level of `case`
+            let (r_full, r_alone) = (info[k].residual, alone[k].residual);
+            prop_assert!(
+                (r_full - r_alone).abs() <= 1e-8 * (1.0 + r_alone),
+                "tick {tick}, level {}: residual {r_full} in the full stack, {r_alone} without the levels below",
+                k + 1
+            );
+        }
+        q.copy_from_slice(&full.q);
+    }
+    Ok(())
+}
+
+proptest! {
+    #![proptest_config(common::config(24))]
+
+    #[test]
+    fn deep_hierarchies_fail_no_level_hold_their_limits_and_keep_strict_priority(
+        n in 6usize..=60,
+        levels in 1usize..=8,
+        conflicting in any::<bool>(),
+        phase in -3.0f64..3.0,
+        pull in 0.05f64..0.6,
+        ticks in 5usize..25,
+    ) {
+        check(ChainSpec { n, levels, conflicting, phase, pull, keep: levels }, ticks)?;
+    }
+}
+
+/// The bench's hardest cases, a few ticks each.
+#[test]
+fn the_bench_chains_fail_no_level() {
+    for (n, levels, conflicting) in [(24, 8, true), (48, 4, true), (48, 8, true), (48, 8, false)] {
+        let spec = ChainSpec {
+            n,
+            levels,
+            conflicting,
+            phase: 0.0,
+            pull: 0.3,
+            keep: levels,
+        };
+        check(spec, 30).unwrap();
+    }
+}
