@@ -90,3 +90,4 @@ fn the_bench_chains_fail_no_level() {
         check(spec, 30).unwrap();
     }
 }
+
