@@ -37,6 +37,10 @@ const PIVOT_TOL: f64 = 4.0 * f64::EPSILON;
 /// that): it does not block, so the set's normals stay independent.
 const DEPENDENT: f64 = 1e-12;
 
+/// A step whose largest entry is at most this times `1 + ||x||_inf` is
+/// rounding: the iterate is at the working set's minimiser.
+const ZERO_STEP: f64 = 1e-13;
+
 /// One constraint of the working set: general row `i < m` or variable
 /// `i - m`, on its lower (`+1`) or upper (`-1`) side.
 #[derive(Debug, Clone, Copy)]
@@ -236,9 +240,14 @@ impl Work {
             // would cross.
             let p = &self.p[..n];
             let p_norm = p.iter().fold(0.0f64, |a, v| a.max(v.abs()));
+            let x_norm = x.iter().fold(0.0f64, |a, v| a.max(v.abs()));
             let mut alpha = 1.0;
             let mut blocking = None;
-            for i in 0..m + n {
+            // A full set (n independent normals) or a step at rounding level:
+            // the step is zero in exact arithmetic, so it moves nothing and
+            // blocks on nothing.
+            let moving = self.set.len() < n && p_norm > ZERO_STEP * (1.0 + x_norm);
+            for i in (0..m + n).filter(|_| moving) {
                 if self.skipped[i] || self.set.iter().any(|s| s.index == i) {
                     continue;
                 }
@@ -260,7 +269,9 @@ impl Work {
                     blocking = Some(Member { index: i, side });
                 }
             }
-            axpy(alpha, &self.p[..n], x);
+            if moving {
+                axpy(alpha, &self.p[..n], x);
+            }
             if let Some(member) = blocking {
                 if self.set.len() >= n {
                     return None;
