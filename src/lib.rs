@@ -113,6 +113,7 @@ pub mod bcap;
 pub mod constraints;
 mod error;
 pub mod geometry;
+pub mod io;
 pub mod model;
 pub mod prelude;
 pub mod solver;

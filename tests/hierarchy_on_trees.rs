@@ -138,6 +138,15 @@ proptest! {
                         "tick {tick}: q[{k}] = {} outside [{}, {}]", next[k], lower[i], upper[i]);
                 }
             }
+            // Mimic followers stay within their own limits too: they bound
+            // their leaders (issue 25).
+            for j in model.joints() {
+                if let Some(m) = j.mimic {
+                    let value = m.multiplier * next[j.q_range().start] + m.offset;
+                    prop_assert!(value >= j.lower - 1e-9 && value <= j.upper + 1e-9,
+                        "tick {tick}: follower {} at {value} outside [{}, {}]", j.name, j.lower, j.upper);
+                }
+            }
             std::mem::swap(&mut q, &mut next);
         }
     }

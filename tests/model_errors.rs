@@ -90,12 +90,27 @@ fn revolute_joint_without_limit_is_detected() {
     assert!(matches!(err(&xml), ModelError::MissingLimits { ref joint } if joint == "j2"));
 }
 
+/// Reversed limits load as the range they span, with a warning (urdfdom
+/// and Pinocchio load them; tests/bad_model_input.rs has the Pioneer case).
 #[test]
-fn inverted_limits_are_invalid() {
+fn inverted_limits_load_swapped_with_a_warning() {
     let xml = two_joint(
         r#"<joint name="j2" type="revolute"><parent link="a"/><child link="b"/><axis xyz="0 1 0"/><limit lower="1" upper="-1" velocity="1" effort="1"/></joint>"#,
     );
-    assert!(matches!(err(&xml), ModelError::InvalidLimits { .. }));
+    let model = hqp::model::Model::from_urdf_str(&xml).unwrap();
+    let j2 = model.joints().iter().find(|j| j.name == "j2").unwrap();
+    assert_eq!((j2.lower, j2.upper), (-1.0, 1.0));
+    assert!(
+        model
+            .warnings()
+            .contains(&hqp::model::ModelWarning::ReversedLimits {
+                joint: "j2".into(),
+                lower: -1.0,
+                upper: 1.0
+            }),
+        "{:?}",
+        model.warnings()
+    );
 }
 
 #[test]

@@ -4,7 +4,8 @@ use std::path::PathBuf;
 ///
 /// Load-time variants carry names and the valid alternatives; the variants a
 /// per-tick query can return ([`ModelError::WrongLength`],
-/// [`ModelError::NonFiniteJoint`], [`ModelError::InvalidFrameId`],
+/// [`ModelError::NonFiniteJoint`], [`ModelError::NonFiniteResult`],
+/// [`ModelError::InvalidFrameId`],
 /// [`ModelError::ForeignFrameId`],
 /// [`ModelError::OutputShape`]) do not allocate.
 #[derive(Debug, thiserror::Error)]
@@ -18,6 +19,25 @@ pub enum ModelError {
         /// The I/O error.
         #[source]
         source: std::io::Error,
+    },
+    /// The URDF path is not a regular file (a FIFO, a device such as
+    /// `/dev/zero`, a directory, a socket): refused before it is opened, so
+    /// loading never blocks.
+    #[error("URDF `{}` is a {kind}, not a regular file", path.display())]
+    NotAFile {
+        /// The path that was given.
+        path: PathBuf,
+        /// What it is ("FIFO", "character device", "directory", ...).
+        kind: &'static str,
+    },
+    /// A URDF file longer than the reader accepts; reading stopped at the
+    /// cap, whatever size the file claims.
+    #[error("URDF file `{}` is larger than the {max} bytes accepted", path.display())]
+    FileTooLarge {
+        /// The path that was given.
+        path: PathBuf,
+        /// The limit \[bytes\] ([`MAX_URDF_BYTES`](super::MAX_URDF_BYTES)).
+        max: usize,
     },
     /// The text is not well-formed XML.
     #[error("malformed URDF{}: {message}", line_suffix(*line))]
@@ -120,7 +140,9 @@ pub enum ModelError {
         /// Joint name.
         joint: String,
     },
-    /// A joint whose lower limit is above its upper limit.
+    /// A joint whose lower limit is above its upper limit. The URDF reader
+    /// no longer returns it: reversed limits load as the range they span
+    /// with [`ModelWarning::ReversedLimits`](super::ModelWarning::ReversedLimits).
     #[error("joint `{joint}` has lower limit {lower} above upper limit {upper}")]
     InvalidLimits {
         /// Joint name.
@@ -160,6 +182,16 @@ pub enum ModelError {
     NonFinite {
         /// Where it was found.
         context: String,
+    },
+    /// `integrate` or `difference` whose result does not fit in `f64` (a
+    /// step or a distance that overflows): finite input, and no finite
+    /// answer. Does not allocate.
+    #[error("{operation}: entry {index} of the result overflows f64")]
+    NonFiniteResult {
+        /// `"integrate"` or `"difference"`.
+        operation: &'static str,
+        /// Index of the first non-finite entry of the result.
+        index: usize,
     },
     /// A frame name that does not exist.
     #[error("no frame `{name}`; frames are: {available}")]

@@ -23,10 +23,17 @@ impl Model {
     /// velocity `v` for `dt` seconds (exactly, on the manifold: a free-flyer
     /// base follows the screw motion of its body twist).
     ///
+    /// Finite in, finite out: any finite rotation rate is integrated (the
+    /// rotation angle is formed without overflow, so 1e300 rad/s is just many
+    /// turns), and a step whose result does not fit in `f64` (a position
+    /// past 1.8e308 m) is an error, never `Ok` with a NaN or an infinity.
+    /// `out` is unspecified after an error.
+    ///
     /// # Errors
     /// [`ModelError::WrongLength`] for `q` or `out` not `nq` long or `v` not
     /// `nv` long, [`ModelError::NonFiniteJoint`], [`ModelError::NonFinite`]
-    /// for a non-finite `dt`, [`ModelError::NonUnitQuaternion`].
+    /// for a non-finite `dt`, [`ModelError::NonUnitQuaternion`],
+    /// [`ModelError::NonFiniteResult`] for a result that overflows.
     pub fn integrate(
         &self,
         q: &[f64],
@@ -53,7 +60,7 @@ impl Model {
                     let lin = Vector3::new(v[vs], v[vs + 1], v[vs + 2]) * dt;
                     let ang = Vector3::new(v[vs + 3], v[vs + 4], v[vs + 5]) * dt;
                     let p_out = p + r * (se3_v(&ang) * lin);
-                    let mut r_out = (r * UnitQuaternion::from_scaled_axis(ang)).into_inner();
+                    let mut r_out = (r * exp_so3(&ang)).into_inner();
                     // Stay in the input's hemisphere, so difference does not jump.
                     if r_out.coords.dot(&r.coords) < 0.0 {
                         r_out = -r_out;
@@ -75,15 +82,19 @@ impl Model {
                 }
             }
         }
-        Ok(())
+        check_finite_result("integrate", out)
     }
 
     /// Writes into `out` (`nv` entries) the velocity that moves `q0` to `q1`
     /// in unit time: `integrate(q0, difference(q0, q1), 1) = q1`.
     ///
+    /// Finite in, finite out: a difference that overflows `f64` (two
+    /// positions 1e308 m either side of the origin) is an error. `out` is
+    /// unspecified after an error.
+    ///
     /// # Errors
     /// [`ModelError::WrongLength`], [`ModelError::NonFiniteJoint`],
-    /// [`ModelError::NonUnitQuaternion`].
+    /// [`ModelError::NonUnitQuaternion`], [`ModelError::NonFiniteResult`].
     pub fn difference(&self, q0: &[f64], q1: &[f64], out: &mut [f64]) -> Result<(), ModelError> {
         self.check_q_shape(q0)?;
         self.check_q_shape(q1)?;
@@ -116,7 +127,16 @@ impl Model {
                 }
             }
         }
-        Ok(())
+        check_finite_result("difference", out)
+    }
+}
+
+/// Refuses a result with a non-finite entry (a step or a distance that
+/// overflows `f64`), without allocating.
+fn check_finite_result(operation: &'static str, out: &[f64]) -> Result<(), ModelError> {
+    match out.iter().position(|x| !x.is_finite()) {
+        None => Ok(()),
+        Some(index) => Err(ModelError::NonFiniteResult { operation, index }),
     }
 }
 
@@ -166,21 +186,50 @@ fn hat(w: &Vector3<f64>) -> Matrix3<f64> {
     Matrix3::new(0.0, -w.z, w.y, w.z, 0.0, -w.x, -w.y, w.x, 0.0)
 }
 
-/// SE(3)'s left Jacobian of SO(3): `V = I + (1 - cos t)/t^2 W + (t - sin t)/t^3 W^2`.
+/// The angle of the rotation vector `w` halved, and its unit axis (zero for
+/// `w = 0`), formed without overflow for any finite `w` (`|w|` itself
+/// overflows past about 1.3e154 per entry when squared).
+fn half_angle_axis(w: &Vector3<f64>) -> (f64, Vector3<f64>) {
+    let m = w.amax();
+    if m == 0.0 || !m.is_finite() {
+        return (0.5 * m, Vector3::zeros());
+    }
+    let s = w / m;
+    let n = s.norm(); // in [1, sqrt 3]
+    (0.5 * m * n, s / n)
+}
+
+/// `exp(w)` of SO(3), for any finite rotation vector (nalgebra's
+/// `from_scaled_axis` squares the angle, which overflows past ~1e154 rad).
+fn exp_so3(w: &Vector3<f64>) -> UnitQuaternion<f64> {
+    let (half, axis) = half_angle_axis(w);
+    if half < 0.5 * SMALL_ANGLE {
+        return UnitQuaternion::from_scaled_axis(*w);
+    }
+    let (s, c) = half.sin_cos();
+    UnitQuaternion::new_normalize(Quaternion::from_parts(c, axis * s))
+}
+
+/// SE(3)'s left Jacobian of SO(3): `V = I + (1 - cos t)/t^2 W + (t - sin t)/t^3 W^2`
+/// with `t = |w|`, `W = [w]x`; past the series range written with the unit
+/// axis `u` (`W = t [u]x`) and the half angle `h = t/2`, as
+/// `V = I + (sin^2 h / h) [u]x + (1 - sin h cos h / h) [u]x^2`, whose
+/// coefficients are bounded, so no finite `w` overflows.
 fn se3_v(w: &Vector3<f64>) -> Matrix3<f64> {
-    let t = w.norm();
-    let (b, c) = if t < SMALL_ANGLE {
+    let (half, axis) = half_angle_axis(w);
+    let t = 2.0 * half;
+    if t < SMALL_ANGLE {
         let t2 = t * t;
-        (
+        let (b, c) = (
             0.5 - t2 / 24.0 + t2 * t2 / 720.0,
             1.0 / 6.0 - t2 / 120.0 + t2 * t2 / 5040.0,
-        )
-    } else {
-        let half = (0.5 * t).sin();
-        (2.0 * half * half / (t * t), (t - t.sin()) / (t * t * t))
-    };
-    let wx = hat(w);
-    Matrix3::identity() + wx * b + wx * wx * c
+        );
+        let wx = hat(w);
+        return Matrix3::identity() + wx * b + wx * wx * c;
+    }
+    let (s, c) = half.sin_cos();
+    let ux = hat(&axis);
+    Matrix3::identity() + ux * (s * s / half) + ux * ux * (1.0 - s * c / half)
 }
 
 /// `V^-1 = I - W/2 + (1 - (t/2) cot(t/2))/t^2 W^2`.
@@ -240,6 +289,35 @@ mod tests {
                 "{t}"
             );
             assert!((a - t.sin() / t).abs() < 1e-15, "{t}");
+        }
+    }
+
+    /// Huge finite rotation vectors give finite, unit rotations and bounded
+    /// V (the squared norm would overflow), and agree with nalgebra where
+    /// it does not overflow.
+    #[test]
+    fn huge_rotation_vectors_stay_finite() {
+        for scale in [1.0, 1e10, 1e154, 1e200, 1e300, 1e308] {
+            let w = Vector3::new(0.6, -0.8, 0.0) * scale;
+            let r = exp_so3(&w);
+            assert!(r.coords.iter().all(|x| x.is_finite()), "{scale}");
+            assert!((r.coords.norm() - 1.0).abs() < 1e-12, "{scale}");
+            let v = se3_v(&w);
+            assert!(v.iter().all(|x| x.is_finite() && x.abs() <= 3.0), "{scale}");
+            if scale <= 1e10 {
+                let expected = UnitQuaternion::from_scaled_axis(w);
+                // The angle 1e10 rad itself carries ~1e-6 rad of rounding.
+                assert!(r.angle_to(&expected) < 1e-5, "{scale}");
+            }
+        }
+    }
+
+    #[test]
+    fn exp_agrees_with_nalgebra_for_ordinary_angles() {
+        for angle in [0.0, 1e-9, 4e-4, 6e-4, 0.01, 1.0, 3.0, 6.0, 30.0] {
+            let w = Vector3::new(0.48, 0.6, 0.64) * angle;
+            let expected = UnitQuaternion::from_scaled_axis(w);
+            assert!(exp_so3(&w).angle_to(&expected) < 1e-14, "{angle}");
         }
     }
 

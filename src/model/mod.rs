@@ -46,7 +46,7 @@ mod warning;
 pub use collision::{Collision, CollisionGeometry};
 pub use error::ModelError;
 pub use state::{JacobianFrame, KinematicState, RelativeAxes};
-pub use urdf::{MimicJoints, RootJoint, UrdfOptions};
+pub use urdf::{MAX_URDF_BYTES, MimicJoints, RootJoint, UrdfOptions};
 pub use warning::ModelWarning;
 
 use std::ops::Range;

@@ -2,7 +2,10 @@
 
 /// Something unusual that a model was loaded with, as urdfdom and Pinocchio
 /// load it. Read them with [`Model::warnings`](super::Model::warnings).
-#[derive(Debug, Clone, PartialEq, Eq)]
+///
+/// `Eq` holds although some variants carry `f64`: those numbers are joint
+/// limits, which the reader only accepts finite or infinite, never NaN.
+#[derive(Debug, Clone, PartialEq)]
 #[non_exhaustive]
 pub enum ModelWarning {
     /// A movable joint whose axis is zero (`<axis/>` without `xyz`, which
@@ -28,6 +31,39 @@ pub enum ModelWarning {
     ZeroRangeLimits {
         /// Joint name.
         joint: String,
+    },
+    /// A revolute or prismatic joint whose `lower` is above its `upper` (a
+    /// Pioneer base's pan joint, lower 2.775, upper -2.775). urdfdom 1.0 and
+    /// Pinocchio load the numbers as written, which is an empty range no
+    /// position limit can meet; this reader loads the range they span,
+    /// `[lower, upper]` below, which is the travel the two numbers describe.
+    ReversedLimits {
+        /// Joint name.
+        joint: String,
+        /// The lower limit as loaded (the file's `upper`) \[rad\] or \[m\].
+        lower: f64,
+        /// The upper limit as loaded (the file's `lower`) \[rad\] or \[m\].
+        upper: f64,
+    },
+    /// A mimic follower ([`MimicJoints::Follow`](super::MimicJoints::Follow))
+    /// whose position limits, folded through its multiplier and offset,
+    /// leave no value of its leader within the leader's own limits. The
+    /// leader keeps its own range and the follower's position limits are
+    /// dropped (nothing can keep both). Otherwise a follower's limits bound
+    /// its leader and raise no warning.
+    MimicLimitsConflict {
+        /// The follower.
+        follower: String,
+        /// Its (ultimate) leader.
+        leader: String,
+        /// The follower's lower limit as written \[rad\] or \[m\].
+        follower_lower: f64,
+        /// The follower's upper limit as written \[rad\] or \[m\].
+        follower_upper: f64,
+        /// The leader's lower limit, kept \[rad\] or \[m\].
+        leader_lower: f64,
+        /// The leader's upper limit, kept \[rad\] or \[m\].
+        leader_upper: f64,
     },
     /// A `quat_xyzw` attribute in a URDF older than version 1.1: ignored, as
     /// urdfdom does.
@@ -60,6 +96,8 @@ pub enum ModelWarning {
     },
 }
 
+impl Eq for ModelWarning {}
+
 impl std::fmt::Display for ModelWarning {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         match self {
@@ -91,6 +129,26 @@ impl std::fmt::Display for ModelWarning {
                     "line {line}: repeated {element} ignored (the first one is used)"
                 )
             }
+            Self::ReversedLimits {
+                joint,
+                lower,
+                upper,
+            } => write!(
+                f,
+                "joint `{joint}` has lower above upper: loaded as the range they span, [{lower}, {upper}]"
+            ),
+            Self::MimicLimitsConflict {
+                follower,
+                leader,
+                follower_lower,
+                follower_upper,
+                leader_lower,
+                leader_upper,
+            } => write!(
+                f,
+                "mimic joint `{follower}`'s limits [{follower_lower}, {follower_upper}] leave no value of \
+                 its leader `{leader}` in [{leader_lower}, {leader_upper}]: the follower's limits are dropped"
+            ),
             Self::MissingRobotName => write!(f, "the <robot> element has no name"),
         }
     }

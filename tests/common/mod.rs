@@ -475,7 +475,9 @@ pub fn random_configuration(model: &Model, rng: &mut Lcg) -> Vec<f64> {
                 q[s + 1] = rng.range(-1.0, 1.0);
                 q[s + 2] = rng.range(-std::f64::consts::PI, std::f64::consts::PI);
             }
-            _ => q[s] = rng.range(-1.4, 1.4),
+            // Inside the joint's limits (a leader's are narrowed by its
+            // mimic followers'), and within +-1.4 rad or m.
+            _ => q[s] = rng.range(j.lower.max(-1.4), j.upper.min(1.4)),
         }
     }
     q

@@ -1,8 +1,10 @@
 //! From the raw URDF to a [`Model`]: the tree, its order, the joints.
 //!
-//! Linear in the number of links and joints (one hash map of names, one
-//! explicit-stack traversal), so a 5000-link chain loads in milliseconds and
-//! no file can overflow the stack.
+//! Linear in the number of links and joints (hash maps of names, one
+//! explicit-stack traversal, no search of the frames per link), so a
+//! 100 000-link chain loads in well under a second in a release build
+//! (`tests/bad_model_input.rs` checks the growth) and no file can overflow
+//! the stack.
 
 use std::collections::HashMap;
 
@@ -294,12 +296,16 @@ pub(crate) fn build(raw: &RawRobot, options: &UrdfOptions) -> Result<Model, Mode
         None => single_leaf(&model),
     };
     check_poses(&model)?;
+    // Link frames by name, so the collision pass is linear (a search of the
+    // frames per link made loading quadratic past a few thousand links).
+    let mut link_frame: HashMap<&str, usize> = HashMap::with_capacity(model.frames.len());
+    for (i, f) in model.frames.iter().enumerate() {
+        if f.is_link {
+            link_frame.entry(f.name.as_str()).or_insert(i);
+        }
+    }
     for link in &raw.links {
-        let Some(frame) = model
-            .frames
-            .iter()
-            .position(|f| f.is_link && f.name == link.name)
-        else {
+        let Some(&frame) = link_frame.get(link.name.as_str()) else {
             continue; // a link the tree does not reach (reported elsewhere)
         };
         model
@@ -387,13 +393,20 @@ fn movable_joint(joint: &RawJoint, warnings: &mut Vec<ModelWarning>) -> Result<J
         }
         (_, Some(l)) => (l.lower, l.upper, l.velocity),
     };
-    if lower > upper {
-        return Err(ModelError::InvalidLimits {
+    // Reversed limits (a Pioneer base's pan joint: lower 2.775, upper
+    // -2.775): urdfdom 1.0 and Pinocchio load them as written, which leaves
+    // an empty range that no position limit can meet. The two numbers'
+    // span is the travel they describe: load that, and say so.
+    let (lower, upper) = if lower > upper {
+        warnings.push(ModelWarning::ReversedLimits {
             joint: joint.name.clone(),
-            lower,
-            upper,
+            lower: upper,
+            upper: lower,
         });
-    }
+        (upper, lower)
+    } else {
+        (lower, upper)
+    };
     if lower == upper {
         warnings.push(ModelWarning::ZeroRangeLimits {
             joint: joint.name.clone(),
@@ -477,31 +490,89 @@ fn resolve_mimics(
                 offset: m.multiplier * up.offset + m.offset,
             };
         }
-        let joint = &mut model.joints[i];
-        joint.mimic = Some(m);
-        joint.lower = f64::NEG_INFINITY;
-        joint.upper = f64::INFINITY;
-        joint.velocity = None;
+        model.joints[i].mimic = Some(m);
+        fold_follower_limits(model, i, m);
     }
     Ok(())
+}
+
+/// Folds follower `i`'s limits into its leader's: `lower_f <= m q_l + o <=
+/// upper_f` bounds `q_l` to `[(lower_f - o)/m, (upper_f - o)/m]` (ends
+/// swapped for `m < 0`), intersected with the leader's own range, and
+/// `|m| |v_l| <= v_f` bounds the leader's speed to `v_f / |m|`. So no
+/// follower is driven past its limits. When the intersection is empty the
+/// leader keeps its range, the follower's position limits are dropped and
+/// [`ModelWarning::MimicLimitsConflict`] says so.
+fn fold_follower_limits(model: &mut Model, i: usize, m: Mimic) {
+    let follower = &model.joints[i];
+    let (lf, uf, vf) = (follower.lower, follower.upper, follower.velocity);
+    let leader = &model.joints[m.leader];
+    let (ll, ul) = (leader.lower, leader.upper);
+    let (lo, hi) = if m.multiplier == 0.0 {
+        // A constant follower: any leader value, if the constant fits.
+        if lf <= m.offset && m.offset <= uf {
+            (f64::NEG_INFINITY, f64::INFINITY)
+        } else {
+            (f64::INFINITY, f64::NEG_INFINITY)
+        }
+    } else {
+        let (a, b) = (
+            (lf - m.offset) / m.multiplier,
+            (uf - m.offset) / m.multiplier,
+        );
+        (a.min(b), a.max(b))
+    };
+    let (new_lower, new_upper) = (ll.max(lo), ul.min(hi));
+    if new_lower <= new_upper {
+        let leader = &mut model.joints[m.leader];
+        leader.lower = new_lower;
+        leader.upper = new_upper;
+    } else {
+        model.warnings.push(ModelWarning::MimicLimitsConflict {
+            follower: model.joints[i].name.clone(),
+            leader: model.joints[m.leader].name.clone(),
+            follower_lower: lf,
+            follower_upper: uf,
+            leader_lower: ll,
+            leader_upper: ul,
+        });
+        let follower = &mut model.joints[i];
+        follower.lower = f64::NEG_INFINITY;
+        follower.upper = f64::INFINITY;
+    }
+    if let Some(vf) = vf
+        && m.multiplier != 0.0
+    {
+        let folded = vf / m.multiplier.abs();
+        let leader = &mut model.joints[m.leader];
+        leader.velocity = Some(leader.velocity.map_or(folded, |vl| vl.min(folded)));
+    }
 }
 
 /// `q` and `v` entries in joint order, and the warnings of followers
 /// dropped.
 fn assign_indices(model: &mut Model) {
     model.assign_indices();
-    // Followers' limits no longer constrain anything; drop the warnings
-    // they raised as independent joints.
-    let followers: Vec<&str> = model
+    // Followers are not degrees of freedom (their limits are folded into
+    // their leaders'); drop the warnings they raised as independent joints,
+    // and a leader's missing velocity once a follower gave it one.
+    let given: std::collections::HashSet<&str> = model
+        .joints
+        .iter()
+        .filter(|j| j.velocity.is_some())
+        .map(|j| j.name.as_str())
+        .collect();
+    let followers: std::collections::HashSet<&str> = model
         .joints
         .iter()
         .filter(|j| j.mimic.is_some())
         .map(|j| j.name.as_str())
         .collect();
     model.warnings.retain(|w| match w {
-        ModelWarning::VelocityLimitNotGiven { joint } | ModelWarning::ZeroRangeLimits { joint } => {
-            !followers.contains(&joint.as_str())
+        ModelWarning::VelocityLimitNotGiven { joint } => {
+            !followers.contains(joint.as_str()) && !given.contains(joint.as_str())
         }
+        ModelWarning::ZeroRangeLimits { joint } => !followers.contains(joint.as_str()),
         _ => true,
     });
 }

@@ -12,6 +12,9 @@ use std::path::Path;
 
 use super::{Model, ModelError};
 
+/// The largest URDF accepted, from a file or as text \[bytes\] (256 MiB).
+pub const MAX_URDF_BYTES: usize = xml::MAX_BYTES;
+
 /// The joint placed between the world and the URDF's root link.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
 #[non_exhaustive]
@@ -37,7 +40,13 @@ pub enum RootJoint {
 pub enum MimicJoints {
     /// A follower is not a degree of freedom: its value is
     /// `multiplier * q_leader + offset` and its Jacobian column is folded into
-    /// the leader's (Pinocchio's `mimic=True`). Its own limits are dropped.
+    /// the leader's (Pinocchio's `mimic=True`). Its limits are physical and
+    /// are kept: folded through the multiplier and offset they bound the
+    /// leader's position and velocity (as pyroki folds them; Pinocchio drops
+    /// them), so no follower is driven past its limits and
+    /// [`Model::check_configuration`] refuses a leader value that would put
+    /// a follower outside its own. A fold that leaves the leader no value is
+    /// [`ModelWarning::MimicLimitsConflict`](crate::model::ModelWarning::MimicLimitsConflict).
     #[default]
     Follow,
     /// Every follower is an independent joint (Pinocchio's default,
@@ -96,8 +105,15 @@ impl UrdfOptions {
 impl Model {
     /// Loads the whole kinematic tree of a URDF file on a fixed base.
     ///
+    /// The file is read through [`crate::io::read_to_string_bounded`]: at
+    /// most [`MAX_URDF_BYTES`] bytes whatever the file claims, and a FIFO or
+    /// a device (`/dev/zero`) is refused before it is opened, so loading
+    /// never blocks nor exhausts memory.
+    ///
     /// # Errors
-    /// [`ModelError::Io`] if the file cannot be read, then everything
+    /// [`ModelError::Io`] if the file cannot be read (or is not UTF-8),
+    /// [`ModelError::NotAFile`] for a FIFO, device or directory,
+    /// [`ModelError::FileTooLarge`] past [`MAX_URDF_BYTES`], then everything
     /// [`Model::from_urdf_str_with_options`] reports.
     pub fn from_urdf_file(path: impl AsRef<Path>) -> Result<Self, ModelError> {
         Self::from_urdf_file_with_options(path, &UrdfOptions::new())
@@ -114,18 +130,16 @@ impl Model {
         options: &UrdfOptions,
     ) -> Result<Self, ModelError> {
         let path = path.as_ref();
-        let io = |source| ModelError::Io {
-            path: path.to_owned(),
-            source,
-        };
-        let size = std::fs::metadata(path).map_err(io)?.len();
-        if size > xml::MAX_BYTES as u64 {
-            return Err(ModelError::TooLarge {
-                bytes: usize::try_from(size).unwrap_or(usize::MAX),
-                max: xml::MAX_BYTES,
-            });
-        }
-        let text = std::fs::read_to_string(path).map_err(io)?;
+        let text =
+            crate::io::read_to_string_bounded(path, xml::MAX_BYTES).map_err(|e| match e {
+                crate::io::ReadError::Io { path, source } => ModelError::Io { path, source },
+                crate::io::ReadError::NotAFile { path, kind } => {
+                    ModelError::NotAFile { path, kind }
+                }
+                crate::io::ReadError::TooLarge { path, max } => {
+                    ModelError::FileTooLarge { path, max }
+                }
+            })?;
         Self::from_urdf_str_with_options(&text, options)
     }
 
@@ -153,7 +167,7 @@ impl Model {
     /// * the tree: [`ModelError::EmptyRobot`], [`ModelError::DuplicateName`],
     ///   [`ModelError::UnknownLink`], [`ModelError::NotATree`],
     ///   [`ModelError::NoPath`];
-    /// * joints: [`ModelError::MissingLimits`], [`ModelError::InvalidLimits`],
+    /// * joints: [`ModelError::MissingLimits`],
     ///   [`ModelError::UnsupportedJoint`], [`ModelError::Mimic`],
     ///   [`ModelError::NonFinite`] (a pose that overflows).
     pub fn from_urdf_str_with_options(
