@@ -375,3 +375,55 @@ fn udp_request_above_503_bytes_is_refused_before_sending() {
     let err = link(client.service_start(&long).unwrap_err());
     assert!(matches!(err, LinkError::DatagramTooLong { max: 503, .. }));
 }
+
+/// Endless `S_EXECUTING` heartbeats keep a call alive up to
+/// `max_call_duration`; the error then says how long the call waited (the
+/// call limit), not the receive timeout each heartbeat restarted.
+#[test]
+fn endless_heartbeats_time_out_at_the_call_limit_and_say_so() {
+    let max_call = Duration::from_secs(1);
+    let (addr, server) = fake_tcp(|mut s| {
+        let mut buf = Vec::new();
+        let req = read_request(&mut s, &mut buf).unwrap();
+        let start = Instant::now();
+        // Heartbeats every 150 ms until the client gives up (bounded): the
+        // one at 900 ms moves the receive deadline to the call limit
+        // (1000 ms, before 900 + 200), and the next comes after it, so the
+        // call ends by the receive wait running into the call limit.
+        while start.elapsed() < Duration::from_secs(20) {
+            let beat = reply_bytes(req.serial, Hresult::S_EXECUTING, vec![]);
+            if s.write_all(&beat).is_err() {
+                break;
+            }
+            std::thread::sleep(Duration::from_millis(150));
+        }
+    });
+    let mut client = Client::connect_tcp(
+        addr,
+        ClientSettings {
+            receive_timeout: TIMEOUT,
+            max_call_duration: max_call,
+            ..ClientSettings::default()
+        },
+    )
+    .unwrap();
+    let started = Instant::now();
+    let err = link(client.service_stop().unwrap_err());
+    let waited = started.elapsed();
+    match err {
+        LinkError::Timeout {
+            op: Operation::Receive,
+            after,
+        } => {
+            assert!(
+                after >= max_call && after <= waited,
+                "reported {after:?}, waited {waited:?}, call limit {max_call:?}"
+            );
+            // Not the 200 ms receive timeout each heartbeat restarted.
+            assert!(!err.to_string().contains("200ms"), "{err}");
+        }
+        other => panic!("expected a receive timeout, got {other:?}"),
+    }
+    client.close();
+    server.join().unwrap();
+}

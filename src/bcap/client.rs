@@ -718,7 +718,8 @@ impl Client {
     fn await_udp(&mut self, serial: u16, reply: &mut Reply) -> Result<(), LinkError> {
         let mut timer = ReplyTimer::start(&self.settings, self.deadline)?;
         loop {
-            self.recv_udp_frame(timer.deadline, reply)?;
+            self.recv_udp_frame(timer.deadline, reply)
+                .map_err(|e| timer.explain(e))?;
             if self.classify(serial, reply)? {
                 if reply.hresult != Hresult::S_EXECUTING {
                     return Ok(());
@@ -812,10 +813,13 @@ impl ReplyTimer {
         })
     }
 
-    /// A timeout cut short by the hard deadline reports the time waited.
+    /// A timeout whose receive deadline was the call's own (the
+    /// heartbeat-extended call limit, or the caller's hard deadline)
+    /// reports the time the call waited, not the receive timeout: after
+    /// 180 s of `S_EXECUTING` heartbeats it says 180 s, not 3 s.
     fn explain(&self, e: LinkError) -> LinkError {
         match e {
-            LinkError::Timeout { op, .. } if self.hard.is_some_and(|h| self.deadline >= h) => {
+            LinkError::Timeout { op, .. } if self.deadline >= self.call_deadline => {
                 LinkError::Timeout {
                     op,
                     after: self.started.elapsed(),

@@ -649,6 +649,11 @@ impl Controller {
 
     // ---------------------------------------------------------- objects
 
+    /// True when a connection other than `conn` holds the arm (TakeArm).
+    fn held_by_other(&self, conn: ConnId) -> bool {
+        self.robot.arm.is_some_and(|owner| owner != conn)
+    }
+
     fn release_owner(&mut self, conn: ConnId) {
         if self.robot.arm == Some(conn) {
             self.robot.arm = None;
@@ -814,6 +819,10 @@ impl Controller {
         if self.open_variable(conn, args, 2)? != SERVO_ON_VARIABLE {
             return Err(Hresult::E_ACCESSDENIED); // read-only
         }
+        // `@SERVO_ON` is the motor: the arm's owner's, as `Motor` is.
+        if self.held_by_other(conn) {
+            return Err(Hresult::E_ACCESSDENIED);
+        }
         match args[1] {
             Variant::Bool(on) => self.set_motor(on, now, release_at),
             _ => Err(Hresult::E_INVALIDARG),
@@ -829,12 +838,16 @@ impl Controller {
     /// Controller_Execute: `ClearError`, `GetCurErrorInfo`,
     /// `GetErrorDescription`. All refused with `E_ACCESSDENIED` in slave
     /// mode (the ROS driver marks them "do not call in b-CAP slave"; the
-    /// code is this simulator's choice).
+    /// code is this simulator's choice) and from a connection that does not
+    /// hold the arm while another does.
     fn controller_execute(&mut self, conn: ConnId, args: &[Variant]) -> Result<Variant, Hresult> {
         expect_argc(args, 3)?;
         self.check_handle(conn, args, 0, true)?;
         let command = bstr(args, 1)?;
-        if self.robot.slave.is_some() {
+        // In slave mode (the ROS driver: "do not call in b-CAP slave"), and
+        // from a connection other than the arm's owner: ClearError would
+        // clear the owner's latched error.
+        if self.robot.slave.is_some() || self.held_by_other(conn) {
             return Err(Hresult::E_ACCESSDENIED);
         }
         match command {
@@ -872,6 +885,13 @@ impl Controller {
         let command = bstr(args, 1)?;
         let param = &args[2];
         let empty = Ok(Variant::Empty);
+        // One owner per arm (TakeArm): while another connection holds it,
+        // every command that would change the arm or its slave session is
+        // refused before it is looked at, and changes nothing. Reading the
+        // joints and the pose stays open to everyone.
+        if self.held_by_other(conn) && !matches!(command, "CurJnt" | "HighCurJntEx" | "CurPos") {
+            return Err(Hresult::E_ACCESSDENIED);
+        }
         match command {
             "slvMove" => self.slv_move(conn, param, now, release_at),
             "slvChangeMode" => self.change_mode(conn, param, now).and(empty),
@@ -1026,7 +1046,8 @@ impl Controller {
             Err(hr) if self.robot.slave.is_some() => {
                 // "returns to 0 on error". Controller errors (0x84xxxxxx:
                 // late command, step too large) are latched; a bad argument
-                // or a foreign caller only ends slave mode.
+                // only ends slave mode. (A caller that does not hold the arm
+                // never gets here: robot_execute refuses it first.)
                 self.robot.slave = None;
                 self.counters.slave_errors += 1;
                 if hr.code() & 0xFF00_0000 == 0x8400_0000 {

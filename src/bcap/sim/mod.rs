@@ -56,6 +56,15 @@
 //!   simulator: `E_INVALIDARG` for a bad pose (length, type, position
 //!   limit), `E_ACCESSDENIED` for slave mode without the arm, for a TakeArm
 //!   while another client holds it, and for Controller_Execute in slave mode.
+//! - One owner per arm, as an RC8 gives the arm to one TakeArm: while a
+//!   connection holds the arm, every Robot_Execute from another connection
+//!   that would change the arm or its session (`slvMove`, `slvChangeMode`,
+//!   `Motor`, `slvSendFormat`, `slvRecvFormat`, `TakeArm`, `GiveArm`), a
+//!   `@SERVO_ON` write and Controller_Execute are answered `E_ACCESSDENIED`
+//!   and change nothing: the owner's slave mode, motor, formats and latched
+//!   error stay as they were. Reading (`CurJnt`, `HighCurJntEx`, `CurPos`,
+//!   variables) stays open to all. The RC8's own code for a stranger's call
+//!   is not in the reference; `E_ACCESSDENIED` is this simulator's choice.
 //! - Malformed input: a TCP frame whose envelope (SOH, length, EOT) is sound
 //!   but whose body is not gets an `E_INVALIDPACKET` reply with its serial
 //!   and the connection goes on; a broken envelope closes the connection
