@@ -139,9 +139,10 @@ fn a_scaled_rotation_is_refused() {
 
 #[test]
 fn a_proper_rotation_within_the_tolerance_is_accepted() {
-    // A half turn about x (the trace is -1: the case from_matrix is worst
-    // at) and the identity off by 1e-7.
-    let half_turn = [[1.0, 0.0, 0.0], [0.0, -1.0, 0.0], [0.0, 0.0, -1.0]];
+    // A half turn about z (the trace is -1: the case from_matrix is worst
+    // at; about z, so the camera still looks at the targets, which the rig
+    // checks) and the identity off by 1e-7.
+    let half_turn = [[-1.0, 0.0, 0.0], [0.0, -1.0, 0.0], [0.0, 0.0, 1.0]];
     let t = set_up_with("/camera/T_flange_camera", transform(half_turn, 0.3)).unwrap();
     let pose = t.scenario.flange_from_camera().unwrap();
     assert!((pose.rotation.angle() - std::f64::consts::PI).abs() < 1e-12);
@@ -473,20 +474,28 @@ fn the_committed_bad_scenarios_are_refused() {
         // Not a field: the run is refused before its first tick.
         ("too_many_ticks.json", None),
         ("unknown_target.json", Some("targets")),
+        // Issue 25 (tests/bad_trial_scenarios.rs has their errors).
+        (
+            "camera_far_behind_flange.json",
+            Some("camera.T_flange_camera"),
+        ),
+        ("flange_is_base.json", Some("flange_frame")),
+        ("huge_endoscope.json", Some("endoscope.T_flange_tip")),
+        ("marker_behind_camera.json", Some("targets")),
+        ("marker_far_away.json", Some("markers")),
+        ("tiny_focal_length.json", Some("camera.fx")),
+        ("trocar_far_away.json", Some("trocar.p")),
+        ("zero_length_shaft.json", Some("endoscope.T_flange_tip")),
     ];
+    let mut expected_files: Vec<String> = expected.iter().map(|(f, _)| f.to_string()).collect();
+    expected_files.sort();
     let mut files: Vec<String> = std::fs::read_dir(&dir)
         .unwrap()
         .map(|e| e.unwrap().file_name().into_string().unwrap())
         .filter(|n| n.ends_with(".json"))
         .collect();
     files.sort();
-    assert_eq!(
-        files,
-        expected
-            .iter()
-            .map(|(f, _)| f.to_string())
-            .collect::<Vec<_>>()
-    );
+    assert_eq!(files, expected_files);
     for (file, field) in expected {
         let path = dir.join(file);
         let e = within_a_second(move || {

@@ -55,8 +55,10 @@ pub use rig::Rig;
 pub use run::{Formulation, Plant, PlantError, Trial, euler};
 pub use scenario::{
     CameraSpec, Control, DepthBounds, Endoscope, Formulations, GainSpec, Gains, MAX_DT_S,
-    MAX_DURATION_S, MAX_FOCAL_PX, MAX_IMAGE_SIZE_PX, MAX_INSERTION_M, MIN_DT_S, PaperSpec,
-    ROTATION_TOLERANCE, RobustLevel1, RobustLevel3, RobustSpec, Scenario, ScenarioError, Trocar,
+    MAX_DURATION_S, MAX_FOCAL_PX, MAX_IMAGE_SIZE_PX, MAX_INSERTION_M, MAX_SCENARIO_BYTES,
+    MAX_TOOL_OFFSET_M, MAX_WORKSPACE_M, MIN_DT_S, MIN_FOCAL_PX, MIN_IMAGE_SIZE_PX,
+    MIN_SHAFT_LENGTH_M, PaperSpec, ROTATION_TOLERANCE, RobustLevel1, RobustLevel3, RobustSpec,
+    Scenario, ScenarioError, Trocar,
 };
 
 use crate::model::ModelError;
@@ -69,9 +71,18 @@ pub const SCENARIO: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/data/paper_tria
 
 /// Most control ticks one run may take: a run of `duration / dt` ticks
 /// beyond this is refused before it starts ([`TrialError::TooManyTicks`]).
-/// The trace keeps about 330 bytes per tick, so the cap bounds it near
-/// 700 MB; an hour at the trial's 500 Hz (1.8 million ticks) fits.
+/// The trace keeps about 330 bytes per tick with the paper's 4 markers and
+/// at most about 430 with [`MAX_TRACED_MARKERS`], whatever the scenario
+/// holds, so the cap bounds it near 0.9 GB; an hour at the trial's 500 Hz
+/// (1.8 million ticks) fits.
 pub const MAX_TICKS: usize = 2_000_000;
+
+/// Most markers whose pixels the trace records per tick
+/// ([`Tick::marker_pixels`], [`Trial::marker_names`]): the first 8 in
+/// name order. A scenario may hold more markers (up to what
+/// [`MAX_SCENARIO_BYTES`] of JSON hold); they can be targets but are not
+/// traced.
+pub const MAX_TRACED_MARKERS: usize = 8;
 
 /// Errors of setting up or running a trial.
 ///

@@ -24,8 +24,10 @@ pub struct Tick {
     pub solve_us: f64,
     /// Shaft base and tip, base frame \[m\], for the shaft-path plot.
     pub shaft: [[f64; 3]; 2],
-    /// Pixels of every marker \[px\], in `Scenario::markers` order (`None`
-    /// when behind the camera).
+    /// Pixels of the traced markers \[px\], in
+    /// [`Trial::marker_names`](super::Trial::marker_names) order: the first
+    /// [`MAX_TRACED_MARKERS`](super::MAX_TRACED_MARKERS) of
+    /// `Scenario::markers` (`None` when behind the camera).
     pub marker_pixels: Vec<Option<[f64; 2]>>,
 }
 

@@ -3,10 +3,10 @@
 
 use std::sync::Arc;
 
-use nalgebra::Vector3;
+use nalgebra::{Point3, Vector3};
 
 use super::{Scenario, ScenarioError, TrialError};
-use crate::model::{FrameId, Model};
+use crate::model::{FrameId, KinematicState, Model};
 use crate::tasks::{FramePoint, PinholeCamera, Shaft};
 
 /// Joints of the trial's arm: the trace records `q` and `qdot` as
@@ -38,9 +38,9 @@ impl Rig {
     /// checks `q0` against the model: 6 joints, each inside its limits.
     ///
     /// # Errors
-    /// [`TrialError::Scenario`] naming the field (`urdf`, `flange_frame`,
-    /// `q0`, ...); [`TrialError::Task`] if the camera refuses its
-    /// intrinsics.
+    /// [`TrialError::Scenario`] naming the field (`urdf`, `flange_frame`
+    /// not moved by any joint, `q0`, `targets` behind the camera at `q0`,
+    /// ...); [`TrialError::Task`] if the camera refuses its intrinsics.
     pub fn new(scenario: &Scenario) -> Result<Self, TrialError> {
         scenario.validate()?;
         let model_error = |field| move |source| ScenarioError::Model { field, source };
@@ -49,6 +49,12 @@ impl Rig {
         let flange = model
             .frame_id(&scenario.flange_frame)
             .map_err(model_error("flange_frame"))?;
+        if !moved_by_a_joint(&model, flange) {
+            return Err(ScenarioError::FlangeNotMoved {
+                frame: scenario.flange_frame.clone(),
+            }
+            .into());
+        }
         let tip = model
             .attach_frame("endoscope_tip", flange, scenario.flange_from_tip()?)
             .map_err(model_error("endoscope.T_flange_tip"))?;
@@ -57,8 +63,10 @@ impl Rig {
             .map_err(model_error("camera.T_flange_camera"))?;
         let c = &scenario.camera;
         let camera = PinholeCamera::new(cam_frame, c.fx, c.fy, c.cx, c.cy, c.width, c.height)?;
+        let model = Arc::new(model);
+        check_targets_in_front(scenario, &model, &camera)?;
         Ok(Self {
-            model: Arc::new(model),
+            model,
             flange,
             tip,
             camera,
@@ -66,6 +74,45 @@ impl Rig {
             trocar: Vector3::from(scenario.trocar.p),
         })
     }
+}
+
+/// Whether some joint moves `frame` (a joint on its path to the base).
+fn moved_by_a_joint(model: &Model, frame: FrameId) -> bool {
+    let mut at = Some(frame);
+    // Each step goes one frame up, so this ends within frame_count steps.
+    for _ in 0..=model.frame_count() {
+        let Some(f) = at else { return false };
+        if matches!(model.frame_joint(f), Ok(Some(_))) {
+            return true;
+        }
+        at = model.frame_parent(f).ok().flatten();
+    }
+    false
+}
+
+/// Every target is in front of the camera at `q0` (depth > 0), so the image
+/// task can start on it.
+fn check_targets_in_front(
+    scenario: &Scenario,
+    model: &Arc<Model>,
+    camera: &PinholeCamera,
+) -> Result<(), TrialError> {
+    let mut state = KinematicState::new(model.clone());
+    state.update(&scenario.q0)?;
+    for (index, name) in scenario.targets.iter().enumerate() {
+        let p = scenario.marker(name)?;
+        let pose = state.frame_pose(camera.frame())?;
+        let depth_m = pose.inverse_transform_point(&Point3::from(p)).z;
+        if !(depth_m > 0.0) {
+            return Err(ScenarioError::TargetBehindCamera {
+                index,
+                name: name.clone(),
+                depth_m,
+            }
+            .into());
+        }
+    }
+    Ok(())
 }
 
 /// `q0` has one entry per joint of a 6-joint model, each inside its limits.

@@ -5,7 +5,9 @@ use std::time::Instant;
 
 use nalgebra::Vector3;
 
-use super::{MAX_DURATION_S, MAX_TICKS, Outcome, Rig, Scenario, Tick, TrialError};
+use super::{
+    MAX_DURATION_S, MAX_TICKS, MAX_TRACED_MARKERS, Outcome, Rig, Scenario, Tick, TrialError,
+};
 use crate::constraints::{InsertionDepthConstraint, JointPositionLimit, JointVelocityLimit};
 use crate::model::{KinematicState, Model};
 use crate::solver::{BackendKind, Hqp, HqpSettings, LevelStatus, TaskHandle};
@@ -114,7 +116,15 @@ impl Trial {
             .with_active_set_shortcut(shortcut);
         let (hqp, image) = hierarchy(&scenario, &rig, formulation, targets[0], settings)?;
         let velocity_limits = rig.model.velocity_limits();
-        let marker_names: Vec<String> = scenario.markers.keys().cloned().collect();
+        // The trace keeps the pixels of the first MAX_TRACED_MARKERS markers
+        // only: a scenario of 100 000 markers kept every one every tick
+        // and ran out of memory.
+        let marker_names: Vec<String> = scenario
+            .markers
+            .keys()
+            .take(MAX_TRACED_MARKERS)
+            .cloned()
+            .collect();
         let markers = marker_names
             .iter()
             .map(|n| scenario.marker(n))
@@ -132,7 +142,9 @@ impl Trial {
         })
     }
 
-    /// Marker names in trace order ([`Tick::marker_pixels`]).
+    /// Names of the markers the trace follows, in trace order
+    /// ([`Tick::marker_pixels`]): the first [`MAX_TRACED_MARKERS`] of
+    /// `Scenario::markers` (in name order).
     pub fn marker_names(&self) -> &[String] {
         &self.marker_names
     }

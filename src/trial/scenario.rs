@@ -22,6 +22,28 @@ pub const MAX_DURATION_S: f64 = 3600.0;
 pub const MAX_IMAGE_SIZE_PX: f64 = 1e5;
 /// Largest focal length accepted, `camera.fx` and `camera.fy` \[px\].
 pub const MAX_FOCAL_PX: f64 = 1e6;
+/// Smallest focal length accepted, `camera.fx` and `camera.fy` \[px\]: a
+/// focal length below one pixel maps the whole half space in front of the
+/// camera into about one pixel (5e-324 px was accepted).
+pub const MIN_FOCAL_PX: f64 = 1.0;
+/// Smallest image side accepted, `camera.width` and `camera.height` \[px\].
+pub const MIN_IMAGE_SIZE_PX: f64 = 1.0;
+/// Farthest the endoscope tip and the camera may sit from the flange, the
+/// translations of `endoscope.T_flange_tip` and `camera.T_flange_camera`
+/// \[m\] (surgical endoscopes are 0.3 to 0.5 m; a camera 1e6 m behind the
+/// flange was accepted).
+pub const MAX_TOOL_OFFSET_M: f64 = 2.0;
+/// Shortest shaft accepted, the distance from the flange origin to the tip
+/// (`endoscope.T_flange_tip`'s translation) \[m\]: the RCM task needs a
+/// shaft line, which a zero-length shaft does not define.
+pub const MIN_SHAFT_LENGTH_M: f64 = 0.01;
+/// Farthest a point of the scene may be from the robot's base, `trocar.p`
+/// and each of `markers` \[m\] (the VS050 reaches 0.5 m; a trocar at
+/// 1e300 m was accepted and hung the plots).
+pub const MAX_WORKSPACE_M: f64 = 10.0;
+/// Largest scenario file accepted by [`Scenario::load`] \[bytes\] (16 MiB;
+/// the paper's scenario is 9 kB, 100 000 markers about 3 MB).
+pub const MAX_SCENARIO_BYTES: usize = 16 << 20;
 /// Largest magnitude of an insertion-depth bound \[m\].
 pub const MAX_INSERTION_M: f64 = 10.0;
 
@@ -37,7 +59,8 @@ pub struct Scenario {
     /// The robot's URDF file; a relative path is relative to
     /// [`Scenario::base_dir`].
     pub urdf: String,
-    /// The model frame the endoscope is mounted on.
+    /// The model frame the endoscope is mounted on; it must be moved by at
+    /// least one joint (not the base, nor fixed to it).
     pub flange_frame: String,
     /// Control period and run length.
     pub control: Control,
@@ -47,9 +70,11 @@ pub struct Scenario {
     pub camera: CameraSpec,
     /// The trocar (remote centre of motion).
     pub trocar: Trocar,
-    /// Marker positions by name, base frame \[m\].
+    /// Marker positions by name, base frame \[m\], each within
+    /// [`MAX_WORKSPACE_M`] of the base.
     pub markers: BTreeMap<String, [f64; 3]>,
-    /// Names of the markers to visit, in order.
+    /// Names of the markers to visit, in order; each in front of the
+    /// camera at `q0` (checked by the [`Rig`](super::Rig)).
     pub targets: Vec<String>,
     /// A target is reached when its pixel lies closer than this to the
     /// principal point \[px\].
@@ -80,7 +105,9 @@ pub struct Control {
 #[derive(Debug, Clone, Deserialize)]
 pub struct Endoscope {
     /// `T_flange_tip`: the tip frame in the flange frame, a 4x4 homogeneous
-    /// transform, row major (translation \[m\] in the last column).
+    /// transform, row major (translation \[m\] in the last column: the
+    /// shaft, from the flange origin to the tip, in
+    /// `[MIN_SHAFT_LENGTH_M, MAX_TOOL_OFFSET_M]` long).
     #[serde(rename = "T_flange_tip")]
     pub flange_from_tip: [[f64; 4]; 4],
 }
@@ -88,13 +115,13 @@ pub struct Endoscope {
 /// `camera`: a pinhole camera on the flange.
 #[derive(Debug, Clone, Deserialize)]
 pub struct CameraSpec {
-    /// Image width, in `(0, MAX_IMAGE_SIZE_PX]` \[px\].
+    /// Image width, in `[MIN_IMAGE_SIZE_PX, MAX_IMAGE_SIZE_PX]` \[px\].
     pub width: f64,
-    /// Image height, in `(0, MAX_IMAGE_SIZE_PX]` \[px\].
+    /// Image height, in `[MIN_IMAGE_SIZE_PX, MAX_IMAGE_SIZE_PX]` \[px\].
     pub height: f64,
-    /// Horizontal focal length, in `(0, MAX_FOCAL_PX]` \[px\].
+    /// Horizontal focal length, in `[MIN_FOCAL_PX, MAX_FOCAL_PX]` \[px\].
     pub fx: f64,
-    /// Vertical focal length, in `(0, MAX_FOCAL_PX]` \[px\].
+    /// Vertical focal length, in `[MIN_FOCAL_PX, MAX_FOCAL_PX]` \[px\].
     pub fy: f64,
     /// Principal point, horizontal, in `[0, width]` \[px\].
     pub cx: f64,
@@ -102,7 +129,8 @@ pub struct CameraSpec {
     pub cy: f64,
     /// `T_flange_camera`: the optical frame (z = viewing direction, x =
     /// image right, y = image down) in the flange frame, a 4x4 homogeneous
-    /// transform, row major (translation \[m\] in the last column).
+    /// transform, row major (translation \[m\] in the last column, at most
+    /// [`MAX_TOOL_OFFSET_M`] long).
     #[serde(rename = "T_flange_camera")]
     pub flange_from_camera: [[f64; 4]; 4],
 }
@@ -110,7 +138,7 @@ pub struct CameraSpec {
 /// `trocar`: the incision point.
 #[derive(Debug, Clone, Deserialize)]
 pub struct Trocar {
-    /// Position, base frame \[m\].
+    /// Position, base frame \[m\], within [`MAX_WORKSPACE_M`] of the base.
     pub p: [f64; 3],
 }
 
@@ -196,6 +224,25 @@ pub enum ScenarioError {
         #[source]
         source: std::io::Error,
     },
+    /// The scenario path is not a regular file (a FIFO, a device such as
+    /// `/dev/zero`, a directory): refused before it is opened, so loading
+    /// never blocks.
+    #[error("scenario `{}` is a {kind}, not a regular file", path.display())]
+    NotAFile {
+        /// The path given.
+        path: PathBuf,
+        /// What it is ("FIFO", "character device", "directory", ...).
+        kind: &'static str,
+    },
+    /// A scenario file longer than [`MAX_SCENARIO_BYTES`]; reading stopped
+    /// at the cap, whatever size the file claims.
+    #[error("scenario `{}` is larger than the {max} bytes accepted", path.display())]
+    TooLarge {
+        /// The path given.
+        path: PathBuf,
+        /// The cap \[bytes\].
+        max: usize,
+    },
     /// The text is not JSON or not a scenario (a missing field, a wrong
     /// type, a number outside the range of `f64`).
     #[error("scenario{} line {line} column {column}: {message}", origin(path))]
@@ -241,6 +288,51 @@ pub enum ScenarioError {
     MarkerNotFinite {
         /// The marker.
         name: String,
+    },
+    /// A marker farther than [`MAX_WORKSPACE_M`] from the base.
+    #[error("`markers.{name}` is {distance_m:e} m from the base, more than {max_m} m")]
+    MarkerOutOfRange {
+        /// The marker.
+        name: String,
+        /// Its distance from the base \[m\].
+        distance_m: f64,
+        /// [`MAX_WORKSPACE_M`] \[m\].
+        max_m: f64,
+    },
+    /// A length outside its range: a point too far from the base, a tool
+    /// offset too long, a shaft too short.
+    #[error("`{field}`: {what} is {value_m:e} m, outside [{min_m}, {max_m}] m")]
+    Length {
+        /// The JSON field.
+        field: &'static str,
+        /// What the length is, e.g. "the distance from the base".
+        what: &'static str,
+        /// The length given \[m\].
+        value_m: f64,
+        /// Shortest accepted \[m\].
+        min_m: f64,
+        /// Longest accepted \[m\].
+        max_m: f64,
+    },
+    /// A target marker behind the camera (or in its plane) at `q0`: the
+    /// image task cannot start on it.
+    #[error(
+        "`targets[{index}]`: marker `{name}` is behind the camera at q0 (depth {depth_m:e} m, must be > 0)"
+    )]
+    TargetBehindCamera {
+        /// The entry of `targets`.
+        index: usize,
+        /// The marker.
+        name: String,
+        /// Its depth along the camera's viewing axis at `q0` \[m\].
+        depth_m: f64,
+    },
+    /// `flange_frame` is not moved by any joint (the base, or a frame fixed
+    /// to it): the endoscope could not move.
+    #[error("`flange_frame`: frame `{frame}` is not moved by any joint (the base or fixed to it)")]
+    FlangeNotMoved {
+        /// The frame named.
+        frame: String,
     },
     /// The rotation block of a 4x4 transform is not a proper rotation
     /// (zero, scaled, sheared or mirrored).
@@ -351,7 +443,10 @@ impl ScenarioError {
     /// read or parsed, whose message names the field where it can).
     pub fn field(&self) -> Option<&'static str> {
         match self {
-            ScenarioError::Read { .. } | ScenarioError::Json { .. } => None,
+            ScenarioError::Read { .. }
+            | ScenarioError::NotAFile { .. }
+            | ScenarioError::TooLarge { .. }
+            | ScenarioError::Json { .. } => None,
             ScenarioError::OutOfRange { field, .. }
             | ScenarioError::NotFinite { field, .. }
             | ScenarioError::NotARotation { field, .. }
@@ -360,10 +455,36 @@ impl ScenarioError {
             | ScenarioError::UnknownMarker { field, .. }
             | ScenarioError::WrongLength { field, .. }
             | ScenarioError::Model { field, .. } => Some(field),
-            ScenarioError::MarkerNotFinite { .. } => Some("markers"),
+            ScenarioError::Length { field, .. } => Some(field),
+            ScenarioError::MarkerNotFinite { .. } | ScenarioError::MarkerOutOfRange { .. } => {
+                Some("markers")
+            }
+            ScenarioError::TargetBehindCamera { .. } => Some("targets"),
+            ScenarioError::FlangeNotMoved { .. } => Some("flange_frame"),
             ScenarioError::OutsideJointLimits { .. } => Some("q0"),
             ScenarioError::JointCount { .. } => Some("urdf"),
         }
+    }
+}
+
+/// `min <= value <= max` \[m\], as [`ScenarioError::Length`]; false for NaN.
+fn check_length(
+    field: &'static str,
+    what: &'static str,
+    value_m: f64,
+    min_m: f64,
+    max_m: f64,
+) -> Result<(), ScenarioError> {
+    if value_m >= min_m && value_m <= max_m {
+        Ok(())
+    } else {
+        Err(ScenarioError::Length {
+            field,
+            what,
+            value_m,
+            min_m,
+            max_m,
+        })
     }
 }
 
@@ -429,17 +550,26 @@ fn isometry(field: &'static str, m: &[[f64; 4]; 4]) -> Result<Isometry3<f64>, Sc
 
 impl Scenario {
     /// Reads and validates a scenario file; a relative `urdf` resolves
-    /// against the file's folder.
+    /// against the file's folder. The file is read through
+    /// [`crate::io::read_to_string_bounded`]: at most [`MAX_SCENARIO_BYTES`],
+    /// and a FIFO or device is refused before it is opened.
     ///
     /// # Errors
-    /// [`ScenarioError::Read`], [`ScenarioError::Json`], or the first
+    /// [`ScenarioError::Read`], [`ScenarioError::NotAFile`],
+    /// [`ScenarioError::TooLarge`], [`ScenarioError::Json`], or the first
     /// invalid value ([`Scenario::validate`]).
     pub fn load(path: impl AsRef<Path>) -> Result<Self, ScenarioError> {
         let path = path.as_ref();
-        let text = std::fs::read_to_string(path).map_err(|source| ScenarioError::Read {
-            path: path.to_owned(),
-            source,
-        })?;
+        let text =
+            crate::io::read_to_string_bounded(path, MAX_SCENARIO_BYTES).map_err(|e| match e {
+                crate::io::ReadError::Io { path, source } => ScenarioError::Read { path, source },
+                crate::io::ReadError::NotAFile { path, kind } => {
+                    ScenarioError::NotAFile { path, kind }
+                }
+                crate::io::ReadError::TooLarge { path, max } => {
+                    ScenarioError::TooLarge { path, max }
+                }
+            })?;
         let dir = path.parent().unwrap_or(Path::new(""));
         Self::parse(&text, dir, Some(path))
     }
@@ -473,12 +603,14 @@ impl Scenario {
     ///   `[dt, MAX_DURATION_S]` \[s\];
     /// - `endoscope.T_flange_tip`, `camera.T_flange_camera`: finite, last
     ///   row `[0, 0, 0, 1]`, rotation block a proper rotation
-    ///   ([`ROTATION_TOLERANCE`]);
-    /// - `camera`: `width`, `height` in `(0, MAX_IMAGE_SIZE_PX]`, `fx`, `fy`
-    ///   in `(0, MAX_FOCAL_PX]`, `cx` in `[0, width]`, `cy` in
-    ///   `[0, height]` \[px\];
-    /// - `trocar.p`, `markers`, `q0`: finite; `targets`: not empty, each a
-    ///   marker;
+    ///   ([`ROTATION_TOLERANCE`]); the shaft (the tip's translation) in
+    ///   `[MIN_SHAFT_LENGTH_M, MAX_TOOL_OFFSET_M]`, the camera's translation
+    ///   at most [`MAX_TOOL_OFFSET_M`] \[m\];
+    /// - `camera`: `width`, `height` in `[MIN_IMAGE_SIZE_PX,
+    ///   MAX_IMAGE_SIZE_PX]`, `fx`, `fy` in `[MIN_FOCAL_PX, MAX_FOCAL_PX]`,
+    ///   `cx` in `[0, width]`, `cy` in `[0, height]` \[px\];
+    /// - `trocar.p`, `markers`: finite and within [`MAX_WORKSPACE_M`] of the
+    ///   base \[m\]; `q0`: finite; `targets`: not empty, each a marker;
     /// - `reach_threshold_px` in `(0, image diagonal]` \[px\];
     /// - `gains.rcm`, `gains.visual`, the posture gain in `[0, 1/dt]`
     ///   \[1/s\]; `formulations.paper.reg` in `[0, 1]`;
@@ -486,7 +618,8 @@ impl Scenario {
     ///   `[-MAX_INSERTION_M, MAX_INSERTION_M]`, `max_m` in
     ///   `(min_m, MAX_INSERTION_M]` \[m\].
     ///
-    /// `q0`'s length and joint limits need the model: the
+    /// `q0`'s length and joint limits, `flange_frame` (moved by a joint)
+    /// and the targets (in front of the camera at `q0`) need the model: the
     /// [`Rig`](super::Rig) checks them.
     ///
     /// # Errors
@@ -496,34 +629,77 @@ impl Scenario {
         check_range("control.dt", dt, (MIN_DT_S, CLOSED), MAX_DT_S, "s")?;
         let t_max = self.control.t_max;
         check_range("control.t_max", t_max, (dt, CLOSED), MAX_DURATION_S, "s")?;
-        self.flange_from_tip()?;
+        let tip = self.flange_from_tip()?;
+        check_length(
+            "endoscope.T_flange_tip",
+            "the shaft length (flange origin to tip)",
+            tip.translation.vector.norm(),
+            MIN_SHAFT_LENGTH_M,
+            MAX_TOOL_OFFSET_M,
+        )?;
         let c = &self.camera;
         check_range(
             "camera.width",
             c.width,
-            (0.0, OPEN),
+            (MIN_IMAGE_SIZE_PX, CLOSED),
             MAX_IMAGE_SIZE_PX,
             "px",
         )?;
         check_range(
             "camera.height",
             c.height,
-            (0.0, OPEN),
+            (MIN_IMAGE_SIZE_PX, CLOSED),
             MAX_IMAGE_SIZE_PX,
             "px",
         )?;
-        check_range("camera.fx", c.fx, (0.0, OPEN), MAX_FOCAL_PX, "px")?;
-        check_range("camera.fy", c.fy, (0.0, OPEN), MAX_FOCAL_PX, "px")?;
+        check_range(
+            "camera.fx",
+            c.fx,
+            (MIN_FOCAL_PX, CLOSED),
+            MAX_FOCAL_PX,
+            "px",
+        )?;
+        check_range(
+            "camera.fy",
+            c.fy,
+            (MIN_FOCAL_PX, CLOSED),
+            MAX_FOCAL_PX,
+            "px",
+        )?;
         check_range("camera.cx", c.cx, (0.0, CLOSED), c.width, "px")?;
         check_range("camera.cy", c.cy, (0.0, CLOSED), c.height, "px")?;
-        self.flange_from_camera()?;
+        let camera = self.flange_from_camera()?;
+        check_length(
+            "camera.T_flange_camera",
+            "the camera's distance from the flange origin",
+            camera.translation.vector.norm(),
+            0.0,
+            MAX_TOOL_OFFSET_M,
+        )?;
         check_finite("trocar.p", &self.trocar.p)?;
+        check_length(
+            "trocar.p",
+            "the distance from the base",
+            Vector3::from(self.trocar.p).norm(),
+            0.0,
+            MAX_WORKSPACE_M,
+        )?;
         if let Some((name, _)) = self
             .markers
             .iter()
             .find(|(_, p)| !p.iter().all(|v| v.is_finite()))
         {
             return Err(ScenarioError::MarkerNotFinite { name: name.clone() });
+        }
+        for (name, p) in &self.markers {
+            let distance_m = Vector3::from(*p).norm();
+            if !(distance_m <= MAX_WORKSPACE_M) {
+                return Err(ScenarioError::MarkerOutOfRange {
+                    name: name.clone(),
+                    distance_m,
+                    max_m: MAX_WORKSPACE_M,
+                });
+            }
         }
         if self.targets.is_empty() {
             return Err(ScenarioError::Empty { field: "targets" });
