@@ -199,37 +199,50 @@ fn half_angle_axis(w: &Vector3<f64>) -> (f64, Vector3<f64>) {
     (0.5 * m * n, s / n)
 }
 
+/// Past this rotation angle \[rad\] (per step: nothing physical comes
+/// close) `exp` and `V` are formed from the unit axis and the half angle,
+/// which do not overflow; below it, the classic forms (kept bit for bit, so
+/// ordinary runs are unchanged).
+const HUGE_ANGLE: f64 = 1e8;
+
 /// `exp(w)` of SO(3), for any finite rotation vector (nalgebra's
 /// `from_scaled_axis` squares the angle, which overflows past ~1e154 rad).
 fn exp_so3(w: &Vector3<f64>) -> UnitQuaternion<f64> {
-    let (half, axis) = half_angle_axis(w);
-    if half < 0.5 * SMALL_ANGLE {
+    let t = w.norm();
+    if t.is_finite() && t < HUGE_ANGLE {
         return UnitQuaternion::from_scaled_axis(*w);
     }
+    let (half, axis) = half_angle_axis(w);
     let (s, c) = half.sin_cos();
     UnitQuaternion::new_normalize(Quaternion::from_parts(c, axis * s))
 }
 
 /// SE(3)'s left Jacobian of SO(3): `V = I + (1 - cos t)/t^2 W + (t - sin t)/t^3 W^2`
-/// with `t = |w|`, `W = [w]x`; past the series range written with the unit
-/// axis `u` (`W = t [u]x`) and the half angle `h = t/2`, as
+/// with `t = |w|`, `W = [w]x`. Past [`HUGE_ANGLE`] (where `t^3` and `|w|`
+/// itself overflow) it is written with the unit axis `u` (`W = t [u]x`) and
+/// the half angle `h = t/2`, as
 /// `V = I + (sin^2 h / h) [u]x + (1 - sin h cos h / h) [u]x^2`, whose
 /// coefficients are bounded, so no finite `w` overflows.
 fn se3_v(w: &Vector3<f64>) -> Matrix3<f64> {
-    let (half, axis) = half_angle_axis(w);
-    let t = 2.0 * half;
-    if t < SMALL_ANGLE {
+    let t = w.norm();
+    if !(t.is_finite() && t < HUGE_ANGLE) {
+        let (half, axis) = half_angle_axis(w);
+        let (s, c) = half.sin_cos();
+        let ux = hat(&axis);
+        return Matrix3::identity() + ux * (s * s / half) + ux * ux * (1.0 - s * c / half);
+    }
+    let (b, c) = if t < SMALL_ANGLE {
         let t2 = t * t;
-        let (b, c) = (
+        (
             0.5 - t2 / 24.0 + t2 * t2 / 720.0,
             1.0 / 6.0 - t2 / 120.0 + t2 * t2 / 5040.0,
-        );
-        let wx = hat(w);
-        return Matrix3::identity() + wx * b + wx * wx * c;
-    }
-    let (s, c) = half.sin_cos();
-    let ux = hat(&axis);
-    Matrix3::identity() + ux * (s * s / half) + ux * ux * (1.0 - s * c / half)
+        )
+    } else {
+        let half = (0.5 * t).sin();
+        (2.0 * half * half / (t * t), (t - t.sin()) / (t * t * t))
+    };
+    let wx = hat(w);
+    Matrix3::identity() + wx * b + wx * wx * c
 }
 
 /// `V^-1 = I - W/2 + (1 - (t/2) cot(t/2))/t^2 W^2`.
@@ -297,7 +310,7 @@ mod tests {
     /// it does not overflow.
     #[test]
     fn huge_rotation_vectors_stay_finite() {
-        for scale in [1.0, 1e10, 1e154, 1e200, 1e300, 1e308] {
+        for scale in [1.0, 1e7, 1e10, 1e154, 1e200, 1e300, 1e308] {
             let w = Vector3::new(0.6, -0.8, 0.0) * scale;
             let r = exp_so3(&w);
             assert!(r.coords.iter().all(|x| x.is_finite()), "{scale}");
