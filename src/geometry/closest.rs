@@ -170,9 +170,25 @@ pub fn closest_between(p: &Piece, q: &Piece) -> Closest {
         t,
         a: pa,
         b: pb,
-        distance: (pa - pb).norm(),
+        distance: norm_no_overflow(&(pa - pb)),
         unique,
     }
+}
+
+/// `|v|` without overflow for any finite `v` (the squares of entries past
+/// 1.3e154 overflow, so two points 2e300 m apart measured `inf`). The plain
+/// norm when it is finite (bit for bit as before); otherwise scaled by the
+/// largest entry first. Infinite or NaN entries give that entry.
+pub(crate) fn norm_no_overflow(v: &Vector3<f64>) -> f64 {
+    let n = v.norm();
+    if n.is_finite() {
+        return n;
+    }
+    let m = v.amax();
+    if !m.is_finite() {
+        return m;
+    }
+    m * (v / m).norm()
 }
 
 /// `s` for parallel pieces: the middle of the overlap of `q` projected on

@@ -389,9 +389,13 @@ impl ShapePair {
     /// The separation at the configuration of `state` (remembers its
     /// normal for the touching case).
     ///
+    /// The distance is computed without overflow for any finite poses (two
+    /// points 2e300 m apart are 2e300 m apart, with a unit normal).
+    ///
     /// # Errors
     /// [`TaskError::Model`] for a frame of another model;
-    /// [`TaskError::Degenerate`] for a line whose two points coincide.
+    /// [`TaskError::Degenerate`] for a line whose two points coincide, or
+    /// for shapes whose distance does not fit in `f64` (past 1.8e308 m).
     pub fn separation(&mut self, state: &KinematicState) -> Result<Separation, TaskError> {
         let (first, second) = if self.swapped {
             (&self.b, &self.a)
@@ -430,6 +434,14 @@ impl ShapePair {
         } else {
             c.distance - first.radius() - second.radius()
         };
+        // Finite poses can still be farther apart than f64 holds (points at
+        // +-1e308 m): no distance and no normal then, rather than `inf` and
+        // a zero normal.
+        if !(distance.is_finite() && normal.iter().all(|v| v.is_finite())) {
+            return Err(TaskError::Degenerate {
+                reason: "the shapes are farther apart than f64 can express (the distance overflows)",
+            });
+        }
         let sep = if self.swapped {
             Separation {
                 distance,
