@@ -103,7 +103,7 @@ fn check_targets_in_front(
         let p = scenario.marker(name)?;
         let pose = state.frame_pose(camera.frame())?;
         let depth_m = pose.inverse_transform_point(&Point3::from(p)).z;
-        if !(depth_m > 0.0) {
+        if depth_m.is_nan() || depth_m <= 0.0 {
             return Err(ScenarioError::TargetBehindCamera {
                 index,
                 name: name.clone(),

@@ -467,6 +467,17 @@ impl ScenarioError {
     }
 }
 
+/// `|p|` \[m\] without overflow for finite entries (so the message of a
+/// point 1e300 m away says 1e300, not `inf`).
+fn length(p: &[f64; 3]) -> f64 {
+    let v = Vector3::from(*p);
+    let m = v.amax();
+    if m == 0.0 || !m.is_finite() {
+        return m;
+    }
+    m * (v / m).norm()
+}
+
 /// `min <= value <= max` \[m\], as [`ScenarioError::Length`]; false for NaN.
 fn check_length(
     field: &'static str,
@@ -680,7 +691,7 @@ impl Scenario {
         check_length(
             "trocar.p",
             "the distance from the base",
-            Vector3::from(self.trocar.p).norm(),
+            length(&self.trocar.p),
             0.0,
             MAX_WORKSPACE_M,
         )?;
@@ -692,8 +703,8 @@ impl Scenario {
             return Err(ScenarioError::MarkerNotFinite { name: name.clone() });
         }
         for (name, p) in &self.markers {
-            let distance_m = Vector3::from(*p).norm();
-            if !(distance_m <= MAX_WORKSPACE_M) {
+            let distance_m = length(p);
+            if distance_m.is_nan() || distance_m > MAX_WORKSPACE_M {
                 return Err(ScenarioError::MarkerOutOfRange {
                     name: name.clone(),
                     distance_m,
