@@ -64,6 +64,23 @@ fn chain_urdf(n: usize) -> String {
     xml + "</robot>"
 }
 
+/// A serial chain of `n` revolute links, each with a collision sphere.
+fn chain_with_collisions_urdf(n: usize) -> String {
+    let mut xml = String::from("<robot name=\"chain\"><link name=\"l0\"/>\n");
+    for i in 1..=n {
+        writeln!(
+            xml,
+            "<link name=\"l{i}\"><collision><geometry><sphere radius=\"0.01\"/></geometry></collision></link>\
+             <joint name=\"j{i}\" type=\"revolute\"><parent link=\"l{}\"/><child link=\"l{i}\"/>\
+             <origin xyz=\"0 0 0.01\" rpy=\"0 0.01 0\"/><axis xyz=\"0 0 1\"/>\
+             <limit lower=\"-1\" upper=\"1\" velocity=\"1\" effort=\"1\"/></joint>",
+            i - 1
+        )
+        .expect("write to a String");
+    }
+    xml + "</robot>"
+}
+
 fn kinematics(c: &mut Criterion) {
     let model = Arc::new(
         Model::from_urdf_file(concat!(env!("CARGO_MANIFEST_DIR"), "/data/vs050.urdf"))
@@ -111,11 +128,21 @@ fn kinematics(c: &mut Criterion) {
 
     let mut group = c.benchmark_group("urdf_load");
     group.sample_size(10);
-    for n in [500, 1000, 5000] {
+    for n in [500, 1000, 5000, 10_000, 100_000] {
         let xml = chain_urdf(n);
         group.bench_with_input(BenchmarkId::new("chain", n), &xml, |b, xml| {
             b.iter(|| Model::from_urdf_str(black_box(xml)).expect("chain loads"))
         });
+    }
+    // Every link with a collision sphere: the collision pass used to search
+    // the frames per link (quadratic; issue 25).
+    for n in [10_000, 100_000] {
+        let xml = chain_with_collisions_urdf(n);
+        group.bench_with_input(
+            BenchmarkId::new("chain_with_collisions", n),
+            &xml,
+            |b, xml| b.iter(|| Model::from_urdf_str(black_box(xml)).expect("chain loads")),
+        );
     }
     group.finish();
 }

@@ -18,6 +18,10 @@
 //! The pose is the 4x4 homogeneous transform of the frame in the base frame;
 //! the Jacobian is 6 x nv, of the frame origin in base-aligned axes, linear
 //! rows first. Output to a closed pipe (`| head`) ends the program quietly.
+//!
+//! Exit codes: 0 done, 2 bad input (a bad command line; a URDF that cannot
+//! be read, is not a regular file (a FIFO, `/dev/zero`), is too large or is
+//! refused; an unknown frame; a bad configuration), 1 anything else.
 
 use std::fmt::Write as _;
 use std::io::Write as _;
@@ -257,6 +261,18 @@ fn main() -> ExitCode {
             }
             Ok(()) => ExitCode::SUCCESS,
         },
+        // Bad input (a file that cannot be read, is not a regular file, is
+        // too large or is not a URDF; an unknown frame; a bad `--q`): 2.
+        Err(e) if e.is::<hqp::model::ModelError>() => {
+            let mut message = format!("error: {e}");
+            let mut source = e.source();
+            while let Some(s) = source {
+                message.push_str(&format!(": {s}"));
+                source = s.source();
+            }
+            eprintln!("{message}");
+            ExitCode::from(2)
+        }
         Err(e) => {
             eprintln!("error: {e}");
             ExitCode::FAILURE
