@@ -449,3 +449,63 @@ fn independent_mimic_joints_fold_nothing() {
         (-1.0, 1.0, Some(1.0))
     );
 }
+
+/// The case in closed loop: a task pulls the finger 10 m away under
+/// hard position and velocity limits built from the model. The follower
+/// stays within its +-0.01 m and its 0.05 m/s (it used to reach 10 m at 10
+/// times its velocity limit while every level said `Optimal`).
+#[test]
+fn a_follower_pulled_10_m_away_stays_within_its_limits() {
+    use hqp::constraints::{JointPositionLimit, JointVelocityLimit};
+    use hqp::model::KinematicState;
+    use hqp::solver::{Hqp, HqpSettings};
+    use hqp::tasks::FramePositionTask;
+    use std::sync::Arc;
+
+    const DT: f64 = 0.01;
+    // A finger whose own limits are tight: f = 1.0 * lead, lead +-1 rad
+    // and 1 rad/s, f +-0.01 m and 0.05 m/s.
+    let model = Arc::new(Model::from_urdf_str(&gripper(1.0, 0.0, (-0.01, 0.01))).unwrap());
+    let tip = model.frame_id("b").unwrap();
+    let mut state = KinematicState::new(model.clone());
+    let target = state.frame_pose(tip).unwrap().translation.vector
+        + hqp::nalgebra::Vector3::new(10.0, 0.0, 0.0);
+    let mut b = Hqp::builder(&model);
+    b.task(
+        0,
+        FramePositionTask::new(tip, target)
+            .unwrap()
+            .with_gain(5.0)
+            .unwrap(),
+    );
+    b.constraint(0, JointVelocityLimit::from_model(&model).unwrap());
+    b.constraint(0, JointPositionLimit::from_model(&model));
+    let mut hqp = b.build(HqpSettings::default()).unwrap();
+    let f = joint(&model, "f").clone();
+    let m = f.mimic.unwrap();
+    let (mut q, mut next, mut v) = (vec![0.0], vec![0.0], vec![0.0]);
+    for tick in 0..300 {
+        state.update(&q).unwrap();
+        hqp.solve(&state, DT, &mut v).unwrap();
+        model.integrate(&q, &v, DT, &mut next).unwrap();
+        let value = m.multiplier * next[0] + m.offset;
+        let speed = (m.multiplier * v[0]).abs();
+        assert!(
+            value >= f.lower - 1e-9 && value <= f.upper + 1e-9,
+            "tick {tick}: finger at {value} m, limits [{}, {}]",
+            f.lower,
+            f.upper
+        );
+        assert!(
+            speed <= 0.05 * (1.0 + 1e-9),
+            "tick {tick}: finger at {speed} m/s"
+        );
+        std::mem::swap(&mut q, &mut next);
+    }
+    // It got there: pinned at its limit, not stuck at the start.
+    assert!(
+        (m.multiplier * q[0] + m.offset - 0.01).abs() < 1e-6
+            || (m.multiplier * q[0] + m.offset + 0.01).abs() < 1e-6,
+        "q = {q:?}"
+    );
+}
