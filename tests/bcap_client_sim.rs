@@ -403,6 +403,18 @@ fn serves_tcp_clients_in_turn_and_cleans_up_after_each() {
             .unwrap();
         // Dropped while holding the arm.
     }
+    // The simulator frees the arm when it has seen the connection close (its
+    // connection thread may run later under load): wait for that, bounded,
+    // since a client that does not hold the arm is refused robot calls.
+    let start = Instant::now();
+    while sim.status().tcp_connections_closed < 1 {
+        assert!(
+            start.elapsed() < Duration::from_secs(10),
+            "the first connection never closed"
+        );
+        std::thread::yield_now();
+    }
+    assert!(!sim.status().arm_taken);
     let mut second = connect(&sim, Transport::Tcp, ClientSettings::default());
     let (_, robot) = open_robot(&mut second);
     let mut session =
