@@ -107,12 +107,15 @@ pub struct Joint {
     /// free-flyer and planar joints.
     pub axis: Vector3<f64>,
     /// Lower position limit \[rad\] or \[m\]; `-inf` where there is none
-    /// (continuous, free-flyer, planar).
+    /// (continuous, free-flyer, planar). A mimic follower keeps its own
+    /// (they bound its leader's, which are folded from them); a leader's
+    /// are its own intersected with its followers' folded ones.
     pub lower: f64,
     /// Upper position limit \[rad\] or \[m\]; `+inf` where there is none.
     pub upper: f64,
     /// Velocity limit (absolute value) \[rad/s\] or \[m/s\]; `None` when the
-    /// URDF gives none (or 0) and for free-flyer and planar joints.
+    /// URDF gives none (or 0) and for free-flyer and planar joints. A
+    /// leader's is at most each follower's divided by `|multiplier|`.
     pub velocity: Option<f64>,
     /// `Some` for a mimic follower (no entries of its own in `q` and `v`).
     pub mimic: Option<Mimic>,
