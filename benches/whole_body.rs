@@ -2,7 +2,7 @@
 //! (`whole_body/humanoid_g1`), serial chains of 24, 48 and 96 DOF with 1, 2,
 //! 4 and 8 levels, targets compatible and conflicting
 //! (`whole_body/chain_<n>dof_<levels>_levels_<kind>`), the UR5 five-pose
-//! reach and the paper trial's tick. Every iteration is the next tick of a
+//! reach and the paper trial's tick in both formulations. Every iteration is the next tick of a
 //! closed loop at 500 Hz (kinematics update, hierarchy solve, integration);
 //! the loop restarts from its first configuration every 500 ticks, so the
 //! measurement covers the motion, not only the converged state. The cases
@@ -14,6 +14,7 @@
 //! and prints the difference over 500.
 
 #[path = "support/whole_body.rs"]
+#[allow(dead_code)] // `Case::name` and the spec types serve the tests
 mod whole_body;
 
 use std::hint::black_box;
@@ -49,7 +50,9 @@ fn case_with_stats(
         "humanoid_g1" => whole_body::humanoid(settings),
         "ur5_reach" => whole_body::ur5(settings),
         #[cfg(feature = "trial")]
-        "paper_trial" => return Some(trial_ticks()),
+        "trial_paper" => return Some(trial_ticks(hqp::trial::Formulation::Paper)),
+        #[cfg(feature = "trial")]
+        "trial_robust" => return Some(trial_ticks(hqp::trial::Formulation::Robust)),
         _ => whole_body::chain_cases()
             .into_iter()
             .map(|(n, levels, conflicting)| (n, levels, conflicting))
@@ -95,7 +98,8 @@ fn chain_name(n: usize, levels: usize, conflicting: bool) -> String {
 fn names() -> Vec<String> {
     let mut names = vec!["humanoid_g1".to_owned(), "ur5_reach".to_owned()];
     if cfg!(feature = "trial") {
-        names.push("paper_trial".to_owned());
+        names.push("trial_paper".to_owned());
+        names.push("trial_robust".to_owned());
     }
     names.extend(
         whole_body::chain_cases()
@@ -105,16 +109,15 @@ fn names() -> Vec<String> {
     names
 }
 
-/// The paper trial's full tick (kinematics update + the robust
-/// formulation's three levels), replaying the states of a reference run in
-/// order, as `hqp/trial` does.
+/// The paper trial's full tick (kinematics update + every level of the
+/// formulation: `paper`, the seed paper's two levels, or `robust`, three),
+/// replaying the states of a reference run in order, as `hqp/trial` does.
 #[cfg(feature = "trial")]
-fn trial_ticks() -> Box<dyn FnMut()> {
+fn trial_ticks(formulation: hqp::trial::Formulation) -> Box<dyn FnMut()> {
     use hqp::model::KinematicState;
     use hqp::solver::BackendKind;
     use hqp::trial;
     let scenario = trial::Scenario::load(trial::SCENARIO).expect("scenario");
-    let formulation = trial::Formulation::Robust;
     let mut reference =
         trial::Trial::new(scenario.clone(), formulation, BackendKind::default()).expect("trial");
     let outcome = reference.run(None, &mut trial::euler).expect("trial run");

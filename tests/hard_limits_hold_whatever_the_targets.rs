@@ -25,11 +25,20 @@ fn tol(b: f64) -> f64 {
     1e-9 * (1.0 + b.abs())
 }
 
+/// The documented tolerance of a hard row with bound `b` after `levels`
+/// levels of a `dof`-joint hierarchy
+/// (`HqpSettings::hard_row_tolerance_at`, which grows with `dof` and the
+/// levels; [`tol`] is its value for a 6-DOF arm's first level).
+fn tol_at(dof: usize, levels: usize, b: f64) -> f64 {
+    HqpSettings::default().hard_row_tolerance_at(dof, levels - 1) * (1.0 + b.abs())
+}
+
 /// How far past a position limit one step may end, from a joint at `q`:
 /// the hard-row tolerance of its velocity bound `(limit - q) / dt`, times
-/// `dt` (an interior-point backend meets its rows only to that tolerance).
-fn position_tol(limit: f64, q: f64, dt: f64) -> f64 {
-    tol((limit - q) / dt) * dt + 1e-15
+/// `dt` (an interior-point backend meets its rows only to that tolerance),
+/// for a `dof`-joint hierarchy of `levels` levels.
+fn position_tol(dof: usize, levels: usize, limit: f64, q: f64, dt: f64) -> f64 {
+    tol_at(dof, levels, (limit - q) / dt) * dt + 1e-15
 }
 
 fn backend(clarabel: bool, shortcut: bool) -> HqpSettings {
@@ -299,7 +308,7 @@ proptest! {
         let mut qdot = vec![0.0; n];
         let info = hqp.solve(&state, dt, &mut qdot).unwrap();
         for (i, (v, m)) in qdot.iter().zip(&v_max).enumerate() {
-            prop_assert!(v.is_finite() && v.abs() <= m + tol(*m), "joint {}: {} against {}; {:?}", i, v, m, info);
+            prop_assert!(v.is_finite() && v.abs() <= m + tol_at(n, levels, *m), "joint {}: {} against {}; {:?}", i, v, m, info);
         }
         // The general hard row holds when the status of its level says so
         // (not relaxed, not failed).
@@ -317,16 +326,16 @@ proptest! {
             let next = q[i] + qdot[i] * dt;
             if q[i] > upper[i] {
                 prop_assert!(qdot[i] <= 0.0, "joint {i} above its limit moves on: {}", qdot[i]);
-                prop_assert!(next <= upper[i] + position_tol(upper[i], q[i], dt) || (qdot[i] + v_max[i]).abs() <= tol(v_max[i]),
+                prop_assert!(next <= upper[i] + position_tol(n, levels, upper[i], q[i], dt) || (qdot[i] + v_max[i]).abs() <= tol_at(n, levels, v_max[i]),
                     "joint {i} above its limit moves back at {} < v_max", qdot[i]);
             } else if q[i] < lower[i] {
                 prop_assert!(qdot[i] >= 0.0, "joint {i} below its limit moves on: {}", qdot[i]);
-                prop_assert!(next >= lower[i] - position_tol(lower[i], q[i], dt) || (qdot[i] - v_max[i]).abs() <= tol(v_max[i]),
+                prop_assert!(next >= lower[i] - position_tol(n, levels, lower[i], q[i], dt) || (qdot[i] - v_max[i]).abs() <= tol_at(n, levels, v_max[i]),
                     "joint {i} below its limit moves back at {} < v_max", qdot[i]);
             } else {
                 prop_assert!(
-                    next <= upper[i] + position_tol(upper[i], q[i], dt)
-                        && next >= lower[i] - position_tol(lower[i], q[i], dt),
+                    next <= upper[i] + position_tol(n, levels, upper[i], q[i], dt)
+                        && next >= lower[i] - position_tol(n, levels, lower[i], q[i], dt),
                     "joint {i} leaves its limits: {} + {} dt", q[i], qdot[i]);
             }
         }
@@ -381,8 +390,8 @@ proptest! {
                 q[i] += qdot[i] * dt;
                 if was_inside[i] {
                     prop_assert!(
-                        q[i] <= upper[i] + position_tol(upper[i], before, dt)
-                            && q[i] >= lower[i] - position_tol(lower[i], before, dt),
+                        q[i] <= upper[i] + position_tol(n, 2, upper[i], before, dt)
+                            && q[i] >= lower[i] - position_tol(n, 2, lower[i], before, dt),
                         "tick {tick}: joint {i} at {} crosses [{}, {}]", q[i], lower[i], upper[i]);
                 }
             }

@@ -34,11 +34,10 @@ fn check(spec: ChainSpec, ticks: usize) -> Result<(), TestCaseError> {
                 level.status
             );
         }
+        // The documented guarantee of a hard row after the deepest level.
+        let tol = settings.hard_row_tolerance_at(spec.n, spec.levels - 1) * 3.0;
         for (i, v) in full.qdot.iter().enumerate() {
-            prop_assert!(
-                v.abs() <= 2.0 * (1.0 + 1e-9),
-                "tick {tick}: qdot[{i}] = {v}"
-            );
+            prop_assert!(v.abs() <= 2.0 + tol, "tick {tick}: qdot[{i}] = {v}");
         }
         for (i, x) in full.q.iter().enumerate() {
             prop_assert!(x.abs() <= 2.0 + 1e-9, "tick {tick}: q[{i}] = {x}");

@@ -97,25 +97,18 @@ impl FallbackQp {
         }
     }
 
-    /// Whether `x` satisfies every row and box of `qp` to `tol` (relative to
-    /// the bound and the row's norm times `||x||`).
+    /// Whether `x` satisfies every row and box of `qp` to `tol * (1 + |b|)`
+    /// for the bound `b` it is checked against: as strict as the
+    /// hierarchy's hard-row check of a joint bound, so that an answer that
+    /// passes here is not failed there. (Evaluating `C_i x` itself rounds
+    /// by about `eps ||C_i|| ||x||`, far below this.)
     pub(super) fn is_feasible(qp: &DenseQp<'_>, x: &[f64], tol: f64) -> bool {
         let (n, m) = (qp.n, qp.m);
-        let xn = x.iter().fold(0.0f64, |a, v| a.max(v.abs()));
-        for i in 0..m {
-            let (v, norm) = row(qp, i, x);
-            let t = tol * (1.0 + norm * xn);
-            if !(v >= qp.lo[i] - t * (1.0 + finite(qp.lo[i]))
-                && v <= qp.hi[i] + t * (1.0 + finite(qp.hi[i])))
-            {
-                return false;
-            }
-        }
-        (0..n).all(|j| {
-            let t = tol * (1.0 + xn);
-            x[j] >= qp.xlo[j] - t * (1.0 + finite(qp.xlo[j]))
-                && x[j] <= qp.xhi[j] + t * (1.0 + finite(qp.xhi[j]))
-        })
+        let within = |v: f64, lo: f64, hi: f64| {
+            v >= lo - tol * (1.0 + finite(lo)) && v <= hi + tol * (1.0 + finite(hi))
+        };
+        (0..m).all(|i| within(row(qp, i, x), qp.lo[i], qp.hi[i]))
+            && (0..n).all(|j| within(x[j], qp.xlo[j], qp.xhi[j]))
     }
 
     /// Solves `qp` after its backend gave up: the dual method again, cold,
@@ -252,10 +245,10 @@ impl Work {
                     continue;
                 }
                 let (lo, hi) = bounds(qp, i);
-                let (v, (d, norm)) = if i < m {
-                    (row(qp, i, x).0, row(qp, i, p))
+                let (v, d, norm) = if i < m {
+                    (row(qp, i, x), row(qp, i, p), row_norm(qp, i))
                 } else {
-                    (x[i - m], (p[i - m], 1.0))
+                    (x[i - m], p[i - m], 1.0)
                 };
                 let (bound, side) = if d > 0.0 { (hi, -1.0) } else { (lo, 1.0) };
                 // A row the step moves along only by rounding is (nearly) in
@@ -375,16 +368,19 @@ fn bounds(qp: &DenseQp<'_>, i: usize) -> (f64, f64) {
     }
 }
 
-/// `C_i x` and `||C_i||` for general row `i`.
-fn row(qp: &DenseQp<'_>, i: usize, x: &[f64]) -> (f64, f64) {
+/// `C_i x` for general row `i`.
+fn row(qp: &DenseQp<'_>, i: usize, x: &[f64]) -> f64 {
     let m = qp.m;
-    let (mut v, mut norm) = (0.0, 0.0);
-    for j in 0..qp.n {
-        let c = qp.c[i + j * m];
-        v += c * x[j];
-        norm += c * c;
-    }
-    (v, norm.sqrt())
+    (0..qp.n).map(|j| qp.c[i + j * m] * x[j]).sum()
+}
+
+/// `||C_i||` for general row `i`.
+fn row_norm(qp: &DenseQp<'_>, i: usize) -> f64 {
+    let m = qp.m;
+    (0..qp.n)
+        .map(|j| qp.c[i + j * m] * qp.c[i + j * m])
+        .sum::<f64>()
+        .sqrt()
 }
 
 fn finite(b: f64) -> f64 {

@@ -636,7 +636,7 @@ impl Hqp {
         from_backend: bool,
     ) -> Option<LevelFailure> {
         let nz = self.nullspace.free();
-        let tol = self.settings.hard_row_tolerance;
+        let tol = self.hard_row_tolerance(k);
         let mut failure = self.check_hard_rows(k, Mode::Hard);
         if from_backend {
             self.mark_active_rows(k);
@@ -692,10 +692,16 @@ impl Hqp {
         failure
     }
 
+    /// The hard-row tolerance after level `k`
+    /// ([`HqpSettings::hard_row_tolerance_at`]).
+    fn hard_row_tolerance(&self, k: usize) -> f64 {
+        self.settings.hard_row_tolerance_at(self.dof, k)
+    }
+
     /// The first hard row that the new `qdot` misses, or a non-finite
     /// `qdot`, as a failure of level `k`.
     fn check_hard_rows(&self, k: usize, mode: Mode) -> Option<LevelFailure> {
-        let tol = self.settings.hard_row_tolerance;
+        let tol = self.hard_row_tolerance(k);
         if let Some((r, violation)) = self.rows.find_violated(k, mode, &self.qdot, tol) {
             let row = self.rows.info[r];
             return Some(LevelFailure::HardRowViolated {
@@ -708,6 +714,17 @@ impl Hqp {
         let finite = self.qdot.iter().all(|v| v.is_finite());
         (!finite).then_some(LevelFailure::NonFiniteSolution)
     }
+}
+
+/// How the rounding of a step grows with the problem: after level `k`
+/// (0-based) of an `n`-joint hierarchy, `sqrt(n (k + 1) / 6)`, at least 1.
+/// Each entry of `qdot` is a sum over `n` terms per level, and each of the
+/// `k + 1` levels solved so far adds its own rounding, so the error of the
+/// sum grows like the square root of the terms (a random walk). A 6-DOF arm
+/// at its first level keeps the tolerance as set; a 48-DOF chain after 8
+/// levels gets 8 times it.
+pub(super) fn size_factor(n: usize, k: usize) -> f64 {
+    ((n * (k + 1)) as f64 / 6.0).sqrt().max(1.0)
 }
 
 /// How many working sets [`Hqp::polish`] tries before the level fails.

@@ -76,6 +76,7 @@ pub(super) struct LevelQp {
     /// The fallback when the backend gives up, and its start point.
     fallback: FallbackQp,
     start: Vec<f64>,
+    backend_x: Vec<f64>,
     cz2: Vec<f64>,
 }
 
@@ -114,6 +115,7 @@ impl LevelQp {
             cn: zeros_padded(stack.len(), n),
             fallback: FallbackQp::new(max_nx, max_m),
             start: vec![0.0; max_nx],
+            backend_x: vec![0.0; max_nx],
             cz2: vec![0.0; stack.len()],
         }
     }
@@ -228,6 +230,8 @@ impl LevelQp {
         let k = p.level;
         let nz = basis.free();
         let rows = p.rows;
+        // The check of an answer, as strict as the hierarchy's hard-row check.
+        let check_tol = settings.feasibility_tolerance * super::hqp::size_factor(basis.dim(), k);
         let active = stack.active[k];
         let slacks = stack.slacks[k][mode as usize];
         let nx = nz + slacks;
@@ -375,10 +379,7 @@ impl LevelQp {
         // An exact backend's optimum must hold its rows: the dual method
         // sets aside rows it finds dependent at a degenerate vertex, and a
         // later step can take one of them far out.
-        if solved
-            && (!settings.verify
-                || FallbackQp::is_feasible(&qp, &self.x[..nx], settings.feasibility_tolerance))
-        {
+        if solved && (!settings.verify || FallbackQp::is_feasible(&qp, &self.x[..nx], check_tol)) {
             return outcome;
         }
         // The backend gave up: the fallback tries again on the equilibrated
@@ -398,16 +399,18 @@ impl LevelQp {
                 }
             }
         }
+        // The backend's answer stands if the fallback finds none.
         let x = &mut self.x[..nx];
-        match self
-            .fallback
-            .solve(&qp, Some(start), x, settings.feasibility_tolerance)
-        {
+        self.backend_x[..nx].copy_from_slice(x);
+        match self.fallback.solve(&qp, Some(start), x, check_tol) {
             Some(iterations) => QpOutcome {
                 status: QpStatus::Optimal,
                 iterations: outcome.iterations + iterations,
             },
-            None => outcome,
+            None => {
+                x.copy_from_slice(&self.backend_x[..nx]);
+                outcome
+            }
         }
     }
 

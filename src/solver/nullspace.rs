@@ -56,6 +56,12 @@ impl Nullspace {
         self.identity = true;
     }
 
+    /// Number of joints (rows of `Z`).
+    #[inline]
+    pub(super) fn dim(&self) -> usize {
+        self.n
+    }
+
     /// Dimension of the remaining freedom (columns of `Z`).
     #[inline]
     pub(super) fn free(&self) -> usize {

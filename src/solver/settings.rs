@@ -104,8 +104,12 @@ pub struct HqpSettings {
     /// ([`LevelFailure::HardRowViolated`](super::LevelFailure::HardRowViolated)):
     /// `hard_row_tolerance * (1 + |bound|)` for a plain joint bound (its
     /// value is `qdot_i` itself), plus `hard_row_tolerance * ||C_r|| ||qdot||`
-    /// for a general row (the rounding of `C_r qdot`). It does not grow with
-    /// the size of a level's unconstrained solution. Default 1e-9.
+    /// for a general row (the rounding of `C_r qdot`), both times
+    /// `max(1, sqrt(n (k + 1) / 6))` after level `k + 1` of an `n`-joint
+    /// hierarchy: rounding grows with the sums a step is made of, so a
+    /// 48-DOF, 8-level stack is checked at 8 times the tolerance of a 6-DOF
+    /// arm's first level, where the factor is 1. It does not grow with the
+    /// size of a level's unconstrained solution. Default 1e-9.
     pub hard_row_tolerance: f64,
     /// The inner QP solver. Default: [`BackendKind::DenseActiveSet`] with
     /// warm start.
@@ -138,6 +142,17 @@ impl Default for HqpSettings {
 }
 
 impl HqpSettings {
+    /// The hard-row tolerance the solver applies after level `level` (0 =
+    /// the first) of a `dof`-joint hierarchy:
+    /// `hard_row_tolerance * max(1, sqrt(dof (level + 1) / 6))` (see
+    /// [`Self::hard_row_tolerance`]). Once a level's status calls it
+    /// satisfied, a hard row misses its bound `b` by at most this times
+    /// `1 + |b|` (plus this times `||C_r|| ||qdot||` for a general row) at
+    /// the returned `qdot`, the deepest level solved giving the bound.
+    pub fn hard_row_tolerance_at(&self, dof: usize, level: usize) -> f64 {
+        self.hard_row_tolerance * super::hqp::size_factor(dof, level)
+    }
+
     /// Sets [`Self::damping`].
     pub fn with_damping(mut self, damping: f64) -> Self {
         self.damping = damping;
