@@ -55,7 +55,6 @@ fn case_with_stats(
         "trial_robust" => return Some(trial_ticks(hqp::trial::Formulation::Robust)),
         _ => whole_body::chain_cases()
             .into_iter()
-            .map(|(n, levels, conflicting)| (n, levels, conflicting))
             .find(|&(n, levels, conflicting)| chain_name(n, levels, conflicting) == name)
             .map(|(n, levels, conflicting)| whole_body::chain(n, levels, conflicting, settings))?,
     };

@@ -305,9 +305,7 @@ impl Work {
         let l = &self.l[..n * n];
         // g_x = H x + g, then H^{-1} g_x into p (negated below).
         let grad = &mut self.grad[..n];
-        for i in 0..n {
-            grad[i] = qp.g[i];
-        }
+        grad.copy_from_slice(&qp.g[..n]);
         for j in 0..n {
             axpy(x[j], &qp.h[j * n..(j + 1) * n], grad);
         }
