@@ -155,7 +155,9 @@ pub trait Constraint: std::fmt::Debug + Send + std::any::Any {
     /// the `dof x dof` identity), with what they bound: the solver then
     /// treats them as a box and resolves conflicts between hard joint bounds
     /// of one level by [`JointBounds`] precedence. `None` (the default) for
-    /// general rows.
+    /// general rows. The solver checks the identity every tick: rows that
+    /// are not fail their level with
+    /// [`LevelFailure::InvalidConstraintRows`](crate::solver::LevelFailure::InvalidConstraintRows).
     fn joint_bounds(&self) -> Option<JointBounds> {
         None
     }

@@ -86,6 +86,9 @@ pub struct HqpBuilder {
     model: Model,
     levels: Vec<LevelSpec>,
     owner: u64,
+    /// The first item added at a level past [`Self::MAX_LEVELS`], reported
+    /// by [`Self::build`].
+    out_of_range: Option<SolveError>,
 }
 
 impl HqpBuilder {
@@ -97,42 +100,75 @@ impl HqpBuilder {
             model: model.clone(),
             levels: Vec::new(),
             owner: next_tag(),
+            out_of_range: None,
         }
     }
 
-    fn level_mut(&mut self, level: usize) -> &mut LevelSpec {
+    /// How many levels a hierarchy may have: level indices run from 0 to
+    /// `MAX_LEVELS - 1`. (A level costs memory and a QP per tick; whole-body
+    /// stacks use about ten.)
+    pub const MAX_LEVELS: usize = 256;
+
+    /// The level `level`, created (with the empty ones before it) as needed;
+    /// `None` past [`Self::MAX_LEVELS`], remembered for [`Self::build`].
+    fn level_mut(&mut self, level: usize, item: ItemKind) -> Option<&mut LevelSpec> {
+        if level >= Self::MAX_LEVELS {
+            self.out_of_range.get_or_insert(SolveError::LevelOutOfRange {
+                level,
+                item,
+                max: Self::MAX_LEVELS - 1,
+            });
+            return None;
+        }
         if self.levels.len() <= level {
             self.levels.resize_with(level + 1, LevelSpec::default);
         }
-        &mut self.levels[level]
+        Some(&mut self.levels[level])
     }
 
     /// Adds a task at `level` (0 = highest priority; levels are created as
-    /// needed). A task with zero rows is allowed and does nothing.
+    /// needed, up to [`Self::MAX_LEVELS`]). A task with zero rows is allowed
+    /// and does nothing. A level past the maximum is not an error here (the
+    /// handle returned then names no task) but makes [`Self::build`] return
+    /// [`SolveError::LevelOutOfRange`].
     pub fn task<T: Task>(&mut self, level: usize, task: T) -> TaskHandle<T> {
-        let tasks = &mut self.level_mut(level).tasks;
-        tasks.push(Box::new(task));
+        let owner = self.owner;
+        let index = match self.level_mut(level, ItemKind::Task) {
+            Some(spec) => {
+                spec.tasks.push(Box::new(task));
+                spec.tasks.len() - 1
+            }
+            None => usize::MAX,
+        };
         TaskHandle {
             level,
-            index: tasks.len() - 1,
-            owner: self.owner,
+            index,
+            owner,
             _type: PhantomData,
         }
     }
 
     /// Adds a constraint that holds from `level` down to the lowest level.
-    /// A constraint with zero rows is allowed and does nothing.
+    /// A constraint with zero rows is allowed and does nothing. A level past
+    /// [`Self::MAX_LEVELS`] makes [`Self::build`] return
+    /// [`SolveError::LevelOutOfRange`], as for [`Self::task`].
     pub fn constraint<C: Constraint>(
         &mut self,
         level: usize,
         constraint: C,
     ) -> ConstraintHandle<C> {
-        let constraints = &mut self.level_mut(level).constraints;
-        constraints.push(Box::new(constraint));
+        let owner = self.owner;
+        let index = match self.level_mut(level, ItemKind::Constraint) {
+            Some(spec) => {
+                spec.constraints.push(Box::new(constraint));
+                spec.constraints.len() - 1
+            }
+            None => usize::MAX,
+        };
         ConstraintHandle {
             level,
-            index: constraints.len() - 1,
-            owner: self.owner,
+            index,
+            owner,
             _type: PhantomData,
         }
     }
@@ -146,8 +182,11 @@ impl HqpBuilder {
     /// # Errors
     /// [`SolveError::InvalidItem`] naming the level and item,
     /// [`SolveError::InvalidSettings`] naming the field,
-    /// [`SolveError::EmptyHierarchy`].
+    /// [`SolveError::EmptyHierarchy`], [`SolveError::LevelOutOfRange`].
     pub fn build(mut self, settings: HqpSettings) -> Result<Hqp, SolveError> {
+        if let Some(error) = self.out_of_range.take() {
+            return Err(error);
+        }
         settings.validate()?;
         if self.levels.is_empty() {
             return Err(SolveError::EmptyHierarchy);

@@ -50,6 +50,19 @@ pub enum SolveError {
     /// The hierarchy has no level.
     #[error("the hierarchy has no level")]
     EmptyHierarchy,
+    /// A task or constraint was added at a level index past
+    /// [`HqpBuilder::MAX_LEVELS`](super::HqpBuilder::MAX_LEVELS) (0-based):
+    /// reported by [`HqpBuilder::build`](super::HqpBuilder::build); the item
+    /// was not stored.
+    #[error("{item:?} added at level {level}: levels are 0 to {max}")]
+    LevelOutOfRange {
+        /// The level index given.
+        level: usize,
+        /// What was added there.
+        item: ItemKind,
+        /// The largest level index allowed.
+        max: usize,
+    },
     /// The kinematic state's joint count differs from the hierarchy's.
     #[error("the kinematic state has {actual} joints, the hierarchy {expected}")]
     DofMismatch {

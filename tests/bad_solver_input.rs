@@ -1,0 +1,161 @@
+//! Bad input to the solver's API (issue 25's solver family): absurd level
+//! indices are a typed error at `build` (never a panic or an allocation of a
+//! billion levels), and a constraint that claims joint bounds but whose
+//! rows are not the identity fails its level with a named status instead of
+//! silently missing its own rows.
+
+mod common;
+mod counting_allocator;
+
+use std::sync::Arc;
+
+use hqp::constraints::{
+    Constraint, ConstraintContext, ConstraintKind, ConstraintRows, JointBounds,
+};
+use hqp::model::KinematicState;
+use hqp::solver::{HqpBuilder, HqpSettings, ItemKind, LevelFailure, LevelStatus, SolveError};
+use hqp::tasks::{PostureTask, TaskError};
+
+/// A velocity box `|qdot_i| <= 1` that says it is joint bounds, with
+/// `scale` on its diagonal (1 is honest).
+#[derive(Debug)]
+struct ScaledBox {
+    n: usize,
+    scale: f64,
+}
+
+impl Constraint for ScaledBox {
+    fn dim(&self) -> usize {
+        self.n
+    }
+    fn evaluate(
+        &mut self,
+        _: &ConstraintContext<'_>,
+        rows: ConstraintRows<'_>,
+    ) -> Result<(), TaskError> {
+        let ConstraintRows {
+            mut a,
+            lower,
+            upper,
+        } = rows;
+        for i in 0..self.n {
+            a[(i, i)] = self.scale;
+            lower[i] = -1.0;
+            upper[i] = 1.0;
+        }
+        Ok(())
+    }
+    fn kind(&self) -> ConstraintKind {
+        ConstraintKind::Hard
+    }
+    fn joint_bounds(&self) -> Option<JointBounds> {
+        Some(JointBounds::Velocity)
+    }
+    fn name(&self) -> &str {
+        "scaled box"
+    }
+}
+
+/// A posture far away, so that the box binds.
+fn far_posture(n: usize) -> PostureTask {
+    PostureTask::new(&vec![2.0; n]).unwrap().with_gain(100.0).unwrap()
+}
+
+fn chain(n: usize) -> Arc<hqp::model::Model> {
+    Arc::new(common::serial_chain(n))
+}
+
+#[test]
+fn a_task_at_level_usize_max_is_an_error_at_build_not_a_panic() {
+    let model = chain(3);
+    let mut b = HqpBuilder::new(&model);
+    b.task(0, far_posture(3));
+    let handle = b.task(usize::MAX, far_posture(3));
+    assert_eq!(handle.level(), usize::MAX);
+    let err = b.build(HqpSettings::default()).unwrap_err();
+    assert_eq!(
+        err,
+        SolveError::LevelOutOfRange {
+            level: usize::MAX,
+            item: ItemKind::Task,
+            max: HqpBuilder::MAX_LEVELS - 1
+        }
+    );
+    assert!(err.to_string().contains("levels are 0 to 255"), "{err}");
+}
+
+#[test]
+fn a_level_of_1e9_is_an_error_without_allocating_a_billion_levels() {
+    let model = chain(3);
+    let mut b = HqpBuilder::new(&model);
+    let (n, ()) = counting_allocator::count(|| {
+        b.task(1_000_000_000, far_posture(3));
+    });
+    // Boxing the task is the only allocation.
+    assert!(n <= 2, "{n} allocations for one out-of-range task");
+    assert!(matches!(
+        b.build(HqpSettings::default()),
+        Err(SolveError::LevelOutOfRange {
+            level: 1_000_000_000,
+            ..
+        })
+    ));
+}
+
+#[test]
+fn a_constraint_at_an_absurd_level_is_an_error_at_build() {
+    let model = chain(3);
+    let mut b = HqpBuilder::new(&model);
+    b.task(0, far_posture(3));
+    b.constraint(HqpBuilder::MAX_LEVELS, ScaledBox { n: 3, scale: 1.0 });
+    assert!(matches!(
+        b.build(HqpSettings::default()),
+        Err(SolveError::LevelOutOfRange {
+            item: ItemKind::Constraint,
+            ..
+        })
+    ));
+}
+
+#[test]
+fn the_last_allowed_level_builds_and_solves() {
+    let model = chain(3);
+    let mut b = HqpBuilder::new(&model);
+    b.task(HqpBuilder::MAX_LEVELS - 1, far_posture(3));
+    let mut hqp = b.build(HqpSettings::default()).unwrap();
+    assert_eq!(hqp.level_count(), HqpBuilder::MAX_LEVELS);
+    let state = KinematicState::new(model);
+    let mut qdot = vec![0.0; 3];
+    let info = hqp.solve(&state, 0.01, &mut qdot).unwrap();
+    assert!(info.iter().all(|l| l.status.is_solved()));
+    assert!(qdot.iter().all(|v| *v > 1.0), "{qdot:?}");
+}
+
+#[test]
+fn joint_bounds_whose_rows_are_not_the_identity_fail_their_level() {
+    let model = chain(3);
+    let state = KinematicState::new(model.clone());
+    for (scale, honest) in [(1.0, true), (2.0, false), (0.0, false), (-1.0, false)] {
+        let mut b = HqpBuilder::new(&model);
+        b.constraint(0, ScaledBox { n: 3, scale });
+        b.task(0, far_posture(3));
+        let mut hqp = b.build(HqpSettings::default()).unwrap();
+        let mut qdot = vec![f64::NAN; 3];
+        let status = hqp.solve(&state, 0.01, &mut qdot).unwrap()[0].status;
+        assert!(qdot.iter().all(|v| v.is_finite()), "scale {scale}: {qdot:?}");
+        if honest {
+            assert_eq!(status, LevelStatus::Optimal);
+            // The box binds: every joint at its bound.
+            assert!(qdot.iter().all(|v| (v - 1.0).abs() < 1e-9), "{qdot:?}");
+        } else {
+            // Solved as a box on qdot_i, A = 2I would let qdot reach 1 where
+            // its own row says 0.5: refused, and named.
+            assert_eq!(
+                status,
+                LevelStatus::Failed(LevelFailure::InvalidConstraintRows { index: 0 }),
+                "scale {scale}"
+            );
+            assert_eq!(hqp.culprit(0), Some("scaled box"));
+        }
+    }
+}
