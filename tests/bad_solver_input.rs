@@ -58,7 +58,10 @@ impl Constraint for ScaledBox {
 
 /// A posture far away, so that the box binds.
 fn far_posture(n: usize) -> PostureTask {
-    PostureTask::new(&vec![2.0; n]).unwrap().with_gain(100.0).unwrap()
+    PostureTask::new(&vec![2.0; n])
+        .unwrap()
+        .with_gain(100.0)
+        .unwrap()
 }
 
 fn chain(n: usize) -> Arc<hqp::model::Model> {
@@ -142,7 +145,10 @@ fn joint_bounds_whose_rows_are_not_the_identity_fail_their_level() {
         let mut hqp = b.build(HqpSettings::default()).unwrap();
         let mut qdot = vec![f64::NAN; 3];
         let status = hqp.solve(&state, 0.01, &mut qdot).unwrap()[0].status;
-        assert!(qdot.iter().all(|v| v.is_finite()), "scale {scale}: {qdot:?}");
+        assert!(
+            qdot.iter().all(|v| v.is_finite()),
+            "scale {scale}: {qdot:?}"
+        );
         if honest {
             assert_eq!(status, LevelStatus::Optimal);
             // The box binds: every joint at its bound.

@@ -113,11 +113,12 @@ impl HqpBuilder {
     /// `None` past [`Self::MAX_LEVELS`], remembered for [`Self::build`].
     fn level_mut(&mut self, level: usize, item: ItemKind) -> Option<&mut LevelSpec> {
         if level >= Self::MAX_LEVELS {
-            self.out_of_range.get_or_insert(SolveError::LevelOutOfRange {
-                level,
-                item,
-                max: Self::MAX_LEVELS - 1,
-            });
+            self.out_of_range
+                .get_or_insert(SolveError::LevelOutOfRange {
+                    level,
+                    item,
+                    max: Self::MAX_LEVELS - 1,
+                });
             return None;
         }
         if self.levels.len() <= level {

@@ -263,9 +263,8 @@ impl ConstraintStack {
         // ([`Constraint::joint_bounds`]) is solved as bounds on `qdot_i`:
         // its rows must be `e_i^T` (a unit diagonal, nothing else).
         if !general {
-            finite_rows &= (0..dim).all(|i| {
-                self.c2[row + i] == 1.0 && self.c_all[(row + i, i)] == 1.0
-            });
+            finite_rows &=
+                (0..dim).all(|i| self.c2[row + i] == 1.0 && self.c_all[(row + i, i)] == 1.0);
         }
         let bounds_ok = (row..row + dim)
             .all(|i| !self.lo[i].is_nan() && !self.hi[i].is_nan() && self.lo[i] <= self.hi[i]);
