@@ -19,6 +19,11 @@
 //! * The keep-in-view rows (camera and point on different frames, so both
 //!   motions enter) and the RCM task's step correction against a second
 //!   difference.
+//! * The view tasks of the surgeon's view (issue 26): the horizon (roll
+//!   about the optical axis against a random reference direction, away
+//!   from its singular cone), the image centroid and spread of two or
+//!   three points on frames other than the camera's, and the dead-band
+//!   rows (box and circle) with their bounds.
 //!
 //! `every_exported_task_and_constraint_is_covered` reads the crate's
 //! `pub use` lists: a new task or constraint cannot be exported without
@@ -31,16 +36,18 @@ use std::sync::Arc;
 use common::{Lcg, Mount, endoscope};
 use faer::Mat;
 use hqp::constraints::{
-    Constraint, ConstraintContext, ConstraintRows, DistanceConstraint, InsertionDepthConstraint,
-    JointAccelerationLimit, JointPositionLimit, JointVelocityLimit, KeepInViewConstraint,
+    Constraint, ConstraintContext, ConstraintRows, DeadBandZone, DistanceConstraint,
+    ImageDeadBandConstraint, InsertionDepthConstraint, JointAccelerationLimit, JointPositionLimit,
+    JointVelocityLimit, KeepInViewConstraint,
 };
 use hqp::geometry::{Shape, ShapePair};
 use hqp::model::{FrameId, KinematicState, Model, RootJoint, UrdfOptions};
 use hqp::nalgebra::{Isometry3, Point3, Translation3, UnitQuaternion, Vector3};
 use hqp::tasks::{
-    DistanceTask, FrameOrientationTask, FramePoint, FramePoseTask, FramePositionTask,
-    ImagePointTask, ImageTarget, InsertionDepthTask, PinholeCamera, PoseAxes, PostureTask, RcmForm,
-    RcmTask, RelativeFramePoseTask, RelativePositionTask, Task, TickContext,
+    DistanceTask, FrameOrientationTask, FramePoint, FramePoseTask, FramePositionTask, HorizonTask,
+    ImageCentroidTask, ImagePointTask, ImageSpreadTask, ImageTarget, InsertionDepthTask,
+    PinholeCamera, PoseAxes, PostureTask, RcmForm, RcmTask, RelativeFramePoseTask,
+    RelativePositionTask, Task, TickContext,
 };
 use proptest::prelude::*;
 
@@ -65,6 +72,10 @@ const COVERED: &[&str] = &[
     "DistanceTask",
     "DistanceConstraint",
     "KeepInViewConstraint",
+    "HorizonTask",
+    "ImageCentroidTask",
+    "ImageSpreadTask",
+    "ImageDeadBandConstraint",
 ];
 
 fn tree(seed: u64, links: usize, root: usize) -> Arc<Model> {
@@ -374,6 +385,163 @@ proptest! {
         let close = |x: f64, y: f64| (x - y).abs() <= 1e-9 * (1.0 + y.abs());
         prop_assert!(close(lo[0], -rate * (u - 40.0)) && close(hi[0], rate * (2048.0 - 40.0 - u)));
         prop_assert!(close(lo[1], -rate * (v - 40.0)) && close(hi[1], rate * (1088.0 - 40.0 - v)));
+    }
+
+    /// The horizon task's row is the derivative of the roll, for a random
+    /// reference direction and roll target, away from the singular cone
+    /// (where the task writes zeros, checked too) and from the wrap at pi.
+    #[test]
+    fn horizon_task(
+        seed in any::<u64>(), links in 3usize..10, root in 0usize..3,
+        reference in prop::array::uniform3(-1.0f64..1.0), target in -3.0f64..3.0,
+    ) {
+        let model = tree(seed, links, root);
+        let mut rng = Lcg(seed ^ 0x4012);
+        let q = common::random_configuration(&model, &mut rng);
+        let fc = frame(&model, &mut rng);
+        let camera = PinholeCamera::new(fc, 1100.0, 1000.0, 1024.0, 544.0, 2048.0, 1088.0).unwrap();
+        let g = Vector3::from(reference);
+        prop_assume!(g.norm() > 0.1);
+        let mut task = HorizonTask::new(camera, g).unwrap().with_roll_target(target).unwrap();
+        task.prepare(&model).unwrap();
+        let mut state = KinematicState::new(model.clone());
+        state.update(&q).unwrap();
+        let g_c = pose(&model, &q, fc).rotation.inverse() * g.normalize();
+        let tilt = g_c.x.hypot(g_c.y);
+        let roll = task.roll(&state).unwrap();
+        if tilt <= HorizonTask::DEFAULT_SINGULAR_ANGLE.sin() {
+            prop_assert!(roll.is_none());
+            let (mut e, mut jac) = ([1.0], Mat::zeros(1, model.nv()));
+            task.evaluate(&state, &mut e, jac.as_mut()).unwrap();
+            prop_assert!(e[0] == 0.0 && (0..model.nv()).all(|j| jac[(0, j)] == 0.0));
+            return Ok(());
+        }
+        prop_assume!(tilt > 0.2);
+        let roll = roll.unwrap();
+        prop_assert!((roll - g_c.x.atan2(g_c.y)).abs() < 1e-12);
+        let e = roll - target;
+        let wrapped = (e + std::f64::consts::PI).rem_euclid(std::f64::consts::TAU) - std::f64::consts::PI;
+        prop_assume!(wrapped.abs() < 3.0);
+        let err = fd_error(&mut task, &model, &q);
+        prop_assert!(err < TOL * (1.0 / (tilt * tilt)), "horizon: {err:e} rad/rad at tilt {tilt}");
+    }
+
+    /// The image centroid and spread tasks of two or three points on frames
+    /// other than the camera's (so both motions enter), and the dead-band
+    /// rows (box and circle): the derivatives of the pixels, of the radius
+    /// from the centre, and their bounds.
+    #[test]
+    fn multi_point_view_rows(
+        seed in any::<u64>(), links in 3usize..10,
+        xy in prop::collection::vec(prop::array::uniform2(-0.8f64..0.8), 3),
+        depth in prop::collection::vec(0.05f64..0.5, 3), count in 2usize..4,
+        activation in 5.0f64..2000.0, gain in 0.1f64..1000.0,
+    ) {
+        let model = tree(seed, links, 0);
+        let mut rng = Lcg(seed ^ 0x7a11);
+        let q = common::random_configuration(&model, &mut rng);
+        let fc = frame(&model, &mut rng);
+        let camera = PinholeCamera::new(fc, 1100.0, 1000.0, 1024.0, 544.0, 2048.0, 1088.0).unwrap();
+        let points: Vec<FramePoint> = (0..count)
+            .map(|i| {
+                let fp = loop {
+                    let f = frame(&model, &mut rng);
+                    if f != fc { break f; }
+                };
+                let d = depth[i];
+                let world = (pose(&model, &q, fc) * Point3::new(xy[i][0] * d, xy[i][1] * d, d)).coords;
+                FramePoint::new(fp, to_frame(&model, &q, fp, &world))
+            })
+            .collect();
+        // Pixels ~1e3 px, Jacobians up to ~1e4 px/rad: relative tolerance.
+        let pixel_tol = |j: f64| TOL * 1e4 * (1.0 + j.abs() * 1e-3);
+        let mut centroid = ImageCentroidTask::new(camera, &points).unwrap();
+        let err = fd_error(&mut centroid, &model, &q);
+        prop_assert!(err < pixel_tol(1e4), "centroid: {err:e} px/rad");
+        let mut spread = ImageSpreadTask::new(camera, &points, 0.3).unwrap();
+        let err = fd_error(&mut spread, &model, &q);
+        prop_assert!(err < pixel_tol(1e4), "spread: {err:e} px/rad");
+        // The spread's value: the RMS radius about the centroid.
+        let pixels: Vec<[f64; 2]> = points
+            .iter()
+            .map(|p| {
+                let mut st = KinematicState::new(model.clone());
+                st.update(&q).unwrap();
+                let w = st.point_position(p.frame, &p.point).unwrap();
+                camera.project(&st, &w).unwrap().pixel
+            })
+            .collect();
+        let n = count as f64;
+        let c = [pixels.iter().map(|p| p[0]).sum::<f64>() / n, pixels.iter().map(|p| p[1]).sum::<f64>() / n];
+        let rms = (pixels.iter().map(|p| (p[0] - c[0]).powi(2) + (p[1] - c[1]).powi(2)).sum::<f64>() / n).sqrt();
+        let (mut e, mut jac) = ([0.0], Mat::zeros(1, model.nv()));
+        let mut state = KinematicState::new(model.clone());
+        state.update(&q).unwrap();
+        spread.evaluate(&state, &mut e, jac.as_mut()).unwrap();
+        prop_assert!((e[0] - (rms - 0.3 * 1088.0)).abs() < 1e-9 * (1.0 + rms));
+
+        let dt = 0.002;
+        let nv = model.nv();
+        let zeros = vec![0.0; nv];
+        let pixel_at = |q: &[f64]| {
+            let mut st = KinematicState::new(model.clone());
+            st.update(q).unwrap();
+            let w = st.point_position(points[0].frame, &points[0].point).unwrap();
+            camera.project(&st, &w).unwrap().pixel
+        };
+        let (mut qp, mut qm) = (vec![0.0; model.nq()], vec![0.0; model.nq()]);
+        let rate = gain.min(1.0 / dt);
+        let bound = |left: f64| if left <= activation { rate * left } else { f64::INFINITY };
+        let close = |x: f64, y: f64| x == y || (x - y).abs() <= 1e-9 * (1.0 + y.abs());
+        let [u, v] = pixel_at(&q);
+        for zone in [
+            DeadBandZone::Box { half_width: 500.0, half_height: 250.0 },
+            DeadBandZone::Circle { radius: 400.0 },
+        ] {
+            let mut c = ImageDeadBandConstraint::new(camera, points[0], zone).unwrap()
+                .with_gain(gain).unwrap().with_activation(activation).unwrap();
+            c.prepare(&model).unwrap();
+            let m = c.dim();
+            let ctx = ConstraintContext { state: &state, dt, previous_qdot: &zeros };
+            let (mut rows, mut lo, mut hi) = (Mat::zeros(m, nv), vec![0.0; m], vec![0.0; m]);
+            c.evaluate(&ctx, ConstraintRows { a: rows.as_mut(), lower: &mut lo, upper: &mut hi }).unwrap();
+            let value = |p: [f64; 2]| -> Vec<f64> {
+                match zone {
+                    DeadBandZone::Box { .. } => vec![p[0], p[1]],
+                    DeadBandZone::Circle { .. } => vec![(p[0] - 1024.0).hypot(p[1] - 544.0)],
+                }
+            };
+            for j in 0..nv {
+                let mut dir = vec![0.0; nv];
+                dir[j] = 1.0;
+                model.integrate(&q, &dir, H, &mut qp).unwrap();
+                model.integrate(&q, &dir, -H, &mut qm).unwrap();
+                let (vp, vm) = (value(pixel_at(&qp)), value(pixel_at(&qm)));
+                for r in 0..m {
+                    let fd = (vp[r] - vm[r]) / (2.0 * H);
+                    prop_assert!((fd - rows[(r, j)]).abs() < pixel_tol(fd),
+                        "{zone:?} row {r}, joint {j}: {} vs {fd}", rows[(r, j)]);
+                }
+            }
+            match zone {
+                DeadBandZone::Box { half_width, half_height } => {
+                    prop_assert!(close(lo[0], -bound(u - (1024.0 - half_width))));
+                    prop_assert!(close(hi[0], bound(1024.0 + half_width - u)));
+                    prop_assert!(close(lo[1], -bound(v - (544.0 - half_height))));
+                    prop_assert!(close(hi[1], bound(544.0 + half_height - v)));
+                }
+                DeadBandZone::Circle { radius } => {
+                    let r = (u - 1024.0).hypot(v - 544.0);
+                    prop_assert_eq!(lo[0], f64::NEG_INFINITY);
+                    prop_assert!(close(hi[0], bound(radius - r)), "{} vs {}", hi[0], bound(radius - r));
+                }
+            }
+            prop_assert_eq!(c.contains([u, v]), match zone {
+                DeadBandZone::Box { half_width, half_height } =>
+                    (u - 1024.0).abs() <= half_width && (v - 544.0).abs() <= half_height,
+                DeadBandZone::Circle { radius } => (u - 1024.0).hypot(v - 544.0) <= radius,
+            });
+        }
     }
 
     /// The RCM step correction is the second-order term of one Euler step:

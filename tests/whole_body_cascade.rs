@@ -90,4 +90,3 @@ fn the_bench_chains_fail_no_level() {
         check(spec, 30).unwrap();
     }
 }
-

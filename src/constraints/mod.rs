@@ -20,11 +20,13 @@
 //! says so.
 
 mod distance;
+mod image_dead_band;
 mod insertion_depth;
 mod joint_limits;
 mod keep_in_view;
 
 pub use distance::DistanceConstraint;
+pub use image_dead_band::{DeadBandZone, ImageDeadBandConstraint};
 pub use insertion_depth::InsertionDepthConstraint;
 pub use joint_limits::{JointAccelerationLimit, JointPositionLimit, JointVelocityLimit};
 pub use keep_in_view::KeepInViewConstraint;

@@ -1,0 +1,103 @@
+//! Shared scratch for the pixel Jacobians of points that move with the
+//! model (an instrument tip on another arm): the camera's motion and the
+//! point's motion both enter.
+
+use faer::Mat;
+use nalgebra::{UnitQuaternion, Vector3};
+
+use super::{FramePoint, PinholeCamera, Projection, TaskError};
+use crate::model::{JacobianFrame, KinematicState, Model};
+
+/// The camera Jacobian (once per tick) and a point Jacobian (per point),
+/// sized by [`PixelJacobians::prepare`].
+#[derive(Debug, Clone)]
+pub(crate) struct PixelJacobians {
+    camera_jacobian: Mat<f64>,
+    point_jacobian: Vec<Vector3<f64>>,
+    to_camera: UnitQuaternion<f64>,
+}
+
+impl Default for PixelJacobians {
+    fn default() -> Self {
+        Self {
+            camera_jacobian: Mat::zeros(6, 0),
+            point_jacobian: Vec::new(),
+            to_camera: UnitQuaternion::identity(),
+        }
+    }
+}
+
+impl PixelJacobians {
+    /// Sizes the scratch for `model`.
+    pub(crate) fn prepare(&mut self, model: &Model) {
+        self.camera_jacobian = Mat::zeros(6, model.nv());
+        self.point_jacobian = vec![Vector3::zeros(); model.nv()];
+    }
+
+    /// Fills the camera's 6 x dof Jacobian in its own axes at `state`.
+    pub(crate) fn camera(
+        &mut self,
+        state: &KinematicState,
+        camera: &PinholeCamera,
+        who: &'static str,
+    ) -> Result<(), TaskError> {
+        super::check_scratch(who, state.dof(), self.point_jacobian.len())?;
+        state.frame_jacobian_into(
+            camera.frame(),
+            JacobianFrame::Local,
+            self.camera_jacobian.as_mut(),
+        )?;
+        self.to_camera = state.frame_pose(camera.frame())?.rotation.inverse();
+        Ok(())
+    }
+
+    /// Projects `point` and calls `column(j, du/dq_j, dv/dq_j)` \[px/rad\]
+    /// for every joint: `fx (L_u J_cam + (1/Z) [1 0 -x] R^T J_p)` and the
+    /// same in `v` (see `KeepInViewConstraint`). Call
+    /// [`PixelJacobians::camera`] first at the same state.
+    pub(crate) fn point(
+        &mut self,
+        state: &KinematicState,
+        camera: &PinholeCamera,
+        point: &FramePoint,
+        mut column: impl FnMut(usize, f64, f64),
+    ) -> Result<Projection, TaskError> {
+        let world = state.point_position(point.frame, &point.point)?;
+        let proj = camera.project(state, &world)?;
+        state.point_jacobian_columns(point.frame, &point.point, &mut self.point_jacobian)?;
+        let (fx, fy) = camera.focal();
+        let z = proj.point.z;
+        let (x, y) = (proj.point.x / z, proj.point.y / z);
+        let [lu, lv] = super::camera::interaction_rows(&proj.point);
+        for j in 0..state.dof() {
+            let (mut du, mut dv) = (0.0, 0.0);
+            for r in 0..6 {
+                du += lu[r] * self.camera_jacobian[(r, j)];
+                dv += lv[r] * self.camera_jacobian[(r, j)];
+            }
+            let pc = self.to_camera * self.point_jacobian[j];
+            du += (pc.x - x * pc.z) / z;
+            dv += (pc.y - y * pc.z) / z;
+            column(j, fx * du, fy * dv);
+        }
+        Ok(proj)
+    }
+}
+
+/// Checks a list of view points: at least `min` of them, all finite.
+pub(crate) fn check_points(points: &[FramePoint], min: usize) -> Result<(), TaskError> {
+    if points.len() < min {
+        return Err(TaskError::InvalidParameter {
+            name: "image points",
+            reason: if min <= 1 {
+                "need at least one point"
+            } else {
+                "need at least two points"
+            },
+        });
+    }
+    for p in points {
+        super::check_finite3(&p.point, "image point")?;
+    }
+    Ok(())
+}
