@@ -45,9 +45,9 @@ use hqp::model::{FrameId, KinematicState, Model, RootJoint, UrdfOptions};
 use hqp::nalgebra::{Isometry3, Point3, Translation3, UnitQuaternion, Vector3};
 use hqp::tasks::{
     DistanceTask, FrameOrientationTask, FramePoint, FramePoseTask, FramePositionTask, HorizonTask,
-    ImageCentroidTask, ImagePointTask, ImageSpreadTask, ImageTarget, InsertionDepthTask,
-    PinholeCamera, PoseAxes, PostureTask, RcmForm, RcmTask, RelativeFramePoseTask,
-    RelativePositionTask, Task, TickContext,
+    ImageCentroidTask, ImagePointMotion, ImagePointTask, ImageSpreadTask, ImageTarget,
+    InsertionDepthTask, PinholeCamera, PoseAxes, PostureTask, RcmForm, RcmTask,
+    RelativeFramePoseTask, RelativePositionTask, Task, TickContext,
 };
 use proptest::prelude::*;
 
@@ -461,6 +461,23 @@ proptest! {
         let mut spread = ImageSpreadTask::new(camera, &points, 0.3).unwrap();
         let err = fd_error(&mut spread, &model, &q);
         prop_assert!(err < pixel_tol(1e4), "spread: {err:e} px/rad");
+        // `ImagePointMotion::Static` leaves the points' motion out: its
+        // Jacobian is the derivative for points that stand still (on the
+        // fixed root), and differs from the tracked one for points that move.
+        let root = model.frame_id("l0").unwrap();
+        let still: Vec<FramePoint> = points
+            .iter()
+            .map(|p| {
+                let w = pose(&model, &q, p.frame) * Point3::from(p.point);
+                FramePoint::new(root, to_frame(&model, &q, root, &w.coords))
+            })
+            .collect();
+        let mut fixed = ImageCentroidTask::new(camera, &still).unwrap().with_point_motion(ImagePointMotion::Static);
+        let err = fd_error(&mut fixed, &model, &q);
+        prop_assert!(err < pixel_tol(1e4), "static centroid: {err:e} px/rad");
+        let mut fixed = ImageSpreadTask::new(camera, &still, 0.3).unwrap().with_point_motion(ImagePointMotion::Static);
+        let err = fd_error(&mut fixed, &model, &q);
+        prop_assert!(err < pixel_tol(1e4), "static spread: {err:e} px/rad");
         // The spread's value: the RMS radius about the centroid.
         let pixels: Vec<[f64; 2]> = points
             .iter()

@@ -1,6 +1,6 @@
 use super::{Constraint, ConstraintContext, ConstraintKind, ConstraintRows};
 use crate::model::Model;
-use crate::tasks::image_points::PixelJacobians;
+use crate::tasks::image_points::{ImagePointMotion, PixelJacobians};
 use crate::tasks::{FramePoint, PinholeCamera, Projection, TaskError};
 
 /// The central zone of an [`ImageDeadBandConstraint`], centred on a pixel.
@@ -218,12 +218,16 @@ impl Constraint for ImageDeadBandConstraint {
                 half_height,
             } => {
                 let a = &mut rows.a;
-                let proj = self
-                    .scratch
-                    .point(state, &self.camera, &self.point, |j, du, dv| {
+                let proj = self.scratch.point(
+                    state,
+                    &self.camera,
+                    &self.point,
+                    ImagePointMotion::Tracked,
+                    |j, du, dv| {
                         a[(0, j)] = du;
                         a[(1, j)] = dv;
-                    })?;
+                    },
+                )?;
                 self.last = Some(proj);
                 let [u, v] = proj.pixel;
                 rows.lower[0] = -self.bound(u - (cu - half_width), rate);
@@ -244,11 +248,15 @@ impl Constraint for ImageDeadBandConstraint {
                     (0.0, 0.0)
                 };
                 let a = &mut rows.a;
-                let proj = self
-                    .scratch
-                    .point(state, &self.camera, &self.point, |j, du, dv| {
+                let proj = self.scratch.point(
+                    state,
+                    &self.camera,
+                    &self.point,
+                    ImagePointMotion::Tracked,
+                    |j, du, dv| {
                         a[(0, j)] = nu * du + nv * dv;
-                    })?;
+                    },
+                )?;
                 self.last = Some(proj);
                 rows.lower[0] = f64::NEG_INFINITY;
                 rows.upper[0] = if r > 1e-9 {

@@ -1,6 +1,6 @@
 use faer::MatMut;
 
-use super::image_points::{PixelJacobians, check_points};
+use super::image_points::{ImagePointMotion, PixelJacobians, check_points};
 use super::{FramePoint, PinholeCamera, Task, TaskError, TaskGains, gains_setters};
 use crate::model::{KinematicState, Model};
 
@@ -25,6 +25,7 @@ pub struct ImageCentroidTask {
     points: Vec<FramePoint>,
     desired: [f64; 2],
     gains: TaskGains,
+    motion: ImagePointMotion,
     scratch: PixelJacobians,
     last: Option<[f64; 2]>,
 }
@@ -44,6 +45,7 @@ impl ImageCentroidTask {
             camera,
             points: points.to_vec(),
             gains: TaskGains::default(),
+            motion: ImagePointMotion::Tracked,
             scratch: PixelJacobians::default(),
             last: None,
         })
@@ -67,6 +69,18 @@ impl ImageCentroidTask {
     /// The centroid pixel of the last evaluation \[px\].
     pub fn last_centroid(&self) -> Option<[f64; 2]> {
         self.last
+    }
+}
+
+impl ImageCentroidTask {
+    /// Which motions the Jacobian takes in (builder style; default
+    /// [`ImagePointMotion::Tracked`], the exact derivative).
+    /// [`ImagePointMotion::Static`] leaves the points' own motion out: with
+    /// a low gain, a camera that follows slowly instead of compensating
+    /// every motion of the tools.
+    pub fn with_point_motion(mut self, motion: ImagePointMotion) -> Self {
+        self.motion = motion;
+        self
     }
 }
 
@@ -103,10 +117,12 @@ impl Task for ImageCentroidTask {
             jacobian[(1, j)] = 0.0;
         }
         for p in &self.points {
-            let proj = self.scratch.point(state, &self.camera, p, |j, du, dv| {
-                jacobian[(0, j)] += share * du;
-                jacobian[(1, j)] += share * dv;
-            })?;
+            let proj = self
+                .scratch
+                .point(state, &self.camera, p, self.motion, |j, du, dv| {
+                    jacobian[(0, j)] += share * du;
+                    jacobian[(1, j)] += share * dv;
+                })?;
             centroid[0] += share * proj.pixel[0];
             centroid[1] += share * proj.pixel[1];
         }

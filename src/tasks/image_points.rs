@@ -8,6 +8,22 @@ use nalgebra::{UnitQuaternion, Vector3};
 use super::{FramePoint, PinholeCamera, Projection, TaskError};
 use crate::model::{JacobianFrame, KinematicState, Model};
 
+/// Which motions the Jacobian of a tracked image point takes in.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum ImagePointMotion {
+    /// The camera's motion and the point's own (the exact derivative of
+    /// the pixel): when the points ride on other arms of the same
+    /// hierarchy, the camera compensates their motion within the tick, as
+    /// a feed-forward. The default.
+    #[default]
+    Tracked,
+    /// The camera's motion only, as if the points stood still (classic
+    /// image-based servoing of a point seen, not modelled): the points'
+    /// motion shows up as error, corrected at the task's gain, so a low
+    /// gain low-passes it (a calm camera that does not chase tremor).
+    Static,
+}
+
 /// The camera Jacobian (once per tick) and a point Jacobian (per point),
 /// sized by [`PixelJacobians::prepare`].
 #[derive(Debug, Clone)]
@@ -53,13 +69,15 @@ impl PixelJacobians {
 
     /// Projects `point` and calls `column(j, du/dq_j, dv/dq_j)` \[px/rad\]
     /// for every joint: `fx (L_u J_cam + (1/Z) [1 0 -x] R^T J_p)` and the
-    /// same in `v` (see `KeepInViewConstraint`). Call
+    /// same in `v` (see `KeepInViewConstraint`; without the second term
+    /// for [`ImagePointMotion::Static`]). Call
     /// [`PixelJacobians::camera`] first at the same state.
     pub(crate) fn point(
         &mut self,
         state: &KinematicState,
         camera: &PinholeCamera,
         point: &FramePoint,
+        motion: ImagePointMotion,
         mut column: impl FnMut(usize, f64, f64),
     ) -> Result<Projection, TaskError> {
         let world = state.point_position(point.frame, &point.point)?;
@@ -75,9 +93,11 @@ impl PixelJacobians {
                 du += lu[r] * self.camera_jacobian[(r, j)];
                 dv += lv[r] * self.camera_jacobian[(r, j)];
             }
-            let pc = self.to_camera * self.point_jacobian[j];
-            du += (pc.x - x * pc.z) / z;
-            dv += (pc.y - y * pc.z) / z;
+            if motion == ImagePointMotion::Tracked {
+                let pc = self.to_camera * self.point_jacobian[j];
+                du += (pc.x - x * pc.z) / z;
+                dv += (pc.y - y * pc.z) / z;
+            }
             column(j, fx * du, fy * dv);
         }
         Ok(proj)

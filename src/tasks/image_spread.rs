@@ -1,6 +1,6 @@
 use faer::MatMut;
 
-use super::image_points::{PixelJacobians, check_points};
+use super::image_points::{ImagePointMotion, PixelJacobians, check_points};
 use super::{FramePoint, PinholeCamera, Task, TaskError, TaskGains, gains_setters};
 use crate::model::{KinematicState, Model};
 
@@ -27,6 +27,7 @@ pub struct ImageSpreadTask {
     points: Vec<FramePoint>,
     fraction: f64,
     gains: TaskGains,
+    motion: ImagePointMotion,
     scratch: PixelJacobians,
     pixels: Vec<[f64; 2]>,
     rows: Vec<[f64; 2]>,
@@ -59,6 +60,7 @@ impl ImageSpreadTask {
             points: points.to_vec(),
             fraction,
             gains: TaskGains::default(),
+            motion: ImagePointMotion::Tracked,
             scratch: PixelJacobians::default(),
             pixels: vec![[0.0; 2]; points.len()],
             rows: Vec::new(),
@@ -74,6 +76,18 @@ impl ImageSpreadTask {
     /// The spread `s` of the last evaluation \[px\].
     pub fn last_spread(&self) -> Option<f64> {
         self.last
+    }
+}
+
+impl ImageSpreadTask {
+    /// Which motions the Jacobian takes in (builder style; default
+    /// [`ImagePointMotion::Tracked`], the exact derivative).
+    /// [`ImagePointMotion::Static`] leaves the points' own motion out: with
+    /// a low gain, a camera that follows slowly instead of compensating
+    /// every motion of the tools.
+    pub fn with_point_motion(mut self, motion: ImagePointMotion) -> Self {
+        self.motion = motion;
+        self
     }
 }
 
@@ -116,7 +130,9 @@ impl Task for ImageSpreadTask {
             let rows = &mut self.rows[i * n..(i + 1) * n];
             let proj = self
                 .scratch
-                .point(state, &self.camera, p, |j, du, dv| rows[j] = [du, dv])?;
+                .point(state, &self.camera, p, self.motion, |j, du, dv| {
+                    rows[j] = [du, dv]
+                })?;
             self.pixels[i] = proj.pixel;
             c[0] += share * proj.pixel[0];
             c[1] += share * proj.pixel[1];

@@ -42,6 +42,7 @@ pub use frame::{FrameOrientationTask, FramePositionTask};
 pub use horizon::HorizonTask;
 pub use image_centroid::ImageCentroidTask;
 pub use image_point::{ImagePointTask, ImageTarget};
+pub use image_points::ImagePointMotion;
 pub use image_spread::ImageSpreadTask;
 pub use insertion::InsertionDepthTask;
 pub use pose::{FramePoseTask, PoseAxes, PoseGains, RelativeFramePoseTask};
