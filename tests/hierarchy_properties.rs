@@ -4,8 +4,9 @@
 //! infeasibility, the unconstrained shortcut and typed errors for misuse.
 //! Strict priority and constraint satisfaction are checked with a distance
 //! row (a sphere on the chain's last link against a plane, or two capsules
-//! on the chain) among the constraints, at level 1 or level 2, at a random
-//! configuration.
+//! on the chain) or an image dead-band row (a camera on the chain's last
+//! link, a point fixed in the base near the edge of a central box) among
+//! the constraints, at level 1 or level 2, at a random configuration.
 
 mod common;
 
@@ -15,13 +16,14 @@ use common::{ConstantRows, ConstantTask, Lcg};
 use faer::Mat;
 use faer::linalg::solvers::Solve;
 use hqp::constraints::{
-    Constraint, ConstraintContext, ConstraintKind, ConstraintRows, DistanceConstraint,
+    Constraint, ConstraintContext, ConstraintKind, ConstraintRows, DeadBandZone,
+    DistanceConstraint, ImageDeadBandConstraint,
 };
 use hqp::geometry::{Shape, ShapePair};
 use hqp::model::{KinematicState, Model};
 use hqp::nalgebra::Vector3;
 use hqp::solver::{Hqp, HqpSettings, LevelFailure, LevelStatus, SolveError};
-use hqp::tasks::FramePoint;
+use hqp::tasks::{FramePoint, PinholeCamera};
 use proptest::prelude::*;
 
 const DT: f64 = 0.002;
@@ -45,7 +47,43 @@ struct Distance {
     model: Arc<Model>,
     level: usize,
     q: Vec<f64>,
-    constraint: DistanceConstraint,
+    constraint: Row,
+}
+
+/// The constraint of a [`Distance`] case.
+#[derive(Debug, Clone)]
+enum Row {
+    Distance(DistanceConstraint),
+    DeadBand(ImageDeadBandConstraint),
+}
+
+/// An image dead-band row on the serial chain: the camera on the last link,
+/// a point fixed in the base 5 to 30 cm in front of it, the box's right
+/// edge 1 to 50 px beyond the point's pixel (inside the activation
+/// distance, so that side's bound is finite and satisfied at `qdot = 0`).
+fn dead_band(model: &Arc<Model>, q: &[f64], rng: &mut Lcg) -> Row {
+    let n = model.nv();
+    let mut state = KinematicState::new(model.clone());
+    state.update(q).unwrap();
+    let tip = model.frame_id(&format!("l{n}")).unwrap();
+    let camera = PinholeCamera::new(tip, 1100.0, 1100.0, 1024.0, 544.0, 2048.0, 1088.0).unwrap();
+    let depth = rng.range(0.05, 0.3);
+    let (x, y) = (rng.range(0.0, 0.4), rng.range(-0.2, 0.2));
+    let local = hqp::nalgebra::Point3::new(x * depth, y * depth, depth);
+    let world = (state.frame_pose(tip).unwrap() * local).coords;
+    let u = 1100.0 * x + 1024.0;
+    let v = 1100.0 * y + 544.0;
+    let gap = rng.range(1.0, 50.0);
+    let zone = DeadBandZone::Box {
+        half_width: u - 1024.0 + gap,
+        half_height: (v - 544.0).abs() + 200.0,
+    };
+    Row::DeadBand(
+        ImageDeadBandConstraint::new(camera, FramePoint::new(model.base(), world), zone)
+            .unwrap()
+            .with_gain(rng.range(0.5, 20.0))
+            .unwrap(),
+    )
 }
 
 /// A distance row on the serial chain at a random configuration, active
@@ -57,6 +95,15 @@ fn distance(model: &Arc<Model>, seed: u64, level: usize) -> Distance {
     let mut rng = Lcg(seed ^ 0xd15);
     let n = model.nv();
     let q: Vec<f64> = (0..n).map(|_| rng.range(-1.5, 1.5)).collect();
+    if seed % 3 == 0 {
+        let constraint = dead_band(model, &q, &mut rng);
+        return Distance {
+            model: model.clone(),
+            level,
+            q,
+            constraint,
+        };
+    }
     let mut state = KinematicState::new(model.clone());
     state.update(&q).unwrap();
     let link = |i: usize| model.frame_id(&format!("l{i}")).unwrap();
@@ -102,18 +149,28 @@ fn distance(model: &Arc<Model>, seed: u64, level: usize) -> Distance {
         model: model.clone(),
         level,
         q,
-        constraint,
+        constraint: Row::Distance(constraint),
     }
 }
 
-/// `(J_d qdot, lower bound)` of the distance row at its configuration.
-fn distance_row(p: &Distance, model: &Arc<Model>, qdot: &[f64]) -> (f64, f64) {
+/// `(A qdot, lower, upper)` of each row of the case's constraint at its
+/// configuration.
+fn distance_row(p: &Distance, model: &Arc<Model>, qdot: &[f64]) -> Vec<(f64, f64, f64)> {
     let n = model.nv();
     let mut state = KinematicState::new(model.clone());
     state.update(&p.q).unwrap();
-    let mut c = p.constraint.clone();
+    let mut c: Box<dyn Constraint> = match &p.constraint {
+        Row::Distance(c) => Box::new(c.clone()),
+        Row::DeadBand(c) => Box::new(c.clone()),
+    };
     c.prepare(model).unwrap();
-    let (mut a, mut lo, mut hi) = (Mat::zeros(1, n), [0.0], [0.0]);
+    let m = c.dim();
+    // Filled as the hierarchy fills them before the call.
+    let (mut a, mut lo, mut hi) = (
+        Mat::zeros(m, n),
+        vec![f64::NEG_INFINITY; m],
+        vec![f64::INFINITY; m],
+    );
     let zeros = vec![0.0; n];
     let ctx = ConstraintContext {
         state: &state,
@@ -129,7 +186,9 @@ fn distance_row(p: &Distance, model: &Arc<Model>, qdot: &[f64]) -> (f64, f64) {
         },
     )
     .unwrap();
-    ((0..n).map(|j| a[(0, j)] * qdot[j]).sum(), lo[0])
+    (0..m)
+        .map(|r| ((0..n).map(|j| a[(r, j)] * qdot[j]).sum(), lo[r], hi[r]))
+        .collect()
 }
 
 fn problem(seed: u64, n: usize, level_rows: &[usize]) -> Problem {
@@ -218,7 +277,14 @@ fn solve_with(
     if let Some(d) = &p.distance {
         state.update(&d.q).unwrap();
         if d.level < levels {
-            b.constraint(d.level, d.constraint.clone());
+            match &d.constraint {
+                Row::Distance(c) => {
+                    b.constraint(d.level, c.clone());
+                }
+                Row::DeadBand(c) => {
+                    b.constraint(d.level, c.clone());
+                }
+            }
         }
     }
     let mut hqp = b.build(settings).unwrap();
@@ -289,10 +355,14 @@ proptest! {
         }
         // The distance row holds where its level exists.
         if let Some(d) = p.distance.as_ref().filter(|d| d.level < rows.len()) {
-            let (jq, lower) = distance_row(d, &d.model, &qdot);
-            prop_assert!(lower < 0.0 && lower > f64::NEG_INFINITY, "the row is active: {lower}");
-            prop_assert!(jq >= lower - 1e-9 * (1.0 + lower.abs()),
-                "distance row at level {}: J_d qdot = {jq} < {lower}", d.level);
+            let rows = distance_row(d, &d.model, &qdot);
+            prop_assert!(rows.iter().any(|&(_, lo, hi)| lo.is_finite() || hi.is_finite()),
+                "a bound is active: {rows:?}");
+            for (jq, lower, upper) in rows {
+                prop_assert!(lower <= 0.0 && upper >= 0.0, "satisfied at qdot = 0: [{lower}, {upper}]");
+                prop_assert!(jq >= lower - 1e-9 * (1.0 + lower.abs()) && jq <= upper + 1e-9 * (1.0 + upper.abs()),
+                    "{:?} row at level {}: {jq} not in [{lower}, {upper}]", d.constraint, d.level);
+            }
         }
     }
 

@@ -184,6 +184,30 @@ fn rcms_and_distances_hold_in_every_run() {
     assert!(d <= scene::SHAFT_SAFE * 1e3 + 0.1, "min {d} mm");
 }
 
+/// The set-up configuration of `data/three_vs050_cell.urdf` (the seed
+/// trial's q0 on the scope arm, the two-arm cell's 60 deg set-up on the
+/// instrument arms) puts each shaft through its trocar.
+#[test]
+fn the_cell_starts_on_its_three_rcms() {
+    use hqp::tasks::{FramePoint, RcmForm, RcmTask, Shaft};
+    let (model, frames, q) = scene::cell().unwrap();
+    let mut state = hqp::model::KinematicState::new(model);
+    state.update(&q).unwrap();
+    let shafts = [
+        (frames.s_flange, frames.s_tip),
+        (frames.flange[0], frames.tip[0]),
+        (frames.flange[1], frames.tip[1]),
+    ];
+    for (k, (a, b)) in shafts.into_iter().enumerate() {
+        let shaft = Shaft::new(FramePoint::origin(a), FramePoint::origin(b));
+        let rcm = RcmTask::new(shaft, frames.trocar[k], RcmForm::Full).unwrap();
+        let e = rcm.rcm_error(&state).unwrap();
+        assert!(e < 1e-12, "arm {k}: RCM error {e} m at the set-up");
+        let depth = rcm.insertion_depth(&state).unwrap();
+        assert!((depth - 0.05).abs() < 1e-9, "arm {k}: depth {depth} m");
+    }
+}
+
 #[test]
 fn a_three_arm_tick_does_not_allocate() {
     for options in [RUNS[0].1, RUNS[1].1] {

@@ -41,6 +41,11 @@ pub const TISSUE_Z: f64 = 0.176;
 pub const VIEW_MARGIN: f64 = 100.0;
 /// The dead-band: a central box of these half sizes \[px\].
 pub const DEAD_BAND: [f64; 2] = [640.0, 330.0];
+/// A tip counts as inside the dead-band up to this far past its edge
+/// \[px\]: a tip the rows hold on the edge settles onto it with the
+/// second-order residual of a first-order damper over an Euler step
+/// (observed below 0.01 px).
+pub const DEAD_BAND_SLACK: f64 = 0.5;
 /// Target spread of the two tips: their RMS radius about their centroid
 /// (half their pixel distance) as a fraction of the image height.
 pub const SPREAD_FRACTION: f64 = 0.25;
@@ -66,7 +71,7 @@ const Q_SCOPE: [f64; 6] = [
     1.3747015624611048,
     0.0,
     0.6114982246381168,
-    -1.5707963267948966,
+    -std::f64::consts::FRAC_PI_2,
 ];
 /// Arm A's 60-degree set-up of `data/dual_vs050_cell.urdf` \[rad\]; arm B
 /// mirrors it (joints 1, 4 and 6 negated).
@@ -259,7 +264,7 @@ pub struct Sample {
     pub pixel: [[f64; 2]; 2],
     /// Each tip inside the image by the margin.
     pub in_view: [bool; 2],
-    /// Each tip inside the dead-band.
+    /// Each tip inside the dead-band (to [`DEAD_BAND_SLACK`]).
     pub in_dead_band: [bool; 2],
     /// The tips' centroid from the image centre \[px\].
     pub centring: f64,
@@ -540,8 +545,8 @@ impl Scene {
             if let Ok(p) = self.camera.project(state, &tip) {
                 pixel[k] = p.pixel;
                 in_view[k] = (m..=w - m).contains(&p.pixel[0]) && (m..=h - m).contains(&p.pixel[1]);
-                in_dead_band[k] = (p.pixel[0] - cx).abs() <= DEAD_BAND[0]
-                    && (p.pixel[1] - cy).abs() <= DEAD_BAND[1];
+                in_dead_band[k] = (p.pixel[0] - cx).abs() <= DEAD_BAND[0] + DEAD_BAND_SLACK
+                    && (p.pixel[1] - cy).abs() <= DEAD_BAND[1] + DEAD_BAND_SLACK;
             }
         }
         let centroid = [

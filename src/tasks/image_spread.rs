@@ -142,7 +142,7 @@ impl Task for ImageSpreadTask {
             sum += (p[0] - c[0]).powi(2) + (p[1] - c[1]).powi(2);
         }
         let s = (share * sum).sqrt();
-        if !(s >= 1e-9) {
+        if s.is_nan() || s < 1e-9 {
             return Err(TaskError::Degenerate {
                 reason: "the image points share one pixel: their spread has no direction",
             });
