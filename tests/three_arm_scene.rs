@@ -1,5 +1,5 @@
 //! The three-arm surgical scene in closed loop (`examples/three_arm_scene`,
-//! issue 26), two periods (16 s at 500 Hz), in its five runs:
+//! issue 26), two periods (16 s at 500 Hz), in its six runs:
 //!
 //! * with the view rows (keep-in-view for both tips, zoom) both tips stay
 //!   100 px inside the image on >= 99 % of the ticks; without them (the
@@ -15,6 +15,8 @@
 //!   explicit Euler step leaves a second-order residual, as in
 //!   `tests/surgical_scene.rs`), the lens above the tissue, the instruments
 //!   on their paths;
+//! * with the scope kept too deep to see both tips in its dead-band, the
+//!   view level relaxes and reports it, the levels above it untouched;
 //! * a scene tick allocates nothing;
 //! * the README's table is `docs/three_arm_scene/summary.json`, and that
 //!   file is today's code.
@@ -32,20 +34,40 @@ use scene::{SceneOptions, simulate};
 const SECONDS: f64 = 2.0 * scene::PERIOD;
 
 /// The example's five runs, by name (as `examples/three_arm_scene/main.rs`).
-const RUNS: [(&str, SceneOptions); 5] = [
-    ("calm", opts(true, true, true, true)),
-    ("plain_centring", opts(true, true, false, false)),
-    ("calm_without_dead_band", opts(true, true, true, false)),
-    ("without_view_rows", opts(false, true, false, false)),
-    ("without_horizon", opts(true, false, true, true)),
+const RUNS: [(&str, SceneOptions); 6] = [
+    ("calm", opts(true, true, true, true, scene::SCOPE_MIN_DEPTH)),
+    (
+        "plain_centring",
+        opts(true, true, false, false, scene::SCOPE_MIN_DEPTH),
+    ),
+    (
+        "calm_without_dead_band",
+        opts(true, true, true, false, scene::SCOPE_MIN_DEPTH),
+    ),
+    (
+        "without_view_rows",
+        opts(false, true, false, false, scene::SCOPE_MIN_DEPTH),
+    ),
+    (
+        "without_horizon",
+        opts(true, false, true, true, scene::SCOPE_MIN_DEPTH),
+    ),
+    ("beyond_view", opts(true, true, true, true, 0.045)),
 ];
 
-const fn opts(view: bool, horizon: bool, calm: bool, dead_band: bool) -> SceneOptions {
+const fn opts(
+    view: bool,
+    horizon: bool,
+    calm: bool,
+    dead_band: bool,
+    scope_min_depth: f64,
+) -> SceneOptions {
     SceneOptions {
         view,
         horizon,
         calm,
         dead_band,
+        scope_min_depth,
     }
 }
 
@@ -80,8 +102,13 @@ fn the_example_runs_are_the_tests_runs() {
     ))
     .unwrap();
     for (name, o) in RUNS {
+        let depth = if o.scope_min_depth == scene::SCOPE_MIN_DEPTH {
+            "scene::SCOPE_MIN_DEPTH".to_owned()
+        } else {
+            format!("{}", o.scope_min_depth)
+        };
         let block = format!(
-            "\"{name}\",\n        SceneOptions {{\n            view: {},\n            horizon: {},\n            calm: {},\n            dead_band: {},",
+            "\"{name}\",\n        SceneOptions {{\n            view: {},\n            horizon: {},\n            calm: {},\n            dead_band: {},\n            scope_min_depth: {depth},",
             o.view, o.horizon, o.calm, o.dead_band
         );
         assert!(main.contains(&block), "run `{name}` differs in main.rs");
@@ -149,6 +176,32 @@ fn the_dead_band_calms_the_camera_at_equal_visibility() {
     let without = run("calm_without_dead_band");
     let worst = f(without, &["in_dead_band", "a"]).min(f(without, &["in_dead_band", "b"]));
     assert!(worst < 0.95, "without the dead-band rows: {worst}");
+}
+
+/// With the scope kept 45 mm deep (it cannot back out far enough to hold
+/// both tips in its dead-band), the view level gives way: it reports the
+/// ticks it relaxed, a tip leaves the dead-band, and the levels above it
+/// (RCMs, distances, the instruments' paths: checked in every run below)
+/// are untouched.
+#[test]
+fn when_the_scope_cannot_follow_the_view_gives_way_and_says_so() {
+    let s = run("beyond_view");
+    let relaxed = f(s, &["view_relaxed_ticks"]);
+    assert!(relaxed > 0.0, "the view level should report relaxed ticks");
+    let worst = f(s, &["in_dead_band", "a"]).min(f(s, &["in_dead_band", "b"]));
+    assert!(worst < 0.99, "a tip should leave the dead-band: {worst}");
+    // The depth bound holds to 10 um (observed 2 um: the bound is a
+    // velocity row over an explicit Euler step on a pivoting shaft).
+    let depth = f(s, &["scope_depth_mm", "min"]);
+    assert!(depth >= 45.0 - 0.01, "scope depth min {depth} mm");
+    for name in [
+        "calm",
+        "plain_centring",
+        "without_view_rows",
+        "without_horizon",
+    ] {
+        assert_eq!(run(name)["view_relaxed_ticks"], 0, "{name}");
+    }
 }
 
 #[test]
@@ -251,7 +304,7 @@ fn the_readme_table_is_the_committed_run_and_the_committed_run_is_the_code() {
         .expect("no README three-arm table");
     let columns: Vec<&str> = header.split('|').map(str::trim).skip(2).collect();
     let names: Vec<&str> = RUNS.iter().map(|(n, _)| *n).collect();
-    assert_eq!(&columns[..5], &names[..], "README columns");
+    assert_eq!(&columns[..names.len()], &names[..], "README columns");
     let rows: [(&str, &[&[&str]], f64); 10] = [
         (
             "tip A / tip B in view, 100 px margin (%)",

@@ -23,7 +23,9 @@
 //! Five runs: everything on (`calm`); plain centring (gain 10, the tips'
 //! motion compensated, no dead-band); the calm camera without its
 //! dead-band rows; no view rows (no keep-in-view, no zoom, plain centring:
-//! the negative control); no horizon task. Prints their figures; with `--out DIR` writes `summary.json` and
+//! the negative control); no horizon task; and the calm camera with the
+//! scope kept at least 45 mm deep (`beyond_view`: it cannot keep both tips
+//! in its dead-band, and the view level reports the ticks it relaxed). Prints their figures; with `--out DIR` writes `summary.json` and
 //! SVG plots (both tips' image paths with the margin and the dead-band,
 //! the horizon error, the distances against their threshold).
 
@@ -36,8 +38,8 @@ use std::path::PathBuf;
 
 use scene::SceneOptions;
 
-/// The five runs, by their `summary.json` names.
-pub const RUNS: [(&str, SceneOptions); 5] = [
+/// The six runs, by their `summary.json` names.
+pub const RUNS: [(&str, SceneOptions); 6] = [
     (
         "calm",
         SceneOptions {
@@ -45,6 +47,7 @@ pub const RUNS: [(&str, SceneOptions); 5] = [
             horizon: true,
             calm: true,
             dead_band: true,
+            scope_min_depth: scene::SCOPE_MIN_DEPTH,
         },
     ),
     (
@@ -54,6 +57,7 @@ pub const RUNS: [(&str, SceneOptions); 5] = [
             horizon: true,
             calm: false,
             dead_band: false,
+            scope_min_depth: scene::SCOPE_MIN_DEPTH,
         },
     ),
     (
@@ -63,6 +67,7 @@ pub const RUNS: [(&str, SceneOptions); 5] = [
             horizon: true,
             calm: true,
             dead_band: false,
+            scope_min_depth: scene::SCOPE_MIN_DEPTH,
         },
     ),
     (
@@ -72,6 +77,7 @@ pub const RUNS: [(&str, SceneOptions); 5] = [
             horizon: true,
             calm: false,
             dead_band: false,
+            scope_min_depth: scene::SCOPE_MIN_DEPTH,
         },
     ),
     (
@@ -81,6 +87,17 @@ pub const RUNS: [(&str, SceneOptions); 5] = [
             horizon: false,
             calm: true,
             dead_band: true,
+            scope_min_depth: scene::SCOPE_MIN_DEPTH,
+        },
+    ),
+    (
+        "beyond_view",
+        SceneOptions {
+            view: true,
+            horizon: true,
+            calm: true,
+            dead_band: true,
+            scope_min_depth: 0.045,
         },
     ),
 ];

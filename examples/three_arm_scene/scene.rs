@@ -52,6 +52,9 @@ pub const SPREAD_FRACTION: f64 = 0.25;
 /// Gain of the centring and zoom with the dead-band \[1/s\] (plain
 /// centring: 10).
 pub const CALM_GAIN: f64 = 0.5;
+/// The scope's least insertion depth past trocar S \[m\] (its greatest:
+/// 80 mm).
+pub const SCOPE_MIN_DEPTH: f64 = 0.020;
 /// Path period \[s\].
 pub const PERIOD: f64 = 8.0;
 /// Settling time before the run \[s\].
@@ -99,6 +102,10 @@ pub struct SceneOptions {
     /// The dead-band rows on both tips ([`DEAD_BAND`]): they catch what
     /// the weak centring does not follow.
     pub dead_band: bool,
+    /// The scope's least insertion depth \[m\] ([`SCOPE_MIN_DEPTH`]; a
+    /// deeper bound keeps the scope from backing out far enough to see
+    /// both tips: the view gives way).
+    pub scope_min_depth: f64,
 }
 
 impl Default for SceneOptions {
@@ -108,6 +115,7 @@ impl Default for SceneOptions {
             horizon: true,
             calm: true,
             dead_band: true,
+            scope_min_depth: SCOPE_MIN_DEPTH,
         }
     }
 }
@@ -346,7 +354,7 @@ impl Scene {
                     .with_step_correction(),
             );
             let (lo, hi) = if k == 0 {
-                (0.020, 0.080)
+                (options.scope_min_depth, 0.080)
             } else {
                 (0.040, 0.160)
             };
@@ -696,7 +704,7 @@ impl Run {
         let motion = self.camera_motion();
         let o = self.options;
         serde_json::json!({
-            "options": {"view": o.view, "horizon": o.horizon, "calm": o.calm, "dead_band": o.dead_band},
+            "options": {"view": o.view, "horizon": o.horizon, "calm": o.calm, "dead_band": o.dead_band, "scope_min_depth_mm": o.scope_min_depth * 1e3},
             "ticks": s.len(),
             "duration_s": s.len() as f64 * DT,
             "rcm_error_max_mm": {
