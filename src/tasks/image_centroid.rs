@@ -15,7 +15,8 @@ use crate::model::{KinematicState, Model};
 /// where `J_i` is the pixel Jacobian of point `i` with both motions, the
 /// camera's (the point interaction matrix of Chaumette & Hutchinson 2006,
 /// eq. 11) and the point's own (a point on another arm), as in
-/// [`KeepInViewConstraint`](crate::constraints::KeepInViewConstraint).
+/// [`KeepInViewConstraint`](crate::constraints::KeepInViewConstraint);
+/// with [`ImagePointMotion::Static`] the camera's term only.
 /// The points are [`FramePoint`]s; the camera is any model frame. The
 /// desired pixel defaults to the principal point. A point behind the
 /// camera is [`TaskError::BehindCamera`].

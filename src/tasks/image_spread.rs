@@ -17,7 +17,8 @@ use crate::model::{KinematicState, Model};
 ///
 /// (the centroid's own motion drops out, since `sum_i (p_i - c) = 0`),
 /// with `J_i` the pixel Jacobian of point `i` with the camera's and the
-/// point's motion, as in [`ImageCentroidTask`](super::ImageCentroidTask).
+/// point's motion (the camera's only with [`ImagePointMotion::Static`]), as
+/// in [`ImageCentroidTask`](super::ImageCentroidTask).
 /// For two points `s` is half their pixel distance. Where all points share
 /// one pixel (`s < 1e-9 px`) the spread has no direction and the task
 /// reports [`TaskError::Degenerate`].
