@@ -204,7 +204,7 @@ mod tests {
 
     #[test]
     fn wrap_is_into_minus_pi_pi() {
-        assert_eq!(wrap(0.3), 0.3);
+        assert!((wrap(0.3) - 0.3).abs() < 1e-15);
         assert!((wrap(3.0 * PI) - PI).abs() < 1e-12);
         assert!((wrap(-PI) - PI).abs() < 1e-12);
         assert!((wrap(-0.5 - 2.0 * PI) + 0.5).abs() < 1e-12);
