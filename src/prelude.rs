@@ -14,7 +14,9 @@ pub use crate::constraints::{
     Constraint, DistanceConstraint, JointAccelerationLimit, JointPositionLimit, JointVelocityLimit,
 };
 pub use crate::geometry::Shape;
-pub use crate::model::{FrameId, KinematicState, Model, UrdfOptions};
+pub use crate::model::{
+    CollisionGeometry, FrameId, JointKind, KinematicState, Model, RootJoint, UrdfOptions,
+};
 pub use crate::solver::{Hqp, HqpSettings, LevelInfo, LevelStatus, TaskHandle};
 pub use crate::tasks::{
     FrameOrientationTask, FramePoint, FramePoseTask, FramePositionTask, PoseAxes, PostureTask,

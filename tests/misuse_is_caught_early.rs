@@ -119,6 +119,33 @@ fn a_handle_of_another_hierarchy_is_an_error() {
 }
 
 #[test]
+fn constraints_are_read_through_their_handle_and_a_foreign_one_is_an_error() {
+    use hqp::constraints::JointVelocityLimit;
+    let model = vs050();
+    let build = || {
+        let mut b = Hqp::builder(&model);
+        b.task(0, PostureTask::new(&[0.0; 6]).unwrap());
+        let c = b.constraint(0, JointVelocityLimit::from_model(&model).unwrap());
+        (b.build(HqpSettings::default()).unwrap(), c)
+    };
+    let (first, c1) = build();
+    let (_second, c2) = build();
+    let limit = first.constraint(c1).unwrap();
+    assert_eq!(
+        limit.max(),
+        JointVelocityLimit::from_model(&model).unwrap().max()
+    );
+    assert!(matches!(
+        first.constraint(c2),
+        Err(SolveError::UnknownHandle {
+            level: 0,
+            index: 0,
+            ..
+        })
+    ));
+}
+
+#[test]
 fn targets_made_of_nans_are_refused() {
     // What `UnitQuaternion::from_quaternion` makes of a zero quaternion.
     let nan = UnitQuaternion::new_normalize(Quaternion::new(0.0, 0.0, 0.0, 0.0));

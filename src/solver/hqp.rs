@@ -267,7 +267,24 @@ impl Hqp {
         Ok(super::kernels::norm2(self.task_error(handle)?))
     }
 
-    /// The constraint behind `handle`.
+    /// The constraint behind `handle`, read-only (for example a
+    /// [`DistanceConstraint`](crate::constraints::DistanceConstraint)'s last
+    /// separation after a solve).
+    ///
+    /// # Errors
+    /// [`SolveError::UnknownHandle`] for a handle of another hierarchy.
+    pub fn constraint<C: Constraint>(&self, handle: ConstraintHandle<C>) -> Result<&C, SolveError> {
+        let (level, index) = (handle.level, handle.index);
+        let c = (handle.owner == self.owner)
+            .then(|| self.levels.get(level)?.constraints.get(index))
+            .flatten()
+            .ok_or(Self::unknown(level, ItemKind::Constraint, index))?;
+        (c.as_ref() as &dyn std::any::Any)
+            .downcast_ref::<C>()
+            .ok_or(Self::unknown(level, ItemKind::Constraint, index))
+    }
+
+    /// The constraint behind `handle`, for changing it between ticks.
     ///
     /// # Errors
     /// [`SolveError::UnknownHandle`] for a handle of another hierarchy.

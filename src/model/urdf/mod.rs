@@ -153,8 +153,11 @@ impl Model {
 
     /// Loads URDF text with explicit options.
     ///
-    /// Elements kinematics never reads (visual, collision, inertial,
-    /// material, texture, gazebo, transmission, unknown ones) are skipped;
+    /// `<collision>` elements are read: their primitive shapes and origins
+    /// are kept for [`Model::collisions`] (a mesh only as
+    /// [`CollisionGeometry::Mesh`](crate::model::CollisionGeometry::Mesh), not
+    /// loaded). Elements the model never reads (visual, inertial, material,
+    /// texture, gazebo, transmission, unknown ones) are skipped;
     /// oddities that urdfdom and Pinocchio accept are loaded as they load them
     /// and listed in [`Model::warnings`].
     ///
