@@ -14,7 +14,8 @@
 //! (inherited rows no worse than they are) to the dense QP's feasibility
 //! tolerance, as the QP itself would accept it.
 
-use faer::Mat;
+use faer::linalg::matmul::matmul;
+use faer::{Accum, Mat, MatMut, Par};
 
 use super::kernels::{axpy, cholesky, cholesky_solve, dot, norm2};
 use super::nullspace::Nullspace;
@@ -22,6 +23,11 @@ use super::rows::ConstraintStack;
 
 /// A Cholesky pivot must exceed this times its diagonal entry.
 const PIVOT_TOL: f64 = 4.0 * f64::EPSILON;
+
+/// From this many multiply-adds on, the level's Gram matrix is formed by
+/// faer's vectorised matmul (whole-body levels); below it, by the scalar
+/// loops, whose call costs less (arm-sized levels, unchanged to the bit).
+const GEMM_MIN_FLOPS: usize = 4096;
 
 /// How far (relative to the bound and `||C_r|| ||step||`) a row of the
 /// guessed working set may miss its bound in the shortcut's solution before
@@ -150,14 +156,27 @@ impl Shortcut {
         let res = &p.residual[..rows];
         let z = &mut self.z_u[..nz];
         if rows <= nz {
-            // Lower triangle of G, column b += M_bj M[b.., j].
             let g = &mut self.gram[..rows * rows];
-            g.fill(0.0);
-            for j in 0..nz {
-                let col = &p.m.col_as_slice(j)[..rows];
-                for b in 0..rows {
-                    if col[b] != 0.0 {
-                        axpy(col[b], &col[b..], &mut g[b + b * rows..(b + 1) * rows]);
+            if rows * rows * nz >= GEMM_MIN_FLOPS {
+                // G = M M^T with faer's vectorised kernel.
+                let m = p.m.as_ref().submatrix(0, 0, rows, nz);
+                matmul(
+                    MatMut::from_column_major_slice_mut(g, rows, rows),
+                    Accum::Replace,
+                    m,
+                    m.transpose(),
+                    1.0,
+                    Par::Seq,
+                );
+            } else {
+                // Lower triangle of G, column b += M_bj M[b.., j].
+                g.fill(0.0);
+                for j in 0..nz {
+                    let col = &p.m.col_as_slice(j)[..rows];
+                    for b in 0..rows {
+                        if col[b] != 0.0 {
+                            axpy(col[b], &col[b..], &mut g[b + b * rows..(b + 1) * rows]);
+                        }
                     }
                 }
             }
@@ -177,10 +196,25 @@ impl Shortcut {
             }
         } else {
             let g = &mut self.gram[..nz * nz];
+            let gemm = nz * nz * rows >= GEMM_MIN_FLOPS;
+            if gemm {
+                // G = M^T M with faer's vectorised kernel.
+                let m = p.m.as_ref().submatrix(0, 0, rows, nz);
+                matmul(
+                    MatMut::from_column_major_slice_mut(g, nz, nz),
+                    Accum::Replace,
+                    m.transpose(),
+                    m,
+                    1.0,
+                    Par::Seq,
+                );
+            }
             for b in 0..nz {
                 let cb = &p.m.col_as_slice(b)[..rows];
-                for a in b..nz {
-                    g[a + b * nz] = dot(&p.m.col_as_slice(a)[..rows], cb);
+                if !gemm {
+                    for a in b..nz {
+                        g[a + b * nz] = dot(&p.m.col_as_slice(a)[..rows], cb);
+                    }
                 }
                 g[b + b * nz] += mu;
                 z[b] = -dot(cb, res);
