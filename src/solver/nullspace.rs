@@ -25,7 +25,16 @@ pub(super) struct Nullspace {
     /// product `Z Q_2`.
     qr_q: Vec<f64>,
     qr_z: Vec<f64>,
+    /// The blocked form of the reflectors: `T`, `T V_2^T` and `V^T v_i`.
+    qr_t: Vec<f64>,
+    qr_tw: Vec<f64>,
+    qr_y: Vec<f64>,
 }
+
+/// From this many multiply-adds on (`free x rank x kept`), `Q_2` is formed
+/// in the blocked form (whole-body levels); below it reflector by reflector,
+/// which costs less for an arm (and keeps its figures to the bit).
+const BLOCKED_MIN_FLOPS: usize = 4096;
 
 impl Nullspace {
     /// Storage for `n` joints and levels of at most `max_rows` task rows.
@@ -40,6 +49,9 @@ impl Nullspace {
             qr_beta: vec![0.0; n],
             qr_q: vec![0.0; n * n],
             qr_z: vec![0.0; n * n],
+            qr_t: vec![0.0; n * n],
+            qr_tw: vec![0.0; n * n],
+            qr_y: vec![0.0; n],
         };
         z.reset();
         z
@@ -104,6 +116,52 @@ impl Nullspace {
                 axpy(zj, &self.basis[j * n..(j + 1) * n], step);
             }
         }
+    }
+
+    /// `Q_2` (in `qr_q`, set to `[0; I]` by the caller) in the blocked form:
+    /// see [`Self::shrink`]. Kept out of line so that the arm-sized path of
+    /// `shrink` stays small.
+    #[inline(never)]
+    fn form_q2_blocked(&mut self, nz: usize, rank: usize, keep: usize) {
+        let q2 = &mut self.qr_q[..nz * keep];
+        // Blocked (compact WY, Schreiber and Van Loan): H_1 ... H_rank =
+        // I - V T V^T with T upper triangular, so
+        // Q_2 = [0; I] - V (T V[rank.., :]^T), two products for faer's
+        // vectorised matmul instead of one reflector at a time.
+        let t = &mut self.qr_t[..rank * rank];
+        t.fill(0.0);
+        for i in 0..rank {
+            let beta = self.qr_beta[i];
+            let vi = &self.qr_v[i * nz + i..(i + 1) * nz];
+            // y_j = v_j^T v_i (v_i is zero above i), then
+            // T[..i, i] = -beta_i T[..i, ..i] y.
+            for j in 0..i {
+                self.qr_y[j] = dot(&self.qr_v[j * nz + i..(j + 1) * nz], vi);
+            }
+            for a in 0..i {
+                let s: f64 = (a..i).map(|b| t[a + b * rank] * self.qr_y[b]).sum();
+                t[a + i * rank] = -beta * s;
+            }
+            t[i + i * rank] = beta;
+        }
+        let v = MatRef::from_column_major_slice(&self.qr_v[..nz * rank], nz, rank);
+        let w = MatMut::from_column_major_slice_mut(&mut self.qr_tw[..rank * keep], rank, keep);
+        matmul(
+            w,
+            Accum::Replace,
+            MatRef::from_column_major_slice(&self.qr_t[..rank * rank], rank, rank),
+            v.submatrix(rank, 0, keep, rank).transpose(),
+            1.0,
+            Par::Seq,
+        );
+        matmul(
+            MatMut::from_column_major_slice_mut(q2, nz, keep),
+            Accum::Add,
+            v,
+            MatRef::from_column_major_slice(&self.qr_tw[..rank * keep], rank, keep),
+            -1.0,
+            Par::Seq,
+        );
     }
 
     /// Shrinks the basis by the rank of `M = A_k Z` (the first `rows` rows
@@ -190,13 +248,17 @@ impl Nullspace {
         for c in 0..keep {
             q2[rank + c + c * nz] = 1.0;
         }
-        for h in (0..rank).rev() {
-            let v = &self.qr_v[h * nz + h..(h + 1) * nz];
-            let beta = self.qr_beta[h];
-            for c in 0..keep {
-                let col = &mut q2[c * nz + h..(c + 1) * nz];
-                let d = dot(v, col);
-                axpy(-beta * d, v, col);
+        if nz * rank * keep >= BLOCKED_MIN_FLOPS {
+            self.form_q2_blocked(nz, rank, keep);
+        } else {
+            for h in (0..rank).rev() {
+                let v = &self.qr_v[h * nz + h..(h + 1) * nz];
+                let beta = self.qr_beta[h];
+                for c in 0..keep {
+                    let col = &mut q2[c * nz + h..(c + 1) * nz];
+                    let d = dot(v, col);
+                    axpy(-beta * d, v, col);
+                }
             }
         }
         self.free = keep;
@@ -261,8 +323,14 @@ mod tests {
     #[test]
     fn the_basis_spans_the_nullspace_that_the_svd_finds() {
         let mut rng = Lcg(7);
-        for case in 0..200 {
-            let n = 2 + case % 11;
+        for case in 0..240 {
+            // Every fifth case a whole-body size, where `Q_2` is formed in
+            // the blocked form (`free x rank x kept >= 4096`).
+            let n = if case % 5 == 4 {
+                30 + case % 31
+            } else {
+                2 + case % 11
+            };
             let levels = 1 + case % 3;
             let mut z = Nullspace::new(n, n);
             let mut stacked = Mat::<f64>::zeros(0, n);
