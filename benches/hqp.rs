@@ -6,6 +6,10 @@
 //! image point, distance and keep-in-view rows; `examples/surgical_scene`).
 //! (`hqp/trial` needs the `trial` feature, on by default.)
 
+#[cfg(feature = "trial")]
+#[path = "support/trial_samples.rs"]
+mod trial_samples;
+
 #[path = "../examples/surgical_scene/scene.rs"]
 #[allow(dead_code)]
 mod scene;
@@ -55,19 +59,7 @@ fn paper_trial(c: &mut Criterion) {
     use hqp::trial;
     let mut group = c.benchmark_group("hqp/trial");
     for formulation in [trial::Formulation::Paper, trial::Formulation::Robust] {
-        let scenario = trial::Scenario::load(trial::SCENARIO).expect("scenario");
-        let mut reference =
-            trial::Trial::new(scenario.clone(), formulation, BackendKind::default())
-                .expect("trial");
-        let outcome = reference.run(None, &mut trial::euler).expect("trial run");
-        let samples: Vec<([f64; 6], Vector3<f64>)> = outcome
-            .trace
-            .iter()
-            .map(|t| {
-                let name = &scenario.targets[t.target.min(scenario.targets.len() - 1)];
-                (t.q, scenario.marker(name).expect("marker"))
-            })
-            .collect();
+        let (scenario, samples) = trial_samples::trial_samples(formulation);
         for (name, backend, shortcut) in backends() {
             let mut tr =
                 trial::Trial::with_shortcut(scenario.clone(), formulation, backend, shortcut)

@@ -17,6 +17,10 @@
 #[allow(dead_code)] // `Case::name` and the spec types serve the tests
 mod whole_body;
 
+#[cfg(feature = "trial")]
+#[path = "support/trial_samples.rs"]
+mod trial_samples;
+
 use std::hint::black_box;
 
 use criterion::{Criterion, criterion_group};
@@ -116,18 +120,7 @@ fn trial_ticks(formulation: hqp::trial::Formulation) -> Box<dyn FnMut()> {
     use hqp::model::KinematicState;
     use hqp::solver::BackendKind;
     use hqp::trial;
-    let scenario = trial::Scenario::load(trial::SCENARIO).expect("scenario");
-    let mut reference =
-        trial::Trial::new(scenario.clone(), formulation, BackendKind::default()).expect("trial");
-    let outcome = reference.run(None, &mut trial::euler).expect("trial run");
-    let samples: Vec<_> = outcome
-        .trace
-        .iter()
-        .map(|t| {
-            let name = &scenario.targets[t.target.min(scenario.targets.len() - 1)];
-            (t.q, scenario.marker(name).expect("marker"))
-        })
-        .collect();
+    let (scenario, samples) = trial_samples::trial_samples(formulation);
     let mut tr = trial::Trial::new(scenario, formulation, BackendKind::default()).expect("trial");
     let mut state = KinematicState::new(tr.rig.model.clone());
     let mut qdot = [0.0; 6];

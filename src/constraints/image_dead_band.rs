@@ -1,6 +1,6 @@
 use super::{Constraint, ConstraintContext, ConstraintKind, ConstraintRows};
 use crate::model::Model;
-use crate::tasks::image_points::{ImagePointMotion, PixelJacobians};
+use crate::tasks::image_points::{ImagePointMotion, PixelJacobians, check_pixel};
 use crate::tasks::{FramePoint, PinholeCamera, Projection, TaskError};
 
 /// The central zone of an [`ImageDeadBandConstraint`], centred on a pixel.
@@ -132,12 +132,7 @@ impl ImageDeadBandConstraint {
     /// # Errors
     /// [`TaskError::InvalidParameter`] for a non-finite pixel.
     pub fn with_centre(mut self, centre: [f64; 2]) -> Result<Self, TaskError> {
-        if !centre.iter().all(|v| v.is_finite()) {
-            return Err(TaskError::InvalidParameter {
-                name: "dead-band centre",
-                reason: "must be finite [px]",
-            });
-        }
+        check_pixel(centre, "dead-band centre")?;
         self.centre = centre;
         Ok(self)
     }
@@ -193,9 +188,8 @@ impl Constraint for ImageDeadBandConstraint {
     }
 
     fn prepare(&mut self, model: &Model) -> Result<(), TaskError> {
-        crate::tasks::check_frames(model, &[self.camera.frame(), self.point.frame])?;
-        self.scratch.prepare(model);
-        Ok(())
+        self.scratch
+            .prepare(model, &self.camera, std::iter::once(&self.point))
     }
 
     fn evaluate(

@@ -15,7 +15,7 @@
 //! tolerance, as the QP itself would accept it.
 
 use faer::linalg::matmul::matmul;
-use faer::{Accum, Mat, MatMut, Par};
+use faer::{Accum, Mat, MatMut, MatRef, Par};
 
 use super::kernels::{axpy, cholesky, cholesky_solve, dot, norm2};
 use super::nullspace::Nullspace;
@@ -158,16 +158,7 @@ impl Shortcut {
         if rows <= nz {
             let g = &mut self.gram[..rows * rows];
             if rows * rows * nz >= GEMM_MIN_FLOPS {
-                // G = M M^T with faer's vectorised kernel.
-                let m = p.m.as_ref().submatrix(0, 0, rows, nz);
-                matmul(
-                    MatMut::from_column_major_slice_mut(g, rows, rows),
-                    Accum::Replace,
-                    m,
-                    m.transpose(),
-                    1.0,
-                    Par::Seq,
-                );
+                gram_product(g, p.m.as_ref().submatrix(0, 0, rows, nz));
             } else {
                 // Lower triangle of G, column b += M_bj M[b.., j].
                 g.fill(0.0);
@@ -198,16 +189,7 @@ impl Shortcut {
             let g = &mut self.gram[..nz * nz];
             let gemm = nz * nz * rows >= GEMM_MIN_FLOPS;
             if gemm {
-                // G = M^T M with faer's vectorised kernel.
-                let m = p.m.as_ref().submatrix(0, 0, rows, nz);
-                matmul(
-                    MatMut::from_column_major_slice_mut(g, nz, nz),
-                    Accum::Replace,
-                    m.transpose(),
-                    m,
-                    1.0,
-                    Par::Seq,
-                );
+                gram_product(g, p.m.as_ref().submatrix(0, 0, rows, nz).transpose());
             }
             for b in 0..nz {
                 let cb = &p.m.col_as_slice(b)[..rows];
@@ -391,6 +373,20 @@ impl Shortcut {
         let w = self.guesses[p.level].len();
         self.check(p, w, stack, basis, step)
     }
+}
+
+/// `G = A A^T` into the column-major `g` (`rows(A)` squared entries), with
+/// faer's vectorised kernel: `M M^T` or `M^T M` of a whole-body level.
+fn gram_product(g: &mut [f64], a: MatRef<'_, f64>) {
+    let k = a.nrows();
+    matmul(
+        MatMut::from_column_major_slice_mut(g, k, k),
+        Accum::Replace,
+        a,
+        a.transpose(),
+        1.0,
+        Par::Seq,
+    );
 }
 
 /// What the KKT check says of a working set.

@@ -1,6 +1,6 @@
 use faer::MatMut;
 
-use super::image_points::{ImagePointMotion, PixelJacobians, check_points};
+use super::image_points::{ImagePointMotion, PixelJacobians, check_pixel, check_points};
 use super::{FramePoint, PinholeCamera, Task, TaskError, TaskGains, gains_setters};
 use crate::model::{KinematicState, Model};
 
@@ -57,12 +57,7 @@ impl ImageCentroidTask {
     /// # Errors
     /// [`TaskError::InvalidParameter`] for a non-finite pixel.
     pub fn with_desired(mut self, pixel: [f64; 2]) -> Result<Self, TaskError> {
-        if !pixel.iter().all(|v| v.is_finite()) {
-            return Err(TaskError::InvalidParameter {
-                name: "desired centroid pixel",
-                reason: "must be finite [px]",
-            });
-        }
+        check_pixel(pixel, "desired centroid pixel")?;
         self.desired = pixel;
         Ok(self)
     }
@@ -91,12 +86,7 @@ impl Task for ImageCentroidTask {
     }
 
     fn prepare(&mut self, model: &Model) -> Result<(), TaskError> {
-        super::check_frames(model, &[self.camera.frame()])?;
-        for p in &self.points {
-            super::check_frames(model, &[p.frame])?;
-        }
-        self.scratch.prepare(model);
-        Ok(())
+        self.scratch.prepare(model, &self.camera, &self.points)
     }
 
     fn evaluate(

@@ -44,10 +44,24 @@ impl Default for PixelJacobians {
 }
 
 impl PixelJacobians {
-    /// Sizes the scratch for `model`.
-    pub(crate) fn prepare(&mut self, model: &Model) {
+    /// Checks that the camera's and the points' frames are `model`'s, and
+    /// sizes the scratch for it.
+    ///
+    /// # Errors
+    /// As [`check_frames`](super::check_frames).
+    pub(crate) fn prepare<'a>(
+        &mut self,
+        model: &Model,
+        camera: &PinholeCamera,
+        points: impl IntoIterator<Item = &'a FramePoint>,
+    ) -> Result<(), TaskError> {
+        super::check_frames(model, &[camera.frame()])?;
+        for p in points {
+            super::check_frames(model, &[p.frame])?;
+        }
         self.camera_jacobian = Mat::zeros(6, model.nv());
         self.point_jacobian = vec![Vector3::zeros(); model.nv()];
+        Ok(())
     }
 
     /// Fills the camera's 6 x dof Jacobian in its own axes at `state`.
@@ -101,6 +115,21 @@ impl PixelJacobians {
             column(j, fx * du, fy * dv);
         }
         Ok(proj)
+    }
+}
+
+/// Checks a pixel given by the user (a desired centroid, a zone's centre).
+///
+/// # Errors
+/// [`TaskError::InvalidParameter`] naming `name` for a non-finite entry.
+pub(crate) fn check_pixel(pixel: [f64; 2], name: &'static str) -> Result<(), TaskError> {
+    if pixel.iter().all(|v| v.is_finite()) {
+        Ok(())
+    } else {
+        Err(TaskError::InvalidParameter {
+            name,
+            reason: "must be finite [px]",
+        })
     }
 }
 

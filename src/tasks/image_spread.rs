@@ -98,11 +98,7 @@ impl Task for ImageSpreadTask {
     }
 
     fn prepare(&mut self, model: &Model) -> Result<(), TaskError> {
-        super::check_frames(model, &[self.camera.frame()])?;
-        for p in &self.points {
-            super::check_frames(model, &[p.frame])?;
-        }
-        self.scratch.prepare(model);
+        self.scratch.prepare(model, &self.camera, &self.points)?;
         self.rows = vec![[0.0; 2]; self.points.len() * model.nv()];
         Ok(())
     }
