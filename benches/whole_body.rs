@@ -21,6 +21,10 @@ mod whole_body;
 #[path = "support/trial_samples.rs"]
 mod trial_samples;
 
+#[path = "../examples/panda_collision/scene.rs"]
+#[allow(dead_code)]
+mod panda;
+
 use std::hint::black_box;
 
 use criterion::{Criterion, criterion_group};
@@ -50,6 +54,12 @@ fn case_with_stats(
     stats: Option<std::rc::Rc<std::cell::RefCell<Stats>>>,
 ) -> Option<Box<dyn FnMut()>> {
     let settings = HqpSettings::default();
+    match name {
+        "panda_collision" => return Some(panda_ticks(true)),
+        "panda_no_collision" => return Some(panda_ticks(false)),
+        "spheres_1000_collision" => return Some(spheres_1000_ticks()),
+        _ => {}
+    }
     let mut case = match name {
         "humanoid_g1" => whole_body::humanoid(settings),
         "ur5_reach" => whole_body::ur5(settings),
@@ -99,7 +109,13 @@ fn chain_name(n: usize, levels: usize, conflicting: bool) -> String {
 
 /// Every case name, in the order of the table.
 fn names() -> Vec<String> {
-    let mut names = vec!["humanoid_g1".to_owned(), "ur5_reach".to_owned()];
+    let mut names = vec![
+        "humanoid_g1".to_owned(),
+        "ur5_reach".to_owned(),
+        "panda_collision".to_owned(),
+        "panda_no_collision".to_owned(),
+        "spheres_1000_collision".to_owned(),
+    ];
     if cfg!(feature = "trial") {
         names.push("trial_paper".to_owned());
         names.push("trial_robust".to_owned());
@@ -133,6 +149,42 @@ fn trial_ticks(formulation: hqp::trial::Formulation) -> Box<dyn FnMut()> {
     })
 }
 
+/// The Panda scene's tick (`examples/panda_collision`): meshes as hulls,
+/// its SRDF, a table, 16 collision rows at level 1, or none. The run
+/// restarts after its three targets.
+fn panda_ticks(with_rows: bool) -> Box<dyn FnMut()> {
+    let scene = panda::load().expect("Panda scene");
+    let mut run = panda::Run::new(&scene, with_rows).expect("run");
+    Box::new(move || {
+        if run.ticks == panda::Run::total_ticks() {
+            run = panda::Run::new(&scene, with_rows).expect("run");
+        }
+        run.tick().expect("tick");
+        black_box(&run.q);
+    })
+}
+
+/// 1000 collision spheres on a 50-DOF chain (20 per link), one
+/// self-collision set of 32 rows at level 1 with the joint limits, the tip
+/// and a posture below: the row budget at scale.
+fn spheres_1000_ticks() -> Box<dyn FnMut()> {
+    let mut case = whole_body::spheres_1000(HqpSettings::default());
+    let start = case.q.clone();
+    Box::new(move || {
+        if case.ticks % RUN == 0 && case.ticks > 0 {
+            restart(&mut case, &start);
+        }
+        black_box(case.tick());
+    })
+}
+
+/// Building the 1000-sphere self-collision set and its hierarchy.
+fn collision_build(c: &mut Criterion) {
+    c.bench_function("collision_build/spheres_1000", |b| {
+        b.iter(|| black_box(whole_body::spheres_1000(HqpSettings::default())))
+    });
+}
+
 fn whole_body(c: &mut Criterion) {
     let mut group = c.benchmark_group("whole_body");
     for name in names() {
@@ -142,7 +194,7 @@ fn whole_body(c: &mut Criterion) {
     group.finish();
 }
 
-criterion_group!(benches, whole_body);
+criterion_group!(benches, whole_body, collision_build);
 
 fn main() {
     // Under callgrind: build one case and run it for HQP_TICKS ticks.

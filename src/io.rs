@@ -103,6 +103,23 @@ pub fn read_to_string_bounded(
     max_bytes: usize,
 ) -> Result<String, ReadError> {
     let path = path.as_ref();
+    let bytes = read_bounded(path, max_bytes)?;
+    String::from_utf8(bytes).map_err(|e| ReadError::Io {
+        path: path.to_owned(),
+        source: std::io::Error::new(
+            std::io::ErrorKind::InvalidData,
+            format!("the file is not UTF-8 text ({e})"),
+        ),
+    })
+}
+
+/// Reads a regular file of at most `max_bytes` bytes (a binary mesh),
+/// with the guarantees of [`read_to_string_bounded`].
+///
+/// # Errors
+/// As [`read_to_string_bounded`], but any bytes are accepted.
+pub fn read_bounded(path: impl AsRef<Path>, max_bytes: usize) -> Result<Vec<u8>, ReadError> {
+    let path = path.as_ref();
     let io = |source| ReadError::Io {
         path: path.to_owned(),
         source,
@@ -133,12 +150,7 @@ pub fn read_to_string_bounded(
             max: max_bytes,
         });
     }
-    String::from_utf8(bytes).map_err(|e| {
-        io(std::io::Error::new(
-            std::io::ErrorKind::InvalidData,
-            format!("the file is not UTF-8 text ({e})"),
-        ))
-    })
+    Ok(bytes)
 }
 
 #[cfg(test)]

@@ -5,10 +5,10 @@
 
 use std::sync::Arc;
 
-use hqp::geometry::{Shape, ShapePair};
+use hqp::geometry::{GeometryError, Shape, ShapePair};
 use hqp::model::{KinematicState, Model};
 use hqp::nalgebra::Vector3;
-use hqp::tasks::{FramePoint, TaskError};
+use hqp::tasks::FramePoint;
 
 const URDF: &str = r#"<robot name="one">
   <link name="base"/><link name="a"/>
@@ -54,5 +54,5 @@ fn two_points_2e300_m_apart_are_2e300_m_apart_with_a_unit_normal() {
 fn a_distance_past_f64_max_is_a_typed_error() {
     let (mut pair, state) = pair_of_points(1e308, -1e308);
     let e = pair.separation(&state).unwrap_err();
-    assert!(matches!(e, TaskError::Degenerate { .. }), "{e:?}");
+    assert!(matches!(e, GeometryError::Degenerate { .. }), "{e:?}");
 }

@@ -54,7 +54,7 @@ fn touching_axes_take_the_common_normal_then_keep_the_last_one() {
     let (model, mut state, a, b) = setup(&[0.0, 0.0, 0.0]);
     let sa = Shape::capsule(at(a, -1.0, 0.0, 0.0), at(a, 1.0, 0.0, 0.0), 0.01).unwrap();
     let sb = Shape::capsule(at(b, 0.0, -1.0, 0.0), at(b, 0.0, 1.0, 0.0), 0.02).unwrap();
-    let mut pair = ShapePair::new(sa, sb).unwrap();
+    let mut pair = ShapePair::new(sa.clone(), sb.clone()).unwrap();
     pair.prepare(&model).unwrap();
     // No history: the common normal of the two axes (+-z).
     let (sep, j) = row(&mut pair, &state);
@@ -68,7 +68,7 @@ fn touching_axes_take_the_common_normal_then_keep_the_last_one() {
     assert!(j.iter().all(|v| v.is_finite()));
     // b slid 1.5 m along y: b's segment starts 0.5 m from a's axis, the
     // normal from b to a is -y.
-    let mut pair = ShapePair::new(sa, sb).unwrap();
+    let mut pair = ShapePair::new(sa.clone(), sb.clone()).unwrap();
     pair.prepare(&model).unwrap();
     state.update(&[0.0, 1.5, 0.0]).unwrap();
     let (apart, _) = row(&mut pair, &state);
@@ -95,7 +95,7 @@ fn parallel_overlapping_capsules_have_the_right_distance_and_a_finite_row() {
     let (model, state, a, b) = setup(&[0.0, 0.05, 0.0]);
     let sa = Shape::capsule(at(a, -1.0, 0.0, 0.0), at(a, 1.0, 0.0, 0.0), 0.01).unwrap();
     let sb = Shape::capsule(at(b, 0.0, 0.0, 0.0), at(b, 3.0, 0.0, 0.0), 0.01).unwrap();
-    let mut pair = ShapePair::new(sa, sb).unwrap();
+    let mut pair = ShapePair::new(sa.clone(), sb.clone()).unwrap();
     pair.prepare(&model).unwrap();
     let (sep, j) = row(&mut pair, &state);
     assert!(!sep.unique);
@@ -118,8 +118,8 @@ fn a_zero_length_capsule_is_a_sphere() {
     let point = at(b, 0.2, 0.3, 0.1);
     let as_capsule = Shape::capsule(point, point, 0.02).unwrap();
     let as_sphere = Shape::sphere(point, 0.02).unwrap();
-    let mut p1 = ShapePair::new(line, as_capsule).unwrap();
-    let mut p2 = ShapePair::new(line, as_sphere).unwrap();
+    let mut p1 = ShapePair::new(line.clone(), as_capsule.clone()).unwrap();
+    let mut p2 = ShapePair::new(line.clone(), as_sphere.clone()).unwrap();
     p1.prepare(&model).unwrap();
     p2.prepare(&model).unwrap();
     let ((s1, j1), (s2, j2)) = (row(&mut p1, &state), row(&mut p2, &state));
@@ -134,10 +134,21 @@ fn bad_shapes_and_settings_are_typed_errors() {
     let plane = Shape::plane(base, Vector3::zeros(), Vector3::z()).unwrap();
     let line = Shape::line(a, at(a, 1.0, 0.0, 0.0)).unwrap();
     let ball = Shape::sphere(b, 0.01).unwrap();
-    let invalid = |r: Result<_, TaskError>| matches!(r, Err(TaskError::InvalidParameter { .. }));
-    assert!(invalid(ShapePair::new(plane, plane).map(|_| ())));
-    assert!(invalid(ShapePair::new(line, plane).map(|_| ())));
-    assert!(invalid(ShapePair::new(plane, line).map(|_| ())));
+    fn invalid<E: Into<TaskError>>(r: Result<(), E>) -> bool {
+        matches!(
+            r.map_err(Into::into),
+            Err(TaskError::InvalidParameter { .. })
+        )
+    }
+    assert!(invalid(
+        ShapePair::new(plane.clone(), plane.clone()).map(|_| ())
+    ));
+    assert!(invalid(
+        ShapePair::new(line.clone(), plane.clone()).map(|_| ())
+    ));
+    assert!(invalid(
+        ShapePair::new(plane.clone(), line.clone()).map(|_| ())
+    ));
     assert!(invalid(Shape::sphere(a, -1.0).map(|_| ())));
     assert!(invalid(Shape::sphere(a, f64::NAN).map(|_| ())));
     assert!(invalid(
@@ -155,22 +166,24 @@ fn bad_shapes_and_settings_are_typed_errors() {
         center: a,
         radius: -0.1,
     };
-    assert!(invalid(ShapePair::new(raw, ball).map(|_| ())));
+    assert!(invalid(
+        ShapePair::new(raw.clone(), ball.clone()).map(|_| ())
+    ));
     let tilted = Shape::Plane {
         frame: base,
         point: Vector3::zeros(),
         normal: Vector3::z() * 4.0,
     };
-    let mut pair = ShapePair::new(ball, tilted).unwrap();
+    let mut pair = ShapePair::new(ball.clone(), tilted.clone()).unwrap();
     pair.prepare(&model).unwrap();
     assert!(
         (pair.separation(&state).unwrap().distance - (0.0 - 0.01)).abs() < 1e-15,
         "normal normalised"
     );
     assert!(invalid(
-        DistanceConstraint::new(ball, plane, f64::NAN).map(|_| ())
+        DistanceConstraint::new(ball.clone(), plane.clone(), f64::NAN).map(|_| ())
     ));
-    let c = DistanceConstraint::new(ball, plane, 0.01).unwrap();
+    let c = DistanceConstraint::new(ball.clone(), plane.clone(), 0.01).unwrap();
     assert!(invalid(c.clone().with_influence(0.01).map(|_| ())));
     assert!(invalid(c.clone().with_influence(f64::NAN).map(|_| ())));
     assert!(matches!(

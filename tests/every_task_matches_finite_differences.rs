@@ -76,6 +76,7 @@ const COVERED: &[&str] = &[
     "ImageCentroidTask",
     "ImageSpreadTask",
     "ImageDeadBandConstraint",
+    "CollisionConstraint",
 ];
 
 fn tree(seed: u64, links: usize, root: usize) -> Arc<Model> {
@@ -164,14 +165,14 @@ fn random_shape(kind: usize, model: &Model, rng: &mut Lcg) -> Shape {
 
 /// `DistanceTask`'s Jacobian against central differences with step `h`,
 /// relative to the largest entry (distances of trees up to metres).
-fn distance_fd_error(a: Shape, b: Shape, model: &Arc<Model>, q: &[f64], h: f64) -> f64 {
-    let mut task = DistanceTask::new(a, b, 0.0).unwrap();
+fn distance_fd_error(a: &Shape, b: &Shape, model: &Arc<Model>, q: &[f64], h: f64) -> f64 {
+    let mut task = DistanceTask::new(a.clone(), b.clone(), 0.0).unwrap();
     common::task_fd_error(&mut task, model, q, h)
 }
 
 /// The separation of `a` and `b` at `q`.
-fn separation(a: Shape, b: Shape, model: &Arc<Model>, q: &[f64]) -> hqp::geometry::Separation {
-    let mut pair = ShapePair::new(a, b).unwrap();
+fn separation(a: &Shape, b: &Shape, model: &Arc<Model>, q: &[f64]) -> hqp::geometry::Separation {
+    let mut pair = ShapePair::new(a.clone(), b.clone()).unwrap();
     pair.prepare(model).unwrap();
     let mut state = KinematicState::new(model.clone());
     state.update(q).unwrap();
@@ -192,6 +193,30 @@ fn orthogonal(d: &Vector3<f64>, rng: &mut Lcg) -> Vector3<f64> {
     o.normalize()
 }
 
+/// A random solid on a random frame: 0 box, 1 cylinder, 2 the convex hull
+/// of 8 to 40 random points (a mesh's hull), each at a random origin.
+fn random_solid(kind: usize, model: &Model, rng: &mut Lcg) -> Shape {
+    let f = frame(model, rng);
+    let origin = near(&Isometry3::identity(), rng);
+    let size = |rng: &mut Lcg| rng.range(0.02, 0.3);
+    match kind {
+        0 => Shape::cuboid(f, origin, Vector3::new(size(rng), size(rng), size(rng))).unwrap(),
+        1 => Shape::cylinder(f, origin, size(rng) * 0.5, size(rng)).unwrap(),
+        _ => {
+            let n = 8 + (rng.range(0.0, 32.0) as usize);
+            let points: Vec<Vector3<f64>> = (0..n).map(|_| random_point(rng) * 0.5).collect();
+            let hull =
+                std::sync::Arc::new(hqp::geometry::ConvexHull::from_points(&points).unwrap());
+            Shape::convex(f, origin, hull).unwrap()
+        }
+    }
+}
+
+/// The distance of `a` and `b` at `q`.
+fn distance_at(a: &Shape, b: &Shape, model: &Arc<Model>, q: &[f64]) -> f64 {
+    separation(a, b, model, q).distance
+}
+
 proptest! {
     #![proptest_config(common::config(48))]
 
@@ -205,19 +230,134 @@ proptest! {
         let mut rng = Lcg(seed ^ 0xd157);
         let q = common::random_configuration(&model, &mut rng);
         let (a, b) = (random_shape(kind_a, &model, &mut rng), random_shape(kind_b, &model, &mut rng));
-        prop_assume!(ShapePair::new(a, b).is_ok());
-        let sep = separation(a, b, &model, &q);
+        prop_assume!(ShapePair::new(a.clone(), b.clone()).is_ok());
+        let sep = separation(&a, &b, &model, &q);
         // Where the distance is smooth: axes apart (the curvature of a
         // distance is ~ 1/d) and a unique closest pair.
         let axis = sep.distance + a.radius() + b.radius();
         let plane = matches!(b, Shape::Plane { .. });
         prop_assume!(sep.unique && (plane || axis > 1e-2));
-        let err = distance_fd_error(a, b, &model, &q, H);
+        let err = distance_fd_error(&a, &b, &model, &q, H);
         prop_assert!(err < TOL, "{kind_a} vs {kind_b}: {err:e} (d = {})", sep.distance);
         // Swapping the pair changes nothing but the normal's sign.
-        let swapped = separation(b, a, &model, &q);
+        let swapped = separation(&b, &a, &model, &q);
         prop_assert!((swapped.distance - sep.distance).abs() < 1e-12);
         prop_assert!((swapped.normal + sep.normal).norm() < 1e-12);
+    }
+
+    /// Boxes, cylinders and convex hulls against every other kind (GJK;
+    /// EPA where they overlap): the row is the derivative of the signed
+    /// distance, away from witness-point switches (where the distance has
+    /// a kink: the forward and backward differences disagree, and the
+    /// case is skipped). Step 1e-4: GJK's distance is exact to about 1e-12
+    /// m on polytopes but only to about 1e-10 m on a cylinder's curved side
+    /// (restarted, see `geometry::solid`), which a 1e-6 step would turn
+    /// into 1e-4 of noise; the central difference's own error is then
+    /// `h^2 / 6` times the distance's third derivative (~1/d^2 at most).
+    #[test]
+    fn distance_rows_with_solids(
+        seed in any::<u64>(), links in 3usize..10,
+        kind_a in 0usize..3, kind_b in 0usize..8,
+    ) {
+        let model = tree(seed, links, 0);
+        let mut rng = Lcg(seed ^ 0x5011d);
+        let q = common::random_configuration(&model, &mut rng);
+        let a = random_solid(kind_a, &model, &mut rng);
+        let b = if kind_b < 5 { random_shape(kind_b, &model, &mut rng) } else { random_solid(kind_b - 5, &model, &mut rng) };
+        prop_assume!(ShapePair::new(a.clone(), b.clone()).is_ok());
+        let sep = separation(&a, &b, &model, &q);
+        // Away from contact (the normal flips there) and from kinks.
+        prop_assume!(sep.distance.abs() > 1e-2);
+        let h = 1e-4;
+        let nv = model.nv();
+        let mut task = DistanceTask::new(a.clone(), b.clone(), 0.0).unwrap();
+        task.prepare(&model).unwrap();
+        let mut state = KinematicState::new(model.clone());
+        state.update(&q).unwrap();
+        let (mut e, mut jac) = ([0.0], Mat::zeros(1, nv));
+        task.evaluate(&state, &mut e, jac.as_mut()).unwrap();
+        let mut qp = vec![0.0; model.nq()];
+        let mut kinked = false;
+        let mut worst = 0.0f64;
+        for i in 0..nv {
+            let mut dir = vec![0.0; nv];
+            dir[i] = 1.0;
+            let mut at = |t: f64| {
+                model.integrate(&q, &dir, t, &mut qp).unwrap();
+                distance_at(&a, &b, &model, &qp)
+            };
+            let (dp, dm, d0) = (at(h), at(-h), at(0.0));
+            let (forward, backward) = ((dp - d0) / h, (d0 - dm) / h);
+            // A kink: one-sided slopes differ by more than curvature can.
+            if (forward - backward).abs() > 1e-2 {
+                kinked = true;
+                break;
+            }
+            worst = worst.max((jac[(0, i)] - (dp - dm) / (2.0 * h)).abs());
+        }
+        prop_assume!(!kinked);
+        // A cylinder's curved side: GJK's distance is good to ~1e-8 m only
+        // (linear convergence, the simplex stalls near rounding; see
+        // `geometry::solid`): up to 1.7e-4 in a difference quotient of step
+        // 1e-4 over 5000 cylinder-cylinder cases.
+        let cylinder = |s: &Shape| matches!(s, Shape::Cylinder { .. });
+        let tol = if cylinder(&a) || cylinder(&b) { 3e-4 } else { 1e-5 };
+        prop_assert!(worst < tol, "{kind_a} vs {kind_b}: {worst:e} (d = {})", sep.distance);
+    }
+
+    /// A collision set over random solids and spheres: each row holding a
+    /// pair is the derivative of that pair's signed distance (central
+    /// differences, kinks skipped as above), its bound the damper.
+    #[test]
+    fn collision_set_rows(seed in any::<u64>(), links in 4usize..10) {
+        use hqp::geometry::{AllowedCollisions, NamedShape};
+        let model = tree(seed, links, 0);
+        let mut rng = Lcg(seed ^ 0xc0111);
+        let q = common::random_configuration(&model, &mut rng);
+        let shapes: Vec<NamedShape> = (0..6)
+            .map(|i| {
+                let s = if i % 3 == 2 { random_shape(0, &model, &mut rng) } else { random_solid(i % 3, &model, &mut rng) };
+                NamedShape::new(format!("s{i}"), s)
+            })
+            .collect();
+        let mut set = hqp::constraints::CollisionConstraint::self_collision(
+            &model, shapes.clone(), &AllowedCollisions::new(), 15, 0.0,
+        ).unwrap().with_detection_distance(1e3).unwrap();
+        set.prepare(&model).unwrap();
+        let mut state = KinematicState::new(model.clone());
+        state.update(&q).unwrap();
+        let nv = model.nv();
+        let zeros = vec![0.0; nv];
+        let ctx = ConstraintContext { state: &state, dt: 0.002, previous_qdot: &zeros };
+        let (mut rows, mut lo, mut hi) = (Mat::zeros(15, nv), vec![f64::NEG_INFINITY; 15], vec![f64::INFINITY; 15]);
+        set.evaluate(&ctx, ConstraintRows { a: rows.as_mut(), lower: &mut lo, upper: &mut hi }).unwrap();
+        let shape = |name: &str| shapes.iter().find(|s| s.name == name).unwrap().shape.clone();
+        let h = 1e-4;
+        let mut qp = vec![0.0; model.nq()];
+        for p in set.pairs() {
+            let (a, b) = (shape(p.a), shape(p.b));
+            if p.separation.distance.abs() < 1e-2 {
+                continue;
+            }
+            let rate = hqp::constraints::CollisionConstraint::DEFAULT_GAIN;
+            prop_assert!((lo[p.row] + rate * p.separation.distance).abs() < 1e-12 * (1.0 + lo[p.row].abs()));
+            for i in 0..nv {
+                let mut dir = vec![0.0; nv];
+                dir[i] = 1.0;
+                let mut at = |t: f64| {
+                    model.integrate(&q, &dir, t, &mut qp).unwrap();
+                    distance_at(&a, &b, &model, &qp)
+                };
+                let (dp, dm, d0) = (at(h), at(-h), at(0.0));
+                if ((dp - d0) / h - (d0 - dm) / h).abs() > 1e-2 {
+                    continue; // a witness switch
+                }
+                let cylinder = |s: &Shape| matches!(s, Shape::Cylinder { .. });
+                let tol = if cylinder(&a) || cylinder(&b) { 3e-4 } else { 1e-5 };
+                let fd = (dp - dm) / (2.0 * h);
+                prop_assert!((rows[(p.row, i)] - fd).abs() < tol, "{}-{} col {i}: {} vs {fd}", p.a, p.b, rows[(p.row, i)]);
+            }
+        }
     }
 
     /// Capsules 1e-4 to 1e-2 rad from parallel, 5 to 50 mm apart, on two
@@ -247,11 +387,11 @@ proptest! {
             FramePoint::new(fb, to_frame(&model, &q, fb, &q1)),
             0.005,
         ).unwrap();
-        let sep = separation(a, b, &model, &q);
+        let sep = separation(&a, &b, &model, &q);
         prop_assert!(sep.distance > gap * 0.5 - 0.0075 - 1e-9);
         // Second derivatives grow like 1 / (gap * angle): a step to match.
         let h = (1e-3 * gap * angle).max(1e-9);
-        let err = distance_fd_error(a, b, &model, &q, h);
+        let err = distance_fd_error(&a, &b, &model, &q, h);
         prop_assert!(err < 1e-5, "angle {angle:e}, gap {gap}: {err:e}");
     }
 
@@ -285,10 +425,10 @@ proptest! {
                 0.005,
             ).unwrap()
         };
-        let sep = separation(a, b, &model, &q);
+        let sep = separation(&a, &b, &model, &q);
         prop_assert!((sep.distance + 0.0075 - gap).abs() < 1e-9 * (1.0 + gap), "{sep:?}");
         prop_assert!(!sep.touching);
-        let err = distance_fd_error(a, b, &model, &q, gap * 1e-3);
+        let err = distance_fd_error(&a, &b, &model, &q, gap * 1e-3);
         prop_assert!(err < 1e-5, "gap {gap:e}: {err:e}");
     }
 
@@ -304,11 +444,11 @@ proptest! {
         let mut rng = Lcg(seed ^ 0xc0c0);
         let q = common::random_configuration(&model, &mut rng);
         let (a, b) = (random_shape(kind_a, &model, &mut rng), random_shape(kind_b, &model, &mut rng));
-        let sep = separation(a, b, &model, &q);
+        let sep = separation(&a, &b, &model, &q);
         let d_safe = sep.distance - margin.abs() * 0.5;
         let influence = d_safe + margin.abs() + 1e-3 * margin.signum();
         let dt = 0.002;
-        let mut c = DistanceConstraint::new(a, b, d_safe).unwrap()
+        let mut c = DistanceConstraint::new(a.clone(), b.clone(), d_safe).unwrap()
             .with_influence(influence.max(d_safe + 1e-6)).unwrap()
             .with_gain(gain).unwrap();
         c.prepare(&model).unwrap();

@@ -131,7 +131,7 @@ fn distance(model: &Arc<Model>, seed: u64, level: usize) -> Distance {
         };
         (capsule(1, 3), capsule(n - 2, n))
     };
-    let mut pair = ShapePair::new(a, b).unwrap();
+    let mut pair = ShapePair::new(a.clone(), b.clone()).unwrap();
     pair.prepare(model).unwrap();
     let d = pair.separation(&state).unwrap().distance;
     let d_safe = if matches!(b, Shape::Plane { .. }) {

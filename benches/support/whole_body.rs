@@ -312,6 +312,53 @@ pub fn chain_cases() -> Vec<(usize, usize, bool)> {
     cases
 }
 
+/// 1000 collision spheres (radius 3 mm, 20 along each 24 mm link of a
+/// 50-DOF chain), one self-collision set of 32 rows keeping 5 mm, with hard
+/// position and velocity limits at level 1; the tip's position at level 2,
+/// a posture at level 3. The chain starts coiled, so dozens of pairs are
+/// inside the detection distance.
+pub fn spheres_1000(settings: HqpSettings) -> Case {
+    use hqp::constraints::CollisionConstraint;
+    use hqp::geometry::{AllowedCollisions, NamedShape, Shape};
+    use hqp::tasks::FramePoint;
+    let n = 50;
+    let model = Arc::new(chain_model(n));
+    let mut shapes = Vec::with_capacity(1000);
+    for name in model.frame_names() {
+        let frame = model.frame_id(name).expect("frame");
+        if model.frame_joint(frame).expect("frame").is_none() {
+            continue;
+        }
+        for k in 0..20 {
+            let along = 1.2 / n as f64 * k as f64 / 20.0;
+            let p = FramePoint::new(frame, Vector3::new(0.0, 0.0, along));
+            shapes.push(NamedShape::new(
+                format!("{name}_{k}"),
+                Shape::sphere(p, 0.003).expect("sphere"),
+            ));
+        }
+    }
+    assert_eq!(shapes.len(), 1000, "one joint per link");
+    let set =
+        CollisionConstraint::self_collision(&model, shapes, &AllowedCollisions::new(), 32, 0.005)
+            .expect("collision set");
+    let q: Vec<f64> = (0..n)
+        .map(|i| if i % 2 == 0 { 0.6 } else { -0.4 })
+        .collect();
+    let mut state = KinematicState::new(model.clone());
+    state.update(&q).expect("q");
+    let tip = model.tip().expect("tip");
+    let target =
+        state.frame_pose(tip).expect("tip").translation.vector + Vector3::new(0.1, 0.1, -0.1);
+    let mut b = Hqp::builder(&model);
+    limits(&mut b, &model);
+    b.constraint(0, set);
+    b.task(1, FramePositionTask::new(tip, target).expect("target"));
+    b.task(2, PostureTask::new(&q).expect("posture"));
+    let hqp = b.build(settings).expect("hierarchy");
+    Case::new("spheres_1000_collision".into(), hqp, state, q)
+}
+
 /// The UR5 five-pose reach: level 1 the tool's pose, level 2 a posture,
 /// hard position and velocity limits; the target moves to the next of five
 /// poses every [`RETARGET`] ticks.

@@ -193,7 +193,7 @@ pub fn path_axes(frames: &Frames) -> (Vector3<f64>, Vector3<f64>) {
 
 /// The shapes the scene keeps apart (also measured when the constraints
 /// are off).
-#[derive(Debug, Clone, Copy)]
+#[derive(Debug, Clone)]
 pub struct Shapes {
     /// The endoscope shaft, flange to tip.
     pub scope: Shape,
@@ -326,17 +326,19 @@ impl Scene {
         if options.distance {
             b.constraint(
                 0,
-                DistanceConstraint::new(s.scope, s.instrument, SHAFT_SAFE)?
+                DistanceConstraint::new(s.scope.clone(), s.instrument.clone(), SHAFT_SAFE)?
                     .with_gain(20.0)?
                     .with_influence(SHAFT_SAFE + 0.03)?,
             );
             b.constraint(
                 0,
-                DistanceConstraint::new(s.lens, s.tissue, LENS_SAFE)?.with_gain(20.0)?,
+                DistanceConstraint::new(s.lens.clone(), s.tissue.clone(), LENS_SAFE)?
+                    .with_gain(20.0)?,
             );
             b.constraint(
                 0,
-                DistanceConstraint::new(s.tip, s.tissue, TIP_SAFE)?.with_gain(20.0)?,
+                DistanceConstraint::new(s.tip.clone(), s.tissue.clone(), TIP_SAFE)?
+                    .with_gain(20.0)?,
             );
         }
         // Level 2: the instrument follows its path, the camera centres the
@@ -368,9 +370,9 @@ impl Scene {
         let hqp = b.build(HqpSettings::default())?;
 
         let measure = [
-            prepared(&model, s.scope, s.instrument)?,
-            prepared(&model, s.lens, s.tissue)?,
-            prepared(&model, s.tip, s.tissue)?,
+            prepared(&model, s.scope.clone(), s.instrument.clone())?,
+            prepared(&model, s.lens.clone(), s.tissue.clone())?,
+            prepared(&model, s.tip.clone(), s.tissue.clone())?,
         ];
         let model_clone = model.clone();
         let mut scene = Scene {

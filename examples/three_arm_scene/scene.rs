@@ -229,7 +229,7 @@ pub fn paths(frames: &Frames, t: f64) -> [Vector3<f64>; 2] {
     [a, b]
 }
 
-#[derive(Debug, Clone, Copy)]
+#[derive(Debug, Clone)]
 struct Shapes {
     shaft: [Shape; 3],
     lens: Shape,
@@ -368,14 +368,15 @@ impl Scene {
         for (i, j) in PAIRS {
             b.constraint(
                 0,
-                DistanceConstraint::new(s.shaft[i], s.shaft[j], SHAFT_SAFE)?
+                DistanceConstraint::new(s.shaft[i].clone(), s.shaft[j].clone(), SHAFT_SAFE)?
                     .with_gain(20.0)?
                     .with_influence(SHAFT_SAFE + 0.03)?,
             );
         }
         b.constraint(
             0,
-            DistanceConstraint::new(s.lens, s.tissue, LENS_SAFE)?.with_gain(20.0)?,
+            DistanceConstraint::new(s.lens.clone(), s.tissue.clone(), LENS_SAFE)?
+                .with_gain(20.0)?,
         );
         // Level 2: the instruments follow their paths.
         let follow = [
@@ -453,10 +454,10 @@ impl Scene {
         let hqp = b.build(HqpSettings::default())?;
 
         let measure = [
-            prepared(&model, s.shaft[0], s.shaft[1])?,
-            prepared(&model, s.shaft[0], s.shaft[2])?,
-            prepared(&model, s.shaft[1], s.shaft[2])?,
-            prepared(&model, s.lens, s.tissue)?,
+            prepared(&model, s.shaft[0].clone(), s.shaft[1].clone())?,
+            prepared(&model, s.shaft[0].clone(), s.shaft[2].clone())?,
+            prepared(&model, s.shaft[1].clone(), s.shaft[2].clone())?,
+            prepared(&model, s.lens.clone(), s.tissue.clone())?,
         ];
         let mut horizon = horizon;
         hqp::tasks::Task::prepare(&mut horizon, &model)?;

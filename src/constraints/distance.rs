@@ -73,28 +73,6 @@ impl DistanceConstraint {
         })
     }
 
-    /// Self-collision rows: one constraint keeping `d_safe` \[m\] for every
-    /// pair of `shapes` that can collide (different bodies not joined by a
-    /// single joint, see
-    /// [`self_collision_pairs`](crate::geometry::self_collision_pairs)),
-    /// with the default gain and influence distance. Shapes from a URDF's
-    /// `<collision>` elements come from
-    /// [`Shape::from_collision`](crate::geometry::Shape::from_collision).
-    ///
-    /// # Errors
-    /// As [`DistanceConstraint::new`]; [`TaskError::Model`] for a frame of
-    /// another model.
-    pub fn self_collision(
-        model: &crate::model::Model,
-        shapes: &[Shape],
-        d_safe: f64,
-    ) -> Result<Vec<Self>, TaskError> {
-        crate::geometry::self_collision_pairs(model, shapes)?
-            .into_iter()
-            .map(|(i, j)| Self::new(shapes[i], shapes[j], d_safe))
-            .collect()
-    }
-
     /// Sets the influence distance `d_i` \[m\]: the row acts only while
     /// `d < d_i`. `f64::INFINITY` keeps it always active.
     ///
@@ -173,7 +151,7 @@ impl Constraint for DistanceConstraint {
     }
 
     fn prepare(&mut self, model: &Model) -> Result<(), TaskError> {
-        self.pair.prepare(model)
+        Ok(self.pair.prepare(model)?)
     }
 
     fn evaluate(

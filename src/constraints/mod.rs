@@ -19,12 +19,14 @@
 //! are relaxed the same way (minimal violation first), and the level's status
 //! says so.
 
+mod collision;
 mod distance;
 mod image_dead_band;
 mod insertion_depth;
 mod joint_limits;
 mod keep_in_view;
 
+pub use collision::{CollisionConstraint, CollisionPair, MAX_COLLISION_ROWS};
 pub use distance::DistanceConstraint;
 pub use image_dead_band::{DeadBandZone, ImageDeadBandConstraint};
 pub use insertion_depth::InsertionDepthConstraint;

@@ -1,18 +1,27 @@
 //! Shapes fixed on model frames, and the distance between two of them with
 //! its Jacobian.
 
-use nalgebra::{Point3, Vector3};
+use std::sync::Arc;
+
+use nalgebra::{Isometry3, Point3, Vector3};
 
 use super::closest::{Closest, Piece, Plane, closest_between, closest_to_plane};
+use super::solid::{self, ConvexHull, Core, SolidRef};
+use super::{FramePoint, GeometryError};
 use crate::model::{Collision, CollisionGeometry, FrameId, KinematicState, Model};
-use crate::tasks::{FramePoint, TaskError};
 
 /// A convex shape fixed on the model, for distance constraints.
 ///
 /// Every point is a [`FramePoint`] (any frame, coordinates in that frame
 /// \[m\]); the two ends of a capsule may sit on different frames (a shaft
-/// from the flange to a tool frame). Radii are in \[m\].
-#[derive(Debug, Clone, Copy, PartialEq)]
+/// from the flange to a tool frame). Radii are in \[m\]. Solids (boxes,
+/// cylinders, convex hulls) sit on one frame at a fixed `origin`
+/// (`frame_from_shape`, as a URDF `<collision><origin>`).
+///
+/// Pairs of spheres, capsules, lines and planes are solved in closed form;
+/// any pair with a solid goes through parry's GJK (EPA when they overlap,
+/// so the distance is signed).
+#[derive(Debug, Clone, PartialEq)]
 pub enum Shape {
     /// A ball of radius `radius` about `center` (a point when the radius is
     /// 0).
@@ -51,6 +60,38 @@ pub enum Shape {
         /// Unit normal towards the free side, frame axes.
         normal: Vector3<f64>,
     },
+    /// A box centred on `origin`, edges along its axes (URDF `<box>`).
+    Box {
+        /// The frame carrying the box.
+        frame: FrameId,
+        /// `frame_from_box`.
+        origin: Isometry3<f64>,
+        /// Half the edge lengths along the box's x, y, z \[m\] (> 0).
+        half_extents: Vector3<f64>,
+    },
+    /// A cylinder along `origin`'s z axis, centred on it (URDF
+    /// `<cylinder>`), with flat ends: exact, not the capsule around it.
+    Cylinder {
+        /// The frame carrying the cylinder.
+        frame: FrameId,
+        /// `frame_from_cylinder`.
+        origin: Isometry3<f64>,
+        /// Radius \[m\] (> 0).
+        radius: f64,
+        /// Half the length along z \[m\] (> 0).
+        half_length: f64,
+    },
+    /// The convex hull of a point set (a collision mesh's vertices, see
+    /// [`collision_shapes`](super::collision_shapes)), points in `origin`
+    /// coordinates.
+    Convex {
+        /// The frame carrying the hull.
+        frame: FrameId,
+        /// `frame_from_hull`.
+        origin: Isometry3<f64>,
+        /// The hull, shared between copies of the shape.
+        hull: Arc<ConvexHull>,
+    },
 }
 
 impl Shape {
@@ -65,9 +106,9 @@ impl Shape {
     /// A sphere.
     ///
     /// # Errors
-    /// [`TaskError::InvalidParameter`] for a negative or non-finite radius
+    /// [`GeometryError::InvalidParameter`] for a negative or non-finite radius
     /// or a non-finite centre.
-    pub fn sphere(center: FramePoint, radius: f64) -> Result<Self, TaskError> {
+    pub fn sphere(center: FramePoint, radius: f64) -> Result<Self, GeometryError> {
         check_point(&center)?;
         check_radius(radius)?;
         Ok(Shape::Sphere { center, radius })
@@ -76,17 +117,17 @@ impl Shape {
     /// A segment (a capsule of radius 0).
     ///
     /// # Errors
-    /// [`TaskError::InvalidParameter`] for a non-finite end.
-    pub fn segment(a: FramePoint, b: FramePoint) -> Result<Self, TaskError> {
+    /// [`GeometryError::InvalidParameter`] for a non-finite end.
+    pub fn segment(a: FramePoint, b: FramePoint) -> Result<Self, GeometryError> {
         Self::capsule(a, b, 0.0)
     }
 
     /// A capsule.
     ///
     /// # Errors
-    /// [`TaskError::InvalidParameter`] for a negative or non-finite radius
+    /// [`GeometryError::InvalidParameter`] for a negative or non-finite radius
     /// or a non-finite end.
-    pub fn capsule(a: FramePoint, b: FramePoint, radius: f64) -> Result<Self, TaskError> {
+    pub fn capsule(a: FramePoint, b: FramePoint, radius: f64) -> Result<Self, GeometryError> {
         check_point(&a)?;
         check_point(&b)?;
         check_radius(radius)?;
@@ -96,13 +137,13 @@ impl Shape {
     /// A line through two points.
     ///
     /// # Errors
-    /// [`TaskError::InvalidParameter`] for a non-finite point or two equal
+    /// [`GeometryError::InvalidParameter`] for a non-finite point or two equal
     /// points on one frame.
-    pub fn line(a: FramePoint, b: FramePoint) -> Result<Self, TaskError> {
+    pub fn line(a: FramePoint, b: FramePoint) -> Result<Self, GeometryError> {
         check_point(&a)?;
         check_point(&b)?;
         if a == b {
-            return Err(TaskError::InvalidParameter {
+            return Err(GeometryError::InvalidParameter {
                 name: "line",
                 reason: "needs two distinct points",
             });
@@ -115,17 +156,17 @@ impl Shape {
     /// here), free side towards the normal.
     ///
     /// # Errors
-    /// [`TaskError::InvalidParameter`] for a non-finite point or a zero or
+    /// [`GeometryError::InvalidParameter`] for a non-finite point or a zero or
     /// non-finite normal.
     pub fn plane(
         frame: FrameId,
         point: Vector3<f64>,
         normal: Vector3<f64>,
-    ) -> Result<Self, TaskError> {
-        crate::tasks::check_finite3(&point, "plane point")?;
+    ) -> Result<Self, GeometryError> {
+        super::error::check_finite3(&point, "plane point")?;
         let norm = normal.norm();
         if !(norm.is_finite() && norm > 0.0) {
-            return Err(TaskError::InvalidParameter {
+            return Err(GeometryError::InvalidParameter {
                 name: "plane normal",
                 reason: "must be finite and nonzero",
             });
@@ -137,10 +178,103 @@ impl Shape {
         })
     }
 
+    /// A box on `frame` at `origin` (`frame_from_box`) with edge lengths
+    /// `size` \[m\].
+    ///
+    /// # Errors
+    /// [`GeometryError::InvalidParameter`] for a non-finite origin or an
+    /// edge that is not finite and > 0.
+    pub fn cuboid(
+        frame: FrameId,
+        origin: Isometry3<f64>,
+        size: Vector3<f64>,
+    ) -> Result<Self, GeometryError> {
+        check_origin(&origin)?;
+        if !size.iter().all(|v| v.is_finite() && *v > 0.0) {
+            return Err(GeometryError::InvalidParameter {
+                name: "box size",
+                reason: "every edge must be finite and > 0 [m]",
+            });
+        }
+        Ok(Shape::Box {
+            frame,
+            origin,
+            half_extents: size * 0.5,
+        })
+    }
+
+    /// A cylinder on `frame` at `origin` (`frame_from_cylinder`, axis
+    /// along its z) with `radius` and `length` \[m\].
+    ///
+    /// # Errors
+    /// [`GeometryError::InvalidParameter`] for a non-finite origin or a
+    /// radius or length that is not finite and > 0.
+    pub fn cylinder(
+        frame: FrameId,
+        origin: Isometry3<f64>,
+        radius: f64,
+        length: f64,
+    ) -> Result<Self, GeometryError> {
+        check_origin(&origin)?;
+        if !(radius.is_finite() && radius > 0.0 && length.is_finite() && length > 0.0) {
+            return Err(GeometryError::InvalidParameter {
+                name: "cylinder",
+                reason: "radius and length must be finite and > 0 [m]",
+            });
+        }
+        Ok(Shape::Cylinder {
+            frame,
+            origin,
+            radius,
+            half_length: 0.5 * length,
+        })
+    }
+
+    /// The convex hull `hull` on `frame` at `origin` (`frame_from_hull`).
+    ///
+    /// # Errors
+    /// [`GeometryError::InvalidParameter`] for a non-finite origin.
+    pub fn convex(
+        frame: FrameId,
+        origin: Isometry3<f64>,
+        hull: Arc<ConvexHull>,
+    ) -> Result<Self, GeometryError> {
+        check_origin(&origin)?;
+        Ok(Shape::Convex {
+            frame,
+            origin,
+            hull,
+        })
+    }
+
+    /// Whether the shape is a box, cylinder or hull.
+    pub fn is_solid(&self) -> bool {
+        matches!(
+            self,
+            Shape::Box { .. } | Shape::Cylinder { .. } | Shape::Convex { .. }
+        )
+    }
+
     /// The shape as its constructor would have made it (a plane's normal
     /// normalised), or the constructor's error.
-    fn checked(self) -> Result<Shape, TaskError> {
+    fn checked(self) -> Result<Shape, GeometryError> {
         match self {
+            Shape::Box {
+                frame,
+                origin,
+                half_extents,
+            } => Shape::cuboid(frame, origin, half_extents * 2.0),
+            Shape::Cylinder {
+                frame,
+                origin,
+                radius,
+                half_length,
+            } => Shape::cylinder(frame, origin, radius, 2.0 * half_length),
+            Shape::Convex {
+                frame,
+                origin,
+                hull,
+            } => Shape::convex(frame, origin, hull),
             Shape::Sphere { center, radius } => Shape::sphere(center, radius),
             Shape::Capsule { a, b, radius } => Shape::capsule(a, b, radius),
             Shape::Line { a, b } => Shape::line(a, b),
@@ -152,21 +286,76 @@ impl Shape {
         }
     }
 
-    /// The radius swept about the shape's axis \[m\] (0 for lines and
-    /// planes).
+    /// The radius swept about the shape's axis \[m\] (0 for lines,
+    /// planes and solids).
     pub fn radius(&self) -> f64 {
         match *self {
             Shape::Sphere { radius, .. } | Shape::Capsule { radius, .. } => radius,
-            Shape::Line { .. } | Shape::Plane { .. } => 0.0,
+            _ => 0.0,
         }
     }
 
-    /// A distance shape for a link's URDF collision element: a sphere as
-    /// itself; a cylinder as the capsule along its axis with the same
-    /// radius and axis length (it contains the cylinder, and is up to the
-    /// radius longer at each end: conservative); a capsule as itself.
-    /// `None` for boxes and meshes (no closest-point routine for them: give
-    /// a capsule or sphere that bounds them).
+    /// A sphere containing the shape at the configuration of `state`:
+    /// `(centre, radius)`, base frame \[m\]; the radius is infinite for
+    /// lines and planes.
+    ///
+    /// # Errors
+    /// [`GeometryError::Model`] for a frame of another model.
+    pub fn bounding_sphere(
+        &self,
+        state: &KinematicState,
+    ) -> Result<(Vector3<f64>, f64), GeometryError> {
+        Ok(match self {
+            Shape::Sphere { center, radius } => {
+                (state.point_position(center.frame, &center.point)?, *radius)
+            }
+            Shape::Capsule { a, b, radius } => {
+                let pa = state.point_position(a.frame, &a.point)?;
+                let pb = state.point_position(b.frame, &b.point)?;
+                (0.5 * (pa + pb), 0.5 * (pb - pa).norm() + radius)
+            }
+            Shape::Line { a, .. } => (state.point_position(a.frame, &a.point)?, f64::INFINITY),
+            Shape::Plane { frame, point, .. } => (
+                solid::transform(state.frame_pose(*frame)?, point),
+                f64::INFINITY,
+            ),
+            Shape::Box {
+                frame,
+                origin,
+                half_extents,
+            } => (
+                solid::transform(state.frame_pose(*frame)?, &origin.translation.vector),
+                half_extents.norm(),
+            ),
+            Shape::Cylinder {
+                frame,
+                origin,
+                radius,
+                half_length,
+            } => (
+                solid::transform(state.frame_pose(*frame)?, &origin.translation.vector),
+                radius.hypot(*half_length),
+            ),
+            Shape::Convex {
+                frame,
+                origin,
+                hull,
+            } => (
+                solid::transform(
+                    &(state.frame_pose(*frame)? * origin),
+                    &hull.bounding_center(),
+                ),
+                hull.bounding_radius(),
+            ),
+        })
+    }
+
+    /// The distance shape of a link's URDF collision primitive: a sphere,
+    /// capsule, box or cylinder as itself (exact). `None` for a mesh (its
+    /// hull needs the file: [`collision_shapes`](super::collision_shapes)
+    /// loads it) and for a primitive with a zero size (a box, cylinder
+    /// with no volume: [`collision_shapes`](super::collision_shapes) warns
+    /// about it).
     pub fn from_collision(c: &Collision) -> Option<Shape> {
         let at = |z: f64| FramePoint::new(c.link, (c.origin * Point3::new(0.0, 0.0, z)).coords);
         match c.geometry {
@@ -174,23 +363,82 @@ impl Shape {
                 center: at(0.0),
                 radius,
             }),
-            CollisionGeometry::Cylinder { radius, length }
-            | CollisionGeometry::Capsule { radius, length } => Some(Shape::Capsule {
+            CollisionGeometry::Capsule { radius, length } => Some(Shape::Capsule {
                 a: at(-0.5 * length),
                 b: at(0.5 * length),
                 radius,
             }),
+            CollisionGeometry::Cylinder { radius, length } => {
+                Shape::cylinder(c.link, c.origin, radius, length).ok()
+            }
+            CollisionGeometry::Box { size } => {
+                Shape::cuboid(c.link, c.origin, Vector3::from(size)).ok()
+            }
             _ => None,
         }
     }
 
-    /// The frames the shape is fixed on.
-    pub(crate) fn frames(&self) -> [FrameId; 2] {
+    /// The frames the shape is fixed on (one frame twice for a shape on
+    /// one frame).
+    pub fn frames(&self) -> [FrameId; 2] {
         match *self {
             Shape::Sphere { center, .. } => [center.frame, center.frame],
             Shape::Capsule { a, b, .. } | Shape::Line { a, b } => [a.frame, b.frame],
-            Shape::Plane { frame, .. } => [frame, frame],
+            Shape::Plane { frame, .. }
+            | Shape::Box { frame, .. }
+            | Shape::Cylinder { frame, .. }
+            | Shape::Convex { frame, .. } => [frame, frame],
         }
+    }
+
+    /// The shape's core at the configuration of `state` (see
+    /// [`solid`](super::solid)).
+    fn core(&self, state: &KinematicState) -> Result<Core<'_>, GeometryError> {
+        let solid_pose = |frame: FrameId, origin: &Isometry3<f64>| -> Result<_, GeometryError> {
+            Ok(state.frame_pose(frame)? * origin)
+        };
+        Ok(match self {
+            Shape::Sphere { center, .. } => {
+                Core::Point(state.point_position(center.frame, &center.point)?)
+            }
+            Shape::Capsule { a, b, .. } | Shape::Line { a, b } => Core::Segment(
+                state.point_position(a.frame, &a.point)?,
+                state.point_position(b.frame, &b.point)?,
+            ),
+            Shape::Plane {
+                frame,
+                point,
+                normal,
+            } => {
+                let pose = state.frame_pose(*frame)?;
+                Core::HalfSpace(solid::transform(pose, point), pose.rotation * normal)
+            }
+            Shape::Box {
+                frame,
+                origin,
+                half_extents,
+            } => Core::Solid(
+                solid::pose_to_parry(&solid_pose(*frame, origin)?),
+                SolidRef::Cuboid(solid::cuboid(half_extents)),
+            ),
+            Shape::Cylinder {
+                frame,
+                origin,
+                radius,
+                half_length,
+            } => Core::Solid(
+                solid::pose_to_parry(&(solid_pose(*frame, origin)? * solid::cylinder_axis_fix())),
+                SolidRef::Cylinder(solid::cylinder(*radius, *half_length)),
+            ),
+            Shape::Convex {
+                frame,
+                origin,
+                hull,
+            } => Core::Solid(
+                solid::pose_to_parry(&solid_pose(*frame, origin)?),
+                SolidRef::Hull(hull),
+            ),
+        })
     }
 
     /// The axis ends `(start, end)` of a sphere, capsule or line.
@@ -198,13 +446,13 @@ impl Shape {
         match *self {
             Shape::Sphere { center, .. } => Some((center, center)),
             Shape::Capsule { a, b, .. } | Shape::Line { a, b } => Some((a, b)),
-            Shape::Plane { .. } => None,
+            _ => None,
         }
     }
 
     /// The shape's axis in base coordinates.
-    fn piece(&self, state: &KinematicState) -> Result<Piece, TaskError> {
-        let (a, b) = self.ends().ok_or(TaskError::InvalidParameter {
+    fn piece(&self, state: &KinematicState) -> Result<Piece, GeometryError> {
+        let (a, b) = self.ends().ok_or(GeometryError::InvalidParameter {
             name: "shape",
             reason: "a plane has no axis",
         })?;
@@ -217,15 +465,28 @@ impl Shape {
     }
 }
 
-fn check_point(p: &FramePoint) -> Result<(), TaskError> {
-    crate::tasks::check_finite3(&p.point, "shape point")
+fn check_origin(origin: &Isometry3<f64>) -> Result<(), GeometryError> {
+    let finite = origin.translation.vector.iter().all(|v| v.is_finite())
+        && origin.rotation.coords.iter().all(|v| v.is_finite());
+    if finite {
+        Ok(())
+    } else {
+        Err(GeometryError::InvalidParameter {
+            name: "shape origin",
+            reason: "must be finite",
+        })
+    }
 }
 
-fn check_radius(radius: f64) -> Result<(), TaskError> {
+fn check_point(p: &FramePoint) -> Result<(), GeometryError> {
+    super::error::check_finite3(&p.point, "shape point")
+}
+
+fn check_radius(radius: f64) -> Result<(), GeometryError> {
     if radius.is_finite() && radius >= 0.0 {
         Ok(())
     } else {
-        Err(TaskError::InvalidParameter {
+        Err(GeometryError::InvalidParameter {
             name: "radius",
             reason: "must be finite and >= 0 [m]",
         })
@@ -321,31 +582,38 @@ impl ShapePair {
     /// The pair (A, B).
     ///
     /// # Errors
-    /// [`TaskError::InvalidParameter`] for two planes or a line and a plane
+    /// [`GeometryError::InvalidParameter`] for two planes or a line and a plane
     /// (their distance is unbounded below), and for a shape its
     /// constructor would refuse (built from the enum's fields: a negative
     /// radius, a non-finite point, a zero normal).
-    pub fn new(a: Shape, b: Shape) -> Result<Self, TaskError> {
+    pub fn new(a: Shape, b: Shape) -> Result<Self, GeometryError> {
         // Shapes built from the enum's fields skip the constructors' checks.
         let (a, b) = (a.checked()?, b.checked()?);
         let plane = |s: &Shape| matches!(s, Shape::Plane { .. });
         let line = |s: &Shape| matches!(s, Shape::Line { .. });
         if plane(&a) && plane(&b) {
-            return Err(TaskError::InvalidParameter {
+            return Err(GeometryError::InvalidParameter {
                 name: "shape pair",
                 reason: "two planes have no finite distance",
             });
         }
         if (plane(&a) && line(&b)) || (line(&a) && plane(&b)) {
-            return Err(TaskError::InvalidParameter {
+            return Err(GeometryError::InvalidParameter {
                 name: "shape pair",
                 reason: "a line crosses a plane without bound: use a capsule",
             });
         }
+        if (line(&a) && b.is_solid()) || (a.is_solid() && line(&b)) {
+            return Err(GeometryError::InvalidParameter {
+                name: "shape pair",
+                reason: "a line has no closest point to a solid: use a capsule",
+            });
+        }
+        let swapped = plane(&a);
         Ok(Self {
             a,
             b,
-            swapped: plane(&a),
+            swapped,
             last_normal: None,
             rigid: [false; 2],
             ja: Vec::new(),
@@ -369,11 +637,11 @@ impl ShapePair {
     /// the constraint's or task's `prepare`).
     ///
     /// # Errors
-    /// [`TaskError::Model`] for a frame of another model.
-    pub fn prepare(&mut self, model: &Model) -> Result<(), TaskError> {
-        crate::tasks::check_frames(model, &self.a.frames())?;
-        crate::tasks::check_frames(model, &self.b.frames())?;
-        let rigid = |s: &Shape| -> Result<bool, TaskError> {
+    /// [`GeometryError::Model`] for a frame of another model.
+    pub fn prepare(&mut self, model: &Model) -> Result<(), GeometryError> {
+        super::error::check_frames(model, &self.a.frames())?;
+        super::error::check_frames(model, &self.b.frames())?;
+        let rigid = |s: &Shape| -> Result<bool, GeometryError> {
             let [f0, f1] = s.frames();
             Ok(super::pairs::body(model, f0)? == super::pairs::body(model, f1)?)
         };
@@ -393,78 +661,11 @@ impl ShapePair {
     /// points 2e300 m apart are 2e300 m apart, with a unit normal).
     ///
     /// # Errors
-    /// [`TaskError::Model`] for a frame of another model;
-    /// [`TaskError::Degenerate`] for a line whose two points coincide, or
+    /// [`GeometryError::Model`] for a frame of another model;
+    /// [`GeometryError::Degenerate`] for a line whose two points coincide, or
     /// for shapes whose distance does not fit in `f64` (past 1.8e308 m).
-    pub fn separation(&mut self, state: &KinematicState) -> Result<Separation, TaskError> {
-        let (first, second) = if self.swapped {
-            (&self.b, &self.a)
-        } else {
-            (&self.a, &self.b)
-        };
-        let p = first.piece(state)?;
-        check_line(first, &p)?;
-        let (c, normal, touching) = match *second {
-            Shape::Plane {
-                frame,
-                point,
-                normal,
-            } => {
-                let pose = state.frame_pose(frame)?;
-                let n = pose.rotation * normal;
-                let x = (pose * Point3::from(point)).coords;
-                let c = closest_to_plane(&p, &Plane::through(&x, n));
-                (c, n, false)
-            }
-            _ => {
-                let q = second.piece(state)?;
-                check_line(second, &q)?;
-                let c = closest_between(&p, &q);
-                let scale = scale(&c);
-                if c.distance > TOUCHING * scale {
-                    (c, (c.a - c.b) / c.distance, false)
-                } else {
-                    let fallback = self.last_normal.unwrap_or_else(|| fallback_normal(&p, &q));
-                    (c, fallback, true)
-                }
-            }
-        };
-        let distance = if matches!(second, Shape::Plane { .. }) {
-            c.distance - first.radius()
-        } else {
-            c.distance - first.radius() - second.radius()
-        };
-        // Finite poses can still be farther apart than f64 holds (points at
-        // +-1e308 m): no distance and no normal then, rather than `inf` and
-        // a zero normal.
-        if !(distance.is_finite() && normal.iter().all(|v| v.is_finite())) {
-            return Err(TaskError::Degenerate {
-                reason: "the shapes are farther apart than f64 can express (the distance overflows)",
-            });
-        }
-        let sep = if self.swapped {
-            Separation {
-                distance,
-                normal: -normal,
-                axis_a: c.b,
-                axis_b: c.a,
-                s_a: c.t,
-                s_b: c.s,
-                unique: c.unique,
-                touching,
-            }
-        } else {
-            Separation {
-                distance,
-                normal,
-                axis_a: c.a,
-                axis_b: c.b,
-                s_a: c.s,
-                s_b: c.t,
-                unique: c.unique,
-                touching,
-            }
-        };
+    pub fn separation(&mut self, state: &KinematicState) -> Result<Separation, GeometryError> {
+        let sep = separation_between(&self.a, &self.b, self.swapped, self.last_normal, state)?;
         self.last_normal = Some(sep.normal);
         Ok(sep)
     }
@@ -474,20 +675,20 @@ impl ShapePair {
     /// [`separation`](Self::separation) at the same state.
     ///
     /// # Errors
-    /// [`TaskError::WrongLength`] for an unprepared pair or `out` of the
-    /// wrong length; [`TaskError::Model`] for a frame of another model.
+    /// [`GeometryError::WrongLength`] for an unprepared pair or `out` of the
+    /// wrong length; [`GeometryError::Model`] for a frame of another model.
     pub fn jacobian(
         &mut self,
         state: &KinematicState,
         sep: &Separation,
         out: &mut [f64],
-    ) -> Result<(), TaskError> {
-        crate::tasks::check_scratch(
+    ) -> Result<(), GeometryError> {
+        super::error::check_length(
             "shape pair scratch (call prepare with the model)",
             state.dof(),
             self.ja.len(),
         )?;
-        crate::tasks::check_scratch("distance Jacobian row", state.dof(), out.len())?;
+        super::error::check_length("distance Jacobian row", state.dof(), out.len())?;
         let [rigid_a, rigid_b] = self.rigid;
         material_jacobian(
             state,
@@ -524,7 +725,7 @@ impl ShapePair {
         &mut self,
         state: &KinematicState,
         sep: &Separation,
-    ) -> Result<&[f64], TaskError> {
+    ) -> Result<&[f64], GeometryError> {
         let mut row = std::mem::take(&mut self.row);
         let result = self.jacobian(state, sep, &mut row);
         self.row = row;
@@ -532,9 +733,134 @@ impl ShapePair {
     }
 }
 
-fn check_line(shape: &Shape, p: &Piece) -> Result<(), TaskError> {
+pub(crate) fn separation_between(
+    a: &Shape,
+    b: &Shape,
+    swapped: bool,
+    last_normal: Option<Vector3<f64>>,
+    state: &KinematicState,
+) -> Result<Separation, GeometryError> {
+    if a.is_solid() || b.is_solid() {
+        return solid_separation(a, b, state);
+    }
+    let (first, second) = if swapped { (b, a) } else { (a, b) };
+    let p = first.piece(state)?;
+    check_line(first, &p)?;
+    let (c, normal, touching) = match *second {
+        Shape::Plane {
+            frame,
+            point,
+            normal,
+        } => {
+            let pose = state.frame_pose(frame)?;
+            let n = pose.rotation * normal;
+            let x = (pose * Point3::from(point)).coords;
+            let c = closest_to_plane(&p, &Plane::through(&x, n));
+            (c, n, false)
+        }
+        _ => {
+            let q = second.piece(state)?;
+            check_line(second, &q)?;
+            let c = closest_between(&p, &q);
+            let scale = scale(&c);
+            if c.distance > TOUCHING * scale {
+                (c, (c.a - c.b) / c.distance, false)
+            } else {
+                let fallback = last_normal.unwrap_or_else(|| fallback_normal(&p, &q));
+                (c, fallback, true)
+            }
+        }
+    };
+    let distance = if matches!(second, Shape::Plane { .. }) {
+        c.distance - first.radius()
+    } else {
+        c.distance - first.radius() - second.radius()
+    };
+    // Finite poses can still be farther apart than f64 holds (points at
+    // +-1e308 m): no distance and no normal then, rather than `inf` and
+    // a zero normal.
+    if !(distance.is_finite() && normal.iter().all(|v| v.is_finite())) {
+        return Err(GeometryError::Degenerate {
+            reason: "the shapes are farther apart than f64 can express (the distance overflows)",
+        });
+    }
+    let sep = if swapped {
+        Separation {
+            distance,
+            normal: -normal,
+            axis_a: c.b,
+            axis_b: c.a,
+            s_a: c.t,
+            s_b: c.s,
+            unique: c.unique,
+            touching,
+        }
+    } else {
+        Separation {
+            distance,
+            normal,
+            axis_a: c.a,
+            axis_b: c.b,
+            s_a: c.s,
+            s_b: c.t,
+            unique: c.unique,
+            touching,
+        }
+    };
+    Ok(sep)
+}
+
+/// The separation of a pair with a box, cylinder or hull (GJK/EPA on the
+/// cores, see [`solid`](super::solid)).
+fn solid_separation(
+    a: &Shape,
+    b: &Shape,
+    state: &KinematicState,
+) -> Result<Separation, GeometryError> {
+    let (ca, cb) = (a.core(state)?, b.core(state)?);
+    let solid::CoreContact {
+        distance: d,
+        on_a: wa,
+        on_b: wb,
+        normal,
+    } = solid::closest_cores(&ca, &cb)?;
+    let distance = d - a.radius() - b.radius();
+    if !(distance.is_finite() && normal.iter().all(|v| v.is_finite())) {
+        return Err(GeometryError::Degenerate {
+            reason: "the shapes are farther apart than f64 can express (the distance overflows)",
+        });
+    }
+    Ok(Separation {
+        distance,
+        normal,
+        axis_a: wa,
+        axis_b: wb,
+        s_a: axis_parameter(&ca, &wa),
+        s_b: axis_parameter(&cb, &wb),
+        unique: true,
+        touching: false,
+    })
+}
+
+/// The parameter of `w` along a segment core (0 for other cores).
+fn axis_parameter(core: &Core<'_>, w: &Vector3<f64>) -> f64 {
+    match core {
+        Core::Segment(a, b) => {
+            let d = b - a;
+            let dd = d.norm_squared();
+            if dd > 0.0 {
+                ((w - a).dot(&d) / dd).clamp(0.0, 1.0)
+            } else {
+                0.0
+            }
+        }
+        _ => 0.0,
+    }
+}
+
+fn check_line(shape: &Shape, p: &Piece) -> Result<(), GeometryError> {
     if matches!(shape, Shape::Line { .. }) && p.start == p.end {
-        return Err(TaskError::Degenerate {
+        return Err(GeometryError::Degenerate {
             reason: "the two points of a line coincide",
         });
     }
@@ -564,7 +890,7 @@ fn fallback_normal(p: &Piece, q: &Piece) -> Vector3<f64> {
 /// Columns of the Jacobian of the material point of `shape` at `at` (base
 /// frame), at axis parameter `s`; `rigid` when both ends are on one rigid
 /// body (the point is then a point of that body).
-fn material_jacobian(
+pub(crate) fn material_jacobian(
     state: &KinematicState,
     shape: &Shape,
     rigid: bool,
@@ -572,8 +898,12 @@ fn material_jacobian(
     at: &Vector3<f64>,
     out: &mut [Vector3<f64>],
     scratch: &mut [Vector3<f64>],
-) -> Result<(), TaskError> {
-    if let Shape::Plane { frame, .. } = *shape {
+) -> Result<(), GeometryError> {
+    if let Shape::Plane { frame, .. }
+    | Shape::Box { frame, .. }
+    | Shape::Cylinder { frame, .. }
+    | Shape::Convex { frame, .. } = *shape
+    {
         let local = state
             .frame_pose(frame)?
             .inverse_transform_point(&Point3::from(*at))

@@ -7,7 +7,7 @@ use super::FrameId;
 
 /// A link's collision geometry as the URDF gives it (URDF specification,
 /// `<geometry>`), in the collision element's own frame.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, PartialEq)]
 #[non_exhaustive]
 pub enum CollisionGeometry {
     /// `<sphere radius>` \[m\], centred on the origin.
@@ -36,12 +36,22 @@ pub enum CollisionGeometry {
         /// Edge lengths along x, y, z \[m\].
         size: [f64; 3],
     },
-    /// `<mesh>`: kept as a record only (no distance for it).
-    Mesh,
+    /// `<mesh filename scale>`: the file as written (a `package://` URI,
+    /// a `file://` URI or a path relative to the URDF), loaded by
+    /// [`collision_shapes`](crate::geometry::collision_shapes); `scale`
+    /// multiplies the mesh's coordinates along its x, y, z (default 1; a
+    /// negative factor mirrors, 0 is refused with a
+    /// [`ModelWarning::CollisionSkipped`](crate::model::ModelWarning::CollisionSkipped)).
+    Mesh {
+        /// The `filename` attribute.
+        filename: String,
+        /// The `scale` attribute (`[1, 1, 1]` when absent).
+        scale: [f64; 3],
+    },
 }
 
 /// One `<collision>` element of a link.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, PartialEq)]
 pub struct Collision {
     /// The link's frame.
     pub link: FrameId,
@@ -49,12 +59,16 @@ pub struct Collision {
     pub origin: Isometry3<f64>,
     /// Its geometry.
     pub geometry: CollisionGeometry,
+    /// Its position among the link's `<collision>` elements, in file order
+    /// from 0 (Pinocchio names it `<link>_<index>`).
+    pub index: usize,
 }
 
 /// A collision as stored in the model (frame index, not id).
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, PartialEq)]
 pub(crate) struct StoredCollision {
     pub(crate) frame: usize,
     pub(crate) origin: Isometry3<f64>,
     pub(crate) geometry: CollisionGeometry,
+    pub(crate) index: usize,
 }

@@ -271,3 +271,34 @@ pub enum ModelError {
 fn line_suffix(line: Option<usize>) -> String {
     line.map(|l| format!(" at line {l}")).unwrap_or_default()
 }
+
+/// The allocation-free part of a [`ModelError`], as tasks, constraints and geometry
+/// see it: per-tick errors carry it without allocating.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, thiserror::Error)]
+#[non_exhaustive]
+pub enum ModelErrorKind {
+    /// A frame index out of the model's range.
+    #[error("frame index {0} is not in the model")]
+    InvalidFrameId(usize),
+    /// A frame id issued by another model.
+    #[error("frame id {0} was issued by another model")]
+    ForeignFrameId(usize),
+    /// A buffer of the wrong shape.
+    #[error("buffer shape mismatch")]
+    Shape,
+    /// Any other model error.
+    #[error("model error")]
+    Other,
+}
+
+impl ModelError {
+    /// The allocation-free kind of this error.
+    pub fn kind(&self) -> ModelErrorKind {
+        match *self {
+            ModelError::InvalidFrameId { index, .. } => ModelErrorKind::InvalidFrameId(index),
+            ModelError::ForeignFrameId { index } => ModelErrorKind::ForeignFrameId(index),
+            ModelError::OutputShape { .. } => ModelErrorKind::Shape,
+            _ => ModelErrorKind::Other,
+        }
+    }
+}

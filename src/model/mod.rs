@@ -44,7 +44,7 @@ mod urdf;
 mod warning;
 
 pub use collision::{Collision, CollisionGeometry};
-pub use error::ModelError;
+pub use error::{ModelError, ModelErrorKind};
 pub use state::{JacobianFrame, KinematicState, RelativeAxes};
 pub use urdf::{MAX_URDF_BYTES, MimicJoints, RootJoint, UrdfOptions};
 pub use warning::ModelWarning;
@@ -330,7 +330,8 @@ impl Model {
         self.collisions.iter().map(|c| Collision {
             link: self.id(c.frame),
             origin: c.origin,
-            geometry: c.geometry,
+            geometry: c.geometry.clone(),
+            index: c.index,
         })
     }
 

@@ -77,7 +77,7 @@ impl Task for DistanceTask {
     }
 
     fn prepare(&mut self, model: &Model) -> Result<(), TaskError> {
-        self.pair.prepare(model)
+        Ok(self.pair.prepare(model)?)
     }
 
     fn evaluate(

@@ -36,6 +36,8 @@ mod relative;
 mod se3;
 pub(crate) mod shaft;
 
+pub use crate::geometry::FramePoint;
+pub use crate::model::ModelErrorKind;
 pub use camera::{PinholeCamera, Projection};
 pub use distance::DistanceTask;
 pub use frame::{FrameOrientationTask, FramePositionTask};
@@ -49,7 +51,7 @@ pub use pose::{FramePoseTask, PoseAxes, PoseGains, RelativeFramePoseTask};
 pub use posture::PostureTask;
 pub use rcm::{RcmForm, RcmTask};
 pub use relative::RelativePositionTask;
-pub use shaft::{FramePoint, Shaft, ShaftGeometry};
+pub use shaft::{Shaft, ShaftGeometry};
 
 use faer::MatMut;
 use nalgebra::UnitQuaternion;
@@ -136,32 +138,29 @@ pub enum TaskError {
     Model(ModelErrorKind),
 }
 
-/// The allocation-free part of a [`ModelError`], as seen from a task.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, thiserror::Error)]
-#[non_exhaustive]
-pub enum ModelErrorKind {
-    /// A frame index out of the model's range.
-    #[error("frame index {0} is not in the model")]
-    InvalidFrameId(usize),
-    /// A frame id issued by another model.
-    #[error("frame id {0} was issued by another model")]
-    ForeignFrameId(usize),
-    /// A buffer of the wrong shape.
-    #[error("buffer shape mismatch")]
-    Shape,
-    /// Any other model error.
-    #[error("model error")]
-    Other,
+impl From<crate::geometry::GeometryError> for TaskError {
+    fn from(e: crate::geometry::GeometryError) -> Self {
+        use crate::geometry::GeometryError as G;
+        match e {
+            G::InvalidParameter { name, reason } => TaskError::InvalidParameter { name, reason },
+            G::WrongLength {
+                name,
+                expected,
+                actual,
+            } => TaskError::WrongLength {
+                name,
+                expected,
+                actual,
+            },
+            G::Degenerate { reason } => TaskError::Degenerate { reason },
+            G::Model(kind) => TaskError::Model(kind),
+        }
+    }
 }
 
 impl From<ModelError> for TaskError {
     fn from(e: ModelError) -> Self {
-        TaskError::Model(match e {
-            ModelError::InvalidFrameId { index, .. } => ModelErrorKind::InvalidFrameId(index),
-            ModelError::ForeignFrameId { index } => ModelErrorKind::ForeignFrameId(index),
-            ModelError::OutputShape { .. } => ModelErrorKind::Shape,
-            _ => ModelErrorKind::Other,
-        })
+        TaskError::Model(e.kind())
     }
 }
 

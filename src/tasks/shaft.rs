@@ -23,32 +23,8 @@
 
 use nalgebra::Vector3;
 
-use super::{TaskError, check_finite3};
-use crate::model::{FrameId, KinematicState};
-
-/// A point fixed on a model frame.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct FramePoint {
-    /// The frame carrying the point.
-    pub frame: FrameId,
-    /// The point in frame coordinates \[m\].
-    pub point: Vector3<f64>,
-}
-
-impl FramePoint {
-    /// The origin of `frame`.
-    pub fn origin(frame: FrameId) -> Self {
-        Self {
-            frame,
-            point: Vector3::zeros(),
-        }
-    }
-
-    /// A point given in `frame` coordinates \[m\].
-    pub fn new(frame: FrameId, point: Vector3<f64>) -> Self {
-        Self { frame, point }
-    }
-}
+use super::{FramePoint, TaskError, check_finite3};
+use crate::model::KinematicState;
 
 /// The shaft through two points fixed on the model.
 #[derive(Debug, Clone, Copy, PartialEq)]

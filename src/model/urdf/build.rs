@@ -313,7 +313,8 @@ pub(crate) fn build(raw: &RawRobot, options: &UrdfOptions) -> Result<Model, Mode
             .extend(link.collisions.iter().map(|c| StoredCollision {
                 frame,
                 origin: c.origin,
-                geometry: c.geometry,
+                geometry: c.geometry.clone(),
+                index: c.index,
             }));
     }
     model.lineage = Lineage::new(model.frames.len());

@@ -153,10 +153,10 @@ impl Model {
 
     /// Loads URDF text with explicit options.
     ///
-    /// `<collision>` elements are read: their primitive shapes and origins
-    /// are kept for [`Model::collisions`] (a mesh only as
-    /// [`CollisionGeometry::Mesh`](crate::model::CollisionGeometry::Mesh), not
-    /// loaded). Elements the model never reads (visual, inertial, material,
+    /// `<collision>` elements are read: their shapes and origins are kept
+    /// for [`Model::collisions`] (a mesh as its file name and scale,
+    /// [`CollisionGeometry::Mesh`](crate::model::CollisionGeometry::Mesh),
+    /// loaded by [`collision_shapes`](crate::geometry::collision_shapes)). Elements the model never reads (visual, inertial, material,
     /// texture, gazebo, transmission, unknown ones) are skipped;
     /// oddities that urdfdom and Pinocchio accept are loaded as they load them
     /// and listed in [`Model::warnings`].

@@ -31,6 +31,8 @@ pub(crate) struct RawLink {
 pub(crate) struct RawCollision {
     pub(crate) origin: Isometry3<f64>,
     pub(crate) geometry: crate::model::CollisionGeometry,
+    /// Position among the link's `<collision>` elements (file order).
+    pub(crate) index: usize,
 }
 
 /// The URDF joint types.

@@ -253,6 +253,7 @@ pub(crate) fn read(xml: &str) -> Result<RawRobot, ModelError> {
                     collisions: Vec::new(),
                 });
                 open.link = true;
+                open.collisions_seen = 0;
             }
             (2, b"joint") => {
                 let attrs = attributes(&reader, &start, "<joint>".into(), line)?;
@@ -300,6 +301,7 @@ pub(crate) fn read(xml: &str) -> Result<RawRobot, ModelError> {
             }
             (3, b"collision") if open.link => {
                 open.collision = Some(CollisionDraft {
+                    index: open.collisions_seen,
                     line,
                     origin: None,
                     geometry: None,
@@ -370,12 +372,16 @@ pub(crate) fn read(xml: &str) -> Result<RawRobot, ModelError> {
 #[derive(Debug, Default)]
 struct OpenLink {
     link: bool,
+    /// `<collision>` elements opened in this link so far.
+    collisions_seen: usize,
     collision: Option<CollisionDraft>,
     geometry: bool,
 }
 
 #[derive(Debug)]
 struct CollisionDraft {
+    /// Position among the link's `<collision>` elements (file order).
+    index: usize,
     line: usize,
     origin: Option<nalgebra::Isometry3<f64>>,
     geometry: Option<CollisionGeometry>,
@@ -388,6 +394,9 @@ impl OpenLink {
         match depth {
             2 => self.link = false,
             3 => {
+                if self.collision.is_some() {
+                    self.collisions_seen += 1;
+                }
                 let (Some(draft), Some(link)) = (self.collision.take(), robot.links.last_mut())
                 else {
                     return;
@@ -396,6 +405,7 @@ impl OpenLink {
                     (Some(geometry), None) => link.collisions.push(RawCollision {
                         origin: draft.origin.unwrap_or_else(nalgebra::Isometry3::identity),
                         geometry,
+                        index: draft.index,
                     }),
                     (_, problem) => robot.warnings.push(ModelWarning::CollisionSkipped {
                         link: link.name.clone(),
@@ -437,7 +447,19 @@ fn collision_geometry(tag: &[u8], attrs: &Attributes) -> Result<CollisionGeometr
             Ok(_) => return Err("box needs three sizes >= 0".into()),
             Err(e) => return Err(e.to_string()),
         },
-        b"mesh" => CollisionGeometry::Mesh,
+        b"mesh" => {
+            let filename = match attrs.get("filename") {
+                Some(f) if !f.trim().is_empty() => f.trim().to_owned(),
+                _ => return Err("mesh without a filename".into()),
+            };
+            let scale = match attrs.numbers::<3>("scale") {
+                Ok(Some(s)) if s.iter().all(|v| *v != 0.0) => s,
+                Ok(Some(_)) => return Err("mesh scale with a zero factor (no volume)".into()),
+                Ok(None) => [1.0; 3],
+                Err(e) => return Err(e.to_string()),
+            };
+            CollisionGeometry::Mesh { filename, scale }
+        }
         other => {
             return Err(format!(
                 "unknown shape <{}>",
