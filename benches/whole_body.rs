@@ -55,8 +55,10 @@ fn case_with_stats(
 ) -> Option<Box<dyn FnMut()>> {
     let settings = HqpSettings::default();
     match name {
-        "panda_collision" => return Some(panda_ticks(true)),
-        "panda_no_collision" => return Some(panda_ticks(false)),
+        "panda_collision" => return Some(panda_ticks(true, panda::TARGETS)),
+        "panda_no_collision" => return Some(panda_ticks(false, panda::TARGETS)),
+        "panda_free_collision" => return Some(panda_ticks(true, panda::FREE_TARGETS)),
+        "panda_free_no_collision" => return Some(panda_ticks(false, panda::FREE_TARGETS)),
         "spheres_1000_collision" => return Some(spheres_1000_ticks()),
         _ => {}
     }
@@ -114,6 +116,8 @@ fn names() -> Vec<String> {
         "ur5_reach".to_owned(),
         "panda_collision".to_owned(),
         "panda_no_collision".to_owned(),
+        "panda_free_collision".to_owned(),
+        "panda_free_no_collision".to_owned(),
         "spheres_1000_collision".to_owned(),
     ];
     if cfg!(feature = "trial") {
@@ -150,14 +154,16 @@ fn trial_ticks(formulation: hqp::trial::Formulation) -> Box<dyn FnMut()> {
 }
 
 /// The Panda scene's tick (`examples/panda_collision`): meshes as hulls,
-/// its SRDF, a table, 16 collision rows at level 1, or none. The run
-/// restarts after its three targets.
-fn panda_ticks(with_rows: bool) -> Box<dyn FnMut()> {
+/// its SRDF, a table, 16 collision rows at level 1, or none; the hand to
+/// the scene's targets (through the table, into the robot: rows bind) or to
+/// free-space ones (no row near its bound). The run restarts after its
+/// three targets.
+fn panda_ticks(with_rows: bool, targets: [[f64; 3]; 3]) -> Box<dyn FnMut()> {
     let scene = panda::load().expect("Panda scene");
-    let mut run = panda::Run::new(&scene, with_rows).expect("run");
+    let mut run = panda::Run::with_targets(&scene, with_rows, targets).expect("run");
     Box::new(move || {
         if run.ticks == panda::Run::total_ticks() {
-            run = panda::Run::new(&scene, with_rows).expect("run");
+            run = panda::Run::with_targets(&scene, with_rows, targets).expect("run");
         }
         run.tick().expect("tick");
         black_box(&run.q);

@@ -340,3 +340,38 @@ fn whole_body_ticks_do_not_allocate() {
         }
     }
 }
+
+/// 1000 collision spheres on a 50-DOF chain in one self-collision set of 32
+/// rows (`whole_body::spheres_1000`, the bench case): the set holds well
+/// under a megabyte whatever the number of pairs (about 500 000 here),
+/// and its ticks allocate nothing.
+#[test]
+fn a_collision_set_of_1000_spheres_is_small_and_its_ticks_do_not_allocate() {
+    use hqp::constraints::CollisionConstraint;
+    use hqp::geometry::{AllowedCollisions, NamedShape, Shape};
+    use hqp::tasks::FramePoint;
+    let model = whole_body::chain_model(50);
+    let shapes: Vec<NamedShape> = (0..1000)
+        .map(|k| {
+            let frame = model.frame_id(&format!("l{}", 1 + k / 20)).unwrap();
+            let p = FramePoint::new(frame, Vector3::new(0.0, 0.0, 0.0012 * (k % 20) as f64));
+            NamedShape::new(format!("s{k}"), Shape::sphere(p, 0.003).unwrap())
+        })
+        .collect();
+    let (bytes, set) = counting_allocator::retained_bytes(|| {
+        CollisionConstraint::self_collision(&model, shapes, &AllowedCollisions::new(), 32, 0.005)
+            .unwrap()
+    });
+    // Shapes (names included), bounds, sort order, the pair filter.
+    assert!(bytes < 1 << 20, "{bytes} bytes for the set");
+    eprintln!("1000-sphere collision set: {bytes} bytes");
+    drop(set);
+    let mut case = whole_body::spheres_1000(hqp::solver::HqpSettings::default());
+    case.tick();
+    let n = allocations_in(|| {
+        for _ in 0..20 {
+            case.tick();
+        }
+    });
+    assert_eq!(n, 0, "{n} allocations in 20 ticks");
+}

@@ -313,7 +313,8 @@ pub fn chain_cases() -> Vec<(usize, usize, bool)> {
 }
 
 /// 1000 collision spheres (radius 3 mm, 20 along each 24 mm link of a
-/// 50-DOF chain), one self-collision set of 32 rows keeping 5 mm, with hard
+/// 50-DOF chain), one self-collision set of 32 rows keeping 5 mm (pairs
+/// within 2 cm get a row), with hard
 /// position and velocity limits at level 1; the tip's position at level 2,
 /// a posture at level 3. The chain starts coiled, so dozens of pairs are
 /// inside the detection distance.
@@ -341,7 +342,11 @@ pub fn spheres_1000(settings: HqpSettings) -> Case {
     assert_eq!(shapes.len(), 1000, "one joint per link");
     let set =
         CollisionConstraint::self_collision(&model, shapes, &AllowedCollisions::new(), 32, 0.005)
-            .expect("collision set");
+            .expect("collision set")
+            // Links are 24 mm long: the default 5 cm detection margin would
+            // reach three links along the chain; 2 cm keeps it local.
+            .with_detection_distance(0.02)
+            .expect("detection distance");
     let q: Vec<f64> = (0..n)
         .map(|i| if i % 2 == 0 { 0.6 } else { -0.4 })
         .collect();

@@ -56,7 +56,7 @@ fn run() -> Result<(), Box<dyn Error>> {
         let (d, a, b, time) = &t.worst;
         let (ds, sa, sb, st) = &t.worst_self;
         let line = format!(
-            "{:<14} min distance {:+.4} m ({a} - {b} at {time:.3} s), self {:+.4} m ({sa} - {sb} at {st:.3} s); hand to targets {}; rows used <= {}, pairs left out <= {}",
+            "{:<14} min distance {:+.4} m ({a} - {b} at {time:.3} s), self {:+.4} m ({sa} - {sb} at {st:.3} s); hand to targets {}; rows used <= {}, pairs left out <= {}, exact distances per tick {:.1}",
             if t.with_rows {
                 "with rows:"
             } else {
@@ -71,6 +71,7 @@ fn run() -> Result<(), Box<dyn Error>> {
                 .join(", "),
             t.rows_used_max,
             t.dropped_max,
+            t.considered_mean,
         );
         if writeln!(stdout, "{line}").is_err() {
             return Ok(()); // closed pipe
@@ -111,6 +112,7 @@ fn summary(
             "hand_to_targets_m": t.target_errors,
             "rows_used_max": t.rows_used_max,
             "pairs_left_out_max": t.dropped_max,
+            "exact_distances_per_tick": t.considered_mean,
         })
     };
     let value = serde_json::json!({

@@ -32,6 +32,12 @@ pub const ROWS: usize = 16;
 /// Seconds per target.
 pub const SECONDS_PER_TARGET: f64 = 2.0;
 
+/// Targets in free space, away from the table and the robot (the hand
+/// moves 10-25 cm from its ready pose): a tick where no collision row is
+/// near its bound, for the benches.
+#[allow(dead_code)] // used by benches/whole_body.rs, not by the example
+pub const FREE_TARGETS: [[f64; 3]; 3] = [[0.45, 0.2, 0.45], [0.5, -0.15, 0.35], [0.35, 0.0, 0.6]];
+
 /// The Panda's "ready" configuration (7 arm joints, then the finger) \[rad\],
 /// \[m\].
 pub const READY: [f64; 8] = [0.0, -0.785, 0.0, -2.356, 0.0, 1.571, 0.785, 0.02];
@@ -152,6 +158,7 @@ pub struct Run {
     qdot: Vec<f64>,
     next: Vec<f64>,
     target: TaskHandle<FramePositionTask>,
+    targets: [[f64; 3]; 3],
     /// The collision set, when the run has it.
     pub collision: Option<ConstraintHandle<CollisionConstraint>>,
     /// Ticks so far.
@@ -163,6 +170,15 @@ impl Run {
     /// when `with_rows`); level 2: the hand to the current target; level 3:
     /// the ready posture.
     pub fn new(scene: &Scene, with_rows: bool) -> Result<Self, Box<dyn Error>> {
+        Self::with_targets(scene, with_rows, TARGETS)
+    }
+
+    /// [`Run::new`] with other hand targets (base frame \[m\]).
+    pub fn with_targets(
+        scene: &Scene,
+        with_rows: bool,
+        targets: [[f64; 3]; 3],
+    ) -> Result<Self, Box<dyn Error>> {
         let model = &scene.model;
         let mut b = Hqp::builder(model);
         b.constraint(0, JointPositionLimit::from_model(model));
@@ -174,7 +190,7 @@ impl Run {
         };
         let target = b.task(
             1,
-            FramePositionTask::new(scene.hand, Vector3::from(TARGETS[0]))?.with_gain(3.0)?,
+            FramePositionTask::new(scene.hand, Vector3::from(targets[0]))?.with_gain(3.0)?,
         );
         b.task(2, PostureTask::new(&READY)?.with_gain(1.0)?);
         let hqp = b.build(HqpSettings::default())?;
@@ -187,6 +203,7 @@ impl Run {
             qdot: vec![0.0; model.nv()],
             next: vec![0.0; model.nq()],
             target,
+            targets,
             collision,
             ticks: 0,
         })
@@ -196,10 +213,10 @@ impl Run {
     pub fn tick(&mut self) -> Result<(), Box<dyn Error>> {
         let per = (SECONDS_PER_TARGET / DT).round() as usize;
         if self.ticks % per == 0 {
-            let k = (self.ticks / per).min(TARGETS.len() - 1);
+            let k = (self.ticks / per).min(self.targets.len() - 1);
             self.hqp
                 .task_mut(self.target)?
-                .set_target(Vector3::from(TARGETS[k]))?;
+                .set_target(Vector3::from(self.targets[k]))?;
         }
         self.ticks += 1;
         self.state.update(&self.q)?;
@@ -237,6 +254,9 @@ pub struct Trace {
     pub dropped_max: usize,
     /// Most rows in use at one tick.
     pub rows_used_max: usize,
+    /// Pairs whose exact distance the set computed, per tick on average
+    /// (the rest were culled by their bounding spheres).
+    pub considered_mean: f64,
 }
 
 /// Runs the whole scene (every target, [`Run::total_ticks`] ticks, or
@@ -255,6 +275,7 @@ pub fn simulate(scene: &Scene, with_rows: bool, ticks: usize) -> Result<Trace, B
         target_errors: Vec::new(),
         dropped_max: 0,
         rows_used_max: 0,
+        considered_mean: 0.0,
     };
     for k in 0..ticks {
         run.tick()?;
@@ -279,6 +300,7 @@ pub fn simulate(scene: &Scene, with_rows: bool, ticks: usize) -> Result<Trace, B
             let set = run.hqp.constraint(h)?;
             trace.dropped_max = trace.dropped_max.max(set.dropped());
             trace.rows_used_max = trace.rows_used_max.max(set.pairs().count());
+            trace.considered_mean += set.considered() as f64 / ticks as f64;
         }
         if (k + 1) % per == 0 || k + 1 == ticks {
             let target = TARGETS[(k / per).min(TARGETS.len() - 1)];

@@ -1,15 +1,20 @@
 //! Self-collision and obstacle avoidance over many shapes with a fixed row
 //! budget.
 
-use nalgebra::Vector3;
+use nalgebra::{Isometry3, Vector3};
 
 use super::{Constraint, ConstraintContext, ConstraintKind, ConstraintRows};
 use crate::geometry::{
-    AllowedCollisions, GeometryError, NamedShape, PairFilter, Separation, Shape, body,
+    AllowedCollisions, GeometryError, NamedShape, PairFilter, Separation, Shape, SolidBounds, body,
     material_jacobian, separation_between,
 };
 use crate::model::{KinematicState, Model};
 use crate::tasks::TaskError;
+
+/// Sets of at most this many shape pairs (about 360 shapes) test their
+/// checked pairs from a list made at construction (8 bytes a pair); larger
+/// ones sweep and prune each tick, in `O(n)` memory.
+const LISTED_PAIRS: usize = 1 << 16;
 
 /// Most rows one collision set may have (the level QP is sized by the
 /// square of its rows).
@@ -23,11 +28,13 @@ pub const MAX_COLLISION_ROWS: usize = 1024;
 ///
 /// Each tick:
 ///
-/// 1. **Broadphase.** Every shape's bounding sphere is placed, the shapes
-///    are kept sorted along base x (insertion sort: nearly sorted from the
-///    previous tick, so linear), and only pairs whose spheres come within
-///    the detection distance `d_i` are looked at (sweep and prune): pairs
-///    far apart cost a comparison.
+/// 1. **Broadphase.** Every shape's bounding sphere (and a solid's
+///    bounding box) is placed, the shapes are kept sorted along the base
+///    axis their centres spread most over (insertion sort: nearly sorted
+///    from the previous tick, so linear), and only pairs whose spheres
+///    come within the detection distance `d_i`, and whose sphere-to-box
+///    distances do too, are looked at (sweep and prune): pairs far apart
+///    cost a comparison.
 /// 2. **Narrowphase.** Those pairs that the filter keeps (self pairs on two
 ///    bodies not joined by one joint and not allowed to touch by the
 ///    [`AllowedCollisions`] matrix; obstacle pairs not on one body) get
@@ -69,8 +76,19 @@ pub struct CollisionConstraint {
     gain: f64,
     kind: ConstraintKind,
     // Per-tick scratch, sized at construction.
+    /// Each solid's bounding box on its frame (see
+    /// [`Shape::bounding_box`]).
+    solid_bounds: Vec<Option<SolidBounds>>,
     spheres: Vec<(Vector3<f64>, f64)>,
+    boxes: Vec<Option<(Isometry3<f64>, Vector3<f64>)>>,
+    /// Shapes sorted by where their spheres start along the sweep axis,
+    /// and those starts.
     order: Vec<u32>,
+    start: Vec<f64>,
+    /// Up to [`LISTED_PAIRS`] checked pairs: every one of them, tested
+    /// directly each tick instead of swept (`listed`).
+    pair_list: Vec<(u32, u32)>,
+    listed: bool,
     best: Vec<Entry>,
     slots: Vec<Option<Entry>>,
     previous: Vec<Option<(u32, u32)>>,
@@ -208,7 +226,9 @@ impl CollisionConstraint {
         }
         let n = shapes.len();
         let nv = model.nv();
-        Ok(Self {
+        let mut pair_list = Vec::new();
+        let listed = n * n.saturating_sub(1) / 2 <= LISTED_PAIRS;
+        let mut out = Self {
             shapes,
             robot,
             self_collision,
@@ -219,8 +239,13 @@ impl CollisionConstraint {
             detection: d_safe + Self::DEFAULT_DETECTION_MARGIN,
             gain: Self::DEFAULT_GAIN,
             kind: ConstraintKind::Hard,
+            solid_bounds: plain.iter().map(Shape::bounding_box).collect(),
             spheres: vec![(Vector3::zeros(), 0.0); n],
+            boxes: vec![None; n],
             order: (0..n as u32).collect(),
+            start: vec![0.0; n],
+            pair_list: Vec::new(),
+            listed,
             best: Vec::with_capacity(rows),
             slots: vec![None; rows],
             previous: vec![None; rows],
@@ -229,7 +254,18 @@ impl CollisionConstraint {
             scratch: vec![Vector3::zeros(); nv],
             considered: 0,
             dropped: 0,
-        })
+        };
+        if listed {
+            for a in 0..n {
+                for b in a + 1..n {
+                    if out.is_pair(a, b) {
+                        pair_list.push((a as u32, b as u32));
+                    }
+                }
+            }
+            out.pair_list = pair_list;
+        }
+        Ok(out)
     }
 
     /// Sets the detection distance `d_i` \[m\]: pairs farther apart get no
@@ -318,6 +354,7 @@ impl CollisionConstraint {
     }
 
     /// Whether shapes `i < j` are a pair of this set.
+    #[inline]
     fn is_pair(&self, i: usize, j: usize) -> bool {
         match (i < self.robot, j < self.robot) {
             (true, true) => self.self_collision && self.filter.self_pair(i, j),
@@ -329,62 +366,129 @@ impl CollisionConstraint {
     /// Broadphase and narrowphase: the `K` closest pairs inside `d_i` into
     /// `best`, sorted by distance.
     fn closest_pairs(&mut self, state: &KinematicState) -> Result<(), GeometryError> {
-        for (s, out) in self.shapes.iter().zip(self.spheres.iter_mut()) {
-            *out = s.shape.bounding_sphere(state)?;
-        }
-        // Insertion sort by the spheres' lower x (infinite spheres first):
-        // linear when the order barely changed since the last tick.
-        let lo = |spheres: &[(Vector3<f64>, f64)], i: u32| {
-            let (c, r) = spheres[i as usize];
-            c.x - r
-        };
-        for k in 1..self.order.len() {
-            let mut m = k;
-            while m > 0 && lo(&self.spheres, self.order[m - 1]) > lo(&self.spheres, self.order[m]) {
-                self.order.swap(m - 1, m);
-                m -= 1;
+        for (k, s) in self.shapes.iter().enumerate() {
+            // A solid's box and its sphere from one pose product.
+            match &self.solid_bounds[k] {
+                Some(b) => {
+                    let pose = state.frame_pose(b.frame)? * b.offset;
+                    self.spheres[k] = (pose.translation.vector, b.radius);
+                    self.boxes[k] = Some((pose, b.half));
+                }
+                None => self.spheres[k] = s.shape.bounding_sphere(state)?,
             }
         }
         self.best.clear();
         self.considered = 0;
         self.dropped = 0;
+        if self.listed {
+            // Few shapes: every checked pair, listed once at construction.
+            for p in 0..self.pair_list.len() {
+                let (a, b) = self.pair_list[p];
+                let (a, b) = (a as usize, b as usize);
+                if !self.spheres_apart(a, b) {
+                    self.consider(a, b, state)?;
+                }
+            }
+            return Ok(());
+        }
+        // Sweep along the axis the centres spread most over (an arm's
+        // links stack along z, a row of boxes along x).
+        let (mut lo_c, mut hi_c) = (
+            Vector3::repeat(f64::INFINITY),
+            Vector3::repeat(f64::NEG_INFINITY),
+        );
+        for (c, r) in &self.spheres {
+            if r.is_finite() {
+                lo_c = lo_c.inf(c);
+                hi_c = hi_c.sup(c);
+            }
+        }
+        let axis = (hi_c - lo_c).iamax();
+        // Insertion sort by the spheres' lower end along it (infinite
+        // spheres first): linear when the order barely changed since the
+        // last tick.
+        for (slot, &i) in self.start.iter_mut().zip(&self.order) {
+            let (c, r) = self.spheres[i as usize];
+            *slot = c[axis] - r;
+        }
+        for k in 1..self.order.len() {
+            let mut m = k;
+            while m > 0 && self.start[m - 1] > self.start[m] {
+                self.order.swap(m - 1, m);
+                self.start.swap(m - 1, m);
+                m -= 1;
+            }
+        }
         for k in 0..self.order.len() {
             let i = self.order[k] as usize;
             let (ci, ri) = self.spheres[i];
-            let reach = ci.x + ri + self.detection;
+            let reach = ci[axis] + ri + self.detection;
             for m in k + 1..self.order.len() {
+                if self.start[m] > reach {
+                    break; // every later shape starts farther along the axis
+                }
                 let j = self.order[m] as usize;
-                let (cj, rj) = self.spheres[j];
-                if cj.x - rj > reach {
-                    break; // every later shape starts farther along x
-                }
                 let (a, b) = if i < j { (i, j) } else { (j, i) };
-                if !self.is_pair(a, b) {
-                    continue;
-                }
-                let bound = (ci - cj).norm() - ri - rj;
-                if bound.is_finite() && bound >= self.detection {
-                    continue;
-                }
-                if self.best.len() == self.rows
-                    && bound.is_finite()
-                    && self.best.last().is_some_and(|w| bound >= w.sep.distance)
-                {
-                    self.dropped += 1;
-                    continue;
-                }
-                self.considered += 1;
-                let (sa, sb) = (&self.shapes[a].shape, &self.shapes[b].shape);
-                let swapped = matches!(sa, Shape::Plane { .. });
-                let sep = separation_between(sa, sb, swapped, None, state)?;
-                if sep.distance < self.detection {
-                    self.insert(Entry {
-                        a: a as u32,
-                        b: b as u32,
-                        sep,
-                    });
+                if !self.spheres_apart(a, b) && self.is_pair(a, b) {
+                    self.consider(a, b, state)?;
                 }
             }
+        }
+        Ok(())
+    }
+
+    /// Whether the bounding spheres of shapes `a` and `b` are at least
+    /// `d_i` apart (no square root: the test most pairs end at).
+    #[inline]
+    fn spheres_apart(&self, a: usize, b: usize) -> bool {
+        let ((ca, ra), (cb, rb)) = (&self.spheres[a], &self.spheres[b]);
+        let reach = ra + rb + self.detection;
+        reach.is_finite() && (ca - cb).norm_squared() >= reach * reach
+    }
+
+    /// Shapes `a < b`, a checked pair: culled on a lower bound of their
+    /// distance (the spheres', then each sphere against the other shape's
+    /// box: a table's sphere holds the whole workspace, its box does not),
+    /// else their exact distance, kept when inside `d_i`.
+    #[inline(never)]
+    fn consider(
+        &mut self,
+        a: usize,
+        b: usize,
+        state: &KinematicState,
+    ) -> Result<(), GeometryError> {
+        let ((ca, ra), (cb, rb)) = (self.spheres[a], self.spheres[b]);
+        let mut bound = (ca - cb).norm() - ra - rb;
+        if bound.is_finite() {
+            if bound >= self.detection {
+                return Ok(());
+            }
+            if let Some(bx) = &self.boxes[b] {
+                bound = bound.max(sphere_to_box(&ca, ra, bx));
+            }
+            if let Some(bx) = &self.boxes[a] {
+                bound = bound.max(sphere_to_box(&cb, rb, bx));
+            }
+            if bound >= self.detection {
+                return Ok(());
+            }
+            if self.best.len() == self.rows
+                && self.best.last().is_some_and(|w| bound >= w.sep.distance)
+            {
+                self.dropped += 1;
+                return Ok(());
+            }
+        }
+        self.considered += 1;
+        let (sa, sb) = (&self.shapes[a].shape, &self.shapes[b].shape);
+        let swapped = matches!(sa, Shape::Plane { .. });
+        let sep = separation_between(sa, sb, swapped, None, state)?;
+        if sep.distance < self.detection {
+            self.insert(Entry {
+                a: a as u32,
+                b: b as u32,
+                sep,
+            });
         }
         Ok(())
     }
@@ -437,6 +541,17 @@ impl CollisionConstraint {
             *p = s.map(|e| (e.a, e.b));
         }
     }
+}
+
+/// The distance from a sphere to a box (pose, half edges), negative
+/// inside: a lower bound on the distance of anything in the sphere to
+/// anything in the box.
+fn sphere_to_box(c: &Vector3<f64>, r: f64, (pose, half): &(Isometry3<f64>, Vector3<f64>)) -> f64 {
+    let local = pose
+        .inverse_transform_point(&nalgebra::Point3::from(*c))
+        .coords;
+    let outside = (local.abs() - half).sup(&Vector3::zeros());
+    outside.norm() - r
 }
 
 /// A point on the model's base, to validate a shape through

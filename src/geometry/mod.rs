@@ -86,5 +86,5 @@ pub use mesh::{MAX_MESH_BYTES, MeshError, MeshPaths, load_hull_file};
 pub use pairs::self_collision_pairs;
 pub(crate) use pairs::{PairFilter, body};
 pub use shape::{Separation, Shape, ShapePair, TOUCHING};
-pub(crate) use shape::{material_jacobian, separation_between};
+pub(crate) use shape::{SolidBounds, material_jacobian, separation_between};
 pub use solid::{ConvexHull, MAX_HULL_POINTS};

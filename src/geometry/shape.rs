@@ -378,6 +378,47 @@ impl Shape {
         }
     }
 
+    /// A box containing a solid, fixed on its frame; `None` for the shapes
+    /// whose bounding sphere is already tight (spheres, capsules) or
+    /// unbounded.
+    pub(crate) fn bounding_box(&self) -> Option<SolidBounds> {
+        let bounds = |frame: FrameId, offset, half: Vector3<f64>, radius| SolidBounds {
+            frame,
+            offset,
+            half,
+            radius,
+        };
+        match self {
+            Shape::Box {
+                frame,
+                origin,
+                half_extents,
+            } => Some(bounds(*frame, *origin, *half_extents, half_extents.norm())),
+            Shape::Cylinder {
+                frame,
+                origin,
+                radius,
+                half_length,
+            } => Some(bounds(
+                *frame,
+                *origin,
+                Vector3::new(*radius, *radius, *half_length),
+                radius.hypot(*half_length),
+            )),
+            Shape::Convex {
+                frame,
+                origin,
+                hull,
+            } => Some(bounds(
+                *frame,
+                origin * nalgebra::Translation3::from(hull.bounding_center()),
+                hull.bounding_half_extents(),
+                hull.bounding_radius(),
+            )),
+            _ => None,
+        }
+    }
+
     /// The frames the shape is fixed on (one frame twice for a shape on
     /// one frame).
     pub fn frames(&self) -> [FrameId; 2] {
@@ -491,6 +532,20 @@ fn check_radius(radius: f64) -> Result<(), GeometryError> {
             reason: "must be finite and >= 0 [m]",
         })
     }
+}
+
+/// A box containing a solid, fixed on the solid's frame.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub(crate) struct SolidBounds {
+    /// The frame.
+    pub(crate) frame: FrameId,
+    /// `frame_from_box`.
+    pub(crate) offset: Isometry3<f64>,
+    /// Half the box's edges \[m\].
+    pub(crate) half: Vector3<f64>,
+    /// Radius of the sphere about the box's centre that contains the solid
+    /// \[m\].
+    pub(crate) radius: f64,
 }
 
 /// The distance between two shapes at one configuration, and where it is

@@ -9,6 +9,7 @@
 //! witness points stay on the axes, as for the closed-form pairs.
 
 use std::sync::Arc;
+use std::sync::atomic::{AtomicU32, Ordering};
 
 use nalgebra::{Isometry3, Point3, Vector3};
 use parry3d_f64::math::{Pose, Rot3, Vector};
@@ -26,11 +27,32 @@ pub const MAX_HULL_POINTS: usize = 2_000_000;
 /// Its distance to other shapes is GJK's (EPA's when they overlap): exact
 /// for the hull, which contains the mesh (a conservative distance for a
 /// non-convex mesh, as coal computes it on the hull when told to).
-#[derive(Clone)]
 pub struct ConvexHull {
     poly: ConvexPolyhedron,
+    /// The hull's edge graph: vertex `i`'s neighbours are
+    /// `neighbours[offsets[i]..offsets[i + 1]]`.
+    offsets: Vec<u32>,
+    neighbours: Vec<u32>,
+    /// Where the last support query ended: the next one climbs from there
+    /// (successive GJK directions are close, so a climb is a few steps).
+    start: AtomicU32,
     center: Vector3<f64>,
+    half_extents: Vector3<f64>,
     radius: f64,
+}
+
+impl Clone for ConvexHull {
+    fn clone(&self) -> Self {
+        Self {
+            poly: self.poly.clone(),
+            offsets: self.offsets.clone(),
+            neighbours: self.neighbours.clone(),
+            start: AtomicU32::new(self.start.load(Ordering::Relaxed)),
+            center: self.center,
+            half_extents: self.half_extents,
+            radius: self.radius,
+        }
+    }
 }
 
 impl std::fmt::Debug for ConvexHull {
@@ -107,11 +129,70 @@ impl ConvexHull {
             .iter()
             .map(|p| (from_parry(*p) - center).norm())
             .fold(0.0, f64::max);
+        let n = poly.points().len();
+        let mut adjacent = vec![Vec::new(); n];
+        for e in poly.edges() {
+            let [i, j] = e.vertices;
+            if i != j {
+                adjacent[i as usize].push(j);
+                adjacent[j as usize].push(i);
+            }
+        }
+        let mut offsets = Vec::with_capacity(n + 1);
+        let mut neighbours = Vec::new();
+        offsets.push(0);
+        for mut list in adjacent {
+            list.sort_unstable();
+            list.dedup();
+            neighbours.extend(list);
+            offsets.push(neighbours.len() as u32);
+        }
         Ok(Self {
             poly,
+            offsets,
+            neighbours,
+            start: AtomicU32::new(0),
             center,
+            half_extents: 0.5 * (hi - lo),
             radius,
         })
+    }
+
+    /// The index of a vertex farthest along `dir` (hull coordinates): a
+    /// climb along the edge graph from where the last query ended, to a
+    /// vertex no neighbour beats. On a convex polytope that local maximum
+    /// is the global one (linear objective), so the answer is the
+    /// vertex scan's, in a few steps instead of one per vertex.
+    fn support_index(&self, dir: Vector) -> usize {
+        let points = self.poly.points();
+        let mut best = (self.start.load(Ordering::Relaxed) as usize).min(points.len() - 1);
+        let mut best_dot = points[best].dot(dir);
+        loop {
+            let from = best;
+            let range = self.offsets[from] as usize..self.offsets[from + 1] as usize;
+            for &n in &self.neighbours[range] {
+                let d = points[n as usize].dot(dir);
+                if d > best_dot {
+                    best_dot = d;
+                    best = n as usize;
+                }
+            }
+            if best == from {
+                break;
+            }
+        }
+        self.start.store(best as u32, Ordering::Relaxed);
+        best
+    }
+
+    /// [`support_index`](Self::support_index) by a scan of every vertex
+    /// (the reference the climb is tested against).
+    #[cfg(test)]
+    fn support_index_by_scan(&self, dir: Vector) -> usize {
+        let points = self.poly.points();
+        (0..points.len())
+            .max_by(|&i, &j| points[i].dot(dir).total_cmp(&points[j].dot(dir)))
+            .unwrap_or(0)
     }
 
     /// The hull's vertices (origin coordinates \[m\]).
@@ -130,8 +211,11 @@ impl ConvexHull {
         self.radius
     }
 
-    pub(crate) fn polyhedron(&self) -> &ConvexPolyhedron {
-        &self.poly
+    /// Half the edges of the hull's bounding box, centred on
+    /// [`bounding_center`](Self::bounding_center) along the origin's axes
+    /// \[m\].
+    pub fn bounding_half_extents(&self) -> Vector3<f64> {
+        self.half_extents
     }
 }
 
@@ -259,24 +343,76 @@ pub(crate) fn closest_cores(a: &Core<'_>, b: &Core<'_>) -> Result<CoreContact, G
     let none = GeometryError::Degenerate {
         reason: "no closest points between the shapes (parry's GJK/EPA gave none)",
     };
-    with_parry(a, |pa, ga| {
-        with_parry(b, |pb, gb| {
-            match (ga.as_support_map(), gb.as_support_map()) {
-                (Some(sa), Some(sb)) => {
-                    refined(pa, sa, pb, sb, a.is_curved() || b.is_curved()).ok_or(none)
-                }
-                _ => match parry3d_f64::query::contact(pa, ga, pb, gb, f64::MAX) {
-                    Ok(Some(c)) => Ok(CoreContact {
-                        distance: c.dist,
-                        on_a: from_parry(c.point1),
-                        on_b: from_parry(c.point2),
-                        normal: -from_parry(c.normal1),
-                    }),
-                    _ => Err(none),
-                },
-            }
-        })
+    let curved = a.is_curved() || b.is_curved();
+    match (a, b) {
+        (Core::HalfSpace(..), Core::HalfSpace(..)) => Err(none),
+        (Core::HalfSpace(point, normal), _) => {
+            let (pb, mb) = support_map(b).ok_or(none)?;
+            let pa = Pose::from_translation(to_parry(point));
+            // parry's half-space is solid below its outward normal: the
+            // plane's free side is outside it.
+            let half = HalfSpace::new(to_parry(normal));
+            let c = parry3d_f64::query::details::contact_halfspace_support_map(
+                &pa.inv_mul(&pb),
+                &half,
+                &mb,
+                f64::MAX,
+            )
+            .ok_or(none)?;
+            Ok(CoreContact {
+                distance: c.dist,
+                on_a: from_parry(pa * c.point1),
+                on_b: from_parry(pb * c.point2),
+                normal: -from_parry(pa.rotation * c.normal1),
+            })
+        }
+        _ => {
+            let (pa, ma) = support_map(a).ok_or(none)?;
+            let (pb, mb) = support_map(b).ok_or(none)?;
+            refined(&pa, &ma, &pb, &mb, curved).ok_or(none)
+        }
+    }
+}
+
+/// A core as a parry support map at its base-frame pose (`None` for a
+/// half-space).
+fn support_map<'a>(core: &Core<'a>) -> Option<(Pose, Support<'a>)> {
+    Some(match core {
+        Core::Point(p) => (
+            Pose::from_translation(to_parry(p)),
+            Support::Ball(Ball::new(0.0)),
+        ),
+        Core::Segment(a, b) => (
+            Pose::IDENTITY,
+            Support::Segment(Segment::new(to_parry(a), to_parry(b))),
+        ),
+        Core::Solid(pose, SolidRef::Cuboid(c)) => (*pose, Support::Cuboid(*c)),
+        Core::Solid(pose, SolidRef::Cylinder(c)) => (*pose, Support::Cylinder(*c)),
+        Core::Solid(pose, SolidRef::Hull(h)) => (*pose, Support::Hull(h)),
+        Core::HalfSpace(..) => return None,
     })
+}
+
+/// The support maps of the cores (a hull's by hill climbing, see
+/// [`ConvexHull::support_index`]).
+enum Support<'a> {
+    Ball(Ball),
+    Segment(Segment),
+    Cuboid(Cuboid),
+    Cylinder(Cylinder),
+    Hull(&'a ConvexHull),
+}
+
+impl parry3d_f64::shape::SupportMap for Support<'_> {
+    fn local_support_point(&self, dir: Vector) -> Vector {
+        match self {
+            Support::Ball(b) => b.local_support_point(dir),
+            Support::Segment(s) => s.local_support_point(dir),
+            Support::Cuboid(c) => c.local_support_point(dir),
+            Support::Cylinder(c) => c.local_support_point(dir),
+            Support::Hull(h) => h.poly.points()[h.support_index(dir)],
+        }
+    }
 }
 
 /// GJK (EPA past contact) between two support maps. parry's GJK can stop
@@ -331,25 +467,43 @@ fn refined(
 /// GJK runs per query with a cylinder in [`refined`].
 const RESTARTS: usize = 8;
 
-fn with_parry<R>(core: &Core<'_>, f: impl FnOnce(&Pose, &dyn parry3d_f64::shape::Shape) -> R) -> R {
-    match core {
-        Core::Point(p) => f(&Pose::from_translation(to_parry(p)), &Ball::new(0.0)),
-        Core::Segment(a, b) => f(&Pose::IDENTITY, &Segment::new(to_parry(a), to_parry(b))),
-        Core::Solid(pose, SolidRef::Cuboid(c)) => f(pose, c),
-        Core::Solid(pose, SolidRef::Cylinder(c)) => f(pose, c),
-        Core::Solid(pose, SolidRef::Hull(h)) => f(pose, h.polyhedron()),
-        Core::HalfSpace(point, normal) => {
-            // parry's half-space is solid below its outward normal: the
-            // plane's free side is outside it.
-            f(
-                &Pose::from_translation(to_parry(point)),
-                &HalfSpace::new(to_parry(normal)),
-            )
-        }
-    }
-}
-
 /// `p` transformed by `pose` (base coordinates).
 pub(crate) fn transform(pose: &Isometry3<f64>, p: &Vector3<f64>) -> Vector3<f64> {
     (pose * Point3::from(*p)).coords
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The climb finds the scan's support value on random hulls, from
+    /// every start, in random directions (ties: the same dot product).
+    #[test]
+    fn the_support_climb_finds_the_farthest_vertex() {
+        let mut x = 0x2545_f491_4f6c_dd1du64;
+        let mut rand = move || {
+            x ^= x << 13;
+            x ^= x >> 7;
+            x ^= x << 17;
+            (x >> 11) as f64 / (1u64 << 53) as f64 * 2.0 - 1.0
+        };
+        for trial in 0..200 {
+            let n = 4 + trial % 60;
+            let points: Vec<Vector3<f64>> = (0..n)
+                .map(|_| Vector3::new(rand(), rand() * 0.3, rand() * 2.0))
+                .collect();
+            let Ok(hull) = ConvexHull::from_points(&points) else {
+                continue;
+            };
+            for _ in 0..50 {
+                let dir = Vector::new(rand(), rand(), rand());
+                let pts = hull.poly.points();
+                let (climb, scan) = (hull.support_index(dir), hull.support_index_by_scan(dir));
+                assert!(
+                    (pts[climb].dot(dir) - pts[scan].dot(dir)).abs() <= 1e-15,
+                    "trial {trial}"
+                );
+            }
+        }
+    }
 }

@@ -606,9 +606,11 @@ impl Hqp {
     fn mark_active_rows(&mut self, k: usize) {
         let tol = self.settings.active_tolerance;
         let active = self.rows.active[k];
-        for r in 0..self.rows.len() {
-            self.info[k].active[r] = r < active && self.rows.at_bound(r, self.rows.val[r], tol);
+        let flags = &mut self.info[k].active;
+        for (r, flag) in flags[..active].iter_mut().enumerate() {
+            *flag = self.rows.at_bound(r, self.rows.val[r], tol);
         }
+        flags[active..].fill(false);
     }
 
     /// Level `k`'s working set (the backend's final one when `from_qp`,

@@ -327,6 +327,11 @@ impl ConstraintStack {
     pub(super) fn row_times(&self, r: usize, v: &[f64]) -> f64 {
         match self.info[r].joint {
             Some(i) => v[i],
+            // A row without coefficients (a distance row beyond its
+            // influence, a collision set's free row) is 0 for any finite
+            // `v` (a non-finite solution is caught at the end of the
+            // solve): no dot product for it.
+            None if self.c2[r] == 0.0 => 0.0,
             None => dot(&self.c_rows[r * self.n..(r + 1) * self.n], v),
         }
     }

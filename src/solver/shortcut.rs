@@ -327,6 +327,10 @@ impl Shortcut {
         // Both relative to the row's bound and `||C_r|| ||step||`.
         basis.step_into(&self.z, step);
         let step_norm = norm2(step);
+        if !step_norm.is_finite() {
+            // (Rows without coefficients would not see it.)
+            return SetCheck::Refused;
+        }
         let set = &guess[..w];
         for r in 0..stack.active[k] {
             let d = stack.row_times(r, step);
