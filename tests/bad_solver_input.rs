@@ -124,7 +124,10 @@ fn a_constraint_at_an_absurd_level_is_an_error_at_build() {
 fn the_last_allowed_level_builds_and_solves() {
     let model = chain(3);
     let mut b = HqpBuilder::new(&model);
-    b.task(HqpBuilder::MAX_LEVELS - 1, far_posture(3));
+    // Every level holds a task (an empty level is an error of its own).
+    for level in 0..HqpBuilder::MAX_LEVELS {
+        b.task(level, far_posture(3));
+    }
     let mut hqp = b.build(HqpSettings::default()).unwrap();
     assert_eq!(hqp.level_count(), HqpBuilder::MAX_LEVELS);
     let state = KinematicState::new(model);

@@ -90,13 +90,12 @@ pub fn collision_shapes(model: &Model, paths: &MeshPaths) -> CollisionShapes {
                     .map(|(_, _, h)| h.clone());
                 let hull = match cached {
                     Some(h) => Ok(h),
-                    None => paths.load_hull(filename, *scale),
+                    None => paths.load_hull(filename, *scale).inspect(|h| {
+                        loaded.push((filename.as_str(), *scale, h.clone()));
+                    }),
                 };
                 match hull {
-                    Ok(hull) => {
-                        loaded.push((filename.as_str(), *scale, hull.clone()));
-                        Shape::convex(c.link, c.origin, hull).ok()
-                    }
+                    Ok(hull) => Shape::convex(c.link, c.origin, hull).ok(),
                     Err(source) => {
                         out.warnings.push(ShapeWarning::MeshNotLoaded {
                             link,

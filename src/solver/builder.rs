@@ -128,7 +128,9 @@ impl HqpBuilder {
     }
 
     /// Adds a task at `level` (0 = highest priority; levels are created as
-    /// needed, up to [`Self::MAX_LEVELS`]). A task with zero rows is allowed
+    /// needed, up to [`Self::MAX_LEVELS`]; every level below the lowest
+    /// one used must hold something, or [`Self::build`] returns
+    /// [`SolveError::EmptyLevel`]). A task with zero rows is allowed
     /// and does nothing. A level past the maximum is not an error here (the
     /// handle returned then names no task) but makes [`Self::build`] return
     /// [`SolveError::LevelOutOfRange`].
@@ -183,7 +185,8 @@ impl HqpBuilder {
     /// # Errors
     /// [`SolveError::InvalidItem`] naming the level and item,
     /// [`SolveError::InvalidSettings`] naming the field,
-    /// [`SolveError::EmptyHierarchy`], [`SolveError::LevelOutOfRange`].
+    /// [`SolveError::EmptyHierarchy`], [`SolveError::EmptyLevel`],
+    /// [`SolveError::LevelOutOfRange`].
     pub fn build(mut self, settings: HqpSettings) -> Result<Hqp, SolveError> {
         if let Some(error) = self.out_of_range.take() {
             return Err(error);
@@ -191,6 +194,13 @@ impl HqpBuilder {
         settings.validate()?;
         if self.levels.is_empty() {
             return Err(SolveError::EmptyHierarchy);
+        }
+        if let Some(level) = self
+            .levels
+            .iter()
+            .position(|l| l.tasks.is_empty() && l.constraints.is_empty())
+        {
+            return Err(SolveError::EmptyLevel { level });
         }
         for (level, spec) in self.levels.iter_mut().enumerate() {
             for (index, task) in spec.tasks.iter_mut().enumerate() {

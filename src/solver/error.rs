@@ -50,6 +50,14 @@ pub enum SolveError {
     /// The hierarchy has no level.
     #[error("the hierarchy has no level")]
     EmptyHierarchy,
+    /// A level with neither a task nor a constraint (levels are indexed
+    /// from 0, the highest priority: a hierarchy whose first item went to
+    /// level 1 has an empty level 0).
+    #[error("level {level} has no task and no constraint (levels are indexed from 0)")]
+    EmptyLevel {
+        /// The empty level's index.
+        level: usize,
+    },
     /// A task or constraint was added at a level index past
     /// [`HqpBuilder::MAX_LEVELS`](super::HqpBuilder::MAX_LEVELS) (0-based):
     /// reported by [`HqpBuilder::build`](super::HqpBuilder::build); the item

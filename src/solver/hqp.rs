@@ -231,6 +231,63 @@ impl Hqp {
             .ok_or(Self::unknown(level, ItemKind::Task, index))
     }
 
+    /// Switches the task behind `handle` on or off, without rebuilding and
+    /// without allocating: an off task is not evaluated and its rows are
+    /// zero (as with a weight of 0), so its level optimises the others
+    /// alone. Every task starts on.
+    ///
+    /// # Errors
+    /// [`SolveError::UnknownHandle`] for a handle of another hierarchy.
+    pub fn set_task_enabled<T: Task>(
+        &mut self,
+        handle: TaskHandle<T>,
+        on: bool,
+    ) -> Result<(), SolveError> {
+        self.task(handle)?;
+        self.tasks.levels[handle.level].enabled[handle.index] = on;
+        Ok(())
+    }
+
+    /// Whether the task behind `handle` is on
+    /// ([`set_task_enabled`](Self::set_task_enabled)).
+    ///
+    /// # Errors
+    /// [`SolveError::UnknownHandle`] for a handle of another hierarchy.
+    pub fn task_enabled<T: Task>(&self, handle: TaskHandle<T>) -> Result<bool, SolveError> {
+        self.task(handle)?;
+        Ok(self.tasks.levels[handle.level].enabled[handle.index])
+    }
+
+    /// Switches the constraint behind `handle` on or off, without
+    /// rebuilding and without allocating: an off constraint is not
+    /// evaluated and its rows constrain nothing (no coefficients, infinite
+    /// bounds). Every constraint starts on.
+    ///
+    /// # Errors
+    /// [`SolveError::UnknownHandle`] for a handle of another hierarchy.
+    pub fn set_constraint_enabled<C: Constraint>(
+        &mut self,
+        handle: ConstraintHandle<C>,
+        on: bool,
+    ) -> Result<(), SolveError> {
+        self.constraint(handle)?;
+        self.rows.enabled[handle.level][handle.index] = on;
+        Ok(())
+    }
+
+    /// Whether the constraint behind `handle` is on
+    /// ([`set_constraint_enabled`](Self::set_constraint_enabled)).
+    ///
+    /// # Errors
+    /// [`SolveError::UnknownHandle`] for a handle of another hierarchy.
+    pub fn constraint_enabled<C: Constraint>(
+        &self,
+        handle: ConstraintHandle<C>,
+    ) -> Result<bool, SolveError> {
+        self.constraint(handle)?;
+        Ok(self.rows.enabled[handle.level][handle.index])
+    }
+
     /// The task behind `handle`.
     ///
     /// # Errors

@@ -105,6 +105,10 @@ pub(super) struct ConstraintStack {
     pub(super) c2: Vec<f64>,
     pub(super) val: Vec<f64>,
     before: Vec<f64>,
+    /// Per level, whether each constraint is switched on
+    /// ([`Hqp::set_constraint_enabled`](super::Hqp::set_constraint_enabled)):
+    /// an off constraint is not evaluated and its rows constrain nothing.
+    pub(super) enabled: Vec<Vec<bool>>,
 }
 
 impl ConstraintStack {
@@ -158,7 +162,9 @@ impl ConstraintStack {
             })
             .collect();
         let any_hard_joint_bounds = clip_order.iter().any(|rows| !rows.is_empty());
+        let enabled = ranges.iter().map(|r| vec![true; r.len()]).collect();
         Self {
+            enabled,
             n,
             info,
             ranges,
@@ -215,6 +221,10 @@ impl ConstraintStack {
                     });
                 }
                 if dim == 0 {
+                    continue;
+                }
+                if !self.enabled[k][index] {
+                    self.make_inert(row, dim);
                     continue;
                 }
                 let mut a = self.c_all.as_mut().submatrix_mut(row, 0, dim, n);

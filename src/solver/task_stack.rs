@@ -28,6 +28,11 @@ pub(super) struct LevelTasks {
     feedforward: Vec<f64>,
     /// `||A_k||_F` (this tick).
     pub(super) a_norm: f64,
+    /// Whether each task is switched on ([`Hqp::set_task_enabled`]): an
+    /// off task is not evaluated and its rows are zero.
+    ///
+    /// [`Hqp::set_task_enabled`]: super::Hqp::set_task_enabled
+    pub(super) enabled: Vec<bool>,
 }
 
 /// Every level's tasks.
@@ -62,6 +67,7 @@ impl TaskStack {
                     error: vec![0.0; rows],
                     feedforward: vec![0.0; rows],
                     a_norm: 0.0,
+                    enabled: vec![true; level.tasks.len()],
                 }
             })
             .collect();
@@ -109,6 +115,16 @@ impl TaskStack {
             let err = &mut w.error[row..row + dim];
             let mut jac = w.a.as_mut().submatrix_mut(row, 0, dim, n);
             jac.fill(0.0);
+            if !w.enabled[index] {
+                // Switched off: zero rows (what a weight of 0 gives), and
+                // the task is not asked.
+                err.fill(0.0);
+                w.feedforward[row..row + dim].fill(0.0);
+                w.sqrt_weight[row..row + dim].fill(0.0);
+                w.b[row..row + dim].fill(0.0);
+                row += dim;
+                continue;
+            }
             if let Err(cause) = task.evaluate(state, err, jac) {
                 w.clear();
                 return Ok(Some(LevelFailure::Task { index, cause }));

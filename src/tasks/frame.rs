@@ -62,6 +62,16 @@ impl FramePositionTask {
         self.target = target;
         Ok(())
     }
+
+    /// Sets the target to where the task's point is at the configuration
+    /// of `state` (pink's `set_target_from_configuration`): hold it there.
+    ///
+    /// # Errors
+    /// [`TaskError::Model`] for a frame of another model.
+    pub fn set_target_from(&mut self, state: &KinematicState) -> Result<(), TaskError> {
+        let target = state.point_position(self.frame, &self.point)?;
+        self.set_target(target)
+    }
 }
 
 impl Task for FramePositionTask {
@@ -144,6 +154,16 @@ impl FrameOrientationTask {
         check_rotation(&target, "orientation target")?;
         self.target = target;
         Ok(())
+    }
+
+    /// Sets the target to the frame's orientation at the configuration of
+    /// `state`: hold it.
+    ///
+    /// # Errors
+    /// [`TaskError::Model`] for a frame of another model.
+    pub fn set_target_from(&mut self, state: &KinematicState) -> Result<(), TaskError> {
+        let target = state.frame_pose(self.frame)?.rotation;
+        self.set_target(target)
     }
 }
 

@@ -337,6 +337,16 @@ impl FramePoseTask {
         self.target = target;
         Ok(())
     }
+
+    /// Sets the target to the frame's pose at the configuration of
+    /// `state` (pink's `set_target_from_configuration`): hold it there.
+    ///
+    /// # Errors
+    /// [`TaskError::Model`] for a frame of another model.
+    pub fn set_target_from(&mut self, state: &KinematicState) -> Result<(), TaskError> {
+        let target = *state.frame_pose(self.frame)?;
+        self.set_target(target)
+    }
 }
 
 impl Task for FramePoseTask {
@@ -429,6 +439,16 @@ impl RelativeFramePoseTask {
         check_pose(&target_in_b)?;
         self.target = target_in_b;
         Ok(())
+    }
+
+    /// Sets the target to the pose of `a` in `b` at the configuration of
+    /// `state`: hold the two frames as they are.
+    ///
+    /// # Errors
+    /// [`TaskError::Model`] for a frame of another model.
+    pub fn set_target_from(&mut self, state: &KinematicState) -> Result<(), TaskError> {
+        let target = state.relative_pose(self.a, self.b)?;
+        self.set_target(target)
     }
 }
 

@@ -69,6 +69,14 @@ impl PostureTask {
         self.target.copy_from_slice(target);
         Ok(())
     }
+
+    /// Sets the reference to the configuration of `state`: hold it.
+    ///
+    /// # Errors
+    /// [`TaskError::WrongLength`] for a state of a model of another size.
+    pub fn set_target_from(&mut self, state: &KinematicState) -> Result<(), TaskError> {
+        self.set_target(state.q())
+    }
 }
 
 fn check(target: &[f64]) -> Result<(), TaskError> {
