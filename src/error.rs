@@ -24,6 +24,10 @@ pub enum Error {
     /// The standalone dense QP solver ([`crate::solver::dense_qp`]).
     #[error(transparent)]
     DenseQp(#[from] crate::solver::dense_qp::DenseQpError),
+    /// A batch of reach problems ([`crate::batch`], feature `batch`).
+    #[cfg(feature = "batch")]
+    #[error(transparent)]
+    Batch(#[from] crate::batch::BatchError),
     /// A b-CAP call ([`crate::bcap`], feature `bcap`).
     #[cfg(feature = "bcap")]
     #[error(transparent)]

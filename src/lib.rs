@@ -60,11 +60,15 @@
 //!   collision), keeping a point in view, and the
 //!   [`Constraint`](constraints::Constraint) trait.
 //! * [`geometry`]: shapes fixed on model frames (spheres, capsules, lines,
-//!   planes), their closest points and the Jacobian of their distance.
+//!   planes, boxes, cylinders, convex hulls of meshes), their distances,
+//!   witness points and distance Jacobians, a URDF's collision elements
+//!   with their meshes, SRDF allowed-collision matrices.
 //! * [`solver`]: the hierarchy, its settings, its per-level report and the
 //!   standalone dense QP solver.
 //! * `bcap` (feature `bcap`): Denso's b-CAP protocol and, with `bcap-sim`,
 //!   a simulated RC8 controller.
+//! * `batch` (feature `batch`): many independent reach problems solved in
+//!   parallel.
 //! * `trial` (feature `trial`): the seed paper's endoscope trial, its
 //!   validated scenario file and its run loop.
 //! * [`prelude`] for one glob import, [`Error`] for one error type.
@@ -78,6 +82,7 @@
 //! | `bcap` | yes | the b-CAP codec, client and slave-mode session |
 //! | `bcap-sim` | yes | the simulated RC8 b-CAP server (implies `bcap`) |
 //! | `trial` | yes | the endoscope trial (`serde`, `serde_json`) |
+//! | `batch` | yes | `hqp::batch`, reach problems in parallel (`rayon`) |
 //! | `osqp` | no | `BackendKind::Osqp`, the seed paper's solver (needs cmake) |
 //!
 //! With `default-features = false` the crate is the model, the tasks, the
@@ -108,6 +113,8 @@
 pub use faer;
 pub use nalgebra;
 
+#[cfg(feature = "batch")]
+pub mod batch;
 #[cfg(feature = "bcap")]
 pub mod bcap;
 pub mod constraints;
