@@ -4,8 +4,8 @@
 //! use hqp::prelude::*;
 //! ```
 //!
-//! The model and its state, the pose, position, orientation and posture
-//! tasks, the joint limits, the solver with its settings and statuses, the
+//! The model and its state, the pose, position, orientation, posture and
+//! centre-of-mass tasks, the joint limits, the solver with its settings and statuses, the
 //! crate's [`Error`], and nalgebra's pose types. Everything else keeps its
 //! one path in its module.
 
@@ -19,7 +19,7 @@ pub use crate::model::{
 };
 pub use crate::solver::{Hqp, HqpSettings, LevelInfo, LevelStatus, TaskHandle};
 pub use crate::tasks::{
-    FrameOrientationTask, FramePoint, FramePoseTask, FramePositionTask, PoseAxes, PostureTask,
-    RelativeFramePoseTask, RelativePositionTask, Task,
+    CenterOfMassTask, FrameOrientationTask, FramePoint, FramePoseTask, FramePositionTask, PoseAxes,
+    PostureTask, RelativeFramePoseTask, RelativePositionTask, Task,
 };
 pub use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};

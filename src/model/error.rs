@@ -7,7 +7,7 @@ use std::path::PathBuf;
 /// [`ModelError::NonFiniteJoint`], [`ModelError::NonFiniteResult`],
 /// [`ModelError::InvalidFrameId`],
 /// [`ModelError::ForeignFrameId`],
-/// [`ModelError::OutputShape`]) do not allocate.
+/// [`ModelError::OutputShape`], [`ModelError::Massless`]) do not allocate.
 #[derive(Debug, thiserror::Error)]
 #[non_exhaustive]
 pub enum ModelError {
@@ -254,6 +254,11 @@ pub enum ModelError {
         /// Index of the first non-finite entry.
         index: usize,
     },
+    /// A centre of mass asked of a model whose total mass is zero (no link
+    /// has a `<inertial>` with a positive mass): it has none. Does not
+    /// allocate.
+    #[error("the model has no mass (no link has a positive <inertial> mass): no centre of mass")]
+    Massless,
     /// An output buffer of the wrong shape.
     #[error("output has shape {rows}x{cols}, expected {expected_rows}x{expected_cols}")]
     OutputShape {
@@ -286,6 +291,9 @@ pub enum ModelErrorKind {
     /// A buffer of the wrong shape.
     #[error("buffer shape mismatch")]
     Shape,
+    /// A centre of mass of a massless model ([`ModelError::Massless`]).
+    #[error("the model has no mass: no centre of mass")]
+    Massless,
     /// Any other model error.
     #[error("model error")]
     Other,
@@ -298,6 +306,7 @@ impl ModelError {
             ModelError::InvalidFrameId { index, .. } => ModelErrorKind::InvalidFrameId(index),
             ModelError::ForeignFrameId { index } => ModelErrorKind::ForeignFrameId(index),
             ModelError::OutputShape { .. } => ModelErrorKind::Shape,
+            ModelError::Massless => ModelErrorKind::Massless,
             _ => ModelErrorKind::Other,
         }
     }

@@ -38,6 +38,7 @@
 mod collision;
 mod error;
 mod group;
+mod inertial;
 mod lie;
 mod state;
 mod urdf;
@@ -45,6 +46,7 @@ mod warning;
 
 pub use collision::{Collision, CollisionGeometry};
 pub use error::{ModelError, ModelErrorKind};
+pub use inertial::Inertial;
 pub use state::{JacobianFrame, KinematicState, RelativeAxes};
 pub use urdf::{MAX_URDF_BYTES, MimicJoints, RootJoint, UrdfOptions};
 pub use warning::ModelWarning;
@@ -296,6 +298,11 @@ pub struct Model {
     pub(crate) lineage: Lineage,
     /// The links' `<collision>` elements (URDF text only).
     pub(crate) collisions: Vec<collision::StoredCollision>,
+    /// `(frame index, inertial)` of the links with an `<inertial>`, by
+    /// increasing frame index.
+    pub(crate) inertials: Vec<(usize, Inertial)>,
+    /// The sum of the links' masses \[kg\].
+    pub(crate) total_mass: f64,
 }
 
 impl PartialEq for Model {
@@ -307,6 +314,7 @@ impl PartialEq for Model {
             && (self.nq, self.nv, self.tip) == (other.nq, other.nv, other.tip)
             && self.warnings == other.warnings
             && self.collisions == other.collisions
+            && self.inertials == other.inertials
     }
 }
 
@@ -333,6 +341,39 @@ impl Model {
             geometry: c.geometry.clone(),
             index: c.index,
         })
+    }
+
+    /// The total mass of the model's links \[kg\]: the sum of their
+    /// `<inertial><mass>` (a link without one, or whose one was skipped
+    /// with [`ModelWarning::InertialSkipped`], counts as massless, as do
+    /// frames attached in code). Only the links the model holds count: a
+    /// chain loaded with [`UrdfOptions::tip`] leaves out the links of the
+    /// branches it drops, and [`UrdfOptions::base`] the links above the base.
+    /// A link attached through a fixed joint counts (Pinocchio appends it
+    /// to its parent body's inertia).
+    pub fn total_mass(&self) -> f64 {
+        self.total_mass
+    }
+
+    /// The mass and centre of mass of a link (its URDF `<inertial>`, the
+    /// centre of mass in the link's own frame \[m\], the mass \[kg\]);
+    /// `None` for a massless link (no `<inertial>`) and for attached frames.
+    ///
+    /// # Errors
+    /// [`ModelError::InvalidFrameId`], [`ModelError::ForeignFrameId`].
+    pub fn inertial(&self, frame: FrameId) -> Result<Option<Inertial>, ModelError> {
+        self.frame(frame)?;
+        Ok(self
+            .inertials
+            .binary_search_by_key(&frame.index, |(f, _)| *f)
+            .ok()
+            .map(|i| self.inertials[i].1))
+    }
+
+    /// Every link with an `<inertial>` and its mass properties, in frame
+    /// order (see [`Model::inertial`]).
+    pub fn inertials(&self) -> impl Iterator<Item = (FrameId, Inertial)> + '_ {
+        self.inertials.iter().map(|&(f, i)| (self.id(f), i))
     }
 
     /// Robot name from the URDF.

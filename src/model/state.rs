@@ -305,6 +305,82 @@ impl KinematicState {
         Ok(())
     }
 
+    /// The centre of mass of the model's links, in the base frame \[m\]:
+    ///
+    /// ```text
+    /// c(q) = sum_i m_i p_i(q) / M,    M = sum_i m_i
+    /// ```
+    ///
+    /// with `m_i` the mass of link `i` \[kg\] and `p_i` its centre of mass
+    /// ([`Inertial::center_of_mass`](super::Inertial::center_of_mass), in
+    /// the link frame) placed in the base frame, over the links of
+    /// [`Model::inertials`] ([`Model::total_mass`] says which count).
+    /// Pinocchio's `centerOfMass`. O(links); does not allocate.
+    ///
+    /// # Errors
+    /// [`ModelError::Massless`] when the total mass is zero (no link has
+    /// mass), [`ModelError::NonFiniteResult`] when the weighted sum
+    /// overflows.
+    pub fn center_of_mass(&self) -> Result<Vector3<f64>, ModelError> {
+        let model = &*self.model;
+        if model.total_mass <= 0.0 {
+            return Err(ModelError::Massless);
+        }
+        let mut moment = Vector3::zeros();
+        for (f, inertial) in &model.inertials {
+            moment +=
+                (self.poses[*f] * Point3::from(inertial.center_of_mass)).coords * inertial.mass;
+        }
+        let c = moment / model.total_mass;
+        match c.iter().position(|v| !v.is_finite()) {
+            Some(index) => Err(ModelError::NonFiniteResult {
+                operation: "center of mass",
+                index,
+            }),
+            None => Ok(c),
+        }
+    }
+
+    /// Writes the 3 x nv Jacobian of the centre of mass
+    /// ([`center_of_mass`](Self::center_of_mass)) in base axes \[m per unit
+    /// of `v`\]: the mass-weighted mean of the point Jacobians of the links'
+    /// centres of mass,
+    ///
+    /// ```text
+    /// J_c(q) = sum_i m_i J_p(link i, p_i)(q) / M
+    /// ```
+    ///
+    /// (Pinocchio's `jacobianCenterOfMass`). Columns of joints that move no
+    /// mass are exactly zero. O(sum of the massive links' depths); does not
+    /// allocate.
+    ///
+    /// # Errors
+    /// [`ModelError::OutputShape`] unless `out` is 3 x nv,
+    /// [`ModelError::Massless`] when the total mass is zero.
+    pub fn center_of_mass_jacobian_into(&self, mut out: MatMut<'_, f64>) -> Result<(), ModelError> {
+        self.check_shape(&out, 3)?;
+        let model = &*self.model;
+        if model.total_mass <= 0.0 {
+            return Err(ModelError::Massless);
+        }
+        out.fill(0.0);
+        for &(f, inertial) in &model.inertials {
+            if inertial.mass == 0.0 {
+                continue;
+            }
+            let weight = inertial.mass / model.total_mass;
+            let p = (self.poses[f] * Point3::from(inertial.center_of_mass)).coords;
+            self.walk_up(f, |j| {
+                self.columns(j, &p, |c, lin, _| {
+                    for (r, v) in lin.iter().enumerate() {
+                        out[(r, c)] += weight * v;
+                    }
+                });
+            });
+        }
+        Ok(())
+    }
+
     /// [`point_jacobian_into`](Self::point_jacobian_into) as one vector per
     /// column (for the tasks' own scratch; `out.len()` must be nv).
     pub(crate) fn point_jacobian_columns(

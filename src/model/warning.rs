@@ -94,6 +94,21 @@ pub enum ModelWarning {
         /// What was wrong.
         reason: String,
     },
+    /// An `<inertial>` element that could not be read (no `<mass value>`,
+    /// a negative or non-finite mass, a malformed or non-finite `<origin>`):
+    /// skipped, so its link counts as massless in
+    /// [`Model::total_mass`](super::Model::total_mass) and the centre of
+    /// mass. A second `<inertial>` in one link is
+    /// [`ModelWarning::RepeatedElement`] (the first is used, as urdfdom
+    /// does).
+    InertialSkipped {
+        /// Link name.
+        link: String,
+        /// Line of the element, when read from text (`None` from urdf-rs).
+        line: Option<usize>,
+        /// What was wrong.
+        reason: String,
+    },
 }
 
 impl Eq for ModelWarning {}
@@ -105,6 +120,15 @@ impl std::fmt::Display for ModelWarning {
                 write!(
                     f,
                     "line {line}: a <collision> of link `{link}` skipped: {reason}"
+                )
+            }
+            Self::InertialSkipped { link, line, reason } => {
+                if let Some(line) = line {
+                    write!(f, "line {line}: ")?;
+                }
+                write!(
+                    f,
+                    "the <inertial> of link `{link}` skipped (the link counts as massless): {reason}"
                 )
             }
             Self::ZeroAxis { joint } => {

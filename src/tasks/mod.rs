@@ -21,6 +21,7 @@
 //! task off without changing the hierarchy's shape.
 
 pub(crate) mod camera;
+mod center_of_mass;
 mod distance;
 mod frame;
 mod horizon;
@@ -39,6 +40,7 @@ pub(crate) mod shaft;
 pub use crate::geometry::FramePoint;
 pub use crate::model::ModelErrorKind;
 pub use camera::{PinholeCamera, Projection};
+pub use center_of_mass::CenterOfMassTask;
 pub use distance::DistanceTask;
 pub use frame::{FrameOrientationTask, FramePositionTask};
 pub use horizon::HorizonTask;

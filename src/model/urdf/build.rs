@@ -205,6 +205,8 @@ pub(crate) fn build(raw: &RawRobot, options: &UrdfOptions) -> Result<Model, Mode
         warnings: Vec::new(),
         lineage: Lineage::new(0),
         collisions: Vec::new(),
+        inertials: Vec::new(),
+        total_mass: 0.0,
     };
     let base_name = raw.links[base].name.clone();
     let root_kind = match options.root_joint {
@@ -316,6 +318,16 @@ pub(crate) fn build(raw: &RawRobot, options: &UrdfOptions) -> Result<Model, Mode
                 geometry: c.geometry.clone(),
                 index: c.index,
             }));
+        if let Some(inertial) = link.inertial {
+            model.inertials.push((frame, inertial));
+        }
+    }
+    model.inertials.sort_by_key(|(f, _)| *f);
+    model.total_mass = model.inertials.iter().map(|(_, i)| i.mass).sum();
+    if !model.total_mass.is_finite() {
+        return Err(ModelError::NonFinite {
+            context: "the total mass (the links' masses overflow)".into(),
+        });
     }
     model.lineage = Lineage::new(model.frames.len());
     Ok(model)

@@ -156,8 +156,14 @@ impl Model {
     /// `<collision>` elements are read: their shapes and origins are kept
     /// for [`Model::collisions`] (a mesh as its file name and scale,
     /// [`CollisionGeometry::Mesh`](crate::model::CollisionGeometry::Mesh),
-    /// loaded by [`collision_shapes`](crate::geometry::collision_shapes)). Elements the model never reads (visual, inertial, material,
-    /// texture, gazebo, transmission, unknown ones) are skipped;
+    /// loaded by [`collision_shapes`](crate::geometry::collision_shapes)).
+    /// The first `<inertial>` of each link gives its mass and centre of mass
+    /// ([`Model::inertial`], [`Model::total_mass`]; the inertia tensor is not
+    /// read); a link without one is massless, and one that cannot be read
+    /// (a negative or non-finite mass, no mass value) is skipped with
+    /// [`ModelWarning::InertialSkipped`](crate::model::ModelWarning::InertialSkipped).
+    /// Elements the model never reads (visual, material, texture, gazebo,
+    /// transmission, unknown ones) are skipped;
     /// oddities that urdfdom and Pinocchio accept are loaded as they load them
     /// and listed in [`Model::warnings`].
     ///

@@ -1,11 +1,12 @@
-//! The kinematic part of a URDF, as read: what [`build`](super::build) needs
-//! and nothing else (no visuals, collisions, inertias or extensions).
+//! The part of a URDF the model keeps, as read: what [`build`](super::build)
+//! needs (the tree, collisions, link masses) and nothing else (no visuals,
+//! inertia tensors or extensions).
 
 use nalgebra::{Isometry3, Translation3, UnitQuaternion};
 
 #[cfg(feature = "urdf-rs")]
 use crate::model::ModelError;
-use crate::model::ModelWarning;
+use crate::model::{Inertial, ModelWarning};
 
 /// A URDF reduced to its kinematic tree.
 #[derive(Debug, Clone, Default)]
@@ -24,6 +25,8 @@ pub(crate) struct RawLink {
     pub(crate) line: Option<usize>,
     /// Its `<collision>` elements with a geometry.
     pub(crate) collisions: Vec<RawCollision>,
+    /// Its `<inertial>` (mass and centre of mass), if it has a valid one.
+    pub(crate) inertial: Option<Inertial>,
 }
 
 /// A `<collision>` element: origin and geometry.
@@ -94,6 +97,7 @@ impl RawRobot {
     /// urdfdom refuses (non-finite numbers): those are checked here.
     #[cfg(feature = "urdf-rs")]
     pub(crate) fn from_urdf_rs(robot: &urdf_rs::Robot) -> Result<Self, ModelError> {
+        let mut warnings = Vec::new();
         let links = robot
             .links
             .iter()
@@ -101,6 +105,7 @@ impl RawRobot {
                 name: l.name.clone(),
                 line: None,
                 collisions: Vec::new(),
+                inertial: inertial_from_urdf_rs(l, &mut warnings),
             })
             .collect();
         let mut joints = Vec::with_capacity(robot.joints.len());
@@ -177,7 +182,40 @@ impl RawRobot {
             name: robot.name.clone(),
             links,
             joints,
-            warnings: Vec::new(),
+            warnings,
         })
+    }
+}
+
+/// A link's inertial from urdf-rs, which reads a missing `<inertial>` as
+/// mass 0 at the origin (massless, as urdfdom's missing one) and accepts
+/// negative and non-finite numbers: those are skipped with
+/// [`ModelWarning::InertialSkipped`], as the text reader skips them.
+#[cfg(feature = "urdf-rs")]
+fn inertial_from_urdf_rs(
+    link: &urdf_rs::Link,
+    warnings: &mut Vec<ModelWarning>,
+) -> Option<Inertial> {
+    let i = &link.inertial;
+    let (mass, xyz, rpy) = (i.mass.value, i.origin.xyz.0, i.origin.rpy.0);
+    let reason = if !mass.is_finite() {
+        Some(format!("non-finite mass {mass}"))
+    } else if mass < 0.0 {
+        Some(format!("negative mass {mass}"))
+    } else if !xyz.iter().chain(&rpy).all(|v| v.is_finite()) {
+        Some("non-finite <origin>".to_owned())
+    } else {
+        None
+    };
+    match reason {
+        Some(reason) => {
+            warnings.push(ModelWarning::InertialSkipped {
+                link: link.name.clone(),
+                line: None,
+                reason,
+            });
+            None
+        }
+        None => Some(Inertial::new(mass, xyz.into())),
     }
 }

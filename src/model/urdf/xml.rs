@@ -11,9 +11,11 @@
 //!   only `<origin>`, `<parent>`, `<child>`, `<axis>`, `<limit>` and
 //!   `<mimic>`; under a link only `<collision>` (its `<origin>` and the
 //!   shape in its `<geometry>`; a collision that cannot be read is skipped
-//!   with a warning, since kinematics does not need it). Everything else
-//!   (visual, inertial, material, gazebo, transmission, unknown or
-//!   namespaced elements) is skipped unread;
+//!   with a warning, since kinematics does not need it) and the first
+//!   `<inertial>` (its `<origin>` and `<mass>`; the `<inertia>` tensor is
+//!   not read; one that cannot be read is skipped with a warning and its
+//!   link counts as massless). Everything else (visual, material, gazebo,
+//!   transmission, unknown or namespaced elements) is skipped unread;
 //! * a repeated element keeps its first copy (urdfdom), with a warning;
 //! * defaults follow the URDF specification and urdfdom (see
 //!   [`RawJoint`](super::raw::RawJoint));
@@ -33,7 +35,7 @@ use super::raw::{
     RawCollision, RawJoint, RawJointType, RawLimit, RawLink, RawMimic, RawRobot,
     origin_from_xyz_rpy,
 };
-use crate::model::CollisionGeometry;
+use crate::model::{CollisionGeometry, Inertial};
 use crate::model::{ModelError, ModelWarning};
 
 /// Deepest element nesting accepted. tinyxml2, which urdfdom uses, refuses
@@ -251,9 +253,11 @@ pub(crate) fn read(xml: &str) -> Result<RawRobot, ModelError> {
                     name: attrs.required("name")?.to_owned(),
                     line: Some(line),
                     collisions: Vec::new(),
+                    inertial: None,
                 });
                 open.link = true;
                 open.collisions_seen = 0;
+                open.inertial_seen = false;
             }
             (2, b"joint") => {
                 let attrs = attributes(&reader, &start, "<joint>".into(), line)?;
@@ -307,6 +311,52 @@ pub(crate) fn read(xml: &str) -> Result<RawRobot, ModelError> {
                     geometry: None,
                     problem: None,
                 });
+            }
+            (3, b"inertial") if open.link => {
+                if open.inertial_seen {
+                    let link = robot.links.last().map_or("", |l| l.name.as_str());
+                    robot.warnings.push(ModelWarning::RepeatedElement {
+                        element: format!("<inertial> of link `{link}`"),
+                        line,
+                    });
+                    skip_above = depth;
+                } else {
+                    open.inertial_seen = true;
+                    open.inertial = Some(InertialDraft {
+                        line,
+                        center_of_mass: None,
+                        mass: None,
+                        problem: None,
+                    });
+                }
+            }
+            (4, b"origin") if open.inertial.is_some() => {
+                let attrs = attributes(&reader, &start, "<origin> of an <inertial>".into(), line)?;
+                if let Some(draft) = open.inertial.as_mut() {
+                    // rpy turns the inertia tensor only; checked all the same.
+                    match (attrs.numbers::<3>("xyz"), attrs.numbers::<3>("rpy")) {
+                        (Ok(xyz), Ok(_)) if draft.center_of_mass.is_none() => {
+                            draft.center_of_mass = Some(xyz.unwrap_or_default());
+                        }
+                        (Ok(_), Ok(_)) => {}
+                        (Err(e), _) | (_, Err(e)) => draft.problem = Some(e.to_string()),
+                    }
+                }
+                skip_above = depth;
+            }
+            (4, b"mass") if open.inertial.is_some() => {
+                let attrs = attributes(&reader, &start, "<mass> of an <inertial>".into(), line)?;
+                if let Some(draft) = open.inertial.as_mut()
+                    && draft.mass.is_none()
+                {
+                    match attrs.number("value") {
+                        Ok(Some(m)) if m >= 0.0 => draft.mass = Some(m),
+                        Ok(Some(m)) => draft.problem = Some(format!("negative mass {m}")),
+                        Ok(None) => draft.problem = Some("<mass> without a value".into()),
+                        Err(e) => draft.problem = Some(e.to_string()),
+                    }
+                }
+                skip_above = depth;
             }
             (4, b"origin") if open.collision.is_some() => {
                 let attrs = attributes(&reader, &start, "<origin> of a <collision>".into(), line)?;
@@ -376,6 +426,18 @@ struct OpenLink {
     collisions_seen: usize,
     collision: Option<CollisionDraft>,
     geometry: bool,
+    /// Whether this link had an `<inertial>` already (urdfdom reads the
+    /// first).
+    inertial_seen: bool,
+    inertial: Option<InertialDraft>,
+}
+
+#[derive(Debug)]
+struct InertialDraft {
+    line: usize,
+    center_of_mass: Option<[f64; 3]>,
+    mass: Option<f64>,
+    problem: Option<String>,
 }
 
 #[derive(Debug)]
@@ -394,6 +456,20 @@ impl OpenLink {
         match depth {
             2 => self.link = false,
             3 => {
+                if let (Some(draft), Some(link)) = (self.inertial.take(), robot.links.last_mut()) {
+                    match (draft.mass, draft.problem) {
+                        (Some(mass), None) => {
+                            let c = draft.center_of_mass.unwrap_or_default();
+                            link.inertial = Some(Inertial::new(mass, c.into()));
+                        }
+                        (_, problem) => robot.warnings.push(ModelWarning::InertialSkipped {
+                            link: link.name.clone(),
+                            line: Some(draft.line),
+                            reason: problem.unwrap_or_else(|| "no <mass>".into()),
+                        }),
+                    }
+                    return;
+                }
                 if self.collision.is_some() {
                     self.collisions_seen += 1;
                 }
