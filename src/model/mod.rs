@@ -350,7 +350,11 @@ impl Model {
     /// chain loaded with [`UrdfOptions::tip`] leaves out the links of the
     /// branches it drops, and [`UrdfOptions::base`] the links above the base.
     /// A link attached through a fixed joint counts (Pinocchio appends it
-    /// to its parent body's inertia).
+    /// to its parent body's inertia). So do the links rigidly fixed to the
+    /// base frame (a fixed base's root link), which Pinocchio's
+    /// `computeTotalMass` and `centerOfMass` leave out ("not moved by the
+    /// system"): on a free flyer the two agree, on a fixed base this is the
+    /// whole robot's mass.
     pub fn total_mass(&self) -> f64 {
         self.total_mass
     }

@@ -315,7 +315,9 @@ impl KinematicState {
     /// ([`Inertial::center_of_mass`](super::Inertial::center_of_mass), in
     /// the link frame) placed in the base frame, over the links of
     /// [`Model::inertials`] ([`Model::total_mass`] says which count).
-    /// Pinocchio's `centerOfMass`. O(links); does not allocate.
+    /// Pinocchio's `centerOfMass`, except that the links fixed to the base
+    /// frame count too (see [`Model::total_mass`]; on a free flyer they
+    /// agree). O(links); does not allocate.
     ///
     /// # Errors
     /// [`ModelError::Massless`] when the total mass is zero (no link has
@@ -350,7 +352,8 @@ impl KinematicState {
     /// J_c(q) = sum_i m_i J_p(link i, p_i)(q) / M
     /// ```
     ///
-    /// (Pinocchio's `jacobianCenterOfMass`). Columns of joints that move no
+    /// (Pinocchio's `jacobianCenterOfMass` times its moving mass over
+    /// [`Model::total_mass`]: equal on a free flyer). Columns of joints that move no
     /// mass are exactly zero. O(sum of the massive links' depths); does not
     /// allocate.
     ///
