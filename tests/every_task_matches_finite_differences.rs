@@ -25,6 +25,11 @@
 //!   three points on frames other than the camera's, and the dead-band
 //!   rows (box and circle) with their bounds.
 //!
+//! * The centre-of-mass task (every subset of axes) on random trees with
+//!   random link masses (some links massless, some of zero mass), its
+//!   centre of mass also against the mass-weighted mean of the link
+//!   centres placed by the frame poses.
+//!
 //! `every_exported_task_and_constraint_is_covered` reads the crate's
 //! `pub use` lists: a new task or constraint cannot be exported without
 //! being added here.
@@ -44,10 +49,10 @@ use hqp::geometry::{Shape, ShapePair};
 use hqp::model::{FrameId, KinematicState, Model, RootJoint, UrdfOptions};
 use hqp::nalgebra::{Isometry3, Point3, Translation3, UnitQuaternion, Vector3};
 use hqp::tasks::{
-    DistanceTask, FrameOrientationTask, FramePoint, FramePoseTask, FramePositionTask, HorizonTask,
-    ImageCentroidTask, ImagePointMotion, ImagePointTask, ImageSpreadTask, ImageTarget,
-    InsertionDepthTask, PinholeCamera, PoseAxes, PostureTask, RcmForm, RcmTask,
-    RelativeFramePoseTask, RelativePositionTask, Task, TickContext,
+    CenterOfMassTask, DistanceTask, FrameOrientationTask, FramePoint, FramePoseTask,
+    FramePositionTask, HorizonTask, ImageCentroidTask, ImagePointMotion, ImagePointTask,
+    ImageSpreadTask, ImageTarget, InsertionDepthTask, PinholeCamera, PoseAxes, PostureTask,
+    RcmForm, RcmTask, RelativeFramePoseTask, RelativePositionTask, Task, TickContext,
 };
 use proptest::prelude::*;
 
@@ -77,6 +82,7 @@ const COVERED: &[&str] = &[
     "ImageSpreadTask",
     "ImageDeadBandConstraint",
     "CollisionConstraint",
+    "CenterOfMassTask",
 ];
 
 fn tree(seed: u64, links: usize, root: usize) -> Arc<Model> {
@@ -838,6 +844,36 @@ proptest! {
         let mut task = FramePoseTask::new(f, pose(&model, &q, f) * small).unwrap();
         let err = fd_error(&mut task, &model, &q);
         prop_assert!(err < TOL, "pose near target (1e{exponent:.1} rad): {err:e}");
+    }
+
+    /// The centre of mass and every subset of its axes (`axes` as bits x,
+    /// y, z), on trees with masses on random links (fixed, mimic, free-flyer
+    /// and planar joints move them).
+    #[test]
+    fn center_of_mass_task(
+        seed in any::<u64>(), links in 2usize..12, root in 0usize..3, axes in 1usize..8,
+    ) {
+        let root_joint = [RootJoint::Fixed, RootJoint::FreeFlyer, RootJoint::Planar][root];
+        let xml = common::with_random_inertials(&common::random_tree_urdf(seed, links), seed);
+        let options = UrdfOptions::new().with_root_joint(root_joint);
+        let model = Arc::new(Model::from_urdf_str_with_options(&xml, &options).unwrap());
+        prop_assume!(model.total_mass() > 0.0);
+        let mut rng = Lcg(seed ^ 0xc0c0);
+        let q = common::random_configuration(&model, &mut rng);
+        // The centre of mass is the mass-weighted mean of the link centres.
+        let mut state = KinematicState::new(model.clone());
+        state.update(&q).unwrap();
+        let mut moment = Vector3::zeros();
+        for (frame, inertial) in model.inertials() {
+            moment += state.point_position(frame, &inertial.center_of_mass).unwrap() * inertial.mass;
+        }
+        let c = state.center_of_mass().unwrap();
+        prop_assert!((c - moment / model.total_mass()).amax() < 1e-12);
+        let mask = [axes & 1 != 0, axes & 2 != 0, axes & 4 != 0];
+        let target = c + random_point(&mut rng);
+        let mut task = CenterOfMassTask::new(target).unwrap().with_axes(mask).unwrap();
+        let err = fd_error(&mut task, &model, &q);
+        prop_assert!(err < TOL, "center of mass {mask:?}: {err:e}");
     }
 
     #[test]

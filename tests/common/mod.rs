@@ -437,6 +437,41 @@ pub fn random_tree_urdf(seed: u64, links: usize) -> String {
     xml + "</robot>\n"
 }
 
+/// `xml` with an `<inertial>` given to about four links in five (`<link
+/// name="..."/>` elements): a mass in [0.1, 5] kg (one in ten exactly 0), a
+/// centre of mass within 0.3 m of the link origin, a random `rpy` (which
+/// must not move it) and a diagonal inertia. The rest stay massless.
+pub fn with_random_inertials(xml: &str, seed: u64) -> String {
+    let mut rng = Lcg(seed.wrapping_mul(0xA24B_AED4_963E_E407).wrapping_add(3));
+    let mut out = String::with_capacity(xml.len() * 2);
+    let mut rest = xml;
+    while let Some(start) = rest.find("<link name=\"") {
+        let end = start + rest[start..].find("/>").expect("an empty link element");
+        out += &rest[..start];
+        let open = &rest[start..end];
+        if rng.range(0.0, 1.0) < 0.8 {
+            let mass = if rng.range(0.0, 1.0) < 0.1 {
+                0.0
+            } else {
+                rng.range(0.1, 5.0)
+            };
+            out += &format!(
+                "{open}><inertial><origin xyz=\"{} {} {}\" rpy=\"{} {} {}\"/><mass value=\"{mass}\"/><inertia ixx=\"0.01\" ixy=\"0\" ixz=\"0\" iyy=\"0.01\" iyz=\"0\" izz=\"0.01\"/></inertial></link>",
+                rng.range(-0.3, 0.3),
+                rng.range(-0.3, 0.3),
+                rng.range(-0.3, 0.3),
+                rng.range(-3.0, 3.0),
+                rng.range(-1.5, 1.5),
+                rng.range(-3.0, 3.0),
+            );
+        } else {
+            out += &rest[start..end + 2];
+        }
+        rest = &rest[end + 2..];
+    }
+    out + rest
+}
+
 /// A random configuration of `model`: one-entry joints in [-1.4, 1.4], a
 /// free-flyer base anywhere in [-1, 1]^3 with a random unit quaternion, a
 /// planar base in [-1, 1]^2 with a heading in [-pi, pi].
