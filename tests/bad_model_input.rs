@@ -1,7 +1,9 @@
 //! Bad model input, third round (issue 25): bounded reads of the URDF file
 //! (a FIFO, `/dev/zero`), load time linear in links, reversed limits,
 //! `integrate`/`difference` finite in and finite out, and mimic followers'
-//! limits folded into their leaders. Each case returns a typed error, a
+//! limits folded into their leaders, bad `<inertial>` elements (negative,
+//! non-finite or missing masses, bad origins: skipped with a warning) and
+//! massless models (no centre of mass: a typed error). Each case returns a typed error, a
 //! typed warning or a model that keeps its documented guarantee.
 
 use std::path::{Path, PathBuf};
@@ -508,4 +510,249 @@ fn a_follower_pulled_10_m_away_stays_within_its_limits() {
             || (m.multiplier * q[0] + m.offset + 0.01).abs() < 1e-6,
         "q = {q:?}"
     );
+}
+
+// ------------------------------------------------------------ bad inertials
+
+/// A two-link robot whose `child` link has the given `<inertial>` body; the
+/// base has 2 kg at (0, 0, 0.1).
+fn with_inertial(inertial: &str) -> String {
+    format!(
+        r#"<robot name="masses">
+  <link name="base"><inertial><origin xyz="0 0 0.1"/><mass value="2"/></inertial></link>
+  <link name="child">{inertial}</link>
+  <joint name="j" type="revolute">
+    <parent link="base"/><child link="child"/><axis xyz="0 0 1"/>
+    <limit lower="-1" upper="1" effort="1" velocity="1"/>
+  </joint>
+</robot>"#
+    )
+}
+
+/// Each bad `<inertial>` is skipped with a warning naming the link and the
+/// line (4), the link counts as massless, and the rest of the model loads.
+#[test]
+fn bad_inertials_are_skipped_with_a_warning() {
+    for (inertial, reason) in [
+        (
+            r#"<inertial><mass value="-1"/></inertial>"#,
+            "negative mass",
+        ),
+        (r#"<inertial><mass value="nan"/></inertial>"#, "not finite"),
+        (r#"<inertial><mass value="inf"/></inertial>"#, "not finite"),
+        (r#"<inertial><mass value="-inf"/></inertial>"#, "not finite"),
+        (
+            r#"<inertial><mass value="1e400"/></inertial>"#,
+            "not finite",
+        ),
+        (
+            r#"<inertial><mass value="abc"/></inertial>"#,
+            "not a number",
+        ),
+        (r#"<inertial><mass value="1 2"/></inertial>"#, "numbers"),
+        (r#"<inertial><mass/></inertial>"#, "without a value"),
+        (r#"<inertial><origin xyz="0 0 0"/></inertial>"#, "no <mass>"),
+        (r#"<inertial/>"#, "no <mass>"),
+        (
+            r#"<inertial><origin xyz="nan 0 0"/><mass value="1"/></inertial>"#,
+            "not finite",
+        ),
+        (
+            r#"<inertial><origin xyz="0 0"/><mass value="1"/></inertial>"#,
+            "numbers",
+        ),
+        (
+            r#"<inertial><origin rpy="0 inf 0"/><mass value="1"/></inertial>"#,
+            "not finite",
+        ),
+    ] {
+        let model = Model::from_urdf_str(&with_inertial(inertial))
+            .unwrap_or_else(|e| panic!("{inertial}: {e}"));
+        match model.warnings() {
+            [
+                ModelWarning::InertialSkipped {
+                    link,
+                    line,
+                    reason: r,
+                },
+            ] => {
+                assert_eq!((link.as_str(), *line), ("child", Some(3)), "{inertial}");
+                assert!(r.contains(reason), "{inertial}: `{r}`, expected `{reason}`");
+            }
+            other => panic!("{inertial}: {other:?}"),
+        }
+        let text = model.warnings()[0].to_string();
+        assert!(
+            text.contains("child") && text.contains("massless"),
+            "{text}"
+        );
+        let child = model.frame_id("child").unwrap();
+        assert_eq!(model.inertial(child).unwrap(), None, "{inertial}");
+        assert_eq!(model.total_mass(), 2.0, "{inertial}");
+    }
+}
+
+/// Zero mass is a valid mass; a missing `<origin>` puts the centre at the
+/// link origin; `rpy` does not move it; a second `<inertial>` is ignored
+/// with a warning (urdfdom reads the first).
+#[test]
+fn valid_inertials_load_as_written() {
+    let model = Model::from_urdf_str(&with_inertial(
+        r#"<inertial><origin xyz="0.5 0 0" rpy="0 1.5 0"/><mass value="3"/></inertial>
+           <inertial><mass value="100"/></inertial>"#,
+    ))
+    .unwrap();
+    assert!(
+        matches!(model.warnings(), [ModelWarning::RepeatedElement { element, line: 4 }] if element.contains("child")),
+        "{:?}",
+        model.warnings()
+    );
+    assert_eq!(model.total_mass(), 5.0);
+    let child = model.frame_id("child").unwrap();
+    let inertial = model.inertial(child).unwrap().unwrap();
+    assert_eq!(
+        (inertial.mass, inertial.center_of_mass),
+        (3.0, hqp::nalgebra::Vector3::new(0.5, 0.0, 0.0))
+    );
+    for inertial in [
+        r#"<inertial><mass value="0"/></inertial>"#,
+        r#"<inertial><mass value="0"/><inertia ixx="nan"/></inertial>"#,
+    ] {
+        let model = Model::from_urdf_str(&with_inertial(inertial)).unwrap();
+        assert!(model.warnings().is_empty(), "{inertial}");
+        let child = model.frame_id("child").unwrap();
+        assert_eq!(model.inertial(child).unwrap().unwrap().mass, 0.0);
+        assert_eq!(model.total_mass(), 2.0);
+    }
+    // The inertia tensor is not read, so a bad one costs nothing.
+}
+
+/// Masses that overflow when summed are refused at load.
+#[test]
+fn masses_that_overflow_are_a_typed_error() {
+    let xml = with_inertial(r#"<inertial><mass value="1e308"/></inertial>"#)
+        .replace(r#"value="2""#, r#"value="1.7e308""#);
+    match Model::from_urdf_str(&xml) {
+        Err(ModelError::NonFinite { context }) => assert!(context.contains("mass"), "{context}"),
+        other => panic!("{other:?}"),
+    }
+}
+
+/// A model without mass has no centre of mass: typed errors from the state,
+/// the task and the hierarchy's build, never NaN.
+#[test]
+fn a_massless_model_has_no_center_of_mass() {
+    use hqp::model::{KinematicState, ModelErrorKind};
+    use hqp::tasks::{CenterOfMassTask, Task, TaskError};
+    for xml in [
+        with_inertial("").replace(r#"value="2""#, r#"value="0""#),
+        with_inertial(r#"<inertial><mass value="-3"/></inertial>"#)
+            .replace(r#"value="2""#, r#"value="nan""#),
+    ] {
+        let model = std::sync::Arc::new(Model::from_urdf_str(&xml).unwrap());
+        assert_eq!(model.total_mass(), 0.0);
+        let state = KinematicState::new(model.clone());
+        assert!(matches!(state.center_of_mass(), Err(ModelError::Massless)));
+        let mut jac = faer::Mat::zeros(3, model.nv());
+        assert!(matches!(
+            state.center_of_mass_jacobian_into(jac.as_mut()),
+            Err(ModelError::Massless)
+        ));
+        let massless = TaskError::Model(ModelErrorKind::Massless);
+        assert_eq!(CenterOfMassTask::from_state(&state).unwrap_err(), massless);
+        let mut task = CenterOfMassTask::new(hqp::nalgebra::Vector3::zeros()).unwrap();
+        assert_eq!(task.prepare(&model).unwrap_err(), massless);
+        let (mut e, mut jac) = ([0.0; 3], faer::Mat::zeros(3, model.nv()));
+        assert_eq!(
+            task.evaluate(&state, &mut e, jac.as_mut()).unwrap_err(),
+            massless
+        );
+        let mut builder = hqp::solver::Hqp::builder(&model);
+        builder.task(0, task);
+        assert!(builder.build(hqp::solver::HqpSettings::default()).is_err());
+    }
+}
+
+/// A centre of mass whose weighted sum overflows is a typed error, and the
+/// task refuses non-finite targets and an empty axis set.
+#[test]
+fn overflowing_center_of_mass_and_bad_task_input_are_typed_errors() {
+    use hqp::model::KinematicState;
+    use hqp::nalgebra::Vector3;
+    use hqp::tasks::{CenterOfMassTask, TaskError};
+    let xml =
+        with_inertial(r#"<inertial><origin xyz="1e300 0 0"/><mass value="1e300"/></inertial>"#);
+    let model = std::sync::Arc::new(Model::from_urdf_str(&xml).unwrap());
+    let state = KinematicState::new(model);
+    assert!(matches!(
+        state.center_of_mass(),
+        Err(ModelError::NonFiniteResult {
+            operation: "center of mass",
+            index: 0
+        })
+    ));
+    for target in [f64::NAN, f64::INFINITY] {
+        assert!(matches!(
+            CenterOfMassTask::new(Vector3::new(0.0, target, 0.0)),
+            Err(TaskError::InvalidParameter { .. })
+        ));
+        let mut task = CenterOfMassTask::new(Vector3::zeros()).unwrap();
+        assert!(task.set_target(Vector3::new(target, 0.0, 0.0)).is_err());
+        assert_eq!(task.target(), &Vector3::zeros());
+    }
+    assert!(matches!(
+        CenterOfMassTask::new(Vector3::zeros())
+            .unwrap()
+            .with_axes([false; 3]),
+        Err(TaskError::InvalidParameter { .. })
+    ));
+    assert!(
+        CenterOfMassTask::new(Vector3::zeros())
+            .unwrap()
+            .with_gain(-1.0)
+            .is_err()
+    );
+}
+
+/// urdf-rs accepts negative and non-finite masses; the conversion skips them
+/// with the same warning (no line), and reads a missing `<inertial>` as
+/// massless.
+#[cfg(feature = "urdf-rs")]
+#[test]
+fn urdf_rs_inertials_are_checked_too() {
+    for (inertial, reason) in [
+        (
+            r#"<inertial><mass value="-1"/><inertia ixx="0" ixy="0" ixz="0" iyy="0" iyz="0" izz="0"/></inertial>"#,
+            "negative",
+        ),
+        (
+            r#"<inertial><mass value="NaN"/><inertia ixx="0" ixy="0" ixz="0" iyy="0" iyz="0" izz="0"/></inertial>"#,
+            "non-finite",
+        ),
+        (
+            r#"<inertial><origin xyz="inf 0 0"/><mass value="1"/><inertia ixx="0" ixy="0" ixz="0" iyy="0" iyz="0" izz="0"/></inertial>"#,
+            "origin",
+        ),
+    ] {
+        let xml = with_inertial(inertial).replace(
+            r#"<mass value="2"/>"#,
+            r#"<mass value="2"/><inertia ixx="0" ixy="0" ixz="0" iyy="0" iyz="0" izz="0"/>"#,
+        );
+        let robot = urdf_rs::read_from_string(&xml).unwrap_or_else(|e| panic!("{inertial}: {e}"));
+        let model = Model::from_urdf_robot(&robot, &UrdfOptions::new()).unwrap();
+        assert!(
+            matches!(model.warnings(), [ModelWarning::InertialSkipped { link, line: None, reason: r }] if link == "child" && r.contains(reason)),
+            "{inertial}: {:?}",
+            model.warnings()
+        );
+        assert_eq!(model.total_mass(), 2.0);
+    }
+    let robot = urdf_rs::read_from_string(&with_inertial("").replace(
+        r#"<mass value="2"/>"#,
+        r#"<mass value="2"/><inertia ixx="0" ixy="0" ixz="0" iyy="0" iyz="0" izz="0"/>"#,
+    ))
+    .unwrap();
+    let model = Model::from_urdf_robot(&robot, &UrdfOptions::new()).unwrap();
+    assert!(model.warnings().is_empty());
+    assert_eq!(model.total_mass(), 2.0);
 }
