@@ -340,3 +340,101 @@ fn whole_body_ticks_do_not_allocate() {
         }
     }
 }
+
+/// A humanoid tick with centre-of-mass tasks (Talos on a free flyer, as in
+/// `examples/humanoid_com.rs`): both soles and the joint limits at level 0,
+/// the horizontal centre of mass at level 1, a hand and the full 3-axis
+/// centre of mass at level 2, posture at level 3; the centre-of-mass
+/// targets retargeted every tick (`set_target`, `set_target_from_state`),
+/// and the state's centre of mass and its Jacobian read directly.
+#[test]
+fn humanoid_tick_with_center_of_mass_tasks_does_not_allocate() {
+    use hqp::constraints::{JointPositionLimit, JointVelocityLimit};
+    use hqp::model::{Model, RootJoint, UrdfOptions};
+    use hqp::solver::{Hqp, HqpSettings};
+    use hqp::tasks::{CenterOfMassTask, FramePoseTask, FramePositionTask, PostureTask};
+
+    let options = UrdfOptions::new().with_root_joint(RootJoint::FreeFlyer);
+    let model = Arc::new(
+        Model::from_urdf_file_with_options(
+            concat!(
+                env!("CARGO_MANIFEST_DIR"),
+                "/tests/fixtures/collision/example-robot-data/robots/talos_data/robots/talos_reduced.urdf"
+            ),
+            &options,
+        )
+        .unwrap(),
+    );
+    let nv = model.nv();
+    let mut q = model.neutral();
+    q[2] = 1.0;
+    for (name, value) in [
+        ("leg_left_3_joint", -0.4),
+        ("leg_left_4_joint", 0.86),
+        ("leg_left_5_joint", -0.45),
+        ("leg_right_3_joint", -0.4),
+        ("leg_right_4_joint", 0.86),
+        ("leg_right_5_joint", -0.45),
+        ("arm_left_4_joint", -0.5),
+        ("arm_right_4_joint", -0.5),
+    ] {
+        q[model.joint(name).unwrap().q_range().start] = value;
+    }
+    let mut state = KinematicState::new(model.clone());
+    state.update(&q).unwrap();
+    let mut b = Hqp::builder(&model);
+    for foot in ["left_sole_link", "right_sole_link"] {
+        let f = model.frame_id(foot).unwrap();
+        b.task(
+            0,
+            FramePoseTask::new(f, *state.frame_pose(f).unwrap()).unwrap(),
+        );
+    }
+    b.constraint(0, JointPositionLimit::from_model(&model));
+    b.constraint(0, JointVelocityLimit::from_model(&model).unwrap());
+    let com = state.center_of_mass().unwrap();
+    let xy = b.task(1, CenterOfMassTask::horizontal(com).unwrap());
+    let hand = model.frame_id("gripper_left_base_link").unwrap();
+    let reach = state.frame_pose(hand).unwrap().translation.vector + Vector3::new(0.2, 0.0, -0.1);
+    b.task(2, FramePositionTask::new(hand, reach).unwrap());
+    let full = b.task(
+        2,
+        CenterOfMassTask::from_state(&state)
+            .unwrap()
+            .with_weight(0.1)
+            .unwrap(),
+    );
+    b.task(3, PostureTask::new(&q).unwrap());
+    let mut hqp = b.build(HqpSettings::default()).unwrap();
+    let (mut next, mut v) = (vec![0.0; model.nq()], vec![0.0; nv]);
+    let mut j3 = Mat::<f64>::zeros(3, nv);
+    hqp.solve(&state, 0.002, &mut v).unwrap();
+    let n = allocations_in(|| {
+        for k in 0..50 {
+            state.update(&q).unwrap();
+            let c = state.center_of_mass().unwrap();
+            state.center_of_mass_jacobian_into(j3.as_mut()).unwrap();
+            hqp.task_mut(xy)
+                .unwrap()
+                .set_target(com + Vector3::new(1e-4 * k as f64, 0.0, 0.0))
+                .unwrap();
+            hqp.task_mut(full)
+                .unwrap()
+                .set_target_from_state(&state)
+                .unwrap();
+            std::hint::black_box(c);
+            hqp.solve(&state, 0.002, &mut v).unwrap();
+            model.integrate(&q, &v, 0.002, &mut next).unwrap();
+            std::mem::swap(&mut q, &mut next);
+        }
+    });
+    assert_eq!(
+        n, 0,
+        "{n} allocations in 50 humanoid ticks with centre-of-mass tasks"
+    );
+    let moved = (state.center_of_mass().unwrap() - com).norm();
+    assert!(
+        moved > 1e-4,
+        "the centre of mass followed its target ({moved} m)"
+    );
+}
