@@ -223,6 +223,45 @@ fn distance_at(a: &Shape, b: &Shape, model: &Arc<Model>, q: &[f64]) -> f64 {
     separation(a, b, model, q).distance
 }
 
+/// The central difference (step `h`) of the distance of `a` and `b` along
+/// joint `i` at `q`, or `None` at a kink (a witness-point switch: the
+/// one-sided slopes differ by more than curvature can make them).
+fn distance_slope(
+    a: &Shape,
+    b: &Shape,
+    model: &Arc<Model>,
+    q: &[f64],
+    i: usize,
+    h: f64,
+) -> Option<f64> {
+    let mut dir = vec![0.0; model.nv()];
+    dir[i] = 1.0;
+    let mut qp = vec![0.0; model.nq()];
+    let mut at = |t: f64| {
+        model.integrate(q, &dir, t, &mut qp).unwrap();
+        distance_at(a, b, model, &qp)
+    };
+    let (dp, dm, d0) = (at(h), at(-h), at(0.0));
+    ((dp - d0) / h - (d0 - dm) / h)
+        .abs()
+        .le(&1e-2)
+        .then_some((dp - dm) / (2.0 * h))
+}
+
+/// The finite-difference tolerance of a distance row: 1e-5, and 3e-4 with a
+/// cylinder (GJK's distance on its curved side is good to ~1e-8 m only:
+/// linear convergence, the simplex stalls near rounding, see
+/// `geometry::solid`; up to 1.7e-4 in a difference quotient of step 1e-4
+/// over 5000 cylinder-cylinder cases).
+fn solid_tolerance(a: &Shape, b: &Shape) -> f64 {
+    let cylinder = |s: &Shape| matches!(s, Shape::Cylinder { .. });
+    if cylinder(a) || cylinder(b) {
+        3e-4
+    } else {
+        1e-5
+    }
+}
+
 proptest! {
     #![proptest_config(common::config(48))]
 
@@ -282,32 +321,13 @@ proptest! {
         state.update(&q).unwrap();
         let (mut e, mut jac) = ([0.0], Mat::zeros(1, nv));
         task.evaluate(&state, &mut e, jac.as_mut()).unwrap();
-        let mut qp = vec![0.0; model.nq()];
-        let mut kinked = false;
         let mut worst = 0.0f64;
         for i in 0..nv {
-            let mut dir = vec![0.0; nv];
-            dir[i] = 1.0;
-            let mut at = |t: f64| {
-                model.integrate(&q, &dir, t, &mut qp).unwrap();
-                distance_at(&a, &b, &model, &qp)
-            };
-            let (dp, dm, d0) = (at(h), at(-h), at(0.0));
-            let (forward, backward) = ((dp - d0) / h, (d0 - dm) / h);
-            // A kink: one-sided slopes differ by more than curvature can.
-            if (forward - backward).abs() > 1e-2 {
-                kinked = true;
-                break;
-            }
-            worst = worst.max((jac[(0, i)] - (dp - dm) / (2.0 * h)).abs());
+            let slope = distance_slope(&a, &b, &model, &q, i, h);
+            prop_assume!(slope.is_some());
+            worst = worst.max((jac[(0, i)] - slope.unwrap_or(0.0)).abs());
         }
-        prop_assume!(!kinked);
-        // A cylinder's curved side: GJK's distance is good to ~1e-8 m only
-        // (linear convergence, the simplex stalls near rounding; see
-        // `geometry::solid`): up to 1.7e-4 in a difference quotient of step
-        // 1e-4 over 5000 cylinder-cylinder cases.
-        let cylinder = |s: &Shape| matches!(s, Shape::Cylinder { .. });
-        let tol = if cylinder(&a) || cylinder(&b) { 3e-4 } else { 1e-5 };
+        let tol = solid_tolerance(&a, &b);
         prop_assert!(worst < tol, "{kind_a} vs {kind_b}: {worst:e} (d = {})", sep.distance);
     }
 
@@ -339,7 +359,6 @@ proptest! {
         set.evaluate(&ctx, ConstraintRows { a: rows.as_mut(), lower: &mut lo, upper: &mut hi }).unwrap();
         let shape = |name: &str| shapes.iter().find(|s| s.name == name).unwrap().shape.clone();
         let h = 1e-4;
-        let mut qp = vec![0.0; model.nq()];
         for p in set.pairs() {
             let (a, b) = (shape(p.a), shape(p.b));
             if p.separation.distance.abs() < 1e-2 {
@@ -348,19 +367,10 @@ proptest! {
             let rate = hqp::constraints::CollisionConstraint::DEFAULT_GAIN;
             prop_assert!((lo[p.row] + rate * p.separation.distance).abs() < 1e-12 * (1.0 + lo[p.row].abs()));
             for i in 0..nv {
-                let mut dir = vec![0.0; nv];
-                dir[i] = 1.0;
-                let mut at = |t: f64| {
-                    model.integrate(&q, &dir, t, &mut qp).unwrap();
-                    distance_at(&a, &b, &model, &qp)
-                };
-                let (dp, dm, d0) = (at(h), at(-h), at(0.0));
-                if ((dp - d0) / h - (d0 - dm) / h).abs() > 1e-2 {
+                let Some(fd) = distance_slope(&a, &b, &model, &q, i, h) else {
                     continue; // a witness switch
-                }
-                let cylinder = |s: &Shape| matches!(s, Shape::Cylinder { .. });
-                let tol = if cylinder(&a) || cylinder(&b) { 3e-4 } else { 1e-5 };
-                let fd = (dp - dm) / (2.0 * h);
+                };
+                let tol = solid_tolerance(&a, &b);
                 prop_assert!((rows[(p.row, i)] - fd).abs() < tol, "{}-{} col {i}: {} vs {fd}", p.a, p.b, rows[(p.row, i)]);
             }
         }

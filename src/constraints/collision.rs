@@ -5,8 +5,8 @@ use nalgebra::{Isometry3, Vector3};
 
 use super::{Constraint, ConstraintContext, ConstraintKind, ConstraintRows};
 use crate::geometry::{
-    AllowedCollisions, GeometryError, NamedShape, PairFilter, Separation, Shape, SolidBounds, body,
-    material_jacobian, separation_between,
+    AllowedCollisions, GeometryError, JacobianScratch, NamedShape, PairFilter, Separation, Shape,
+    SolidBounds, body, distance_jacobian, separation_between,
 };
 use crate::model::{KinematicState, Model};
 use crate::tasks::TaskError;
@@ -594,27 +594,21 @@ impl Constraint for CollisionConstraint {
             };
             let (a, b) = (e.a as usize, e.b as usize);
             let sep = &e.sep;
-            material_jacobian(
+            let mut scratch = JacobianScratch {
+                ja: &mut self.ja,
+                jb: &mut self.jb,
+                other: &mut self.scratch,
+            };
+            distance_jacobian(
                 state,
-                &self.shapes[a].shape,
-                self.rigid[a],
-                sep.s_a,
-                &sep.axis_a,
-                &mut self.ja,
-                &mut self.scratch,
+                [
+                    (&self.shapes[a].shape, self.rigid[a]),
+                    (&self.shapes[b].shape, self.rigid[b]),
+                ],
+                sep,
+                &mut scratch,
+                |j, v| rows.a[(row, j)] = v,
             )?;
-            material_jacobian(
-                state,
-                &self.shapes[b].shape,
-                self.rigid[b],
-                sep.s_b,
-                &sep.axis_b,
-                &mut self.jb,
-                &mut self.scratch,
-            )?;
-            for (j, (ja, jb)) in self.ja.iter().zip(&self.jb).enumerate() {
-                rows.a[(row, j)] = sep.normal.dot(&(ja - jb));
-            }
             rows.lower[row] = -rate * (sep.distance - self.d_safe);
         }
         Ok(())

@@ -85,6 +85,6 @@ pub use link_shapes::{CollisionShapes, NamedShape, ShapeWarning, collision_shape
 pub use mesh::{MAX_MESH_BYTES, MeshError, MeshPaths, load_hull_file};
 pub use pairs::self_collision_pairs;
 pub(crate) use pairs::{PairFilter, body};
+pub(crate) use shape::{JacobianScratch, SolidBounds, distance_jacobian, separation_between};
 pub use shape::{Separation, Shape, ShapePair, TOUCHING};
-pub(crate) use shape::{SolidBounds, material_jacobian, separation_between};
 pub use solid::{ConvexHull, MAX_HULL_POINTS};

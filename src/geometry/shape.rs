@@ -744,30 +744,61 @@ impl ShapePair {
             self.ja.len(),
         )?;
         super::error::check_length("distance Jacobian row", state.dof(), out.len())?;
-        let [rigid_a, rigid_b] = self.rigid;
-        material_jacobian(
+        let mut scratch = JacobianScratch {
+            ja: &mut self.ja,
+            jb: &mut self.jb,
+            other: &mut self.scratch,
+        };
+        distance_jacobian(
             state,
-            &self.a,
-            rigid_a,
-            sep.s_a,
-            &sep.axis_a,
-            &mut self.ja,
-            &mut self.scratch,
-        )?;
-        material_jacobian(
-            state,
-            &self.b,
-            rigid_b,
-            sep.s_b,
-            &sep.axis_b,
-            &mut self.jb,
-            &mut self.scratch,
-        )?;
-        for ((o, ja), jb) in out.iter_mut().zip(&self.ja).zip(&self.jb) {
-            *o = sep.normal.dot(&(ja - jb));
-        }
-        Ok(())
+            [(&self.a, self.rigid[0]), (&self.b, self.rigid[1])],
+            sep,
+            &mut scratch,
+            |j, v| out[j] = v,
+        )
     }
+}
+
+/// The three `nv`-long buffers [`distance_jacobian`] works in.
+pub(crate) struct JacobianScratch<'a> {
+    pub(crate) ja: &'a mut [Vector3<f64>],
+    pub(crate) jb: &'a mut [Vector3<f64>],
+    pub(crate) other: &'a mut [Vector3<f64>],
+}
+
+/// `J_d = n^T (J_A(p_A) - J_B(p_B))` for the separation `sep` of shapes A
+/// and B (each with whether its ends sit on one rigid body), entry by entry
+/// into `out(column, value)`: the one formula [`ShapePair::jacobian`] and
+/// the collision set's rows use.
+pub(crate) fn distance_jacobian(
+    state: &KinematicState,
+    [(a, rigid_a), (b, rigid_b)]: [(&Shape, bool); 2],
+    sep: &Separation,
+    scratch: &mut JacobianScratch<'_>,
+    mut out: impl FnMut(usize, f64),
+) -> Result<(), GeometryError> {
+    material_jacobian(
+        state,
+        a,
+        rigid_a,
+        sep.s_a,
+        &sep.axis_a,
+        scratch.ja,
+        scratch.other,
+    )?;
+    material_jacobian(
+        state,
+        b,
+        rigid_b,
+        sep.s_b,
+        &sep.axis_b,
+        scratch.jb,
+        scratch.other,
+    )?;
+    for (j, (ja, jb)) in scratch.ja.iter().zip(scratch.jb.iter()).enumerate() {
+        out(j, sep.normal.dot(&(ja - jb)));
+    }
+    Ok(())
 }
 
 impl ShapePair {
@@ -945,7 +976,7 @@ fn fallback_normal(p: &Piece, q: &Piece) -> Vector3<f64> {
 /// Columns of the Jacobian of the material point of `shape` at `at` (base
 /// frame), at axis parameter `s`; `rigid` when both ends are on one rigid
 /// body (the point is then a point of that body).
-pub(crate) fn material_jacobian(
+fn material_jacobian(
     state: &KinematicState,
     shape: &Shape,
     rigid: bool,
