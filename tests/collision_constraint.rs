@@ -420,3 +420,37 @@ fn bad_settings_are_typed_errors() {
         Err(TaskError::Model(_))
     ));
 }
+
+/// A plane built from the enum's fields with a normal that is not unit
+/// length: the set measures it as its constructor would have made it
+/// (normalised), like `ShapePair` does.
+#[test]
+fn shapes_from_the_enum_fields_are_normalised_as_their_constructors_would() {
+    let model = Arc::new(common::serial_chain(3));
+    let f = model.frame_id(model.frame_names().last().unwrap()).unwrap();
+    let ball = NamedShape::new("ball", Shape::sphere(FramePoint::origin(f), 0.01).unwrap());
+    let raw = Shape::Plane {
+        frame: model.base(),
+        point: Vector3::zeros(),
+        normal: Vector3::new(0.0, 0.0, 4.0),
+    };
+    let mut set = CollisionConstraint::obstacles(
+        &model,
+        vec![ball.clone()],
+        vec![NamedShape::new("floor", raw.clone())],
+        2,
+        0.0,
+    )
+    .unwrap()
+    .with_detection_distance(10.0)
+    .unwrap();
+    set.prepare(&model).unwrap();
+    let mut state = KinematicState::new(model.clone());
+    state.update(&[0.2, 0.3, -0.1]).unwrap();
+    evaluate(&mut set, &state);
+    let mut pair = ShapePair::new(ball.shape, raw).unwrap();
+    pair.prepare(&model).unwrap();
+    let expected = pair.separation(&state).unwrap().distance;
+    let got = set.pairs().next().unwrap().separation.distance;
+    assert!((got - expected).abs() < 1e-12, "{got} vs {expected}");
+}

@@ -6,7 +6,7 @@ use nalgebra::{Isometry3, Vector3};
 use super::{Constraint, ConstraintContext, ConstraintKind, ConstraintRows};
 use crate::geometry::{
     AllowedCollisions, GeometryError, JacobianScratch, NamedShape, PairFilter, Separation, Shape,
-    SolidBounds, body, distance_jacobian, separation_between,
+    SolidBounds, distance_jacobian, separation_between,
 };
 use crate::model::{KinematicState, Model};
 use crate::tasks::TaskError;
@@ -204,7 +204,8 @@ impl CollisionConstraint {
             });
         }
         let robot = shapes.len();
-        for (k, s) in shapes.iter().chain(&obstacles).enumerate() {
+        shapes.extend(obstacles);
+        for (k, s) in shapes.iter_mut().enumerate() {
             let line = matches!(s.shape, Shape::Line { .. });
             let plane = matches!(s.shape, Shape::Plane { .. });
             if line || (plane && k < robot) {
@@ -213,17 +214,15 @@ impl CollisionConstraint {
                     reason: "lines have no collision volume, and planes are obstacles only",
                 });
             }
-            // Re-validate shapes built from the enum's fields.
-            crate::geometry::ShapePair::new(s.shape.clone(), Shape::point(origin_point(model)))?;
+            // Shapes built from the enum's fields skip the constructors.
+            s.shape = s.shape.clone().checked()?;
         }
-        shapes.extend(obstacles);
         let plain: Vec<Shape> = shapes.iter().map(|s| s.shape.clone()).collect();
         let filter = PairFilter::new(model, &plain, allowed)?;
-        let mut rigid = Vec::with_capacity(shapes.len());
-        for s in &plain {
-            let [f0, f1] = s.frames();
-            rigid.push(body(model, f0)? == body(model, f1)?);
-        }
+        let rigid = plain
+            .iter()
+            .map(|s| s.is_rigid(model))
+            .collect::<Result<Vec<_>, _>>()?;
         let n = shapes.len();
         let nv = model.nv();
         let mut pair_list = Vec::new();
@@ -552,12 +551,6 @@ fn sphere_to_box(c: &Vector3<f64>, r: f64, (pose, half): &(Isometry3<f64>, Vecto
         .coords;
     let outside = (local.abs() - half).sup(&Vector3::zeros());
     outside.norm() - r
-}
-
-/// A point on the model's base, to validate a shape through
-/// [`ShapePair::new`](crate::geometry::ShapePair::new).
-fn origin_point(model: &Model) -> crate::geometry::FramePoint {
-    crate::geometry::FramePoint::origin(model.base())
 }
 
 impl Constraint for CollisionConstraint {

@@ -84,7 +84,7 @@ pub use frame_point::FramePoint;
 pub use link_shapes::{CollisionShapes, NamedShape, ShapeWarning, collision_shapes};
 pub use mesh::{MAX_MESH_BYTES, MeshError, MeshPaths, load_hull_file};
 pub use pairs::self_collision_pairs;
-pub(crate) use pairs::{PairFilter, body};
+pub(crate) use pairs::PairFilter;
 pub(crate) use shape::{JacobianScratch, SolidBounds, distance_jacobian, separation_between};
 pub use shape::{Separation, Shape, ShapePair, TOUCHING};
 pub use solid::{ConvexHull, MAX_HULL_POINTS};

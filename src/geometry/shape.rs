@@ -256,8 +256,10 @@ impl Shape {
     }
 
     /// The shape as its constructor would have made it (a plane's normal
-    /// normalised), or the constructor's error.
-    fn checked(self) -> Result<Shape, GeometryError> {
+    /// normalised), or the constructor's error: shapes built from the
+    /// enum's fields skip the constructors, so whatever stores a shape
+    /// stores this.
+    pub(crate) fn checked(self) -> Result<Shape, GeometryError> {
         match self {
             Shape::Box {
                 frame,
@@ -430,6 +432,16 @@ impl Shape {
             | Shape::Cylinder { frame, .. }
             | Shape::Convex { frame, .. } => [frame, frame],
         }
+    }
+
+    /// Whether the shape's frames sit on one rigid body (then one point
+    /// Jacobian serves for any of its points).
+    ///
+    /// # Errors
+    /// [`GeometryError::Model`] for a frame of another model.
+    pub(crate) fn is_rigid(&self, model: &Model) -> Result<bool, GeometryError> {
+        let [f0, f1] = self.frames();
+        Ok(super::pairs::body(model, f0)? == super::pairs::body(model, f1)?)
     }
 
     /// The shape's core at the configuration of `state` (see
@@ -696,11 +708,7 @@ impl ShapePair {
     pub fn prepare(&mut self, model: &Model) -> Result<(), GeometryError> {
         super::error::check_frames(model, &self.a.frames())?;
         super::error::check_frames(model, &self.b.frames())?;
-        let rigid = |s: &Shape| -> Result<bool, GeometryError> {
-            let [f0, f1] = s.frames();
-            Ok(super::pairs::body(model, f0)? == super::pairs::body(model, f1)?)
-        };
-        self.rigid = [rigid(&self.a)?, rigid(&self.b)?];
+        self.rigid = [self.a.is_rigid(model)?, self.b.is_rigid(model)?];
         let nv = model.nv();
         self.ja = vec![Vector3::zeros(); nv];
         self.jb = vec![Vector3::zeros(); nv];
