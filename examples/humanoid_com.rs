@@ -176,7 +176,7 @@ pub fn simulate_with(seconds: f64, balance: bool) -> Result<Run, Box<dyn Error>>
         builder.task(
             0,
             FramePoseTask::new(*foot, *pose)?
-                .with_position_gain(FEET_GAIN)?
+                .with_gain(FEET_GAIN)?
                 .with_orientation_gain(FEET_GAIN)?,
         );
     }

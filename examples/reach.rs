@@ -186,7 +186,7 @@ pub fn simulate(seconds: f64) -> Result<Run, Box<dyn Error>> {
     let reach = builder.task(
         0,
         FramePoseTask::new(tool, first)?
-            .with_position_gain(POSITION_GAIN)?
+            .with_gain(POSITION_GAIN)?
             .with_orientation_gain(ORIENTATION_GAIN)?,
     );
     builder.task(1, PostureTask::new(&Q_COMFORT)?.with_gain(POSTURE_GAIN)?);

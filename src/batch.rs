@@ -16,8 +16,10 @@
 //! [`ReachSettings::position_tolerance`] \[m\] and the rotation angle of the
 //! orientation error at most [`ReachSettings::orientation_tolerance`]
 //! \[rad\]; it stops there or after [`ReachSettings::max_iterations`].
-//! The answer does not depend on the number of threads beyond rounding
-//! (each thread's hierarchy keeps its own warm start).
+//! Each problem starts cold ([`Hqp::reset_warm_start`]): its answer is the
+//! same, to the bit, whatever the number of threads, the other problems of
+//! the batch and how the batch is split (into chunks for a cluster, say),
+//! converged or not.
 //!
 //! # Example
 //!
@@ -273,6 +275,10 @@ impl Worker {
     }
 
     fn solve(&mut self, p: &ReachProblem, s: &ReachSettings) -> Result<ReachResult, BatchError> {
+        // Each problem from a cold start: its answer does not depend on
+        // which problems the worker solved before, so it does not depend
+        // on the number of threads or how the batch is split.
+        self.hqp.reset_warm_start();
         self.hqp.task_mut(self.pose)?.set_target(p.target)?;
         self.hqp.task_mut(self.posture)?.set_target(&p.start)?;
         let mut q = p.start.clone();

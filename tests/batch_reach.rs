@@ -62,13 +62,40 @@ fn reachable_targets_are_reached_and_checked_independently() {
     }
     let mean = results.iter().map(|r| r.iterations).sum::<usize>() as f64 / 400.0;
     assert!(mean < 15.0, "{mean} iterations per problem on average");
-    // Two threads give the same answers (each thread's warm start differs:
-    // to rounding).
+    // Two threads give the same answers, to the bit.
     let two = reach_batch(&model, &problems, &settings.clone().with_threads(2)).unwrap();
     let one = reach_batch(&model, &problems, &settings.with_threads(1)).unwrap();
-    for (a, b) in one.iter().zip(&two) {
-        assert_eq!(a.converged, b.converged);
-        assert!(a.q.iter().zip(&b.q).all(|(x, y)| (x - y).abs() < 1e-6));
+    assert_eq!(one, two);
+}
+
+/// A problem's answer does not depend on the batch it is in: each problem,
+/// solved alone, in chunks of 7 or in the whole batch, on one thread or
+/// two, gives the same bits, converged or not (before warm starts were
+/// reset per problem, unconverged answers moved by radians with the
+/// split, found by the Dask example).
+#[test]
+fn a_problem_gives_the_same_bits_however_the_batch_is_split() {
+    let (model, tcp, mut problems) = problems(60, 1.5, 19);
+    // Some far and unreachable targets: problems that do not converge in 8
+    // iterations, whose answers depend on every step.
+    for p in problems.iter_mut().step_by(5) {
+        p.target = Isometry3::translation(0.9, 0.3, 0.4) * p.target;
+    }
+    let mut settings = ReachSettings::new(tcp);
+    settings.max_iterations = 8;
+    let whole = reach_batch(&model, &problems, &settings.clone().with_threads(2)).unwrap();
+    assert!(whole.iter().any(|r| !r.converged) && whole.iter().any(|r| r.converged));
+    let one = settings.with_threads(1);
+    let chunked: Vec<_> = problems
+        .chunks(7)
+        .flat_map(|c| reach_batch(&model, c, &one).unwrap())
+        .collect();
+    assert_eq!(whole, chunked);
+    for (p, r) in problems.iter().zip(&whole).rev().take(12) {
+        assert_eq!(
+            &reach_batch(&model, std::slice::from_ref(p), &one).unwrap()[0],
+            r
+        );
     }
 }
 

@@ -80,7 +80,7 @@ fn frame_pose_task_converges_at_its_two_gains_in_both_axes() {
         let task = FramePoseTask::new(flange, target)
             .unwrap()
             .with_axes(axes)
-            .with_position_gain(POSITION_GAIN)
+            .with_gain(POSITION_GAIN)
             .unwrap()
             .with_orientation_gain(ORIENTATION_GAIN)
             .unwrap();
@@ -128,7 +128,7 @@ fn relative_pose_task_converges_at_its_two_gains() {
     let target = state.relative_pose(a, b_flange).unwrap();
     let task = RelativeFramePoseTask::new(a, b_flange, target)
         .unwrap()
-        .with_position_gain(POSITION_GAIN)
+        .with_gain(POSITION_GAIN)
         .unwrap()
         .with_orientation_gain(ORIENTATION_GAIN)
         .unwrap();

@@ -376,6 +376,20 @@ impl Hqp {
         Ok(())
     }
 
+    /// Forgets everything a solve carries to the next one: the previous
+    /// `qdot` (set to zero), every level's working-set guess and the QP
+    /// backend's warm start. The next solve then gives the answer a freshly
+    /// built hierarchy would give (the tasks' own state aside, such as the
+    /// RCM task's last error direction); use it between independent
+    /// problems (the batch does). Allocates nothing.
+    pub fn reset_warm_start(&mut self) {
+        self.previous_qdot.fill(0.0);
+        for g in &mut self.shortcut.guesses {
+            g.clear();
+        }
+        self.qp.reset_warm_start();
+    }
+
     /// Solves the hierarchy at `state` for a control period `dt` \[s\] and
     /// writes the joint velocity \[rad/s\] into `qdot`.
     ///

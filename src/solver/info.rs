@@ -153,6 +153,39 @@ impl LevelFailure {
     }
 }
 
+impl std::fmt::Display for LevelFailure {
+    /// One line for logs and the Python bindings' `LevelStatus.reason`
+    /// (indices count within the level; [`Hqp::culprit`](super::Hqp::culprit)
+    /// gives the item's name).
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            LevelFailure::Task { index, cause } => write!(f, "task {index} failed: {cause}"),
+            LevelFailure::InvalidTaskOutput { index } => write!(
+                f,
+                "task {index} wrote a non-finite error or Jacobian, or has an invalid gain or weight"
+            ),
+            LevelFailure::Constraint { index, cause } => {
+                write!(f, "constraint {index} failed: {cause}")
+            }
+            LevelFailure::InvalidConstraintRows { index } => write!(
+                f,
+                "constraint {index} wrote a non-finite coefficient or a bound with lower > upper"
+            ),
+            LevelFailure::Backend => write!(f, "the QP backend failed"),
+            LevelFailure::HardRowViolated {
+                level,
+                index,
+                row,
+                violation,
+            } => write!(
+                f,
+                "hard row {row} of constraint {index} of level {level} missed by {violation:e}"
+            ),
+            LevelFailure::NonFiniteSolution => write!(f, "the solution is not finite"),
+        }
+    }
+}
+
 /// Diagnostics of one level after [`Hqp::solve`](super::Hqp::solve).
 #[derive(Debug, Clone)]
 #[non_exhaustive]

@@ -414,6 +414,11 @@ impl LevelQp {
         }
     }
 
+    /// Forgets the backend's warm starts.
+    pub(super) fn reset_warm_start(&mut self) {
+        self.backend.reset_warm_start();
+    }
+
     /// Remembers the rows at a bound in level `k`'s solution (`active`, at
     /// most `nz`, one per joint, no own soft rows) as the next tick's
     /// working-set guess.

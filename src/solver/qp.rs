@@ -55,6 +55,10 @@ pub(crate) trait QpBackend: std::fmt::Debug + Send {
         let _ = slot;
         None
     }
+
+    /// Forgets every slot's warm start, so the next solve does not depend
+    /// on the previous ones (default: nothing is kept).
+    fn reset_warm_start(&mut self) {}
 }
 
 /// The dense Goldfarb-Idnani active-set backend (see [`super::dense_qp`]):
@@ -77,6 +81,12 @@ impl DenseActiveSetBackend {
 }
 
 impl QpBackend for DenseActiveSetBackend {
+    fn reset_warm_start(&mut self) {
+        for solver in self.slots.iter_mut().flatten() {
+            solver.reset_warm_start();
+        }
+    }
+
     fn prepare(&mut self, slot: usize, n: usize, m: usize) {
         if self.slots.len() <= slot {
             self.slots.resize_with(slot + 1, || None);

@@ -30,6 +30,7 @@ mod image_point;
 pub(crate) mod image_points;
 mod image_spread;
 mod insertion;
+mod matrix;
 mod pose;
 mod posture;
 mod rcm;
@@ -49,7 +50,8 @@ pub use image_point::{ImagePointTask, ImageTarget};
 pub use image_points::ImagePointMotion;
 pub use image_spread::ImageSpreadTask;
 pub use insertion::InsertionDepthTask;
-pub use pose::{FramePoseTask, PoseAxes, PoseGains, RelativeFramePoseTask};
+pub use matrix::{ROTATION_MATRIX_TOLERANCE, pose_from_matrix, rotation_from_matrix};
+pub use pose::{FramePoseTask, PoseAxes, RelativeFramePoseTask};
 pub use posture::PostureTask;
 pub use rcm::{RcmForm, RcmTask};
 pub use relative::RelativePositionTask;
@@ -380,6 +382,11 @@ macro_rules! gains_setters {
             /// Gain and weight, mutable (setters validate).
             pub fn gains_mut(&mut self) -> &mut crate::tasks::TaskGains {
                 &mut self.gains
+            }
+
+            /// Gain and weight.
+            pub fn gains(&self) -> &crate::tasks::TaskGains {
+                &self.gains
             }
         }
     };

@@ -2,7 +2,9 @@ use faer::{Mat, MatMut};
 use nalgebra::{Isometry3, Matrix6, Vector6};
 
 use super::se3::{se3_log, se3_right_jacobian_inverse};
-use super::{Task, TaskError, check_finite3, check_frames, check_rotation, check_scratch};
+use super::{
+    Task, TaskError, TaskGains, check_finite3, check_frames, check_rotation, check_scratch,
+};
 use crate::model::{FrameId, JacobianFrame, KinematicState, Model, RelativeAxes};
 
 /// The axes a pose error is written in: they decide which axes the
@@ -21,175 +23,91 @@ pub enum PoseAxes {
     Reference,
 }
 
-/// Gains and weights of a pose task: one gain for the three position rows,
-/// one for the three orientation rows, an overall weight and one weight per
-/// axis (rows `[x y z rx ry rz]`, in the axes chosen by [`PoseAxes`]).
+/// What a pose task adds to its [`TaskGains`]: the orientation rows' own
+/// gain (by default the task's gain, which then drives all six rows) and
+/// one weight per axis (rows `[x y z rx ry rz]`, in the axes chosen by
+/// [`PoseAxes`]).
 ///
 /// Position rows are in \[m\] and orientation rows in \[rad\]: with equal
 /// weights, 1 mm of position error costs as much as 1 mrad of orientation
 /// error; scale the axis weights to trade one for the other.
 #[derive(Debug, Clone, Copy, PartialEq)]
-pub struct PoseGains {
-    position_gain: f64,
-    orientation_gain: f64,
-    weight: f64,
+struct PoseRows {
+    orientation_gain: Option<f64>,
     axis_weights: [f64; 6],
 }
 
-impl Default for PoseGains {
-    /// Gains 1 \[1/s\], weight 1, every axis weight 1.
+impl Default for PoseRows {
     fn default() -> Self {
         Self {
-            position_gain: 1.0,
-            orientation_gain: 1.0,
-            weight: 1.0,
+            orientation_gain: None,
             axis_weights: [1.0; 6],
         }
     }
 }
 
-fn check_non_negative(value: f64, error: TaskError) -> Result<(), TaskError> {
-    if value.is_finite() && value >= 0.0 {
-        Ok(())
-    } else {
-        Err(error)
-    }
-}
-
-impl PoseGains {
-    /// The gain of the three position rows \[1/s\].
-    pub fn position_gain(&self) -> f64 {
-        self.position_gain
-    }
-
-    /// The gain of the three orientation rows \[1/s\].
-    pub fn orientation_gain(&self) -> f64 {
-        self.orientation_gain
-    }
-
-    /// The task's weight in its level.
-    pub fn weight(&self) -> f64 {
-        self.weight
-    }
-
-    /// The weights of rows `[x y z rx ry rz]`.
-    pub fn axis_weights(&self) -> &[f64; 6] {
-        &self.axis_weights
-    }
-
-    /// Sets both gains \[1/s\].
-    ///
-    /// # Errors
-    /// [`TaskError::InvalidGain`] for a negative or non-finite value.
-    pub fn set_gain(&mut self, gain: f64) -> Result<(), TaskError> {
-        self.set_position_gain(gain)?;
-        self.set_orientation_gain(gain)
-    }
-
-    /// Sets the position gain \[1/s\].
-    ///
-    /// # Errors
-    /// [`TaskError::InvalidGain`] for a negative or non-finite value.
-    pub fn set_position_gain(&mut self, gain: f64) -> Result<(), TaskError> {
-        check_non_negative(gain, TaskError::InvalidGain { value: gain })?;
-        self.position_gain = gain;
-        Ok(())
-    }
-
-    /// Sets the orientation gain \[1/s\].
-    ///
-    /// # Errors
-    /// [`TaskError::InvalidGain`] for a negative or non-finite value.
-    pub fn set_orientation_gain(&mut self, gain: f64) -> Result<(), TaskError> {
-        check_non_negative(gain, TaskError::InvalidGain { value: gain })?;
-        self.orientation_gain = gain;
-        Ok(())
-    }
-
-    /// Sets the task's weight.
-    ///
-    /// # Errors
-    /// [`TaskError::InvalidWeight`] for a negative or non-finite value.
-    pub fn set_weight(&mut self, weight: f64) -> Result<(), TaskError> {
-        check_non_negative(weight, TaskError::InvalidWeight { value: weight })?;
-        self.weight = weight;
-        Ok(())
-    }
-
-    /// Sets the weights of rows `[x y z rx ry rz]` (0 masks an axis out).
-    ///
-    /// # Errors
-    /// [`TaskError::InvalidWeight`] for a negative or non-finite entry.
-    pub fn set_axis_weights(&mut self, weights: [f64; 6]) -> Result<(), TaskError> {
-        for w in weights {
-            check_non_negative(w, TaskError::InvalidWeight { value: w })?;
-        }
-        self.axis_weights = weights;
-        Ok(())
-    }
-
-    fn row_gain(&self, row: usize) -> f64 {
-        if row < 3 {
-            self.position_gain
-        } else {
-            self.orientation_gain
-        }
-    }
-
-    fn row_weight(&self, row: usize) -> f64 {
-        self.weight * self.axis_weights.get(row).copied().unwrap_or(0.0)
-    }
-}
-
-/// The builder-style setters of a pose task (a struct with a
-/// `gains: PoseGains` field).
+/// The pose-specific setters of a pose task (a struct with `gains:
+/// TaskGains` and `rows: PoseRows` fields); `with_gain`, `with_weight`,
+/// `gains` and `gains_mut` come from `gains_setters!`.
 macro_rules! pose_setters {
     ($t:ty) => {
+        super::gains_setters!($t);
+
         impl $t {
-            /// Sets both gains \[1/s\] (builder style).
+            /// Gives the three orientation rows their own gain \[1/s\]
+            /// (builder style); without it they use the task's gain
+            /// ([`Self::with_gain`], which then is the position rows').
             ///
             /// # Errors
-            /// [`TaskError::InvalidGain`].
-            pub fn with_gain(mut self, gain: f64) -> Result<Self, TaskError> {
-                self.gains.set_gain(gain)?;
-                Ok(self)
-            }
-
-            /// Sets the position gain \[1/s\] (builder style).
-            ///
-            /// # Errors
-            /// [`TaskError::InvalidGain`].
-            pub fn with_position_gain(mut self, gain: f64) -> Result<Self, TaskError> {
-                self.gains.set_position_gain(gain)?;
-                Ok(self)
-            }
-
-            /// Sets the orientation gain \[1/s\] (builder style).
-            ///
-            /// # Errors
-            /// [`TaskError::InvalidGain`].
+            /// [`TaskError::InvalidGain`] for a negative or non-finite value.
             pub fn with_orientation_gain(mut self, gain: f64) -> Result<Self, TaskError> {
-                self.gains.set_orientation_gain(gain)?;
+                self.set_orientation_gain(gain)?;
                 Ok(self)
             }
 
-            /// Sets the weight (builder style).
+            /// Sets the orientation rows' own gain \[1/s\].
             ///
             /// # Errors
-            /// [`TaskError::InvalidWeight`].
-            pub fn with_weight(mut self, weight: f64) -> Result<Self, TaskError> {
-                self.gains.set_weight(weight)?;
-                Ok(self)
+            /// [`TaskError::InvalidGain`] for a negative or non-finite value.
+            pub fn set_orientation_gain(&mut self, gain: f64) -> Result<(), TaskError> {
+                if !(gain.is_finite() && gain >= 0.0) {
+                    return Err(TaskError::InvalidGain { value: gain });
+                }
+                self.rows.orientation_gain = Some(gain);
+                Ok(())
+            }
+
+            /// The orientation rows' gain \[1/s\]: their own, or the task's.
+            pub fn orientation_gain(&self) -> f64 {
+                self.rows.orientation_gain.unwrap_or(self.gains.gain())
             }
 
             /// Sets the weights of rows `[x y z rx ry rz]`, in the axes of
-            /// [`Self::with_axes`] (builder style; 0 masks an axis out).
+            /// [`Self::with_axes`] (builder style; 0 masks an axis out); the
+            /// task's weight multiplies them.
             ///
             /// # Errors
-            /// [`TaskError::InvalidWeight`].
+            /// [`TaskError::InvalidWeight`] for a negative or non-finite entry.
             pub fn with_axis_weights(mut self, weights: [f64; 6]) -> Result<Self, TaskError> {
-                self.gains.set_axis_weights(weights)?;
+                self.set_axis_weights(weights)?;
                 Ok(self)
+            }
+
+            /// Sets the weights of rows `[x y z rx ry rz]`.
+            ///
+            /// # Errors
+            /// [`TaskError::InvalidWeight`] for a negative or non-finite entry.
+            pub fn set_axis_weights(&mut self, weights: [f64; 6]) -> Result<(), TaskError> {
+                if let Some(&w) = weights.iter().find(|w| !(w.is_finite() && **w >= 0.0)) {
+                    return Err(TaskError::InvalidWeight { value: w });
+                }
+                self.rows.axis_weights = weights;
+                Ok(())
+            }
+
+            /// The weights of rows `[x y z rx ry rz]`.
+            pub fn axis_weights(&self) -> &[f64; 6] {
+                &self.rows.axis_weights
             }
 
             /// Writes the error in `axes` (builder style; default
@@ -197,16 +115,6 @@ macro_rules! pose_setters {
             pub fn with_axes(mut self, axes: PoseAxes) -> Self {
                 self.axes = axes;
                 self
-            }
-
-            /// Gains and weights, mutable (setters validate).
-            pub fn gains_mut(&mut self) -> &mut PoseGains {
-                &mut self.gains
-            }
-
-            /// Gains and weights.
-            pub fn gains(&self) -> &PoseGains {
-                &self.gains
             }
         }
     };
@@ -216,19 +124,23 @@ macro_rules! pose_setters {
 macro_rules! pose_task_gains {
     () => {
         fn gain(&self) -> f64 {
-            self.gains.position_gain
+            self.gains.gain()
         }
 
         fn weight(&self) -> f64 {
-            self.gains.weight
+            self.gains.weight()
         }
 
         fn row_gain(&self, row: usize) -> f64 {
-            self.gains.row_gain(row)
+            if row < 3 {
+                self.gains.gain()
+            } else {
+                self.orientation_gain()
+            }
         }
 
         fn row_weight(&self, row: usize) -> f64 {
-            self.gains.row_weight(row)
+            self.gains.weight() * self.rows.axis_weights.get(row).copied().unwrap_or(0.0)
         }
     };
 }
@@ -291,15 +203,17 @@ fn pose_error(
 ///   with `J_local` the frame Jacobian in the frame's own axes and `J_r` the
 ///   right Jacobian of SE(3).
 ///
-/// Rows 0-2 use the position gain, rows 3-5 the orientation gain; each row
-/// has its own weight ([`PoseGains`]). The error is defined for rotation
+/// Rows 0-2 use the task's gain, rows 3-5 the orientation gain
+/// ([`FramePoseTask::with_orientation_gain`], by default the task's gain);
+/// each row has its own weight ([`FramePoseTask::with_axis_weights`]). The error is defined for rotation
 /// errors below pi \[rad\].
 #[derive(Debug, Clone)]
 pub struct FramePoseTask {
     frame: FrameId,
     target: Isometry3<f64>,
     axes: PoseAxes,
-    gains: PoseGains,
+    gains: TaskGains,
+    rows: PoseRows,
     local: Mat<f64>,
 }
 
@@ -318,7 +232,8 @@ impl FramePoseTask {
             frame,
             target,
             axes: PoseAxes::default(),
-            gains: PoseGains::default(),
+            gains: TaskGains::default(),
+            rows: PoseRows::default(),
             local: Mat::zeros(6, 0),
         })
     }
@@ -396,7 +311,8 @@ pub struct RelativeFramePoseTask {
     b: FrameId,
     target: Isometry3<f64>,
     axes: PoseAxes,
-    gains: PoseGains,
+    gains: TaskGains,
+    rows: PoseRows,
     relative: Mat<f64>,
 }
 
@@ -421,7 +337,8 @@ impl RelativeFramePoseTask {
             b,
             target: target_in_b,
             axes: PoseAxes::default(),
-            gains: PoseGains::default(),
+            gains: TaskGains::default(),
+            rows: PoseRows::default(),
             relative: Mat::zeros(6, 0),
         })
     }
