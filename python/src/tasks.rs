@@ -125,7 +125,7 @@ macro_rules! task_class {
             fn __repr__(&self, py: Python<'_>) -> PyResult<String> {
                 let level = self.cell.level()?;
                 self.cell.read(py, |t| {
-                    format!("{}(gain={}, weight={}, level={:?})", $name, t.gain(), t.weight(), level)
+                    format!("{}(gain={:?}, weight={:?}, level={:?})", $name, t.gain(), t.weight(), level)
                 })
             }
         }

@@ -322,3 +322,44 @@ def test_the_type_stubs_name_what_the_module_has():
             inherited = set().union(*(bases.get(b.id, set()) for b in node.bases if isinstance(b, ast.Name)))
             for member in (declared[node.name] | inherited) - {"__init__"}:
                 assert hasattr(getattr(hqp, node.name), member), f"{node.name}.{member}"
+
+
+def test_outputs_and_inputs_say_what_they_must_be(panda):
+    state, solver, task, _, _ = reach(panda)
+    with pytest.raises(ValueError, match="float64"):
+        solver.solve_into(state, 0.002, np.zeros(7, dtype=np.float32))
+    q = PANDA_Q0.copy()
+    with pytest.raises(ValueError, match="another array"):
+        panda.integrate_into(q, np.zeros(7), 0.002, q)
+    out = np.zeros(7)
+    panda.integrate_into(q, np.ones(7), 0.002, out)
+    assert np.array_equal(out, panda.integrate(q, np.ones(7), 0.002))
+    readonly = np.zeros(7)
+    readonly.flags.writeable = False
+    with pytest.raises(ValueError, match="writeable"):
+        solver.solve_into(state, 0.002, readonly)
+    # Lists are converted (copied): the same answers as arrays.
+    state.update(list(PANDA_Q0))
+    assert np.array_equal(solver.solve(state, 0.002), solver.solve(state, 0.002))
+    start = state.frame_pose("panda_hand_tcp")
+    a = hqp.reach_batch(panda, "panda_hand_tcp", [list(PANDA_Q0)], [start.tolist()], threads=1)
+    b = hqp.reach_batch(panda, "panda_hand_tcp", PANDA_Q0[None], start[None], threads=1)
+    assert np.array_equal(a["q"], b["q"])
+
+
+def test_reset_warm_start_answers_as_a_new_hierarchy(panda):
+    state, solver, _, _, _ = reach(panda)
+    first = solver.solve(state, 0.002)
+    q = PANDA_Q0.copy()
+    for _ in range(50):
+        state.update(q)
+        q = panda.integrate(q, solver.solve(state, 0.002), 0.002)
+    state.update(PANDA_Q0)
+    solver.reset_warm_start()
+    assert np.array_equal(solver.solve(state, 0.002), first)
+
+
+def test_reprs_are_short(panda):
+    t = hqp.PostureTask(PANDA_Q0, gain=2.0)
+    assert repr(t) == "PostureTask(gain=2.0, weight=1.0, level=None)"
+    assert repr(hqp.JointPositionLimit(panda)) == "JointPositionLimit(rows=7, level=None)"
