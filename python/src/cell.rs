@@ -237,3 +237,35 @@ where
         Ok(())
     }))
 }
+
+/// The list of a kind's Python classes, for the builder: `add(obj,
+/// builder, level)` adds a copy of `obj`'s value and returns its binder
+/// (`None` when `obj` is none of the classes), `$is(obj)` says whether it is
+/// one of them, `register` adds the classes to the module.
+macro_rules! class_list {
+    ($kind:ty, $is:ident, $($py:ident: $rust:ty),* $(,)?) => {
+        pub(crate) fn add(
+            obj: &Bound<'_, PyAny>,
+            builder: &mut HqpBuilder,
+            level: usize,
+        ) -> PyResult<Option<$crate::cell::Binder>> {
+            $(
+                if let Ok(x) = obj.cast::<$py>() {
+                    return $crate::cell::add_to::<$rust, $kind, $py>(x.clone().unbind(), builder, level)
+                        .map(Some);
+                }
+            )*
+            Ok(None)
+        }
+
+        pub(crate) fn $is(obj: &Bound<'_, PyAny>) -> bool {
+            false $(|| obj.cast::<$py>().is_ok())*
+        }
+
+        pub(crate) fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
+            $(m.add_class::<$py>()?;)*
+            Ok(())
+        }
+    };
+}
+pub(crate) use class_list;

@@ -12,7 +12,7 @@ use hqp::tasks::TaskError;
 use pyo3::exceptions::PyTypeError;
 use pyo3::prelude::*;
 
-use crate::cell::{Binder, Cell, Constraints, HasCell, add_to};
+use crate::cell::{Cell, Constraints, HasCell, class_list};
 use crate::convert::{self, Vector};
 use crate::errors;
 use crate::model::PyModel;
@@ -287,34 +287,9 @@ constraint_class!(
     }
 });
 
-/// Every constraint class, for the builder (as `tasks::add`).
-macro_rules! constraint_list {
-    ($($py:ident: $rust:ty),* $(,)?) => {
-        pub(crate) fn add(
-            obj: &Bound<'_, PyAny>,
-            builder: &mut HqpBuilder,
-            level: usize,
-        ) -> PyResult<Option<Binder>> {
-            $(
-                if let Ok(c) = obj.cast::<$py>() {
-                    return add_to::<$rust, Constraints, $py>(c.clone().unbind(), builder, level).map(Some);
-                }
-            )*
-            Ok(None)
-        }
-
-        pub(crate) fn is_constraint(obj: &Bound<'_, PyAny>) -> bool {
-            false $(|| obj.cast::<$py>().is_ok())*
-        }
-
-        pub(crate) fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
-            $(m.add_class::<$py>()?;)*
-            Ok(())
-        }
-    };
-}
-
-constraint_list!(
+class_list!(
+    Constraints,
+    is_constraint,
     PyJointPositionLimit: JointPositionLimit,
     PyJointVelocityLimit: JointVelocityLimit,
     PyJointAccelerationLimit: JointAccelerationLimit,

@@ -13,7 +13,7 @@ use numpy::{PyArray1, PyArray2};
 use pyo3::exceptions::{PyTypeError, PyValueError};
 use pyo3::prelude::*;
 
-use crate::cell::{Binder, Cell, HasCell, Tasks, add_to, lock};
+use crate::cell::{Cell, HasCell, Tasks, class_list, lock};
 use crate::convert::{self, Matrix, Vector};
 use crate::model::{PyFrameId, PyKinematicState};
 use crate::shapes::{PyFramePoint, PyPinholeCamera, PyShaft, PyShape};
@@ -698,36 +698,9 @@ task_class!(
     }
 });
 
-/// Every task class, for the builder: `add(obj, builder, level)` adds a
-/// copy of `obj`'s task and returns its binder; `None` when `obj` is not a
-/// task.
-macro_rules! task_list {
-    ($($py:ident: $rust:ty),* $(,)?) => {
-        pub(crate) fn add(
-            obj: &Bound<'_, PyAny>,
-            builder: &mut HqpBuilder,
-            level: usize,
-        ) -> PyResult<Option<Binder>> {
-            $(
-                if let Ok(t) = obj.cast::<$py>() {
-                    return add_to::<$rust, Tasks, $py>(t.clone().unbind(), builder, level).map(Some);
-                }
-            )*
-            Ok(None)
-        }
-
-        pub(crate) fn is_task(obj: &Bound<'_, PyAny>) -> bool {
-            false $(|| obj.cast::<$py>().is_ok())*
-        }
-
-        pub(crate) fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
-            $(m.add_class::<$py>()?;)*
-            Ok(())
-        }
-    };
-}
-
-task_list!(
+class_list!(
+    Tasks,
+    is_task,
     PyFramePoseTask: FramePoseTask,
     PyRelativeFramePoseTask: RelativeFramePoseTask,
     PyFramePositionTask: FramePositionTask,
