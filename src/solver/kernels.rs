@@ -3,7 +3,8 @@
 //! columns of an arm-sized problem, the bounds-checked element indexing of a
 //! general matrix type costs more than the arithmetic.
 
-use faer::Mat;
+use faer::linalg::matmul::matmul;
+use faer::{Accum, Mat, MatMut, MatRef, Par};
 
 /// Dot product of two equally long slices (four partial sums, so that the
 /// compiler can vectorise).
@@ -43,6 +44,56 @@ pub(crate) fn zeros_padded(rows: usize, cols: usize) -> Mat<f64> {
 pub(crate) fn axpy(alpha: f64, x: &[f64], y: &mut [f64]) {
     for (yi, xi) in y.iter_mut().zip(x) {
         *yi += alpha * xi;
+    }
+}
+
+/// From this many multiply-adds on, [`gemv`] and [`gemv_t`] use faer's
+/// vectorised matmul (run-time dispatch to the host's widest SIMD); below
+/// it they run the scalar loops, so arm-sized problems compute bit for bit
+/// what they always did.
+pub(crate) const GEMV_MIN_FLOPS: usize = 1024;
+
+/// `out = A x`, with `a` the column-major `rows x cols` matrix (`out`:
+/// `rows` entries, `x`: `cols`).
+#[inline]
+pub(crate) fn gemv(a: &[f64], rows: usize, cols: usize, x: &[f64], out: &mut [f64]) {
+    let out = &mut out[..rows];
+    if rows * cols >= GEMV_MIN_FLOPS {
+        matmul(
+            MatMut::from_column_major_slice_mut(out, rows, 1),
+            Accum::Replace,
+            MatRef::from_column_major_slice(&a[..rows * cols], rows, cols),
+            MatRef::from_column_major_slice(&x[..cols], cols, 1),
+            1.0,
+            Par::Seq,
+        );
+    } else {
+        out.fill(0.0);
+        for (jc, &xj) in x[..cols].iter().enumerate() {
+            axpy(xj, &a[jc * rows..(jc + 1) * rows], out);
+        }
+    }
+}
+
+/// `out = A^T x`, with `a` the column-major `rows x cols` matrix (`out`:
+/// `cols` entries, `x`: `rows`): `out_k` is column `k` of `A` dotted with
+/// `x`.
+#[inline]
+pub(crate) fn gemv_t(a: &[f64], rows: usize, cols: usize, x: &[f64], out: &mut [f64]) {
+    let out = &mut out[..cols];
+    if rows * cols >= GEMV_MIN_FLOPS {
+        matmul(
+            MatMut::from_column_major_slice_mut(out, cols, 1),
+            Accum::Replace,
+            MatRef::from_column_major_slice(&a[..rows * cols], rows, cols).transpose(),
+            MatRef::from_column_major_slice(&x[..rows], rows, 1),
+            1.0,
+            Par::Seq,
+        );
+    } else {
+        for (k, o) in out.iter_mut().enumerate() {
+            *o = dot(&a[k * rows..(k + 1) * rows], x);
+        }
     }
 }
 

@@ -5,7 +5,7 @@
 #![allow(clippy::needless_range_loop)]
 
 use super::*;
-use crate::solver::kernels::{axpy, dot};
+use crate::solver::kernels::{axpy, gemv, gemv_t};
 
 impl DenseQpSolver {
     /// Step 2(a) of the paper: `d = J^T n_p`, `z = J_2 d_2`, `r = R^{-1} d_1`.
@@ -15,10 +15,7 @@ impl DenseQpSolver {
         let j = &self.j[..n * n];
         let d = &mut self.d[..n];
         if p < self.m {
-            let np = &self.np[..n];
-            for (k, dk) in d.iter_mut().enumerate() {
-                *dk = dot(&j[k * n..(k + 1) * n], np);
-            }
+            gemv_t(j, n, n, &self.np[..n], d);
         } else {
             // Box row: J^T (s e_i) is s times row i of J.
             let i = p - self.m;
@@ -28,10 +25,7 @@ impl DenseQpSolver {
         }
         // z = J_2 d_2 (columns q..n of J).
         let z = &mut self.z[..n];
-        z.fill(0.0);
-        for k in q..n {
-            axpy(d[k], &j[k * n..(k + 1) * n], z);
-        }
+        gemv(&j[q * n..], n, n - q, &d[q..], z);
         // r = R^{-1} d_1 by column-oriented back substitution.
         let r = &self.r;
         let rv = &mut self.rv[..q];

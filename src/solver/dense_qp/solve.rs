@@ -5,7 +5,7 @@
 #![allow(clippy::needless_range_loop)]
 
 use super::*;
-use crate::solver::kernels::{axpy, dot, norm2};
+use crate::solver::kernels::{axpy, dot, gemv, norm2};
 
 impl DenseQpSolver {
     /// Allocates a solver for problems with up to `max_n` variables and
@@ -411,11 +411,7 @@ impl DenseQpSolver {
     ) -> Option<(usize, f64)> {
         let (n, m) = (qp.n, qp.m);
         let xnorm = norm2(x);
-        let cx = &mut self.cx[..m];
-        cx.fill(0.0);
-        for jc in 0..n {
-            axpy(x[jc], &qp.c[jc * m..(jc + 1) * m], cx);
-        }
+        gemv(qp.c, m, n, x, &mut self.cx[..m]);
         let mut best: Option<(usize, f64)> = None;
         let mut best_score = 0.0;
         for p in 0..m + n {
