@@ -192,3 +192,31 @@ fn targets_taken_from_a_state_hold_the_robot_where_it_is() {
     other.update(&[0.0; 3]).unwrap();
     assert!(posture.set_target_from(&other).is_err());
 }
+
+/// After `reset_warm_start`, a solve answers as a freshly built hierarchy
+/// does, to the bit, whatever the ticks before (here with velocity limits
+/// at their bounds, so the working sets the ticks leave behind are not
+/// empty).
+#[test]
+fn a_reset_hierarchy_answers_as_a_new_one() {
+    let (model, state) = setup();
+    let mut fresh = hierarchy(&model, true, true);
+    let mut first = vec![0.0; 6];
+    fresh.solve(&state, 0.01, &mut first).unwrap();
+    assert!(fresh.info().iter().any(|i| i.active_count() > 0));
+
+    let mut used = hierarchy(&model, true, true);
+    let mut moving = state.clone();
+    let (mut q, mut next, mut v) = (state.q().to_vec(), vec![0.0; 6], vec![0.0; 6]);
+    for _ in 0..40 {
+        moving.update(&q).unwrap();
+        used.solve(&moving, 0.01, &mut v).unwrap();
+        model.integrate(&q, &v, 0.01, &mut next).unwrap();
+        std::mem::swap(&mut q, &mut next);
+    }
+    let mut again = vec![0.0; 6];
+    used.solve(&state, 0.01, &mut again).unwrap();
+    used.reset_warm_start();
+    used.solve(&state, 0.01, &mut again).unwrap();
+    assert_eq!(again, first);
+}

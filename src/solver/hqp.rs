@@ -377,11 +377,13 @@ impl Hqp {
     }
 
     /// Forgets everything a solve carries to the next one: the previous
-    /// `qdot` (set to zero), every level's working-set guess and the QP
-    /// backend's warm start. The next solve then gives the answer a freshly
-    /// built hierarchy would give (the tasks' own state aside, such as the
-    /// RCM task's last error direction); use it between independent
-    /// problems (the batch does). Allocates nothing.
+    /// `qdot` (set to zero), every level's working-set guess and the dense
+    /// backend's warm start. With the dense backend (the default) the next
+    /// solve then gives the answer a freshly built hierarchy would give, to
+    /// the bit (the tasks' own state aside, such as the RCM task's last
+    /// error direction); use it between independent problems (the batch
+    /// does). Clarabel keeps no warm start; OSQP keeps its own. Allocates
+    /// nothing.
     pub fn reset_warm_start(&mut self) {
         self.previous_qdot.fill(0.0);
         for g in &mut self.shortcut.guesses {

@@ -171,6 +171,36 @@ pub(crate) fn cholesky_solve(l: &[f64], n: usize, b: &mut [f64]) {
 mod tests {
     use super::*;
 
+    /// The vectorised path of `gemv` / `gemv_t` (above `GEMV_MIN_FLOPS`)
+    /// agrees with the scalar loops to rounding, on shapes around and far
+    /// above the threshold.
+    #[test]
+    fn gemv_above_the_threshold_agrees_with_the_scalar_loops() {
+        let mut x = 0x2545_f491_4f6c_dd1du64;
+        let mut rand = move || {
+            x ^= x << 13;
+            x ^= x >> 7;
+            x ^= x << 17;
+            (x >> 11) as f64 / (1u64 << 53) as f64 - 0.5
+        };
+        for (rows, cols) in [(32, 32), (33, 31), (48, 47), (96, 11), (7, 200), (1, 1024)] {
+            let a: Vec<f64> = (0..rows * cols).map(|_| rand()).collect();
+            let v: Vec<f64> = (0..rows.max(cols)).map(|_| rand()).collect();
+            let mut fast = vec![0.0; rows];
+            gemv(&a, rows, cols, &v, &mut fast);
+            for (i, f) in fast.iter().enumerate() {
+                let slow: f64 = (0..cols).map(|j| a[i + j * rows] * v[j]).sum();
+                assert!((f - slow).abs() <= 1e-13, "gemv {rows}x{cols} row {i}");
+            }
+            let mut fast = vec![0.0; cols];
+            gemv_t(&a, rows, cols, &v, &mut fast);
+            for (k, f) in fast.iter().enumerate() {
+                let slow: f64 = (0..rows).map(|i| a[i + k * rows] * v[i]).sum();
+                assert!((f - slow).abs() <= 1e-13, "gemv_t {rows}x{cols} column {k}");
+            }
+        }
+    }
+
     #[test]
     fn cholesky_solves_a_small_spd_system() {
         // A = [4 2 0; 2 5 1; 0 1 3], x = [1, -2, 3] -> b = A x.
