@@ -33,9 +33,10 @@ pub fn rotation_from_matrix(r: &Matrix3<f64>) -> Result<UnitQuaternion<f64>, Tas
             reason: "must be orthonormal with determinant 1 (to 1e-6)",
         });
     }
-    Ok(UnitQuaternion::from_rotation_matrix(
-        &Rotation3::from_matrix_unchecked(*r),
-    ))
+    // The quaternion of a matrix that is orthonormal only to the tolerance
+    // is not of unit norm: normalise it (the nearest rotation's).
+    let q = UnitQuaternion::from_rotation_matrix(&Rotation3::from_matrix_unchecked(*r));
+    Ok(UnitQuaternion::from_quaternion(q.into_inner()))
 }
 
 /// The pose of a 4 x 4 homogeneous transform `[R p; 0 0 0 1]`
@@ -76,6 +77,17 @@ mod tests {
         let back = pose_from_matrix(&pose.to_homogeneous()).unwrap();
         assert!((back.translation.vector - pose.translation.vector).amax() < 1e-15);
         assert!(back.rotation.angle_to(&pose.rotation) < 1e-14);
+    }
+
+    /// Regression (found by tests/pose_matrices.rs): a matrix orthonormal
+    /// only to the tolerance (one entry 1 + 1e-9) gave a quaternion of norm
+    /// 1 + 5e-10, which every later product carried.
+    #[test]
+    fn a_nearly_orthonormal_matrix_gives_a_unit_quaternion() {
+        let mut m = Matrix3::identity();
+        m[(0, 0)] = 1.000000001;
+        let q = rotation_from_matrix(&m).unwrap();
+        assert!((q.coords.norm() - 1.0).abs() < 1e-15);
     }
 
     #[test]
