@@ -329,12 +329,13 @@ impl PyHqpBuilder {
     /// live in the hierarchy; their setters keep working on them.
     #[pyo3(signature = (settings = None))]
     fn build(&self, py: Python<'_>, settings: Option<PyHqpSettings>) -> PyResult<Py<PyHqp>> {
-        let entries = lock(&self.entries)?
-            .take()
+        let mut guard = lock(&self.entries)?;
+        let entries = guard
+            .as_ref()
             .ok_or_else(|| errors::misuse("this builder was already built; make a new one"))?;
         let mut builder = Hqp::builder(&self.model);
         let mut binders = Vec::with_capacity(entries.len());
-        for e in &entries {
+        for e in entries {
             let binder = match e {
                 Entry::Task(level, obj) => tasks::add(obj.bind(py), &mut builder, *level)?,
                 Entry::Constraint(level, obj) => {
@@ -345,7 +346,11 @@ impl PyHqpBuilder {
             binders.push(binder.ok_or_else(|| errors::misuse("unknown task or constraint"))?);
         }
         let settings = settings.map(|s| s.0).unwrap_or_default();
+        // A build that fails leaves the builder as it was (the tasks were
+        // copied into the Rust builder): fix what it says and build again.
         let hqp = builder.build(settings).map_err(errors::solve)?;
+        *guard = None;
+        drop(guard);
         let nv = hqp.dof();
         let hqp = Py::new(
             py,

@@ -105,6 +105,9 @@ def test_misuse_of_the_solver_raises_solve_error(panda):
     b.task(1, hqp.PostureTask(PANDA_Q0))
     with pytest.raises(hqp.SolveError, match="level 0"):
         b.build()
+    # A failed build leaves the builder usable: fill the level, build again.
+    b.task(0, hqp.PostureTask(PANDA_Q0))
+    assert b.build().level_count == 2
     # A state of another model.
     state, solver, task, _, _ = reach(panda)
     other = hqp.KinematicState(hqp.Model.from_urdf_file(PANDA_ARM))
