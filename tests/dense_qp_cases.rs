@@ -247,6 +247,55 @@ fn warm_start_matches_cold_with_fewer_iterations() {
     );
 }
 
+/// A loop caught in a cycle of period two gives its QP two problems in
+/// turn, whose optimal working sets have the same rows on opposite sides
+/// (here: `C x` in a box, pulled to either side by `+g` and `-g`). The warm
+/// start then seeds each solve with the set of the solve before the
+/// previous: once the third solve has shown the alternation, every solve
+/// starts at its optimum (no iteration), and every answer is the cold
+/// solve's.
+#[test]
+fn alternating_problems_warm_start_from_the_set_before_the_previous() {
+    let (n, m) = (12, 16);
+    let mut rng = Rng::new(41);
+    let h = spd(n, &mut rng);
+    let c: Vec<f64> = (0..m * n).map(|_| rng.normal()).collect();
+    let g: Vec<f64> = (0..n).map(|_| 50.0 * rng.normal()).collect();
+    let pulled = |sign: f64| Problem {
+        n,
+        m,
+        h: h.clone(),
+        g: g.iter().map(|v| sign * v).collect(),
+        c: c.clone(),
+        lo: vec![-1.0; m],
+        hi: vec![1.0; m],
+        xlo: vec![-INF; n],
+        xhi: vec![INF; n],
+    };
+    let problems = [pulled(1.0), pulled(-1.0)];
+    let settings = DenseQpSettings::default().with_warm_start(true);
+    let mut warm = DenseQpSolver::new(n, m);
+    let mut x = vec![0.0; n];
+    let mut active = 0;
+    for t in 0..10 {
+        let p = &problems[t % 2];
+        let info = warm.solve(&p.qp(), &settings, &mut x).expect("valid");
+        assert_eq!(info.status, DenseQpStatus::Optimal, "solve {t}");
+        assert_kkt_tight(p, &x, &warm);
+        let (x_cold, cold, _) = solve_default(p);
+        assert_close(&x, &x_cold, 1e-9);
+        active = warm.active_rows().iter().filter(|&&a| a != 0).count();
+        if t >= 3 {
+            assert_eq!(info.iterations, 0, "solve {t} (cold: {})", cold.iterations);
+        } else if t == 2 {
+            // Seeded with the previous set, all of whose sides are wrong.
+            assert!(info.iterations > 0, "solve {t}");
+        }
+    }
+    // The sets are not trivial: several rows bind, on opposite sides.
+    assert!(active >= 4, "{active} rows in the optimal set");
+}
+
 #[test]
 fn warm_start_falls_back_when_shape_changes() {
     let a = random_problem(Shape {

@@ -145,7 +145,13 @@ impl Hqp {
                     verify: matches!(settings.backend, BackendKind::DenseActiveSet(_)),
                 },
             ),
-            shortcut: Shortcut::new(n, max_rows, levels.len(), settings.feasibility_tolerance()),
+            shortcut: Shortcut::new(
+                n,
+                max_rows,
+                rows.len(),
+                levels.len(),
+                settings.feasibility_tolerance(),
+            ),
             nullspace: Nullspace::new(n, max_rows),
             info: (0..levels.len())
                 .map(|_| LevelInfo::new(rows.len()))
@@ -386,9 +392,7 @@ impl Hqp {
     /// nothing.
     pub fn reset_warm_start(&mut self) {
         self.previous_qdot.fill(0.0);
-        for g in &mut self.shortcut.guesses {
-            g.clear();
-        }
+        self.shortcut.reset();
         self.qp.reset_warm_start();
     }
 
@@ -655,6 +659,7 @@ impl Hqp {
         if !shortcut {
             self.remember_working_set(k, mode == Mode::Hard);
         }
+        self.shortcut.finish_level(k);
         if k + 1 < self.levels.len() {
             self.info[k].rank = self.nullspace.shrink(
                 &self.m_k,

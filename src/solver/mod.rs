@@ -42,9 +42,11 @@
 //!   rows at a bound as the tick before (often none). Each level therefore
 //!   first factorises its Hessian `M^T M + mu I` (`M = A_k Z_{k-1}`) in its
 //!   small form, `M M^T + mu I` when the level has fewer rows than freedom,
-//!   and checks two working sets by the KKT conditions: the previous tick's
+//!   and checks working sets by the KKT conditions: the previous tick's
 //!   (the backend's final working set if the level went to the QP and the
-//!   backend keeps one, else the rows that ended at a bound) and
+//!   backend keeps one, else the rows that ended at a bound), the one of
+//!   the tick before (first, while the level alternates between two sets,
+//!   as a loop whose joints swing between their velocity bounds does), and
 //!   the empty one (the unconstrained minimiser). A set whose
 //!   equality-constrained minimiser has multipliers of the right sign and
 //!   satisfies every other row (to the dense QP's feasibility tolerance;
@@ -126,6 +128,7 @@ mod shortcut;
 mod task_stack;
 #[cfg(test)]
 pub(crate) mod test_support;
+mod working_set;
 
 pub use builder::{ConstraintHandle, HqpBuilder, TaskHandle};
 #[cfg(feature = "clarabel")]

@@ -333,7 +333,7 @@ impl ConstraintStack {
 
     /// `C_r v` for row `r`: `v_i` for a plain bound on joint `i`, else the
     /// row's coefficients times `v`.
-    #[inline]
+    #[inline(always)]
     pub(super) fn row_times(&self, r: usize, v: &[f64]) -> f64 {
         match self.info[r].joint {
             Some(i) => v[i],

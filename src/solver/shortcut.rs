@@ -5,21 +5,27 @@
 //! by its KKT conditions, without the QP backend.
 //!
 //! The level's QP (hard mode) is strictly convex, so a point that satisfies
-//! its KKT conditions is its optimum. Two working sets are tried: the
-//! level's set of the previous tick and the empty one (the unconstrained
-//! minimiser). For a working set, the equality-constrained minimiser and its
-//! multipliers come from the level's small factorisation; they are accepted
-//! when every multiplier has the right sign, the set's rows sit at their
-//! bounds to rounding ([`WORKING_ROW_TOL`]) and every other row holds
-//! (inherited rows no worse than they are) to the dense QP's feasibility
-//! tolerance, as the QP itself would accept it.
+//! its KKT conditions is its optimum. The working sets tried, in order: the
+//! level's set of the previous tick, its set of the tick before, and the
+//! empty one (the unconstrained minimiser); see [`Shortcut::solve`]. For a working set, the equality-constrained
+//! minimiser and its multipliers come from the level's small factorisation
+//! and the set's Schur complement ([`SetFactor`], updated row by row); they
+//! are accepted when every multiplier has the right sign, the set's rows sit
+//! at their bounds to rounding ([`WORKING_ROW_TOL`]) and every other row
+//! holds (inherited rows no worse than they are) to the dense QP's
+//! feasibility tolerance, as the QP itself would accept it. Whatever the
+//! guess, only that check accepts it: a guess costs time, never accuracy.
 
 use faer::linalg::matmul::matmul;
+use faer::linalg::triangular_solve::{
+    solve_lower_triangular_in_place, solve_upper_triangular_in_place,
+};
 use faer::{Accum, Mat, MatMut, MatRef, Par};
 
 use super::kernels::{axpy, cholesky, cholesky_solve, dot, norm2};
 use super::nullspace::Nullspace;
 use super::rows::ConstraintStack;
+use super::working_set::SetFactor;
 
 /// A Cholesky pivot must exceed this times its diagonal entry.
 const PIVOT_TOL: f64 = 4.0 * f64::EPSILON;
@@ -28,6 +34,11 @@ const PIVOT_TOL: f64 = 4.0 * f64::EPSILON;
 /// faer's vectorised matmul (whole-body levels); below it, by the scalar
 /// loops, whose call costs less (arm-sized levels, unchanged to the bit).
 const GEMM_MIN_FLOPS: usize = 4096;
+
+/// From this many multiply-adds on (`w^2 free` for a set of `w` rows), a
+/// remembered working set is factorised all at once
+/// ([`Shortcut::stage_rows`]) rather than row by row.
+const BATCH_MIN_FLOPS: usize = 4096;
 
 /// How far (relative to the bound and `||C_r|| ||step||`) a row of the
 /// guessed working set may miss its bound in the shortcut's solution before
@@ -77,28 +88,53 @@ pub(super) struct Shortcut {
     /// The level's unconstrained minimiser `z_u`, and the candidate `z`.
     z_u: Vec<f64>,
     z: Vec<f64>,
-    /// Working-set check: normals `c_i` (`free` each), `U = H^{-1} C^T`,
-    /// `S = C U` and the right-hand side / multipliers, the targets and the
+    /// The working set being checked, with its factorised Schur complement.
+    set: SetFactor,
+    /// Per row of the constraint stack: its side in `set` (`0` outside),
+    /// and a scratch mark of the same kind for comparing sets.
+    side_of: Vec<f64>,
+    mark: Vec<f64>,
+    /// A normal `c` and `H^{-1} c`; the set's targets (relative to the
+    /// current row values), multipliers (times the side) and the
     /// refinement residual.
-    kkt_c: Vec<f64>,
-    kkt_u: Vec<f64>,
-    kkt_s: Vec<f64>,
-    kkt_rhs: Vec<f64>,
-    kkt_t: Vec<f64>,
-    kkt_e: Vec<f64>,
+    normal: Vec<f64>,
+    normal_u: Vec<f64>,
+    /// `M U` for a set staged all at once (`rows x w`).
+    block: Vec<f64>,
+    targets: Vec<f64>,
+    nu: Vec<f64>,
+    refine: Vec<f64>,
     /// Relative feasibility tolerance for rows outside the working set.
     feasibility_tolerance: f64,
     /// Per level: the rows at a bound in its last solution, with their side
     /// (`+1` lower, `-1` upper): the working set tried first next tick (at
     /// most `n` rows).
     pub(super) guesses: Vec<Vec<(usize, f64)>>,
+    /// Per level: its set of the tick before, and whether the level's last
+    /// set was nearer that one than the set before it (the level
+    /// alternates: see [`Self::solve`]).
+    older: Vec<Vec<(usize, f64)>>,
+    alternating: Vec<bool>,
+    /// The guess of the level being solved as it was when its solve began
+    /// (for [`Self::finish_level`]).
+    start: Vec<(usize, f64)>,
+    start_level: Option<usize>,
+}
+
+/// Which remembered set of a level [`Shortcut::solve`] tries.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Remembered {
+    Last,
+    Older,
 }
 
 impl Shortcut {
-    /// Storage for `n` joints, levels of at most `max_rows` task rows.
+    /// Storage for `n` joints, levels of at most `max_rows` task rows, and
+    /// `constraint_rows` rows in the constraint stack.
     pub(super) fn new(
         n: usize,
         max_rows: usize,
+        constraint_rows: usize,
         levels: usize,
         feasibility_tolerance: f64,
     ) -> Self {
@@ -108,21 +144,50 @@ impl Shortcut {
             gram_rhs: vec![0.0; g],
             z_u: vec![0.0; n],
             z: vec![0.0; n],
-            kkt_c: vec![0.0; n * n],
-            kkt_u: vec![0.0; n * n],
-            kkt_s: vec![0.0; n * n],
-            kkt_rhs: vec![0.0; n],
-            kkt_t: vec![0.0; n],
-            kkt_e: vec![0.0; n],
+            set: SetFactor::new(n),
+            side_of: vec![0.0; constraint_rows],
+            mark: vec![0.0; constraint_rows],
+            normal: vec![0.0; n],
+            normal_u: vec![0.0; n],
+            block: vec![0.0; g * n],
+            targets: vec![0.0; n],
+            nu: vec![0.0; n],
+            refine: vec![0.0; n],
             feasibility_tolerance,
             guesses: (0..levels).map(|_| Vec::with_capacity(n)).collect(),
+            older: (0..levels).map(|_| Vec::with_capacity(n)).collect(),
+            alternating: vec![false; levels],
+            start: Vec::with_capacity(n),
+            start_level: None,
         }
     }
 
-    /// Tries to solve the level without the QP backend: last tick's working
-    /// set first (a level that pressed against a row usually still does),
-    /// then the empty one. On success the step `Z z` is in `step`, and the
-    /// set that passed is the next tick's guess.
+    /// Forgets every level's working sets.
+    pub(super) fn reset(&mut self) {
+        for set in self.guesses.iter_mut().chain(&mut self.older) {
+            set.clear();
+        }
+        self.alternating.fill(false);
+        self.start_level = None;
+    }
+
+    /// Tries to solve the level without the QP backend. The working sets
+    /// checked, in order:
+    /// 1. the level's set of the previous tick (a level that pressed
+    ///    against a row usually still does);
+    /// 2. its set of the tick before, first instead while the level
+    ///    alternates: a level whose targets it cannot meet, with its joints
+    ///    at their velocity bounds, can step past its constrained optimum and
+    ///    back on alternate ticks (a relay oscillation), and each tick's set
+    ///    is then about the one of two ticks before, with most sides swapped
+    ///    against last tick's;
+    /// 3. the empty one.
+    ///
+    /// Going from the first set to the second costs a few row updates of
+    /// the set's factor, not a factorisation (the sides of common rows cost
+    /// nothing). On success the step `Z z` is in `step`
+    /// and the set that passed is the level's guess; either way
+    /// [`Self::finish_level`] then remembers the sets for the next tick.
     pub(super) fn solve(
         &mut self,
         p: &LevelProblem<'_>,
@@ -130,18 +195,233 @@ impl Shortcut {
         basis: &Nullspace,
         step: &mut [f64],
     ) -> bool {
-        if !self.factor(p, basis.free()) {
+        let k = p.level;
+        self.start.clear();
+        self.start.extend_from_slice(&self.guesses[k]);
+        self.start_level = Some(k);
+        let nz = basis.free();
+        self.clear_set(nz);
+        if !self.factor(p, nz) {
             return false;
         }
-        let w = self.guesses[p.level].len();
-        if w > 0 && self.check(p, w, stack, basis, step) == SetCheck::Accepted {
-            return true;
+        let older_first = self.alternating[k] && !self.older[k].is_empty();
+        let order = if older_first {
+            [Remembered::Older, Remembered::Last]
+        } else {
+            [Remembered::Last, Remembered::Older]
+        };
+        for (i, which) in order.into_iter().enumerate() {
+            let differs = i == 0 || self.older[k] != self.guesses[k];
+            let empty = match which {
+                Remembered::Last => self.guesses[k].is_empty(),
+                Remembered::Older => self.older[k].is_empty(),
+            };
+            if empty || !differs {
+                continue;
+            }
+            self.morph_to(p, stack, basis, which);
+            let check = self.evaluate(p, self.set.len(), stack, basis, step);
+            if check == SetCheck::Accepted {
+                return self.accept(k);
+            }
         }
-        if self.check(p, 0, stack, basis, step) == SetCheck::Accepted {
-            self.guesses[p.level].clear();
+        let empty = self.evaluate(p, 0, stack, basis, step);
+        if empty == SetCheck::Accepted {
+            self.guesses[k].clear();
             return true;
         }
         false
+    }
+
+    /// The set that passed becomes level `k`'s guess.
+    fn accept(&mut self, k: usize) -> bool {
+        let guess = &mut self.guesses[k];
+        guess.clear();
+        guess.extend_from_slice(self.set.members());
+        true
+    }
+
+    /// Remembers level `k`'s sets for the next tick, once its final set is
+    /// its guess (the one the shortcut accepted, or the QP's): the set it
+    /// started the tick with becomes the older one, and the level
+    /// alternates if its final set matches the older set it started with in
+    /// more rows (and sides) than the last one.
+    pub(super) fn finish_level(&mut self, k: usize) {
+        if self.start_level != Some(k) {
+            return;
+        }
+        self.start_level = None;
+        let with_older = count_common(&mut self.mark, &self.guesses[k], &self.older[k]);
+        let with_last = count_common(&mut self.mark, &self.guesses[k], &self.start);
+        self.alternating[k] = with_older > with_last;
+        // The older set is now the one the level started with (`start`
+        // keeps the stale one, to be overwritten).
+        std::mem::swap(&mut self.older[k], &mut self.start);
+    }
+
+    /// Empties the set being checked, for a level of `nz` coordinates.
+    fn clear_set(&mut self, nz: usize) {
+        for &(r, _) in self.set.members() {
+            self.side_of[r] = 0.0;
+        }
+        self.set.clear(nz);
+    }
+
+    /// Turns the set being checked into level `k`'s `which` set: rows not
+    /// in it leave, rows in both take its side, its other rows join (those
+    /// that cannot, dependent or soft rows of the level, stay out).
+    fn morph_to(
+        &mut self,
+        p: &LevelProblem<'_>,
+        stack: &ConstraintStack,
+        basis: &Nullspace,
+        which: Remembered,
+    ) {
+        let k = p.level;
+        let wanted = std::mem::take(match which {
+            Remembered::Last => &mut self.guesses[k],
+            Remembered::Older => &mut self.older[k],
+        });
+        for &(r, side) in &wanted {
+            self.mark[r] = side;
+        }
+        for i in (0..self.set.len()).rev() {
+            let r = self.set.members()[i].0;
+            match self.mark[r] {
+                0.0 => self.remove_member(i),
+                side => {
+                    self.set.set_side(i, side);
+                    self.side_of[r] = side;
+                }
+            }
+        }
+        let nz = basis.free();
+        let staged = self.set.len() == 0
+            && wanted.len() * wanted.len() * nz >= BATCH_MIN_FLOPS
+            && self.stage_rows(p, stack, basis, &wanted);
+        for &(r, side) in &wanted {
+            self.mark[r] = 0.0;
+            if !staged && self.side_of[r] == 0.0 {
+                self.push_row(p, stack, basis, r, side);
+            }
+        }
+        match which {
+            Remembered::Last => self.guesses[k] = wanted,
+            Remembered::Older => self.older[k] = wanted,
+        }
+    }
+
+    /// Makes the (empty) set being checked `rows` at once: their normals,
+    /// `U = H^{-1} C^T` by blocked products and triangular solves, and the
+    /// factor of `S` by [`SetFactor::factorize`]. `false`, and the set
+    /// empty, when a row is a soft row of the level or depends on the
+    /// others (the caller then adds them one by one).
+    fn stage_rows(
+        &mut self,
+        p: &LevelProblem<'_>,
+        stack: &ConstraintStack,
+        basis: &Nullspace,
+        rows: &[(usize, f64)],
+    ) -> bool {
+        let nz = basis.free();
+        for &(r, side) in rows {
+            let info = stack.info[r];
+            if info.level == p.level && info.soft.is_some() {
+                self.set.clear(nz);
+                return false;
+            }
+            let Some((c, u)) = self.set.stage(r, side) else {
+                self.set.clear(nz);
+                return false;
+            };
+            for (col, cc) in c.iter_mut().enumerate() {
+                *cc = stack.row_times(r, basis.column(col));
+            }
+            u.copy_from_slice(c);
+        }
+        let w = self.set.len();
+        let (_, mut u) = self.set.blocks_mut();
+        let m = p.m.as_ref().submatrix(0, 0, p.rows, nz);
+        if p.rows <= nz {
+            // Woodbury: U = (C^T - M^T G^{-1} M C^T) / mu.
+            let t = &mut self.block[..p.rows * w];
+            matmul(
+                MatMut::from_column_major_slice_mut(t, p.rows, w),
+                Accum::Replace,
+                m,
+                u.as_ref(),
+                1.0,
+                Par::Seq,
+            );
+            for col in t.chunks_exact_mut(p.rows) {
+                cholesky_solve(&self.gram[..p.rows * p.rows], p.rows, col);
+            }
+            matmul(
+                u.as_mut(),
+                Accum::Add,
+                m.transpose(),
+                MatRef::from_column_major_slice(t, p.rows, w),
+                -1.0,
+                Par::Seq,
+            );
+            let inv_mu = 1.0 / p.mu;
+            for v in self.set.blocks_mut().1.col_iter_mut() {
+                for x in v.iter_mut() {
+                    *x *= inv_mu;
+                }
+            }
+        } else {
+            // H = L L^T itself: two triangular solves.
+            let l = MatRef::from_column_major_slice(&self.gram[..nz * nz], nz, nz);
+            solve_lower_triangular_in_place(l, u.as_mut(), Par::Seq);
+            solve_upper_triangular_in_place(l.transpose(), u.as_mut(), Par::Seq);
+        }
+        if !self.set.factorize() {
+            return false;
+        }
+        for &(r, side) in self.set.members() {
+            self.side_of[r] = side;
+        }
+        true
+    }
+
+    /// Adds hierarchy row `r` at `side` to the set being checked; `false`
+    /// (nothing added) for a soft row of the level, a full set, or a normal
+    /// that depends on the set's.
+    fn push_row(
+        &mut self,
+        p: &LevelProblem<'_>,
+        stack: &ConstraintStack,
+        basis: &Nullspace,
+        r: usize,
+        side: f64,
+    ) -> bool {
+        let info = stack.info[r];
+        if info.level == p.level && info.soft.is_some() {
+            return false;
+        }
+        let nz = basis.free();
+        let c = &mut self.normal[..nz];
+        for (col, cc) in c.iter_mut().enumerate() {
+            *cc = stack.row_times(r, basis.column(col));
+        }
+        let u = &mut self.normal_u[..nz];
+        u.copy_from_slice(c);
+        h_inverse(p.m, &self.gram, p.mu, p.rows, &mut self.gram_rhs, u);
+        if !self
+            .set
+            .push(r, side, &self.normal[..nz], &self.normal_u[..nz])
+        {
+            return false;
+        }
+        self.side_of[r] = side;
+        true
+    }
+
+    /// Removes member `i` from the set being checked.
+    fn remove_member(&mut self, i: usize) {
+        self.side_of[self.set.members()[i].0] = 0.0;
+        self.set.remove(i);
     }
 
     /// Factorises the level's Hessian `H = M^T M + mu I` in the smaller of
@@ -209,97 +489,22 @@ impl Shortcut {
         true
     }
 
-    /// The minimiser of the level's QP with the first `w` rows of its
-    /// working set held at their bounds, in `z`, and the multipliers (times
-    /// the side) in `kkt_rhs[..w]`. With the normals `c_i = Z^T C_i^T` of
-    /// the set, `U = H^{-1} [c_i]` and `S = [c_i]^T U`, the minimiser is
-    /// `z = z_u + U nu` with `S nu = t - [c_i]^T z_u` (`t` the targets
-    /// relative to the current row values); `nu_i` is the multiplier times
-    /// the side (`+1` lower, `-1` upper, `0` equality). `false` when the set
-    /// cannot be solved (singular, an unbounded target, a soft row of the
-    /// level). Needs [`Self::factor`] first.
-    fn solve_set(
-        &mut self,
-        p: &LevelProblem<'_>,
-        w: usize,
-        stack: &ConstraintStack,
-        basis: &Nullspace,
-    ) -> bool {
-        let k = p.level;
-        let nz = basis.free();
-        let guess = &self.guesses[k];
-        for i in 0..w {
-            let (r, side) = guess[i];
-            let (lo, hi) = stack.level_bounds(k, r);
-            let target = if side > 0.0 || lo == hi { lo } else { hi };
-            if !target.is_finite() || (stack.info[r].level == k && stack.info[r].soft.is_some()) {
-                return false;
-            }
-            self.kkt_t[i] = target - stack.val[r];
-            self.kkt_rhs[i] = self.kkt_t[i];
-        }
-        // Normals in the level's coordinates, and the right-hand side.
-        for i in 0..w {
-            let r = guess[i].0;
-            let c = &mut self.kkt_c[i * nz..(i + 1) * nz];
-            for (col, cc) in c.iter_mut().enumerate() {
-                *cc = stack.row_times(r, basis.column(col));
-            }
-            self.kkt_rhs[i] -= dot(c, &self.z_u[..nz]);
-        }
-        // U = H^{-1} C_W^T, S = C_W U (lower triangle), nu = S^{-1} rhs.
-        self.kkt_u[..w * nz].copy_from_slice(&self.kkt_c[..w * nz]);
-        for i in 0..w {
-            h_inverse(
-                p.m,
-                &self.gram,
-                p.mu,
-                p.rows,
-                &mut self.gram_rhs,
-                &mut self.kkt_u[i * nz..(i + 1) * nz],
-            );
-        }
-        let s = &mut self.kkt_s[..w * w];
-        for b in 0..w {
-            for a in b..w {
-                s[a + b * w] = dot(
-                    &self.kkt_c[a * nz..(a + 1) * nz],
-                    &self.kkt_u[b * nz..(b + 1) * nz],
-                );
-            }
-        }
-        if cholesky(s, w, PIVOT_TOL).is_err() {
-            return false;
-        }
-        let nu = &mut self.kkt_rhs[..w];
-        cholesky_solve(s, w, nu);
-        let x = &mut self.z[..nz];
-        x.copy_from_slice(&self.z_u[..nz]);
-        for (i, &nui) in nu.iter().enumerate() {
-            axpy(nui, &self.kkt_u[i * nz..(i + 1) * nz], x);
-        }
-        if w > 0 {
-            // One step of iterative refinement on the working rows: with
-            // `mu` small, `U` is large along the nullspace of `M`, and the
-            // first solve meets the targets only to about `eps / mu`.
-            let e = &mut self.kkt_e[..w];
-            for (i, ei) in e.iter_mut().enumerate() {
-                *ei = self.kkt_t[i] - dot(&self.kkt_c[i * nz..(i + 1) * nz], x);
-            }
-            cholesky_solve(s, w, e);
-            for (i, &ei) in e.iter().enumerate() {
-                nu[i] += ei;
-                axpy(ei, &self.kkt_u[i * nz..(i + 1) * nz], x);
-            }
-        }
-        true
-    }
-
-    /// Checks the first `w` rows of the level's guessed working set (each
-    /// held at the bound of its side) by the KKT conditions (see
-    /// [`Self::solve_set`]): multipliers of the right sign, the set's rows at
-    /// their bounds, every other row held.
-    fn check(
+    /// The minimiser of the level's QP with the first `w` rows of the set
+    /// being checked held at their bounds (`w` is `0` or the set's size),
+    /// in `z` and its step `Z z` in `step`, checked by the KKT conditions:
+    /// multipliers of the right sign, the set's rows at their bounds, every
+    /// other row held. With the set's normals `c_i`, `U = H^{-1} [c_i]` and
+    /// `S = [c_i]^T U`, the minimiser is `z = z_u + U nu` with
+    /// `S nu = t - [c_i]^T z_u` (`t` the targets relative to the current row
+    /// values); `nu_i` is the multiplier times the side (`+1` lower, `-1`
+    /// upper, `0` equality). Needs [`Self::factor`] first.
+    ///
+    /// When the set fails, the answer names the row to change: the row
+    /// outside the set that the minimiser misses most (relative to its
+    /// norm), unless there is none or the set is full; then the member with
+    /// the most negative multiplier (a member whose side has no finite bound
+    /// counts as one).
+    fn evaluate(
         &mut self,
         p: &LevelProblem<'_>,
         w: usize,
@@ -308,18 +513,50 @@ impl Shortcut {
         step: &mut [f64],
     ) -> SetCheck {
         let k = p.level;
-        if !self.solve_set(p, w, stack, basis) {
-            return SetCheck::Refused;
+        let nz = basis.free();
+        let members = &self.set.members()[..w];
+        for (i, &(r, side)) in members.iter().enumerate() {
+            let (lo, hi) = stack.level_bounds(k, r);
+            let target = if side > 0.0 || lo == hi { lo } else { hi };
+            if !target.is_finite() {
+                return SetCheck::WrongSign(i);
+            }
+            self.targets[i] = target - stack.val[r];
+            self.nu[i] = self.targets[i] - dot(self.set.normal(i), &self.z_u[..nz]);
         }
-        let guess = &self.guesses[k];
-        let nu = &self.kkt_rhs[..w];
-        // An equality's multiplier may have either sign.
-        let wrong_sign = |i: usize| {
-            let lambda = guess[i].1 * nu[i];
-            lambda.is_nan() || (lambda < 0.0 && !stack.is_equality(k, guess[i].0))
-        };
-        if let Some(i) = (0..w).find(|&i| wrong_sign(i)) {
-            return SetCheck::WrongSign(i);
+        if w > 0 {
+            self.set.solve(&mut self.nu[..w]);
+        }
+        let x = &mut self.z[..nz];
+        x.copy_from_slice(&self.z_u[..nz]);
+        for (i, &nui) in self.nu[..w].iter().enumerate() {
+            axpy(nui, self.set.h_inverse_normal(i), x);
+        }
+        if w > 0 {
+            // One step of iterative refinement on the working rows: with
+            // `mu` small, `U` is large along the nullspace of `M`, and the
+            // first solve meets the targets only to about `eps / mu`.
+            let e = &mut self.refine[..w];
+            for (i, ei) in e.iter_mut().enumerate() {
+                *ei = self.targets[i] - dot(self.set.normal(i), x);
+            }
+            self.set.solve(e);
+            for (i, &ei) in e.iter().enumerate() {
+                self.nu[i] += ei;
+                axpy(ei, self.set.h_inverse_normal(i), x);
+            }
+        }
+        // The member with the most negative multiplier (an equality's may
+        // have either sign).
+        let mut worst: Option<(usize, f64)> = None;
+        for (i, &(r, side)) in members.iter().enumerate() {
+            let lambda = side * self.nu[i];
+            if lambda.is_nan() {
+                return SetCheck::Refused;
+            }
+            if lambda < 0.0 && !stack.is_equality(k, r) && worst.is_none_or(|(_, l)| lambda < l) {
+                worst = Some((i, lambda));
+            }
         }
         // The working rows must sit at their bounds to rounding; every other
         // row must hold to the dense QP's feasibility tolerance (at a
@@ -331,7 +568,34 @@ impl Shortcut {
             // (Rows without coefficients would not see it.)
             return SetCheck::Refused;
         }
-        let set = &guess[..w];
+        let missed = match self.most_missed(k, w > 0, stack, step, step_norm) {
+            Ok(missed) => missed,
+            Err(()) => return SetCheck::Refused,
+        };
+        match (missed, worst) {
+            (Some((row, lower)), worst) if worst.is_none() || w < nz => {
+                SetCheck::Violated { row, lower }
+            }
+            (_, Some((i, _))) => SetCheck::WrongSign(i),
+            _ => SetCheck::Accepted,
+        }
+    }
+
+    /// The row the joint step `step` (of norm `step_norm`) misses most,
+    /// relative to its norm, and whether at its lower bound, among the rows
+    /// outside the set being checked (every row when not `with_set`), each
+    /// held to the dense QP's feasibility tolerance. `Err` when a value is
+    /// not a number or a row of the set misses its bound beyond rounding
+    /// ([`WORKING_ROW_TOL`]).
+    fn most_missed(
+        &self,
+        k: usize,
+        with_set: bool,
+        stack: &ConstraintStack,
+        step: &[f64],
+        step_norm: f64,
+    ) -> Result<Option<(usize, bool)>, ()> {
+        let mut missed: Option<(usize, bool, f64)> = None;
         for r in 0..stack.active[k] {
             let d = stack.row_times(r, step);
             let (lo, hi) = stack.level_bounds(k, r);
@@ -340,30 +604,38 @@ impl Shortcut {
                 continue;
             }
             let finite_abs = |b: f64| if b.is_finite() { b.abs() } else { 0.0 };
-            let in_set = set.iter().any(|&(s, _)| s == r);
+            let in_set = with_set && self.side_of[r] != 0.0;
             let tol = if in_set {
                 WORKING_ROW_TOL
             } else {
                 self.feasibility_tolerance
             };
-            let slack = tol * (finite_abs(lo).max(finite_abs(hi)) + stack.c2[r].sqrt() * step_norm);
-            if !(v >= lo - slack && v <= hi + slack) {
-                return if in_set || v.is_nan() {
-                    SetCheck::Refused
-                } else {
-                    SetCheck::Violated {
-                        row: r,
-                        lower: v < lo,
-                    }
-                };
+            let norm = stack.c2[r].sqrt();
+            let slack = tol * (finite_abs(lo).max(finite_abs(hi)) + norm * step_norm);
+            if v >= lo - slack && v <= hi + slack {
+                continue;
+            }
+            if in_set || v.is_nan() {
+                return Err(());
+            }
+            let lower = v < lo;
+            let miss = if lower { lo - v } else { v - hi };
+            let score = if norm > 0.0 {
+                miss / norm
+            } else {
+                f64::INFINITY
+            };
+            if missed.is_none_or(|(_, _, s)| score > s) {
+                missed = Some((r, lower, score));
             }
         }
-        SetCheck::Accepted
+        Ok(missed.map(|(r, lower, _)| (r, lower)))
     }
 
-    /// Checks the level's guessed working set alone (no fallback to the
-    /// empty set), leaving the step in `step` when it is accepted. For
-    /// [`Hqp`](super::Hqp)'s polish of a step that missed a hard row.
+    /// Checks the level's guessed working set alone (no other set tried),
+    /// leaving the step in `step` when it is accepted. For
+    /// [`Hqp`](super::Hqp)'s polish of a step that missed a hard row; a
+    /// [`SetCheck::WrongSign`] index is one of the guess.
     pub(super) fn check_guess(
         &mut self,
         p: &LevelProblem<'_>,
@@ -371,12 +643,32 @@ impl Shortcut {
         basis: &Nullspace,
         step: &mut [f64],
     ) -> SetCheck {
+        let k = p.level;
+        self.clear_set(basis.free());
         if !self.factor(p, basis.free()) {
             return SetCheck::Refused;
         }
-        let w = self.guesses[p.level].len();
-        self.check(p, w, stack, basis, step)
+        for i in 0..self.guesses[k].len() {
+            let (r, side) = self.guesses[k][i];
+            if !self.push_row(p, stack, basis, r, side) {
+                return SetCheck::Refused;
+            }
+        }
+        self.evaluate(p, self.set.len(), stack, basis, step)
     }
+}
+
+/// How many (row, side) pairs of `a` are in `b`, with `mark` (one entry per
+/// row, all zero) as scratch, left all zero.
+fn count_common(mark: &mut [f64], a: &[(usize, f64)], b: &[(usize, f64)]) -> usize {
+    for &(r, side) in b {
+        mark[r] = side;
+    }
+    let common = a.iter().filter(|&&(r, side)| mark[r] == side).count();
+    for &(r, _) in b {
+        mark[r] = 0.0;
+    }
+    common
 }
 
 /// `G = A A^T` into the column-major `g` (`rows(A)` squared entries), with
@@ -472,7 +764,7 @@ mod tests {
                 residual: &c.residual,
                 mu: MU,
             };
-            let mut shortcut = Shortcut::new(c.n, c.rows, 1, 1e-9);
+            let mut shortcut = Shortcut::new(c.n, c.rows, c.stack.len(), 1, 1e-9);
             let norm = norm2(&step_qp);
             for guess in [Vec::new(), set.clone()] {
                 shortcut.guesses[0] = guess.clone();
@@ -508,6 +800,67 @@ mod tests {
         assert!(
             accepted_empty > 50 && accepted_set > 50,
             "{accepted_empty} / {accepted_set}"
+        );
+    }
+
+    /// A level whose last set has every side swapped against its optimum
+    /// (a loop that alternates) is solved from its older set: the step is
+    /// the QP's optimum, the level is then marked as alternating, and the
+    /// set it started with becomes the older one.
+    #[test]
+    fn an_alternating_level_is_solved_from_its_older_set() {
+        let mut rng = Lcg(17);
+        let mut from_older = 0;
+        for t in 0..300 {
+            let n = [6, 9, 14][t % 3];
+            let c = case(&mut rng, n, 1 + t % 3, 2 + t % 5, t % 2 == 1);
+            let (z, set) = c.written_out(1.0, MU);
+            if set.is_empty() || set.len() > c.basis.free() {
+                continue;
+            }
+            let mut step_qp = vec![0.0; n];
+            c.basis.step_into(&z, &mut step_qp);
+            let problem = LevelProblem {
+                level: 0,
+                m: &c.m,
+                rows: c.rows,
+                residual: &c.residual,
+                mu: MU,
+            };
+            let swapped: Vec<(usize, f64)> = set.iter().map(|&(r, side)| (r, -side)).collect();
+            for alternating in [false, true] {
+                let mut shortcut = Shortcut::new(c.n, c.rows, c.stack.len(), 1, 1e-9);
+                shortcut.guesses[0] = swapped.clone();
+                shortcut.older[0] = set.clone();
+                shortcut.alternating[0] = alternating;
+                let mut step = vec![0.0; n];
+                assert!(
+                    shortcut.solve(&problem, &c.stack, &c.basis, &mut step),
+                    "case {t}: the QP's set {set:?} was refused"
+                );
+                let norm = norm2(&step_qp);
+                for i in 0..n {
+                    assert!(
+                        (step[i] - step_qp[i]).abs() <= 1e-8 * (1.0 + norm),
+                        "case {t}: joint {i}: {} against the QP's {}",
+                        step[i],
+                        step_qp[i]
+                    );
+                }
+                if shortcut.guesses[0] == set {
+                    from_older += 1;
+                    shortcut.finish_level(0);
+                    assert!(shortcut.alternating[0], "case {t}");
+                    assert_eq!(shortcut.older[0], swapped, "case {t}");
+                }
+                shortcut.reset();
+                assert!(shortcut.guesses[0].is_empty() && shortcut.older[0].is_empty());
+                assert!(!shortcut.alternating[0]);
+            }
+        }
+        assert!(
+            from_older > 100,
+            "{from_older} levels solved from the older set"
         );
     }
 }

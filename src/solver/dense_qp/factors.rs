@@ -10,6 +10,29 @@ use crate::solver::kernels::{axpy, gemv, gemv_t};
 impl DenseQpSolver {
     /// Step 2(a) of the paper: `d = J^T n_p`, `z = J_2 d_2`, `r = R^{-1} d_1`.
     pub(super) fn directions(&mut self, p: usize, s: f64) -> Directions {
+        let dependent = self.transformed_normal(p, s);
+        let (n, q) = (self.n, self.q);
+        let j = &self.j[..n * n];
+        let d = &self.d[..n];
+        // z = J_2 d_2 (columns q..n of J).
+        let z = &mut self.z[..n];
+        gemv(&j[q * n..], n, n - q, &d[q..], z);
+        // r = R^{-1} d_1 by column-oriented back substitution.
+        let r = &self.r;
+        let rv = &mut self.rv[..q];
+        rv.copy_from_slice(&d[..q]);
+        for i in (0..q).rev() {
+            rv[i] /= r[i + i * n];
+            let (head, tail) = rv.split_at_mut(i);
+            axpy(-tail[0], &r[i * n..i * n + i], head);
+        }
+        dependent
+    }
+
+    /// `d = J^T n_p` alone (what adding `p` to the working set needs), and
+    /// whether `n_p` depends on the working set's normals
+    /// (`||d_2||^2 <= dep_tol^2 ||d||^2`, or not a number).
+    pub(super) fn transformed_normal(&mut self, p: usize, s: f64) -> Directions {
         self.ensure_j();
         let (n, q) = (self.n, self.q);
         let j = &self.j[..n * n];
@@ -22,18 +45,6 @@ impl DenseQpSolver {
             for (k, dk) in d.iter_mut().enumerate() {
                 *dk = s * j[i + k * n];
             }
-        }
-        // z = J_2 d_2 (columns q..n of J).
-        let z = &mut self.z[..n];
-        gemv(&j[q * n..], n, n - q, &d[q..], z);
-        // r = R^{-1} d_1 by column-oriented back substitution.
-        let r = &self.r;
-        let rv = &mut self.rv[..q];
-        rv.copy_from_slice(&d[..q]);
-        for i in (0..q).rev() {
-            rv[i] /= r[i + i * n];
-            let (head, tail) = rv.split_at_mut(i);
-            axpy(-tail[0], &r[i * n..i * n + i], head);
         }
         let d2sq: f64 = d[q..].iter().map(|v| v * v).sum();
         let dsq: f64 = d2sq + d[..q].iter().map(|v| v * v).sum::<f64>();
@@ -87,7 +98,7 @@ impl DenseQpSolver {
     }
 
     /// Adds constraint `p` (side `s`, multiplier `up`) to the working set,
-    /// using `d = J^T n_p` from [`directions`](Self::directions): Givens
+    /// using `d = J^T n_p` from [`Self::transformed_normal`]: Givens
     /// rotations zero `d_{q+1..n}` (applied to the columns of `J`), and `d_1`
     /// becomes the new last column of `R`.
     pub(super) fn add_constraint(&mut self, p: usize, s: f64, up: f64, eq: bool) {

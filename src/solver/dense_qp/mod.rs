@@ -138,6 +138,11 @@ pub struct DenseQpSettings {
     /// Start from the working set of the previous solve (default `false`),
     /// i.e. the final working set of the last call that returned `Ok`,
     /// whatever its status; see also [`DenseQpSolver::reset_warm_start`].
+    /// When the last solve's set matched the one of the solve before the
+    /// previous in more constraints (and sides) than the previous one, the
+    /// solves alternate between two sets (a control loop caught in a cycle
+    /// of period two, whose bound constraints swap sides every tick), and
+    /// the start is the working set of the solve before the previous.
     /// The result is still the exact optimum; when the previous working set
     /// cannot be used (dimensions changed, numerical trouble) the solver
     /// silently falls back to a cold start.
@@ -382,6 +387,17 @@ pub struct DenseQpSolver {
     prev_len: usize,
     prev_n: usize,
     prev_m: usize,
+    /// The working set of the solve before (same layout), and whether the
+    /// last solve's set was nearer that one than the one before it (the
+    /// solves alternate: see [`DenseQpSettings::warm_start`]).
+    older_con: Vec<usize>,
+    older_sign: Vec<f64>,
+    older_len: usize,
+    older_n: usize,
+    older_m: usize,
+    alternating: bool,
+    /// Scratch: a side per constraint (`m + n`), zero between uses.
+    mark: Vec<f64>,
     /// Dependency tolerance for the current factorisation.
     dep_tol: f64,
 }

@@ -47,6 +47,13 @@ impl DenseQpSolver {
             prev_len: 0,
             prev_n: 0,
             prev_m: 0,
+            older_con: vec![0; max_n],
+            older_sign: vec![0.0; max_n],
+            older_len: 0,
+            older_n: 0,
+            older_m: 0,
+            alternating: false,
+            mark: vec![0.0; nc],
             dep_tol: DEPENDENCY_TOL_MIN,
         }
     }
@@ -86,6 +93,8 @@ impl DenseQpSolver {
     /// Forgets the working set saved for warm starts.
     pub fn reset_warm_start(&mut self) {
         self.prev_len = 0;
+        self.older_len = 0;
+        self.alternating = false;
     }
 
     /// Solves `qp`, writing the solution (or best effort) into `x` (length `n`).
@@ -309,18 +318,27 @@ impl DenseQpSolver {
         None
     }
 
-    /// Re-adds the previous working set (inequalities only, after the
-    /// equality phase), recomputes the primal-dual pair for it and drops
-    /// members with negative multipliers until the pair is dual feasible.
-    /// Returns `false` when a cold start is needed.
+    /// Re-adds the previous working set, or the one before it while the
+    /// solves alternate (see [`DenseQpSettings::warm_start`]; inequalities
+    /// only, after the equality phase), recomputes the primal-dual pair for
+    /// it and drops members with negative multipliers until the pair is dual
+    /// feasible. Returns `false` when a cold start is needed.
     pub(super) fn seed_warm(&mut self, qp: &DenseQp<'_>, x: &mut [f64]) -> bool {
-        if self.prev_n != qp.n || self.prev_m != qp.m {
+        // The set of the solve before the previous while the solves
+        // alternate, else the previous one.
+        let older = self.alternating && self.older_n == qp.n && self.older_m == qp.m;
+        if !older && (self.prev_n != qp.n || self.prev_m != qp.m) {
             return false;
         }
-        // `directions` forms J when the first constraint is re-added.
+        let len = if older { self.older_len } else { self.prev_len };
+        // `transformed_normal` forms J when the first constraint is re-added.
         let mut added = 0;
-        for k in 0..self.prev_len {
-            let (p, s) = (self.prev_con[k], self.prev_sign[k]);
+        for k in 0..len {
+            let (p, s) = if older {
+                (self.older_con[k], self.older_sign[k])
+            } else {
+                (self.prev_con[k], self.prev_sign[k])
+            };
             if self.q >= qp.n {
                 break;
             }
@@ -331,7 +349,7 @@ impl DenseQpSolver {
                 continue;
             }
             self.load_normal(qp, p, s);
-            if self.directions(p, s).dependent {
+            if self.transformed_normal(p, s).dependent {
                 continue;
             }
             self.add_constraint(p, s, 0.0, false);
@@ -529,22 +547,67 @@ impl DenseQpSolver {
         let nc = qp.n + qp.m;
         self.active[..nc].fill(0);
         self.mult[..nc].fill(0.0);
+        self.remember_older(qp);
         for k in 0..self.q {
             let p = self.ws_con[k];
-            let lambda = self.ws_sign[k] * self.u[k];
-            self.mult[p] = lambda;
-            let lower = if self.ws_eq[k] {
-                lambda >= 0.0
-            } else {
-                self.ws_sign[k] > 0.0
-            };
-            self.active[p] = if lower { -1 } else { 1 };
+            self.mult[p] = self.ws_sign[k] * self.u[k];
+            let side = self.final_side(k);
+            self.active[p] = if side > 0.0 { -1 } else { 1 };
             self.prev_con[k] = p;
-            self.prev_sign[k] = if lower { 1.0 } else { -1.0 };
+            self.prev_sign[k] = side;
         }
         self.prev_len = self.q;
         self.prev_n = qp.n;
         self.prev_m = qp.m;
+    }
+
+    /// The side working-set member `k` is reported at: `+1` lower, `-1`
+    /// upper (an equality by the sign of its multiplier).
+    fn final_side(&self, k: usize) -> f64 {
+        let lower = if self.ws_eq[k] {
+            self.ws_sign[k] * self.u[k] >= 0.0
+        } else {
+            self.ws_sign[k] > 0.0
+        };
+        if lower { 1.0 } else { -1.0 }
+    }
+
+    /// Before the final working set replaces the previous one: whether the
+    /// solves alternate (the final set matches the older one, of the solve
+    /// before the previous, in more constraints and sides than the previous
+    /// one), and the previous set becomes the older one.
+    fn remember_older(&mut self, qp: &DenseQp<'_>) {
+        // Mark the final set, count its common members with each saved one.
+        for k in 0..self.q {
+            self.mark[self.ws_con[k]] = self.final_side(k);
+        }
+        let common = |con: &[usize], sign: &[f64], len: usize, mark: &[f64]| {
+            (0..len).filter(|&k| mark[con[k]] == sign[k]).count()
+        };
+        let same_shape = |n: usize, m: usize| n == qp.n && m == qp.m;
+        let with_prev = if same_shape(self.prev_n, self.prev_m) {
+            common(&self.prev_con, &self.prev_sign, self.prev_len, &self.mark)
+        } else {
+            0
+        };
+        let with_older = if same_shape(self.older_n, self.older_m) {
+            common(
+                &self.older_con,
+                &self.older_sign,
+                self.older_len,
+                &self.mark,
+            )
+        } else {
+            0
+        };
+        for k in 0..self.q {
+            self.mark[self.ws_con[k]] = 0.0;
+        }
+        self.alternating = with_older > with_prev;
+        let len = self.prev_len;
+        self.older_con[..len].copy_from_slice(&self.prev_con[..len]);
+        self.older_sign[..len].copy_from_slice(&self.prev_sign[..len]);
+        (self.older_len, self.older_n, self.older_m) = (len, self.prev_n, self.prev_m);
     }
 }
 
