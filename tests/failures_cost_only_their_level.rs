@@ -399,6 +399,30 @@ fn regression_the_dense_backend_solved_a_feasible_level_it_called_failed() {
     .unwrap();
 }
 
+/// Found by a local run with `PROPTEST_RNG_SEED=777 PROPTEST_CASES=1000`
+/// (2026-12-23): with Clarabel, the shortcut off and a task behind the
+/// camera at level 2, a level above it does not come out solved and level
+/// 2 is `Skipped` instead of failing. It fails on b39a82f too (before the
+/// two-set hot start); open under issue 22 (spurious failures).
+#[test]
+#[ignore = "issue 22: a spurious failure with Clarabel, found 2026-12-23, not fixed yet"]
+fn regression_clarabel_level_above_a_failing_task_is_not_lost() {
+    failing_item_case(FailingItem {
+        seed: 15551559327104787735,
+        n: 7,
+        levels: 3,
+        failing: 2,
+        in_constraint: false,
+        which: 0,
+        tfault: Fault::Error,
+        cfault: Fault::Error,
+        shortcut: false,
+        clarabel: true,
+        solve_lower: false,
+    })
+    .unwrap();
+}
+
 #[test]
 fn tasks_and_constraints_with_zero_rows_are_inert() {
     let p = problem(3, 7, 1);

@@ -745,7 +745,7 @@ impl Hqp {
                 return failure;
             };
             let lower = self.rows.val[r] < self.rows.relax_lo[r];
-            if !add_to_set(&mut self.shortcut.guesses[k], nz, r, lower) {
+            if !add_to_set(&mut self.shortcut.guesses[k], nz, &self.rows, r, lower) {
                 return failure;
             }
         }
@@ -771,12 +771,12 @@ impl Hqp {
                     let lower = self.rows.val[r] < self.rows.relax_lo[r];
                     self.qdot.copy_from_slice(&self.qdot_before);
                     self.rows.restore_values();
-                    if !add_to_set(&mut self.shortcut.guesses[k], nz, r, lower) {
+                    if !add_to_set(&mut self.shortcut.guesses[k], nz, &self.rows, r, lower) {
                         return failure;
                     }
                 }
                 SetCheck::Violated { row, lower } => {
-                    if !add_to_set(guess, nz, row, lower) {
+                    if !add_to_set(guess, nz, &self.rows, row, lower) {
                         return failure;
                     }
                 }
@@ -829,11 +829,32 @@ const POLISH_STEPS: usize = 12;
 
 /// Adds row `r` at its lower (`lower`) or upper bound to a working set of
 /// at most `free` rows; `false` if it is there already or the set is full.
-fn add_to_set(set: &mut Vec<(usize, f64)>, free: usize, r: usize, lower: bool) -> bool {
-    if set.iter().any(|&(s, _)| s == r) || set.len() >= free.min(set.capacity()) {
+/// A joint-bound row takes the place of a row of the same joint in the set
+/// (their normals are the same: the one the step misses is the tighter).
+fn add_to_set(
+    set: &mut Vec<(usize, f64)>,
+    free: usize,
+    rows: &ConstraintStack,
+    r: usize,
+    lower: bool,
+) -> bool {
+    if set.iter().any(|&(s, _)| s == r) {
         return false;
     }
-    set.push((r, if lower { 1.0 } else { -1.0 }));
+    let side = if lower { 1.0 } else { -1.0 };
+    if let Some(joint) = rows.info[r].joint {
+        if let Some(same) = set
+            .iter_mut()
+            .find(|(s, _)| rows.info[*s].joint == Some(joint))
+        {
+            *same = (r, side);
+            return true;
+        }
+    }
+    if set.len() >= free.min(set.capacity()) {
+        return false;
+    }
+    set.push((r, side));
     true
 }
 

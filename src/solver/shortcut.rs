@@ -219,9 +219,12 @@ impl Shortcut {
             if empty || !differs {
                 continue;
             }
-            self.morph_to(p, stack, basis, which);
-            let check = self.evaluate(p, self.set.len(), stack, basis, step);
-            if check == SetCheck::Accepted {
+            // A set with a row that cannot join (dependent on the others,
+            // or a soft row of the level) is not checked: the dependent row
+            // would be held only to the feasibility tolerance.
+            if self.morph_to(p, stack, basis, which)
+                && self.evaluate(p, self.set.len(), stack, basis, step) == SetCheck::Accepted
+            {
                 return self.accept(k);
             }
         }
@@ -268,15 +271,16 @@ impl Shortcut {
     }
 
     /// Turns the set being checked into level `k`'s `which` set: rows not
-    /// in it leave, rows in both take its side, its other rows join (those
-    /// that cannot, dependent or soft rows of the level, stay out).
+    /// in it leave, rows in both take its side, its other rows join. `false`
+    /// when some of them cannot (dependent on the others, soft rows of the
+    /// level, more than the free directions): they stay out.
     fn morph_to(
         &mut self,
         p: &LevelProblem<'_>,
         stack: &ConstraintStack,
         basis: &Nullspace,
         which: Remembered,
-    ) {
+    ) -> bool {
         let k = p.level;
         let wanted = std::mem::take(match which {
             Remembered::Last => &mut self.guesses[k],
@@ -299,16 +303,18 @@ impl Shortcut {
         let staged = self.set.len() == 0
             && wanted.len() * wanted.len() * nz >= BATCH_MIN_FLOPS
             && self.stage_rows(p, stack, basis, &wanted);
+        let mut complete = true;
         for &(r, side) in &wanted {
             self.mark[r] = 0.0;
             if !staged && self.side_of[r] == 0.0 {
-                self.push_row(p, stack, basis, r, side);
+                complete &= self.push_row(p, stack, basis, r, side);
             }
         }
         match which {
             Remembered::Last => self.guesses[k] = wanted,
             Remembered::Older => self.older[k] = wanted,
         }
+        complete
     }
 
     /// Makes the (empty) set being checked `rows` at once: their normals,
@@ -746,6 +752,33 @@ mod tests {
         level_case(rng, n, rows, higher, vec![general])
     }
 
+    /// The case's level problem, and the QP's optimal step with its working
+    /// set (the QP written out row by row).
+    fn problem_and_optimum(c: &LevelCase) -> (LevelProblem<'_>, Vec<f64>, Vec<(usize, f64)>) {
+        let (z, set) = c.written_out(1.0, MU);
+        let mut step = vec![0.0; c.n];
+        c.basis.step_into(&z, &mut step);
+        let problem = LevelProblem {
+            level: 0,
+            m: &c.m,
+            rows: c.rows,
+            residual: &c.residual,
+            mu: MU,
+        };
+        (problem, step, set)
+    }
+
+    /// `step` is the QP's optimal `step_qp`, to 1e-8 relative.
+    fn assert_is_the_optimum(step: &[f64], step_qp: &[f64], case: usize) {
+        let norm = norm2(step_qp);
+        for (i, (s, q)) in step.iter().zip(step_qp).enumerate() {
+            assert!(
+                (s - q).abs() <= 1e-8 * (1.0 + norm),
+                "case {case}: joint {i}: {s} against the QP's {q}"
+            );
+        }
+    }
+
     #[test]
     fn an_accepted_working_set_gives_the_qp_optimum() {
         let mut rng = Lcg(11);
@@ -754,18 +787,8 @@ mod tests {
             let n = [5, 7, 12][t % 3];
             let rows = 1 + t % 4;
             let c = case(&mut rng, n, rows, 1 + t % 6, t % 2 == 1);
-            let (z, set) = c.written_out(1.0, MU);
-            let mut step_qp = vec![0.0; n];
-            c.basis.step_into(&z, &mut step_qp);
-            let problem = LevelProblem {
-                level: 0,
-                m: &c.m,
-                rows: c.rows,
-                residual: &c.residual,
-                mu: MU,
-            };
+            let (problem, step_qp, set) = problem_and_optimum(&c);
             let mut shortcut = Shortcut::new(c.n, c.rows, c.stack.len(), 1, 1e-9);
-            let norm = norm2(&step_qp);
             for guess in [Vec::new(), set.clone()] {
                 shortcut.guesses[0] = guess.clone();
                 let mut step = vec![0.0; n];
@@ -777,14 +800,7 @@ mod tests {
                 } else {
                     accepted_set += 1;
                 }
-                for i in 0..n {
-                    assert!(
-                        (step[i] - step_qp[i]).abs() <= 1e-8 * (1.0 + norm),
-                        "case {t}, guess {guess:?}: joint {i}: {} against the QP's {}",
-                        step[i],
-                        step_qp[i]
-                    );
-                }
+                assert_is_the_optimum(&step, &step_qp, t);
             }
             // The QP's own optimal working set is always accepted (the
             // random rows are in general position).
@@ -814,19 +830,10 @@ mod tests {
         for t in 0..300 {
             let n = [6, 9, 14][t % 3];
             let c = case(&mut rng, n, 1 + t % 3, 2 + t % 5, t % 2 == 1);
-            let (z, set) = c.written_out(1.0, MU);
+            let (problem, step_qp, set) = problem_and_optimum(&c);
             if set.is_empty() || set.len() > c.basis.free() {
                 continue;
             }
-            let mut step_qp = vec![0.0; n];
-            c.basis.step_into(&z, &mut step_qp);
-            let problem = LevelProblem {
-                level: 0,
-                m: &c.m,
-                rows: c.rows,
-                residual: &c.residual,
-                mu: MU,
-            };
             let swapped: Vec<(usize, f64)> = set.iter().map(|&(r, side)| (r, -side)).collect();
             for alternating in [false, true] {
                 let mut shortcut = Shortcut::new(c.n, c.rows, c.stack.len(), 1, 1e-9);
@@ -838,15 +845,7 @@ mod tests {
                     shortcut.solve(&problem, &c.stack, &c.basis, &mut step),
                     "case {t}: the QP's set {set:?} was refused"
                 );
-                let norm = norm2(&step_qp);
-                for i in 0..n {
-                    assert!(
-                        (step[i] - step_qp[i]).abs() <= 1e-8 * (1.0 + norm),
-                        "case {t}: joint {i}: {} against the QP's {}",
-                        step[i],
-                        step_qp[i]
-                    );
-                }
+                assert_is_the_optimum(&step, &step_qp, t);
                 if shortcut.guesses[0] == set {
                     from_older += 1;
                     shortcut.finish_level(0);
