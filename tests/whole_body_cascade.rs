@@ -93,11 +93,13 @@ fn the_bench_chains_fail_no_level() {
 /// Found by a local run with `PROPTEST_RNG_SEED=778 PROPTEST_CASES=120`
 /// (2026-12-23): a 42-DOF chain with 8 compatible levels fails at tick 5,
 /// level 7, with `HardRowViolated` (a velocity row 1.2e-7 past its bound,
-/// against a tolerance of 6.3e-8): the dense QP's answer holds the row
-/// that carries the joint's bounds to its own check, the hierarchy's check
-/// in joint space is stricter, and the polish refuses the QP's full
-/// working set. The same seed fails on b39a82f too (at 43 DOF, with
-/// `Failed(Backend)`); open under issue 22 (spurious failures).
+/// against a tolerance of 6.3e-8): the dense backend reports `Optimal` for
+/// a point that misses the row carrying joint 35's bounds by 1.22e-7 (the
+/// level's whole step is 1.6e-7 long), the level QP's check of the answer
+/// catches it, the fallback finds no answer, so the backend's stands, and
+/// the polish refuses the QP's full working set. The same seed fails on
+/// b39a82f too (at 43 DOF, with `Failed(Backend)`); open under issue 22
+/// (spurious failures).
 #[test]
 #[ignore = "issue 22: a spurious HardRowViolated at 42 DOF / 8 levels, found 2026-12-23, not fixed yet"]
 fn regression_a_deep_compatible_chain_fails_no_level() {
