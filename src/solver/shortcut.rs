@@ -331,22 +331,20 @@ impl Shortcut {
     ) -> bool {
         let nz = basis.free();
         for &(r, side) in rows {
-            let info = stack.info[r];
-            if info.level == p.level && info.soft.is_some() {
-                self.set.clear(nz);
-                return false;
-            }
-            let Some((c, u)) = self.set.stage(r, side) else {
+            let staged = if soft_row_of_level(p, stack, r) {
+                None
+            } else {
+                self.set.stage(r, side)
+            };
+            let Some((c, u)) = staged else {
                 self.set.clear(nz);
                 return false;
             };
-            for (col, cc) in c.iter_mut().enumerate() {
-                *cc = stack.row_times(r, basis.column(col));
-            }
+            normal_into(stack, basis, r, c);
             u.copy_from_slice(c);
         }
         let w = self.set.len();
-        let (_, mut u) = self.set.blocks_mut();
+        let mut u = self.set.h_inverse_normals_mut();
         let m = p.m.as_ref().submatrix(0, 0, p.rows, nz);
         if p.rows <= nz {
             // Woodbury: U = (C^T - M^T G^{-1} M C^T) / mu.
@@ -371,7 +369,7 @@ impl Shortcut {
                 Par::Seq,
             );
             let inv_mu = 1.0 / p.mu;
-            for v in self.set.blocks_mut().1.col_iter_mut() {
+            for v in self.set.h_inverse_normals_mut().col_iter_mut() {
                 for x in v.iter_mut() {
                     *x *= inv_mu;
                 }
@@ -402,15 +400,12 @@ impl Shortcut {
         r: usize,
         side: f64,
     ) -> bool {
-        let info = stack.info[r];
-        if info.level == p.level && info.soft.is_some() {
+        if soft_row_of_level(p, stack, r) {
             return false;
         }
         let nz = basis.free();
         let c = &mut self.normal[..nz];
-        for (col, cc) in c.iter_mut().enumerate() {
-            *cc = stack.row_times(r, basis.column(col));
-        }
+        normal_into(stack, basis, r, c);
         let u = &mut self.normal_u[..nz];
         u.copy_from_slice(c);
         h_inverse(p.m, &self.gram, p.mu, p.rows, &mut self.gram_rhs, u);
@@ -661,6 +656,21 @@ impl Shortcut {
             }
         }
         self.evaluate(p, self.set.len(), stack, basis, step)
+    }
+}
+
+/// Whether hierarchy row `r` is a soft row of the level being solved (it
+/// never joins a working set: with a slack it may prefer to be violated).
+fn soft_row_of_level(p: &LevelProblem<'_>, stack: &ConstraintStack, r: usize) -> bool {
+    let info = stack.info[r];
+    info.level == p.level && info.soft.is_some()
+}
+
+/// Row `r`'s normal in the level's coordinates, `c = Z^T C_r^T`
+/// (`free` entries).
+fn normal_into(stack: &ConstraintStack, basis: &Nullspace, r: usize, c: &mut [f64]) {
+    for (col, cc) in c.iter_mut().enumerate() {
+        *cc = stack.row_times(r, basis.column(col));
     }
 }
 

@@ -147,14 +147,11 @@ impl SetFactor {
         ))
     }
 
-    /// The normals and `H^{-1}` times them of all members, column-major
-    /// `dim x len()` each (for blocked products by the caller).
-    pub(super) fn blocks_mut(&mut self) -> (MatRef<'_, f64>, MatMut<'_, f64>) {
+    /// `U = H^{-1} C^T` of all members, column-major `dim x len()` (for the
+    /// caller's blocked products on a staged set).
+    pub(super) fn h_inverse_normals_mut(&mut self) -> MatMut<'_, f64> {
         let (w, dim) = (self.len(), self.dim);
-        (
-            MatRef::from_column_major_slice(&self.c[..w * dim], dim, w),
-            MatMut::from_column_major_slice_mut(&mut self.u[..w * dim], dim, w),
-        )
+        MatMut::from_column_major_slice_mut(&mut self.u[..w * dim], dim, w)
     }
 
     /// Factorises `S = C U` of a set built by [`Self::stage`], all at once
