@@ -684,3 +684,86 @@ fn parallel_rows_pinning_x_to_zero_do_not_cycle() {
         assert!(v >= p.lo[i] - 1e-15 && v <= p.hi[i] + 1e-15, "row {i}: {v}");
     }
 }
+
+/// The level QPs of a deep hierarchy (issue 22): a Hessian conditioned like
+/// 1e8 (a rank-deficient task plus damping 1e-6), an unconstrained minimiser
+/// about 100 long, and rows that pin the solution to a slab of width 1e-14
+/// around the origin (`Q x` and `-Q x` both at most ~1e-14 above their
+/// bounds, like joint bounds projected at a velocity limit), plus loose
+/// rows. The dual method's iterates are `x_unc` plus steps, so without the
+/// refinement of the working set's KKT point they carried rounding of order
+/// `eps ||x_unc|| cond` (1e-7 here) and one such row came out missed by it
+/// while the solver called the point optimal. The answer must hold every
+/// row to the documented tolerance at its own scale,
+/// `tol (|b| + ||c|| ||x||)`.
+#[test]
+fn a_tiny_solution_far_from_the_unconstrained_minimiser_holds_its_rows() {
+    let mut rng = Rng::new(2212);
+    let mut worst = 0.0f64;
+    for case in 0..200 {
+        let n = 4 + case % 21;
+        let k = 1 + n / 3;
+        // H = A^T A + 1e-6 I with a k x n task A.
+        let a: Vec<f64> = (0..k * n).map(|_| rng.normal()).collect();
+        let mut h = vec![0.0; n * n];
+        for i in 0..n {
+            for j in 0..n {
+                h[i + j * n] = (0..k).map(|r| a[r + i * k] * a[r + j * k]).sum::<f64>();
+            }
+            h[i + i * n] += 1e-6;
+        }
+        // x_unc = -H^{-1} g of norm ~100: g = -H x_target.
+        let target: Vec<f64> = (0..n).map(|_| 30.0 * rng.normal()).collect();
+        let g: Vec<f64> = (0..n)
+            .map(|i| -(0..n).map(|j| h[i + j * n] * target[j]).sum::<f64>())
+            .collect();
+        // Rows: Q, -Q (the slab) and n loose random rows.
+        let m = 3 * n;
+        let mut c = vec![0.0; m * n];
+        let (mut lo, mut hi) = (vec![0.0; m], vec![0.0; m]);
+        for r in 0..n {
+            let q: Vec<f64> = (0..n).map(|_| rng.normal()).collect();
+            let loose: Vec<f64> = (0..n).map(|_| rng.normal()).collect();
+            for j in 0..n {
+                c[r + j * m] = q[j];
+                c[n + r + j * m] = -q[j];
+                c[2 * n + r + j * m] = loose[j];
+            }
+            lo[r] = -1e-14 * rng.unit();
+            lo[n + r] = -1e-14 * rng.unit();
+            (lo[2 * n + r], hi[2 * n + r]) = (-4.0, 4.0);
+            hi[r] = 4.0;
+            hi[n + r] = 4.0;
+        }
+        let p = Problem {
+            n,
+            m,
+            h,
+            g,
+            c,
+            lo,
+            hi,
+            xlo: vec![-INF; n],
+            xhi: vec![INF; n],
+        };
+        let (x, info, _) = solve_default(&p);
+        assert_eq!(info.status, DenseQpStatus::Optimal, "case {case}: n {n}");
+        let xnorm = norm(&x);
+        for r in 0..m {
+            let row: Vec<f64> = (0..n).map(|j| p.c[r + j * m]).collect();
+            let v: f64 = row.iter().zip(&x).map(|(a, b)| a * b).sum();
+            let (viol, b) = if v < p.lo[r] {
+                (p.lo[r] - v, p.lo[r])
+            } else {
+                (v - p.hi[r], p.hi[r])
+            };
+            let tol = 1e-9 * (b.abs() + norm(&row) * xnorm);
+            worst = worst.max(viol / tol);
+            assert!(
+                viol <= tol,
+                "case {case} (n {n}): row {r} missed by {viol:e}, tolerance {tol:e}, ||x|| {xnorm:e}"
+            );
+        }
+    }
+    eprintln!("worst violation / tolerance: {worst:e}");
+}

@@ -401,11 +401,13 @@ fn regression_the_dense_backend_solved_a_feasible_level_it_called_failed() {
 
 /// Found by a local run with `PROPTEST_RNG_SEED=777 PROPTEST_CASES=1000`
 /// (2026-12-23): with Clarabel, the shortcut off and a task behind the
-/// camera at level 2, a level above it does not come out solved and level
-/// 2 is `Skipped` instead of failing. It fails on b39a82f too (before the
-/// two-set hot start); open under issue 22 (spurious failures).
+/// camera at level 2, level 1 (infeasible, relaxed) came out
+/// `Failed(HardRowViolated)`: Clarabel's answer missed the velocity box by
+/// 9.3e-9, past the hard-row tolerance, and level 2 was `Skipped` instead of
+/// failing. It failed on b39a82f too. Fixed by solving such a level's QP
+/// again with the exact fallback when an inexact backend's answer misses a
+/// hard row.
 #[test]
-#[ignore = "issue 22: a spurious failure with Clarabel, found 2026-12-23, not fixed yet"]
 fn regression_clarabel_level_above_a_failing_task_is_not_lost() {
     failing_item_case(FailingItem {
         seed: 15551559327104787735,

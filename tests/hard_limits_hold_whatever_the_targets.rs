@@ -344,7 +344,8 @@ proptest! {
     /// Closed loop with the default (hard) position limits: random
     /// unreachable targets pull the chain's tip 5 m away, and no joint ever
     /// crosses a limit. Started outside the limits, the joints move back,
-    /// the level says `Recovering` while they are clipped, and once inside
+    /// the level says `Recovering` (or, with Clarabel, `ReducedAccuracy`)
+    /// and counts its clipped rows while they are clipped, and once inside
     /// they stay inside.
     #[test]
     fn default_limits_are_never_crossed_in_closed_loop(
@@ -383,7 +384,14 @@ proptest! {
             prop_assert!(info[0].status.is_solved(), "tick {tick}: {:?}", info[0].status);
             let clipped = (0..n).any(|i| !was_inside[i] && (q[i] > upper[i] + 2.0 * dt || q[i] < lower[i] - 2.0 * dt));
             if clipped {
-                prop_assert_eq!(info[0].status, LevelStatus::Recovering, "tick {}", tick);
+                // `Recovering` is `Optimal` with clipped bounds; an answer the
+                // interior point solved only to reduced accuracy keeps that
+                // status (seed 6747514600782506864, tick 9), and
+                // `clipped_rows` tells of the clipping either way.
+                prop_assert!(info[0].clipped_rows > 0, "tick {tick}");
+                let reduced = clarabel && info[0].status == LevelStatus::ReducedAccuracy;
+                prop_assert!(info[0].status == LevelStatus::Recovering || reduced,
+                    "tick {tick}: {:?}", info[0].status);
             }
             for i in 0..n {
                 let before = q[i];
@@ -402,13 +410,16 @@ proptest! {
 
 /// The failure a huge target causes, when the level cannot keep the box, is
 /// a hard-row violation that names the velocity limit (constraint 1 of
-/// level 0), and then `qdot` is zero.
+/// level 0), and then `qdot` is zero. (Since the dense QP refines its
+/// working set's KKT point, both dense backends keep the box up to targets
+/// 1e150 m away; at 1e200 m the level's numbers are past what a double
+/// holds.)
 #[test]
 fn a_level_that_misses_a_hard_row_names_it() {
     let v_max = common::vs050().velocity_limits();
     let mut seen = false;
     for settings in all_settings() {
-        let (qdot, statuses) = vs050_reach(Vector3::new(1e25, 0.0, 0.4), 1.0, settings);
+        let (qdot, statuses) = vs050_reach(Vector3::new(1e200, 0.0, 0.4), 1.0, settings);
         if let LevelStatus::Failed(f) = statuses[0] {
             seen = true;
             assert!(
@@ -421,12 +432,12 @@ fn a_level_that_misses_a_hard_row_names_it() {
             assert!(qdot.iter().all(|v| *v == 0.0), "{qdot:?}");
             assert_eq!(statuses[1], LevelStatus::Skipped);
         }
-        assert_within_velocity_limits(&qdot, &v_max, "1e25");
+        assert_within_velocity_limits(&qdot, &v_max, "1e200");
     }
-    // Keep the test honest: at 1e25 m at least one backend cannot solve the
-    // level to the box's accuracy.
+    // Keep the test honest: at 1e200 m at least one backend cannot solve
+    // the level to the box's accuracy.
     assert!(
         seen,
-        "no backend failed at 1e25 m; this test checks nothing"
+        "no backend failed at 1e200 m; this test checks nothing"
     );
 }

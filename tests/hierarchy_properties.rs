@@ -773,3 +773,58 @@ fn a_degenerate_vertex_is_reused_on_the_next_tick() {
         }
     }
 }
+/// Found by a local run with `PROPTEST_RNG_SEED=901 PROPTEST_CASES=1000`
+/// (2026-12-24, fails on 3fc83ea as well): property (g) on seed
+/// 3711348127163580716, n 7, rows [2, 5, 2], tightness 1. At the fifth tick
+/// (factor 1.5) the shortcut accepts level 2 where the QP path solved it;
+/// the level residuals agree to 1.3e-14 (level 2) and 5e-11 relative (level
+/// 1), but `qdot[0]` differs by 4.3e-9 against the test's 2.1e-9. Level 2
+/// has 5 free directions and its projected Jacobian a smallest singular
+/// value of 3.4e-3, so its solution along that direction is set by the
+/// damping; which of the two answers is the more accurate is not settled.
+/// Open under issue 22.
+#[test]
+#[ignore = "issue 22: shortcut and QP differ by 4.3e-9 on a weakly conditioned level, found 2026-12-24, not settled"]
+fn regression_the_shortcut_and_the_qp_agree_on_a_weak_level() {
+    let (seed, n, rows) = (3711348127163580716u64, 7usize, vec![2usize, 5, 2]);
+    let p = problem(seed, n, &rows);
+    let soft = ConstantRows {
+        kind: ConstraintKind::Soft { weight: 10.0 },
+        ..velocity_box(n, 0.5 * p.bound)
+    };
+    let model = Arc::new(common::serial_chain(n));
+    let state = KinematicState::new(model);
+    let build = |shortcut: bool| {
+        let mut b = Hqp::builder(state.model());
+        let handles: Vec<_> = p
+            .levels
+            .iter()
+            .enumerate()
+            .map(|(k, t)| b.task(k, t.clone()))
+            .collect();
+        b.constraint(0, velocity_box(n, p.bound));
+        b.constraint(0, soft.clone());
+        b.constraint(rows.len() - 1, p.rows.clone());
+        (b.build(dense(shortcut)).unwrap(), handles)
+    };
+    let (mut with, handles) = build(true);
+    let (mut without, handles_without) = build(false);
+    for factor in [1.0, 1.0, 0.8, 1.5, 1.5] {
+        let (mut q1, mut q2) = (vec![0.0; n], vec![0.0; n]);
+        for (k, (h, h_without)) in handles.iter().zip(&handles_without).enumerate() {
+            for (hqp, h) in [(&mut with, h), (&mut without, h_without)] {
+                let task = hqp.task_mut(*h).unwrap();
+                for (e, e0) in task.error.iter_mut().zip(&p.levels[k].error) {
+                    *e = factor * e0;
+                }
+            }
+        }
+        with.solve(&state, DT, &mut q1).unwrap();
+        without.solve(&state, DT, &mut q2).unwrap();
+        assert_eq!(
+            qdot_mismatch(&q1, &q2),
+            None,
+            "factor {factor}: {q1:?} vs {q2:?}"
+        );
+    }
+}

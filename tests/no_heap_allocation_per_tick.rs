@@ -177,8 +177,10 @@ fn hostile_ticks_do_not_allocate() {
     for (target, shortcut, recovers) in [
         // Out of reach (the chain is 0.7 m long).
         (Vector3::new(2.91, -3.65, 1.33), true, true),
-        (Vector3::new(1e15, 0.0, 0.4), true, false),
-        (Vector3::new(1e15, 0.0, 0.4), false, false),
+        // 1e15 m away: the dense QP's refinement keeps its answer on the
+        // clipped bounds, so these recover too.
+        (Vector3::new(1e15, 0.0, 0.4), true, true),
+        (Vector3::new(1e15, 0.0, 0.4), false, true),
     ] {
         let mut b = Hqp::builder(&model);
         b.task(

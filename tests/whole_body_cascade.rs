@@ -98,10 +98,11 @@ fn the_bench_chains_fail_no_level() {
 /// level's whole step is 1.6e-7 long), the level QP's check of the answer
 /// catches it, the fallback finds no answer, so the backend's stands, and
 /// the polish refuses the QP's full working set. The same seed fails on
-/// b39a82f too (at 43 DOF, with `Failed(Backend)`); open under issue 22
-/// (spurious failures).
+/// b39a82f too (at 43 DOF, with `Failed(Backend)`). The QP's iterates are
+/// `x_unc` plus steps, with `||x_unc|| = 88` against a step of 1.6e-7, so
+/// their rounding was the miss; fixed by refining the working set's KKT
+/// point before the dense QP sets a row aside or reports an optimum.
 #[test]
-#[ignore = "issue 22: a spurious HardRowViolated at 42 DOF / 8 levels, found 2026-12-23, not fixed yet"]
 fn regression_a_deep_compatible_chain_fails_no_level() {
     let spec = ChainSpec {
         n: 42,

@@ -140,16 +140,34 @@ impl FallbackQp {
             xhi: &self.xhi[..n],
         };
         let d = &self.d[..n];
-        let dual = self
-            .dual
-            .solve(&scaled, &DenseQpSettings::default(), x)
-            .ok()
-            .filter(|info| info.status == DenseQpStatus::Optimal);
-        if let Some(info) = dual {
+        // The dual method's optimum holds each row to `t (|b| + ||c|| ||y||)`
+        // (in the equilibrated problem), the check to `tol (1 + |b|)`: when
+        // the first answer misses the check, the second solve takes the
+        // tolerance down to what the check needs at that answer's scale.
+        let mut t = DenseQpSettings::DEFAULT_FEASIBILITY_TOLERANCE;
+        let mut iterations = 0;
+        for _ in 0..2 {
+            let settings = DenseQpSettings::default().with_feasibility_tolerance(t);
+            let Some(info) = self
+                .dual
+                .solve(&scaled, &settings, x)
+                .ok()
+                .filter(|info| info.status == DenseQpStatus::Optimal)
+            else {
+                break;
+            };
+            iterations += info.iterations as u32;
+            let spread =
+                max_row_norm(&scaled).max(1.0) * x.iter().map(|v| v * v).sum::<f64>().sqrt();
             unscale(d, x);
             if Self::is_feasible(qp, x, tol) {
-                return Some(info.iterations as u32);
+                return Some(iterations);
             }
+            let tighter = tol / (1.0 + spread);
+            if tighter.is_nan() || tighter >= t {
+                break;
+            }
+            t = tighter;
         }
         let start = start.filter(|s| Self::is_feasible(qp, s, tol))?;
         for j in 0..n {
@@ -379,6 +397,11 @@ fn row_norm(qp: &DenseQp<'_>, i: usize) -> f64 {
         .map(|j| qp.c[i + j * m] * qp.c[i + j * m])
         .sum::<f64>()
         .sqrt()
+}
+
+/// The largest `||C_i||` of `qp`'s general rows (box rows have norm 1).
+fn max_row_norm(qp: &DenseQp<'_>) -> f64 {
+    (0..qp.m).map(|i| row_norm(qp, i)).fold(0.0, f64::max)
 }
 
 fn finite(b: f64) -> f64 {

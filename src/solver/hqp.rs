@@ -642,6 +642,24 @@ impl Hqp {
         if failure.is_some() && mode == Mode::Hard {
             failure = self.polish(k, rows, mu, !shortcut);
         }
+        if failure.is_some() && !shortcut && !self.qp.is_exact() {
+            // An inexact backend (interior point, ADMM) meets its rows only
+            // to its own accuracy: the exact fallback solves the same QP.
+            self.qdot.copy_from_slice(&self.qdot_before);
+            self.rows.restore_values();
+            if self.qp.rescue(&self.nullspace, &mut self.step) {
+                self.take_step();
+                failure = self.check_hard_rows(k, mode);
+                // The answer is the exact method's now, not the backend's.
+                status = if matches!(mode, Mode::Elastic | Mode::ElasticAll) {
+                    LevelStatus::InfeasibleRelaxed
+                } else if self.rows.clipped[k] > 0 {
+                    LevelStatus::Recovering
+                } else {
+                    LevelStatus::Optimal
+                };
+            }
+        }
         if let Some(failure) = failure {
             self.qdot.copy_from_slice(&self.qdot_before);
             self.rows.restore_values();

@@ -78,6 +78,8 @@ pub(super) struct LevelQp {
     start: Vec<f64>,
     backend_x: Vec<f64>,
     cz2: Vec<f64>,
+    /// The tolerance the last QP's answer was checked against.
+    last_check_tol: f64,
 }
 
 impl LevelQp {
@@ -117,6 +119,7 @@ impl LevelQp {
             start: vec![0.0; max_nx],
             backend_x: vec![0.0; max_nx],
             cz2: vec![0.0; stack.len()],
+            last_check_tol: 0.0,
         }
     }
 
@@ -371,6 +374,7 @@ impl LevelQp {
             xlo: &self.xlo[..nx],
             xhi: &self.xhi[..nx],
         };
+        self.last_check_tol = check_tol;
         let outcome = self.backend.solve(mode.slot(k), &qp, &mut self.x[..nx]);
         let solved = matches!(
             outcome.status,
@@ -385,20 +389,8 @@ impl LevelQp {
         // The backend gave up: the fallback tries again on the equilibrated
         // problem, and from the feasible point `z = 0` with each slack at
         // its row's violation there, when that is one.
-        let start = &mut self.start[..nx];
-        start.fill(0.0);
-        for (q, row) in self.rows[..mq].iter().enumerate() {
-            if let Some((col, coefficient)) = row.slack {
-                let need = if coefficient > 0.0 {
-                    qp.lo[q]
-                } else {
-                    -qp.hi[q]
-                };
-                if need.is_finite() {
-                    start[col] = start[col].max(need);
-                }
-            }
-        }
+        fill_start(&self.rows[..mq], &qp, &mut self.start[..nx]);
+        let start = &self.start[..nx];
         // The backend's answer stands if the fallback finds none.
         let x = &mut self.x[..nx];
         self.backend_x[..nx].copy_from_slice(x);
@@ -412,6 +404,42 @@ impl LevelQp {
                 outcome
             }
         }
+    }
+
+    /// Whether the backend's answers are exact to rounding (the dense
+    /// active-set method), so that they are checked against the QP's rows.
+    pub(super) fn is_exact(&self) -> bool {
+        self.settings.verify
+    }
+
+    /// The last QP solved (still in the buffers) again by the exact
+    /// fallback, after an inexact backend's answer missed a hard row by more
+    /// than the hierarchy allows. On success the step is in `step`.
+    pub(super) fn rescue(&mut self, basis: &Nullspace, step: &mut [f64]) -> bool {
+        let (mq, nx) = self.last_shape;
+        let qp = DenseQp {
+            n: nx,
+            m: mq,
+            h: &self.h[..nx * nx],
+            g: &self.g[..nx],
+            c: &self.c[..mq * nx],
+            lo: &self.lo[..mq],
+            hi: &self.hi[..mq],
+            xlo: &self.xlo[..nx],
+            xhi: &self.xhi[..nx],
+        };
+        fill_start(&self.rows[..mq], &qp, &mut self.start[..nx]);
+        let start = &self.start[..nx];
+        let x = &mut self.x[..nx];
+        if self
+            .fallback
+            .solve(&qp, Some(start), x, self.last_check_tol)
+            .is_none()
+        {
+            return false;
+        }
+        basis.step_into(&self.x, step);
+        true
     }
 
     /// Forgets the backend's warm starts.
@@ -504,6 +532,24 @@ impl LevelQp {
                 1.0
             };
             guess.push((r, side));
+        }
+    }
+}
+
+/// The feasible point `z = 0` of a level QP with each slack at its row's
+/// violation there (the fallback's start point), into `start`.
+fn fill_start(rows: &[QpRow], qp: &DenseQp<'_>, start: &mut [f64]) {
+    start.fill(0.0);
+    for (q, row) in rows.iter().enumerate() {
+        if let Some((col, coefficient)) = row.slack {
+            let need = if coefficient > 0.0 {
+                qp.lo[q]
+            } else {
+                -qp.hi[q]
+            };
+            if need.is_finite() {
+                start[col] = start[col].max(need);
+            }
         }
     }
 }

@@ -84,6 +84,8 @@ impl DenseQpSolver {
     /// Primal update `x <- x + t z`.
     pub(super) fn primal_update(&mut self, t: f64, x: &mut [f64]) {
         axpy(t, &self.z[..self.n], x);
+        self.refined = false;
+        self.cx_current = false;
         self.unpin();
     }
 
@@ -102,6 +104,7 @@ impl DenseQpSolver {
     /// rotations zero `d_{q+1..n}` (applied to the columns of `J`), and `d_1`
     /// becomes the new last column of `R`.
     pub(super) fn add_constraint(&mut self, p: usize, s: f64, up: f64, eq: bool) {
+        self.refined = false;
         let (n, q) = (self.n, self.q);
         for k in (q + 1..n).rev() {
             let (a, b) = (self.d[k - 1], self.d[k]);
@@ -128,6 +131,7 @@ impl DenseQpSolver {
     /// the triangular form of the Hessenberg remainder with Givens rotations
     /// on rows `k, k+1` of `R`, applied to columns `k, k+1` of `J`.
     pub(super) fn drop_constraint(&mut self, l: usize) {
+        self.refined = false;
         let (n, q) = (self.n, self.q);
         self.in_ws[self.ws_con[l]] = false;
         for k in l + 1..q {

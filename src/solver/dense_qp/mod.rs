@@ -41,13 +41,20 @@
 //! working constraint can be dropped, the method declares the problem
 //! infeasible. At a degenerate vertex (several constraints whose common
 //! feasible set has zero width, such as projected joint limits pinning a
-//! direction to zero) rounding alone can make `p` look violated by ~1e-17.
-//! So before declaring infeasibility the solver checks `p`'s violation
-//! against `feasibility_tolerance * (|b_p| + ||c_p|| max(||x||, ||x_unc||))`,
-//! the rounding scale of this problem; below it, `p` is set aside as
-//! satisfied and the solve restarts without it. A genuinely infeasible
-//! problem violates its constraints by far more and is still reported.
-//!
+//! direction to zero) rounding alone can make `p` look violated. The
+//! iterates are `x_unc` plus steps, so their rounding scales with
+//! `||x_unc||` and the conditioning of `H`, which in the level QPs of a deep
+//! hierarchy can be many orders above the solution's own scale. So before
+//! declaring infeasibility the solver refines the working set's KKT point
+//! (`x += J_1 R^{-T} (b_A - N^T x)`, which puts every member on its bound
+//! with rounding at the scale of the residual) and checks `p`'s violation
+//! against `feasibility_tolerance * (|b_p| + ||c_p|| ||x||)`; below it, `p`
+//! is set aside as satisfied and the solve restarts without it. A
+//! genuinely infeasible problem violates its constraints by far more and
+//! is still reported. The same refinement runs before a point is called
+//! optimal, and a constraint set aside must hold at the final point, or
+//! the solve starts over with every constraint a candidate.
+
 //! # Storage
 //!
 //! All matrices are dense and column-major, entry `(i, j)` of an
@@ -88,6 +95,13 @@ const PIVOT_TOL: f64 = 4.0 * f64::EPSILON;
 /// smaller but never 0, until the iteration cap. Setting such a constraint
 /// aside does not move `x`; as soon as `x` moves, it is a candidate again.
 const PINNED_TOL: f64 = 1e-12;
+/// A working-set member whose residual at `x` exceeds `REFINE_TOL * (|b| +
+/// ||c|| ||x||)` (rounding at the scale of `x` itself, about 4500 eps, as
+/// [`PINNED_TOL`]) has the set's KKT point refined (see
+/// `DenseQpSolver::refine`).
+const REFINE_TOL: f64 = 1e-12;
+/// At most this many refinement steps per working set and point.
+const REFINE_STEPS: usize = 3;
 
 /// A strictly convex QP in dense column-major storage.
 ///
@@ -368,6 +382,11 @@ pub struct DenseQpSolver {
     pinned: Vec<bool>,
     /// Whether any `pinned` flag is set.
     any_pinned: bool,
+    /// Whether the working set's KKT point was refined at the current `x`
+    /// (see [`DenseQpSolver::refine`]): once per set and point.
+    refined: bool,
+    /// Whether `cx` is `C x` at the current `x`.
+    cx_current: bool,
     /// Whether `j` holds `L^{-T}` (or its updates) for this solve.
     j_ready: bool,
     /// `||x_unc||`: the scale of this problem's solution, for the

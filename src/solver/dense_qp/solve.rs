@@ -36,6 +36,8 @@ impl DenseQpSolver {
             skipped: vec![false; nc],
             pinned: vec![false; nc],
             any_pinned: false,
+            refined: false,
+            cx_current: false,
             j_ready: false,
             x_scale: 0.0,
             active: vec![0; nc],
@@ -179,6 +181,8 @@ impl DenseQpSolver {
         // J = L^{-T} is formed only when the first constraint is added
         // (`ensure_j`): an unconstrained optimum needs no more than x_unc.
         self.j_ready = false;
+        self.refined = false;
+        self.cx_current = false;
         self.q = 0;
         self.in_ws[..self.n + self.m].fill(false);
         x.copy_from_slice(&self.x_unc[..self.n]);
@@ -408,6 +412,8 @@ impl DenseQpSolver {
         for k in 0..q {
             axpy(self.w[k], &self.j[k * n..(k + 1) * n], x);
         }
+        self.refined = false;
+        self.cx_current = false;
         // Back substitution u = R^{-1} w.
         for i in (0..q).rev() {
             let mut acc = self.w[i];
@@ -417,6 +423,114 @@ impl DenseQpSolver {
             self.u[i] = acc / self.r[i + i * n];
         }
         x.iter().all(|v| v.is_finite()) && self.u[..q].iter().all(|v| v.is_finite())
+    }
+
+    /// Whether every constraint set aside as degenerate in this solve holds
+    /// at `x` to the feasibility tolerance; if one does not, all are
+    /// candidates again (the solve then starts over).
+    pub(super) fn skipped_hold(&mut self, qp: &DenseQp<'_>, tol: f64, x: &[f64]) -> bool {
+        let (n, m) = (qp.n, qp.m);
+        let xnorm = norm2(x);
+        let hold = (0..m + n).filter(|&p| self.skipped[p]).all(|p| {
+            let v = if p < m {
+                (0..n).map(|jc| qp.c[p + jc * m] * x[jc]).sum()
+            } else {
+                x[p - m]
+            };
+            let (lo, hi) = if p < m {
+                (qp.lo[p], qp.hi[p])
+            } else {
+                (qp.xlo[p - m], qp.xhi[p - m])
+            };
+            let (viol, b) = if v < lo { (lo - v, lo) } else { (v - hi, hi) };
+            viol <= self.abs_tol(p, b, tol, xnorm)
+        });
+        if !hold {
+            self.skipped[..n + m].fill(false);
+        }
+        hold
+    }
+
+    /// Iterative refinement of the working set's KKT point: with the
+    /// residuals `w = b_A - N^T x` of its members at `x`, `x += J_1 R^{-T} w`
+    /// puts every member on its bound (`N^T J_1 = R^T`) and `u += R^{-1} w`
+    /// keeps `H x + g = N u` (`H J_1 = N R^{-1}`). The iterates are `x_unc`
+    /// plus steps, so their rounding scales with `||x_unc||` and the
+    /// conditioning of `H`; a correction's scales with the residual only.
+    ///
+    /// Done once per working set and point, and only while a residual
+    /// exceeds [`REFINE_TOL`] at the scale of `x` itself, for at most
+    /// [`REFINE_STEPS`] steps, each of which must halve the largest
+    /// residual. Returns whether `x` moved.
+    pub(super) fn refine(&mut self, qp: &DenseQp<'_>, x: &mut [f64]) -> bool {
+        if self.refined {
+            return false;
+        }
+        self.refined = true;
+        let (n, m, q) = (qp.n, qp.m, self.q);
+        let mut moved = false;
+        let mut last = f64::INFINITY;
+        for _ in 0..REFINE_STEPS {
+            let xnorm = norm2(x);
+            if !self.cx_current {
+                gemv(qp.c, m, n, x, &mut self.cx[..m]);
+                self.cx_current = true;
+            }
+            // The largest residual relative to its rounding level.
+            let mut worst = 0.0f64;
+            for k in 0..q {
+                let (p, s) = (self.ws_con[k], self.ws_sign[k]);
+                let (v, norm) = if p < m {
+                    (self.cx[p], self.row_norm[p])
+                } else {
+                    (x[p - m], 1.0)
+                };
+                let b = Self::bound(qp, p, s);
+                let residual = s * (b - v);
+                worst = worst.max(residual.abs() / (REFINE_TOL * (b.abs() + norm * xnorm)));
+                self.w[k] = residual;
+            }
+            if !(worst > 1.0 && worst <= 0.5 * last) {
+                break;
+            }
+            last = worst;
+            // w <- R^{-T} w, then the correction J_1 w into z (free between
+            // steps: every caller recomputes the directions after this).
+            for i in 0..q {
+                let mut acc = self.w[i];
+                for k in 0..i {
+                    acc -= self.r[k + i * n] * self.w[k];
+                }
+                self.w[i] = acc / self.r[i + i * n];
+            }
+            let dx = &mut self.z[..n];
+            dx.fill(0.0);
+            for k in 0..q {
+                axpy(self.w[k], &self.j[k * n..(k + 1) * n], dx);
+            }
+            if !dx.iter().all(|v| v.is_finite()) {
+                break;
+            }
+            axpy(1.0, dx, x);
+            self.cx_current = false;
+            moved = true;
+            // u += R^{-1} w (back substitution in place).
+            for i in (0..q).rev() {
+                let mut acc = self.w[i];
+                for k in i + 1..q {
+                    acc -= self.r[i + k * n] * self.w[k];
+                }
+                self.w[i] = acc / self.r[i + i * n];
+                let v = self.u[i] + self.w[i];
+                if v.is_finite() {
+                    self.u[i] = if self.ws_eq[i] { v } else { v.max(0.0) };
+                }
+            }
+        }
+        if moved {
+            self.unpin();
+        }
+        moved
     }
 
     /// Step 1: the most violated constraint outside the working set (largest
@@ -430,6 +544,7 @@ impl DenseQpSolver {
         let (n, m) = (qp.n, qp.m);
         let xnorm = norm2(x);
         gemv(qp.c, m, n, x, &mut self.cx[..m]);
+        self.cx_current = true;
         let mut best: Option<(usize, f64)> = None;
         let mut best_score = 0.0;
         for p in 0..m + n {
@@ -474,8 +589,16 @@ impl DenseQpSolver {
         iterations: &mut usize,
     ) -> LoopEnd {
         loop {
-            // Step 1: choose a violated constraint p; none left means optimal.
+            // Step 1: choose a violated constraint p; none left means optimal
+            // once the working set's KKT point is refined (if it needs it) and
+            // the constraints set aside as degenerate hold.
             let Some((p, s)) = self.most_violated(qp, tol, x) else {
+                if self.refine(qp, x) {
+                    continue;
+                }
+                if !self.skipped_hold(qp, tol, x) {
+                    return LoopEnd::Restart;
+                }
                 return LoopEnd::Done(DenseQpStatus::Optimal);
             };
             self.load_normal(qp, p, s);
@@ -490,9 +613,12 @@ impl DenseQpSolver {
                 let dir = self.directions(p, s);
                 if dir.dependent && up == 0.0 {
                     // p's normal lies in the span of the working set's: the
-                    // set pins p already, and a violation at the rounding
-                    // level is rounding (see PINNED_TOL). Set p aside before
-                    // any step for it.
+                    // set pins p already. Refined, the set may hold p; a
+                    // violation at the rounding level is rounding (see
+                    // PINNED_TOL). Set p aside before any step for it.
+                    if self.refine(qp, x) {
+                        break;
+                    }
                     let viol = -self.slack(qp, p, s, x);
                     let b = Self::bound(qp, p, s);
                     if viol <= self.pinned_tol(p, b, norm2(x)) {
@@ -515,9 +641,10 @@ impl DenseQpSolver {
                     // vertex, e.g. two rows pinning x to a zero-width slab):
                     // then p is set aside as satisfied and the solve starts
                     // over.
+                    self.refine(qp, x);
                     let viol = -self.slack(qp, p, s, x);
                     let b = Self::bound(qp, p, s);
-                    if viol <= self.abs_tol(p, b, tol, norm2(x).max(self.x_scale)) {
+                    if viol <= self.abs_tol(p, b, tol, norm2(x)) {
                         self.skipped[p] = true;
                         return LoopEnd::Restart;
                     }
