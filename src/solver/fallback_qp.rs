@@ -13,9 +13,11 @@
 //! again, cold. If that fails too and the level knows a feasible point (its
 //! relaxed QPs always do: `z = 0` with each slack at the violation its row
 //! has there), the primal active-set method runs from it. Every answer is
-//! checked against the original rows before it is used; otherwise the
-//! backend's failure stands, so a failure is reported only when neither
-//! method found a point. From the feasible point the primal method
+//! checked against the original rows before it is used. When none passes
+//! but the dual method found an optimum to its own tolerance, that optimum
+//! is the answer, and the hierarchy's hard-row check decides; otherwise
+//! the backend's failure stands, so a failure is reported only when
+//! neither method found a point. From the feasible point the primal method
 //! keeps every iterate feasible: a step towards the minimiser on the
 //! working set stops at the first constraint it would cross, which joins
 //! the set; at the minimiser, a member with a multiplier of the wrong sign
@@ -63,6 +65,8 @@ pub(super) struct FallbackQp {
     xhi: Vec<f64>,
     /// The dense dual method, for the equilibrated problem.
     dual: DenseQpSolver,
+    /// The dual method's first optimum, when it misses the check.
+    dual_x: Vec<f64>,
     work: Work,
 }
 
@@ -93,6 +97,7 @@ impl FallbackQp {
             xlo: vec![0.0; n],
             xhi: vec![0.0; n],
             dual: DenseQpSolver::new(n, m),
+            dual_x: vec![0.0; n],
             work: Work::new(n, m),
         }
     }
@@ -114,9 +119,13 @@ impl FallbackQp {
     /// Solves `qp` after its backend gave up: the dual method again, cold,
     /// on the equilibrated problem (see the module docs), then, if `start`
     /// is a feasible point, the primal method from there. On success `x` is
-    /// the optimum and the iterations are returned. `None` when both fail,
-    /// or when an answer does not hold every row to `tol` (rounding in an
-    /// ill-conditioned problem): the backend's failure then stands.
+    /// the optimum and the iterations are returned. When no answer holds
+    /// every row to `tol` but the dual method found an optimum to its own
+    /// (relative) tolerance, that optimum is returned: the hierarchy's
+    /// hard-row check, which measures a joint bound from the joint's bound
+    /// rather than from the level's shifted one, has the last word. `None`
+    /// when neither method found an optimum: the backend's failure then
+    /// stands.
     pub(super) fn solve(
         &mut self,
         qp: &DenseQp<'_>,
@@ -146,6 +155,7 @@ impl FallbackQp {
         // tolerance down to what the check needs at that answer's scale.
         let mut t = DenseQpSettings::DEFAULT_FEASIBILITY_TOLERANCE;
         let mut iterations = 0;
+        let mut dual_optimum = None;
         for _ in 0..2 {
             let settings = DenseQpSettings::default().with_feasibility_tolerance(t);
             let Some(info) = self
@@ -163,19 +173,30 @@ impl FallbackQp {
             if Self::is_feasible(qp, x, tol) {
                 return Some(iterations);
             }
+            if dual_optimum.is_none() {
+                self.dual_x[..n].copy_from_slice(x);
+                dual_optimum = Some(iterations);
+            }
             let tighter = tol / (1.0 + spread);
             if tighter.is_nan() || tighter >= t {
                 break;
             }
             t = tighter;
         }
-        let start = start.filter(|s| Self::is_feasible(qp, s, tol))?;
-        for j in 0..n {
-            x[j] = start[j] / d[j];
+        if let Some(start) = start.filter(|s| Self::is_feasible(qp, s, tol)) {
+            for j in 0..n {
+                x[j] = start[j] / d[j];
+            }
+            let primal = self.work.run(&scaled, x);
+            unscale(d, x);
+            if let Some(primal) = primal.filter(|_| Self::is_feasible(qp, x, tol)) {
+                return Some(primal);
+            }
         }
-        let iterations = self.work.run(&scaled, x);
-        unscale(d, x);
-        iterations.filter(|_| Self::is_feasible(qp, x, tol))
+        // The dual method's first optimum (in the problem's own scaling).
+        let dual = dual_optimum?;
+        x.copy_from_slice(&self.dual_x[..n]);
+        Some(dual)
     }
 
     /// `D = diag(H)^{-1/2}` and the problem in `y = D^{-1} x`; `false` for a

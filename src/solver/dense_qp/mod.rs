@@ -81,7 +81,12 @@ mod solve;
 /// the working set": `||J_2^T n_p|| <= tol * ||J^T n_p||`. The tolerance used
 /// is `max(DEPENDENCY_TOL_MIN, DEPENDENCY_TOL_FACTOR * eps * kappa_L)` where
 /// `kappa_L = max_j L_jj / min_j L_jj` estimates the conditioning of `L`.
-const DEPENDENCY_TOL_MIN: f64 = 1e-12;
+/// At 1e-12 a row 1e-11 out of the working set's span could join it: `R`
+/// then had pivots of that size, the dual step `R^{-1} J_1^T n_p` entries
+/// of 1e14 to 1e16, and the method called feasible whole-body level QPs
+/// infeasible on that step (its Farkas certificate `n_p = N r` missed by
+/// 20 times `||n_p||`).
+const DEPENDENCY_TOL_MIN: f64 = 1e-10;
 /// See [`DEPENDENCY_TOL_MIN`].
 const DEPENDENCY_TOL_FACTOR: f64 = 1e3;
 /// A Cholesky pivot `d_j` must exceed `PIVOT_TOL * H_jj` (otherwise `H` is
