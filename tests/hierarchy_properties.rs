@@ -255,6 +255,67 @@ fn qdot_mismatch(qdot: &[f64], reference: &[f64]) -> Option<usize> {
     })
 }
 
+/// Property (g)'s check: with the velocity box (hard) and half of it
+/// (soft) at level 0 and the general rows at the last level, the shortcut
+/// and the QP give the same statuses and `qdot` tick by tick while the
+/// task errors change sign and size.
+fn shortcut_and_qp_agree_tick_by_tick(
+    seed: u64,
+    n: usize,
+    rows: &[usize],
+    tightness: f64,
+) -> Result<(), TestCaseError> {
+    let mut p = problem(seed, n, rows);
+    p.bound *= tightness;
+    let soft = ConstantRows {
+        kind: ConstraintKind::Soft { weight: 10.0 },
+        ..velocity_box(n, 0.5 * p.bound)
+    };
+    let model = Arc::new(common::serial_chain(n));
+    let state = KinematicState::new(model);
+    let build = |shortcut: bool| {
+        let mut b = Hqp::builder(state.model());
+        let handles: Vec<_> = p
+            .levels
+            .iter()
+            .enumerate()
+            .map(|(k, t)| b.task(k, t.clone()))
+            .collect();
+        b.constraint(0, velocity_box(n, p.bound));
+        b.constraint(0, soft.clone());
+        b.constraint(rows.len() - 1, p.rows.clone());
+        (b.build(dense(shortcut)).unwrap(), handles)
+    };
+    let (mut with, handles) = build(true);
+    let (mut without, handles_without) = build(false);
+    for factor in [1.0, 1.0, 0.8, 1.5, 1.5, -0.7, 0.1, 0.1] {
+        let (mut q1, mut q2) = (vec![0.0; n], vec![0.0; n]);
+        for (k, (h, h_without)) in handles.iter().zip(&handles_without).enumerate() {
+            for (hqp, h) in [(&mut with, h), (&mut without, h_without)] {
+                let task = hqp.task_mut(*h).unwrap();
+                for (e, e0) in task.error.iter_mut().zip(&p.levels[k].error) {
+                    *e = factor * e0;
+                }
+            }
+        }
+        let status = |info: &[hqp::solver::LevelInfo]| -> Vec<LevelStatus> {
+            info.iter().map(|l| l.status).collect()
+        };
+        let s1 = status(with.solve(&state, DT, &mut q1).unwrap());
+        let s2 = status(without.solve(&state, DT, &mut q2).unwrap());
+        prop_assert_eq!(&s1, &s2, "factor {}", factor);
+        if let Some(i) = qdot_mismatch(&q1, &q2) {
+            prop_assert!(
+                false,
+                "factor {factor}, joint {i}: {} with the shortcut, {} without",
+                q1[i],
+                q2[i]
+            );
+        }
+    }
+    Ok(())
+}
+
 fn solve_with(
     p: &Problem,
     levels: usize,
@@ -430,42 +491,7 @@ proptest! {
         rows in prop::collection::vec(1usize..6, 1..4),
         tightness in prop::sample::select(vec![0.05, 0.3, 1.0]),
     ) {
-        let mut p = problem(seed, n, &rows);
-        p.bound *= tightness;
-        let soft = ConstantRows {
-            kind: ConstraintKind::Soft { weight: 10.0 },
-            ..velocity_box(n, 0.5 * p.bound)
-        };
-        let model = Arc::new(common::serial_chain(n));
-        let state = KinematicState::new(model);
-        let build = |shortcut: bool| {
-            let mut b = Hqp::builder(state.model());
-            let handles: Vec<_> = p.levels.iter().enumerate().map(|(k, t)| b.task(k, t.clone())).collect();
-            b.constraint(0, velocity_box(n, p.bound));
-            b.constraint(0, soft.clone());
-            b.constraint(rows.len() - 1, p.rows.clone());
-            (b.build(dense(shortcut)).unwrap(), handles)
-        };
-        let (mut with, handles) = build(true);
-        let (mut without, handles_without) = build(false);
-        for factor in [1.0, 1.0, 0.8, 1.5, 1.5, -0.7, 0.1, 0.1] {
-            let (mut q1, mut q2) = (vec![0.0; n], vec![0.0; n]);
-            for (k, (h, h_without)) in handles.iter().zip(&handles_without).enumerate() {
-                for (hqp, h) in [(&mut with, h), (&mut without, h_without)] {
-                    let task = hqp.task_mut(*h).unwrap();
-                    for (e, e0) in task.error.iter_mut().zip(&p.levels[k].error) {
-                        *e = factor * e0;
-                    }
-                }
-            }
-            let s1: Vec<_> = with.solve(&state, DT, &mut q1).unwrap().iter().map(|l| l.status).collect();
-            let s2: Vec<_> = without.solve(&state, DT, &mut q2).unwrap().iter().map(|l| l.status).collect();
-            prop_assert_eq!(&s1, &s2, "factor {}", factor);
-            if let Some(i) = qdot_mismatch(&q1, &q2) {
-                prop_assert!(false,
-                    "factor {factor}, joint {i}: {} with the shortcut, {} without", q1[i], q2[i]);
-            }
-        }
+        shortcut_and_qp_agree_tick_by_tick(seed, n, &rows, tightness)?;
     }
 
     /// (h) A repeated tick (same state, same tasks) gives the same qdot and
@@ -786,45 +812,5 @@ fn a_degenerate_vertex_is_reused_on_the_next_tick() {
 #[test]
 #[ignore = "issue 22: shortcut and QP differ by 4.3e-9 on a weakly conditioned level, found 2026-12-24, not settled"]
 fn regression_the_shortcut_and_the_qp_agree_on_a_weak_level() {
-    let (seed, n, rows) = (3711348127163580716u64, 7usize, vec![2usize, 5, 2]);
-    let p = problem(seed, n, &rows);
-    let soft = ConstantRows {
-        kind: ConstraintKind::Soft { weight: 10.0 },
-        ..velocity_box(n, 0.5 * p.bound)
-    };
-    let model = Arc::new(common::serial_chain(n));
-    let state = KinematicState::new(model);
-    let build = |shortcut: bool| {
-        let mut b = Hqp::builder(state.model());
-        let handles: Vec<_> = p
-            .levels
-            .iter()
-            .enumerate()
-            .map(|(k, t)| b.task(k, t.clone()))
-            .collect();
-        b.constraint(0, velocity_box(n, p.bound));
-        b.constraint(0, soft.clone());
-        b.constraint(rows.len() - 1, p.rows.clone());
-        (b.build(dense(shortcut)).unwrap(), handles)
-    };
-    let (mut with, handles) = build(true);
-    let (mut without, handles_without) = build(false);
-    for factor in [1.0, 1.0, 0.8, 1.5, 1.5] {
-        let (mut q1, mut q2) = (vec![0.0; n], vec![0.0; n]);
-        for (k, (h, h_without)) in handles.iter().zip(&handles_without).enumerate() {
-            for (hqp, h) in [(&mut with, h), (&mut without, h_without)] {
-                let task = hqp.task_mut(*h).unwrap();
-                for (e, e0) in task.error.iter_mut().zip(&p.levels[k].error) {
-                    *e = factor * e0;
-                }
-            }
-        }
-        with.solve(&state, DT, &mut q1).unwrap();
-        without.solve(&state, DT, &mut q2).unwrap();
-        assert_eq!(
-            qdot_mismatch(&q1, &q2),
-            None,
-            "factor {factor}: {q1:?} vs {q2:?}"
-        );
-    }
+    shortcut_and_qp_agree_tick_by_tick(3711348127163580716, 7, &[2, 5, 2], 1.0).unwrap();
 }

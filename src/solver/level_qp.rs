@@ -57,13 +57,8 @@ pub(super) struct LevelOutcome {
 pub(super) struct LevelQp {
     backend: Box<dyn QpBackend>,
     settings: QpSettings,
-    h: Vec<f64>,
-    g: Vec<f64>,
-    c: Vec<f64>,
-    lo: Vec<f64>,
-    hi: Vec<f64>,
-    xlo: Vec<f64>,
-    xhi: Vec<f64>,
+    /// The QP passed to the backend.
+    buf: QpBuffers,
     x: Vec<f64>,
     /// Which hierarchy row each QP row comes from, and the shape (rows,
     /// variables) of the last QP passed to the backend.
@@ -103,13 +98,15 @@ impl LevelQp {
         Self {
             backend,
             settings,
-            h: vec![0.0; max_nx * max_nx],
-            g: vec![0.0; max_nx],
-            c: vec![0.0; max_m * max_nx],
-            lo: vec![0.0; max_m],
-            hi: vec![0.0; max_m],
-            xlo: vec![0.0; max_nx],
-            xhi: vec![0.0; max_nx],
+            buf: QpBuffers {
+                h: vec![0.0; max_nx * max_nx],
+                g: vec![0.0; max_nx],
+                c: vec![0.0; max_m * max_nx],
+                lo: vec![0.0; max_m],
+                hi: vec![0.0; max_m],
+                xlo: vec![0.0; max_nx],
+                xhi: vec![0.0; max_nx],
+            },
             x: vec![0.0; max_nx],
             rows: vec![QpRow::default(); max_m],
             last_shape: (0, 0),
@@ -239,10 +236,10 @@ impl LevelQp {
         let slacks = stack.slacks[k][mode as usize];
         let nx = nz + slacks;
         // H = [M^T M * scale + damping I, 0; 0, diag(rho * scale)]
-        let h = &mut self.h[..nx * nx];
+        let h = &mut self.buf.h[..nx * nx];
         h.fill(0.0);
         let res = &p.residual[..rows];
-        let g = &mut self.g[..nx];
+        let g = &mut self.buf.g[..nx];
         g.fill(0.0);
         for j in 0..nz {
             let mj = &p.m.col_as_slice(j)[..rows];
@@ -255,7 +252,7 @@ impl LevelQp {
             // g = [M^T r * scale; 0]
             g[j] = scale * dot(mj, res);
         }
-        let (xlo, xhi) = (&mut self.xlo[..nx], &mut self.xhi[..nx]);
+        let (xlo, xhi) = (&mut self.buf.xlo[..nx], &mut self.buf.xhi[..nx]);
         xlo[..nz].fill(f64::NEG_INFINITY);
         xhi[..nz].fill(f64::INFINITY);
         xlo[nz..].fill(0.0);
@@ -290,8 +287,8 @@ impl LevelQp {
                     // Rows of several joint-bound constraints on joint i are
                     // the same row (Z^T e_i): one row carries their
                     // intersected bounds.
-                    self.lo[carrier] = self.lo[carrier].max(l);
-                    self.hi[carrier] = self.hi[carrier].min(u);
+                    self.buf.lo[carrier] = self.buf.lo[carrier].max(l);
+                    self.buf.hi[carrier] = self.buf.hi[carrier].min(u);
                 } else {
                     if let Some(i) = info.joint {
                         self.joint_row[i] = Some(mq);
@@ -301,8 +298,8 @@ impl LevelQp {
                         slack: None,
                         frozen: false,
                     };
-                    self.lo[mq] = l;
-                    self.hi[mq] = u;
+                    self.buf.lo[mq] = l;
+                    self.buf.hi[mq] = u;
                     mq += 1;
                 }
                 continue;
@@ -322,7 +319,7 @@ impl LevelQp {
                     slack: Some((col, -1.0)),
                     frozen,
                 };
-                (self.lo[mq], self.hi[mq]) = (f64::NEG_INFINITY, u);
+                (self.buf.lo[mq], self.buf.hi[mq]) = (f64::NEG_INFINITY, u);
                 mq += 1;
             }
             if l > f64::NEG_INFINITY {
@@ -331,13 +328,13 @@ impl LevelQp {
                     slack: Some((col, 1.0)),
                     frozen,
                 };
-                (self.lo[mq], self.hi[mq]) = (l, f64::INFINITY);
+                (self.buf.lo[mq], self.buf.hi[mq]) = (l, f64::INFINITY);
                 mq += 1;
             }
             s += 1;
         }
         debug_assert_eq!(s, slacks);
-        let (lo, hi) = (&self.lo[..mq], &self.hi[..mq]);
+        let (lo, hi) = (&self.buf.lo[..mq], &self.buf.hi[..mq]);
         if own_row_infeasible || (0..nz).any(|i| xlo[i] > xhi[i]) || (0..mq).any(|r| lo[r] > hi[r])
         {
             return QpOutcome {
@@ -346,7 +343,7 @@ impl LevelQp {
             };
         }
         // Pass 2: the rows' coefficients, column-major mq x nx.
-        let c = &mut self.c[..mq * nx];
+        let c = &mut self.buf.c[..mq * nx];
         c.fill(0.0);
         for j in 0..nz {
             let cn = self.cn.col_as_slice(j);
@@ -363,17 +360,7 @@ impl LevelQp {
             }
         }
         self.last_shape = (mq, nx);
-        let qp = DenseQp {
-            n: nx,
-            m: mq,
-            h: &self.h[..nx * nx],
-            g: &self.g[..nx],
-            c: &self.c[..mq * nx],
-            lo: &self.lo[..mq],
-            hi: &self.hi[..mq],
-            xlo: &self.xlo[..nx],
-            xhi: &self.xhi[..nx],
-        };
+        let qp = self.buf.qp(mq, nx);
         self.last_check_tol = check_tol;
         let outcome = self.backend.solve(mode.slot(k), &qp, &mut self.x[..nx]);
         let solved = matches!(
@@ -417,17 +404,7 @@ impl LevelQp {
     /// than the hierarchy allows. On success the step is in `step`.
     pub(super) fn rescue(&mut self, basis: &Nullspace, step: &mut [f64]) -> bool {
         let (mq, nx) = self.last_shape;
-        let qp = DenseQp {
-            n: nx,
-            m: mq,
-            h: &self.h[..nx * nx],
-            g: &self.g[..nx],
-            c: &self.c[..mq * nx],
-            lo: &self.lo[..mq],
-            hi: &self.hi[..mq],
-            xlo: &self.xlo[..nx],
-            xhi: &self.xhi[..nx],
-        };
+        let qp = self.buf.qp(mq, nx);
         fill_start(&self.rows[..mq], &qp, &mut self.start[..nx]);
         let start = &self.start[..nx];
         let x = &mut self.x[..nx];
@@ -532,6 +509,36 @@ impl LevelQp {
                 1.0
             };
             guess.push((r, side));
+        }
+    }
+}
+
+/// The buffers of a level QP (`DenseQp`'s fields), sized for the largest
+/// level.
+#[derive(Debug)]
+struct QpBuffers {
+    h: Vec<f64>,
+    g: Vec<f64>,
+    c: Vec<f64>,
+    lo: Vec<f64>,
+    hi: Vec<f64>,
+    xlo: Vec<f64>,
+    xhi: Vec<f64>,
+}
+
+impl QpBuffers {
+    /// The QP of `m` rows and `n` variables they hold.
+    fn qp(&self, m: usize, n: usize) -> DenseQp<'_> {
+        DenseQp {
+            n,
+            m,
+            h: &self.h[..n * n],
+            g: &self.g[..n],
+            c: &self.c[..m * n],
+            lo: &self.lo[..m],
+            hi: &self.hi[..m],
+            xlo: &self.xlo[..n],
+            xhi: &self.xhi[..n],
         }
     }
 }
