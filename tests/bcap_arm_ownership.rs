@@ -309,7 +309,12 @@ fn a_0x102_stream_survives_a_stranger_sending_every_robot_call() {
                     session
                         .command(&q)
                         .unwrap_or_else(|e| panic!("owner's command {i}: {e:?}"));
-                    next += Duration::from_millis(4);
+                    // Paced at 4 ms without catching up: after a stall of
+                    // this thread (a loaded CI host), a burst of queued
+                    // steps would reach the controller as one step of
+                    // several periods, past its velocity check
+                    // (0x84204051), which is not what this test is about.
+                    next = (next + Duration::from_millis(4)).max(Instant::now());
                     if let Some(wait) = next.checked_duration_since(Instant::now()) {
                         std::thread::sleep(wait);
                     }
