@@ -621,7 +621,7 @@ impl Hqp {
         let info = &mut self.info[k];
         info.used_backend = !shortcut;
         info.iterations = outcome.map_or(0, |o| o.iterations);
-        let mut status = match outcome.map(|o| o.status) {
+        let backend_status = match outcome.map(|o| o.status) {
             None | Some(QpStatus::Optimal) => LevelStatus::Optimal,
             Some(QpStatus::ReducedAccuracy) => LevelStatus::ReducedAccuracy,
             Some(QpStatus::IterationLimit) => LevelStatus::IterationLimit,
@@ -629,11 +629,8 @@ impl Hqp {
                 return self.fail(k, LevelFailure::Backend);
             }
         };
-        if matches!(mode, Mode::Elastic | Mode::ElasticAll) {
-            status = LevelStatus::InfeasibleRelaxed;
-        } else if self.rows.clipped[k] > 0 && status == LevelStatus::Optimal {
-            status = LevelStatus::Recovering;
-        }
+        let clipped = self.rows.clipped[k] > 0;
+        let mut status = solved_status(mode, clipped, backend_status);
 
         // qdot_k = qdot_{k-1} + Z z, if every hard row holds there.
         self.qdot_before.copy_from_slice(&self.qdot);
@@ -651,13 +648,7 @@ impl Hqp {
                 self.take_step();
                 failure = self.check_hard_rows(k, mode);
                 // The answer is the exact method's now, not the backend's.
-                status = if matches!(mode, Mode::Elastic | Mode::ElasticAll) {
-                    LevelStatus::InfeasibleRelaxed
-                } else if self.rows.clipped[k] > 0 {
-                    LevelStatus::Recovering
-                } else {
-                    LevelStatus::Optimal
-                };
+                status = solved_status(mode, clipped, LevelStatus::Optimal);
             }
         }
         if let Some(failure) = failure {
@@ -828,6 +819,19 @@ impl Hqp {
         }
         let finite = self.qdot.iter().all(|v| v.is_finite());
         (!finite).then_some(LevelFailure::NonFiniteSolution)
+    }
+}
+
+/// The status of a level solved in `mode` whose QP answer had `status`:
+/// relaxed if the final QP was elastic; `Recovering` if joint bounds were
+/// clipped (`clipped`) and the answer is otherwise optimal.
+fn solved_status(mode: Mode, clipped: bool, status: LevelStatus) -> LevelStatus {
+    if matches!(mode, Mode::Elastic | Mode::ElasticAll) {
+        LevelStatus::InfeasibleRelaxed
+    } else if clipped && status == LevelStatus::Optimal {
+        LevelStatus::Recovering
+    } else {
+        status
     }
 }
 

@@ -426,17 +426,15 @@ impl DenseQpSolver {
     }
 
     /// Whether every constraint set aside as degenerate in this solve holds
-    /// at `x` to the feasibility tolerance; if one does not, all are
-    /// candidates again (the solve then starts over).
+    /// at `x` to the feasibility tolerance (`cx` must be `C x`, as after
+    /// [`Self::most_violated`]); if one does not, all are candidates again
+    /// (the solve then starts over).
     pub(super) fn skipped_hold(&mut self, qp: &DenseQp<'_>, tol: f64, x: &[f64]) -> bool {
+        debug_assert!(self.cx_current, "cx is C x at this x");
         let (n, m) = (qp.n, qp.m);
         let xnorm = norm2(x);
         let hold = (0..m + n).filter(|&p| self.skipped[p]).all(|p| {
-            let v = if p < m {
-                (0..n).map(|jc| qp.c[p + jc * m] * x[jc]).sum()
-            } else {
-                x[p - m]
-            };
+            let v = if p < m { self.cx[p] } else { x[p - m] };
             let (lo, hi) = if p < m {
                 (qp.lo[p], qp.hi[p])
             } else {
