@@ -47,6 +47,10 @@ struct Stats {
     backend: Vec<usize>,
     iterations: Vec<u64>,
     statuses: Vec<std::collections::BTreeMap<String, usize>>,
+    /// A hash of every tick's `qdot` bits: two builds that print the same
+    /// one ran the same closed loop to the bit (a speed change that should
+    /// not move a digit is checked with it).
+    fingerprint: u64,
 }
 
 fn case_with_stats(
@@ -91,6 +95,10 @@ fn case_with_stats(
                 *s.statuses[k]
                     .entry(format!("{:?}", level.status))
                     .or_default() += 1;
+            }
+            for v in &case.qdot {
+                // FNV-1a over the bits.
+                s.fingerprint = (s.fingerprint ^ v.to_bits()).wrapping_mul(0x100_0000_01b3);
             }
         }
     }))
@@ -235,6 +243,7 @@ fn main() {
                     s.statuses[k]
                 );
             }
+            println!("qdot fingerprint {:016x}", s.fingerprint);
         }
         return;
     }

@@ -6,9 +6,30 @@
 use faer::linalg::matmul::matmul;
 use faer::{Accum, Mat, MatMut, MatRef, Par};
 
+/// The host's widest vector instruction set (AVX2 and FMA on an
+/// x86-64-v3 machine), detected once.
+#[inline]
+fn simd_arch() -> pulp::Arch {
+    static ARCH: std::sync::OnceLock<pulp::Arch> = std::sync::OnceLock::new();
+    *ARCH.get_or_init(pulp::Arch::new)
+}
+
+/// Runs `f` compiled for the host's widest vector instructions (pulp's
+/// run-time dispatch, faer's own), so that the kernels inlined into it
+/// process four or eight entries per instruction instead of two.
+///
+/// Only for loops whose arithmetic does not depend on the vector width:
+/// element-wise updates ([`axpy`], rotations) and [`dot`]'s four fixed
+/// partial sums. Rust never fuses a multiply and an add on its own, so the
+/// result is the same to the bit on every host, with or without AVX.
+#[inline(always)]
+pub(crate) fn wide<R>(f: impl FnOnce() -> R) -> R {
+    simd_arch().dispatch(f)
+}
+
 /// Dot product of two equally long slices (four partial sums, so that the
 /// compiler can vectorise).
-#[inline]
+#[inline(always)]
 pub(crate) fn dot(a: &[f64], b: &[f64]) -> f64 {
     let len = a.len().min(b.len());
     let (a, b) = (&a[..len], &b[..len]);
@@ -40,7 +61,7 @@ pub(crate) fn zeros_padded(rows: usize, cols: usize) -> Mat<f64> {
 }
 
 /// `y <- y + alpha x`.
-#[inline]
+#[inline(always)]
 pub(crate) fn axpy(alpha: f64, x: &[f64], y: &mut [f64]) {
     for (yi, xi) in y.iter_mut().zip(x) {
         *yi += alpha * xi;
@@ -49,52 +70,96 @@ pub(crate) fn axpy(alpha: f64, x: &[f64], y: &mut [f64]) {
 
 /// From this many multiply-adds on, [`gemv`] and [`gemv_t`] use faer's
 /// vectorised matmul (run-time dispatch to the host's widest SIMD); below
-/// it they run the scalar loops, so arm-sized problems compute bit for bit
-/// what they always did.
+/// it they run the plain loops (through [`wide`] from [`WIDE_MIN_FLOPS`]
+/// on), so arm-sized problems compute bit for bit what they always did.
 pub(crate) const GEMV_MIN_FLOPS: usize = 1024;
 
+/// From this many multiply-adds on, a kernel's plain loops run through
+/// [`wide`]: below it the dispatch costs more than it saves.
+pub(crate) const WIDE_MIN_FLOPS: usize = 256;
+
+/// From this order on, [`cholesky`] runs through [`wide`].
+const WIDE_MIN_N: usize = 16;
+
+/// Runs `f` through [`wide`] when `wide_enough`, else as it is (both
+/// compiled: `f` is inlined into either).
+#[inline(always)]
+pub(crate) fn wide_if<R>(wide_enough: bool, f: impl FnOnce() -> R) -> R {
+    if wide_enough { wide(f) } else { f() }
+}
+
 /// `out = A x`, with `a` the column-major `rows x cols` matrix (`out`:
-/// `rows` entries, `x`: `cols`).
+/// `rows` entries, `x`: `cols`). Below [`GEMV_MIN_FLOPS`], four columns
+/// at a time, which sums the same products in the same order as one
+/// [`axpy`] per column with a quarter of the loads and stores of `out`.
 #[inline]
 pub(crate) fn gemv(a: &[f64], rows: usize, cols: usize, x: &[f64], out: &mut [f64]) {
     let out = &mut out[..rows];
+    let (a, x) = (&a[..rows * cols], &x[..cols]);
     if rows * cols >= GEMV_MIN_FLOPS {
         matmul(
             MatMut::from_column_major_slice_mut(out, rows, 1),
             Accum::Replace,
-            MatRef::from_column_major_slice(&a[..rows * cols], rows, cols),
-            MatRef::from_column_major_slice(&x[..cols], cols, 1),
+            MatRef::from_column_major_slice(a, rows, cols),
+            MatRef::from_column_major_slice(x, cols, 1),
             1.0,
             Par::Seq,
         );
-    } else {
-        out.fill(0.0);
-        for (jc, &xj) in x[..cols].iter().enumerate() {
-            axpy(xj, &a[jc * rows..(jc + 1) * rows], out);
-        }
+        return;
     }
+    wide_if(
+        rows * cols >= WIDE_MIN_FLOPS,
+        #[inline(always)]
+        || {
+            out.fill(0.0);
+            let mut blocks = a.chunks_exact(4 * rows.max(1));
+            let mut xs = x.chunks_exact(4);
+            for (block, xb) in (&mut blocks).zip(&mut xs) {
+                let (c0, rest) = block.split_at(rows);
+                let (c1, rest) = rest.split_at(rows);
+                let (c2, c3) = rest.split_at(rows);
+                for ((((o, v0), v1), v2), v3) in out.iter_mut().zip(c0).zip(c1).zip(c2).zip(c3) {
+                    *o = *o + xb[0] * v0 + xb[1] * v1 + xb[2] * v2 + xb[3] * v3;
+                }
+            }
+            for (col, &xj) in blocks
+                .remainder()
+                .chunks_exact(rows.max(1))
+                .zip(xs.remainder())
+            {
+                axpy(xj, col, out);
+            }
+        },
+    );
 }
 
 /// `out = A^T x`, with `a` the column-major `rows x cols` matrix (`out`:
 /// `cols` entries, `x`: `rows`): `out_k` is column `k` of `A` dotted with
-/// `x`.
+/// `x` (faer's matmul from [`GEMV_MIN_FLOPS`] on).
 #[inline]
 pub(crate) fn gemv_t(a: &[f64], rows: usize, cols: usize, x: &[f64], out: &mut [f64]) {
     let out = &mut out[..cols];
+    let (a, x) = (&a[..rows * cols], &x[..rows]);
     if rows * cols >= GEMV_MIN_FLOPS {
         matmul(
             MatMut::from_column_major_slice_mut(out, cols, 1),
             Accum::Replace,
-            MatRef::from_column_major_slice(&a[..rows * cols], rows, cols).transpose(),
-            MatRef::from_column_major_slice(&x[..rows], rows, 1),
+            MatRef::from_column_major_slice(a, rows, cols).transpose(),
+            MatRef::from_column_major_slice(x, rows, 1),
             1.0,
             Par::Seq,
         );
-    } else {
-        for (k, o) in out.iter_mut().enumerate() {
-            *o = dot(&a[k * rows..(k + 1) * rows], x);
-        }
+        return;
     }
+    wide_if(
+        rows * cols >= WIDE_MIN_FLOPS,
+        #[inline(always)]
+        || {
+            for (k, o) in out.iter_mut().enumerate() {
+                *o = dot(&a[k * rows..(k + 1) * rows], x);
+            }
+        },
+    );
 }
 
 /// Euclidean norm (plain: the values here are far from overflow).
@@ -108,6 +173,16 @@ pub(crate) fn norm2(x: &[f64]) -> f64 {
 /// alone). Fails with the column `j` whose pivot `d_j` is not above
 /// `pivot_tol * A_jj`, i.e. when `A` is not (numerically) positive definite.
 pub(crate) fn cholesky(a: &mut [f64], n: usize, pivot_tol: f64) -> Result<(), usize> {
+    wide_if(
+        n >= WIDE_MIN_N,
+        #[inline(always)]
+        || cholesky_plain(a, n, pivot_tol),
+    )
+}
+
+/// [`cholesky`], inlined into its (vectorised or plain) caller.
+#[inline(always)]
+fn cholesky_plain(a: &mut [f64], n: usize, pivot_tol: f64) -> Result<(), usize> {
     if n == 1 {
         // The common case of a one-row working set.
         let d = a[0];
@@ -171,9 +246,9 @@ pub(crate) fn cholesky_solve(l: &[f64], n: usize, b: &mut [f64]) {
 mod tests {
     use super::*;
 
-    /// The vectorised path of `gemv` / `gemv_t` (above `GEMV_MIN_FLOPS`)
-    /// agrees with the scalar loops to rounding, on shapes around and far
-    /// above the threshold.
+    /// `gemv` / `gemv_t` compute the plain loops' sums to the bit below
+    /// `GEMV_MIN_FLOPS` (with and without `wide`), and agree with them to
+    /// rounding above it (faer's kernel sums in its own order).
     #[test]
     fn gemv_above_the_threshold_agrees_with_the_scalar_loops() {
         let mut x = 0x2545_f491_4f6c_dd1du64;
@@ -183,20 +258,46 @@ mod tests {
             x ^= x << 17;
             (x >> 11) as f64 / (1u64 << 53) as f64 - 0.5
         };
-        for (rows, cols) in [(32, 32), (33, 31), (48, 47), (96, 11), (7, 200), (1, 1024)] {
+        for (rows, cols) in [
+            (6, 6),
+            (7, 5),
+            (16, 16),
+            (20, 30),
+            (32, 32),
+            (33, 31),
+            (48, 47),
+            (96, 11),
+            (7, 200),
+            (1, 1024),
+            (0, 3),
+            (3, 0),
+        ] {
             let a: Vec<f64> = (0..rows * cols).map(|_| rand()).collect();
             let v: Vec<f64> = (0..rows.max(cols)).map(|_| rand()).collect();
             let mut fast = vec![0.0; rows];
             gemv(&a, rows, cols, &v, &mut fast);
             for (i, f) in fast.iter().enumerate() {
-                let slow: f64 = (0..cols).map(|j| a[i + j * rows] * v[j]).sum();
-                assert!((f - slow).abs() <= 1e-13, "gemv {rows}x{cols} row {i}");
+                // One axpy per column, in column order.
+                let slow = (0..cols).fold(0.0, |acc, j| acc + v[j] * a[i + j * rows]);
+                if rows * cols < GEMV_MIN_FLOPS {
+                    assert_eq!(f.to_bits(), slow.to_bits(), "gemv {rows}x{cols} row {i}");
+                } else {
+                    assert!((f - slow).abs() <= 1e-13, "gemv {rows}x{cols} row {i}");
+                }
             }
             let mut fast = vec![0.0; cols];
             gemv_t(&a, rows, cols, &v, &mut fast);
             for (k, f) in fast.iter().enumerate() {
-                let slow: f64 = (0..rows).map(|i| a[i + k * rows] * v[i]).sum();
-                assert!((f - slow).abs() <= 1e-13, "gemv_t {rows}x{cols} column {k}");
+                let slow = dot(&a[k * rows..(k + 1) * rows], &v[..rows]);
+                if rows * cols < GEMV_MIN_FLOPS {
+                    assert_eq!(
+                        f.to_bits(),
+                        slow.to_bits(),
+                        "gemv_t {rows}x{cols} column {k}"
+                    );
+                } else {
+                    assert!((f - slow).abs() <= 1e-13, "gemv_t {rows}x{cols} column {k}");
+                }
             }
         }
     }

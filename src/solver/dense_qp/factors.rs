@@ -5,12 +5,22 @@
 #![allow(clippy::needless_range_loop)]
 
 use super::*;
-use crate::solver::kernels::{axpy, gemv, gemv_t};
+use crate::solver::kernels::{axpy, gemv, gemv_t, wide_if};
 
 impl DenseQpSolver {
     /// Step 2(a) of the paper: `d = J^T n_p`, `z = J_2 d_2`, `r = R^{-1} d_1`.
     pub(super) fn directions(&mut self, p: usize, s: f64) -> Directions {
-        let dependent = self.transformed_normal(p, s);
+        wide_if(
+            self.n >= WIDE_MIN_N,
+            #[inline(always)]
+            || self.directions_wide(p, s),
+        )
+    }
+
+    /// [`Self::directions`], inlined into its vectorised caller.
+    #[inline(always)]
+    fn directions_wide(&mut self, p: usize, s: f64) -> Directions {
+        let dependent = self.transformed_normal_wide(p, s);
         let (n, q) = (self.n, self.q);
         let j = &self.j[..n * n];
         let d = &self.d[..n];
@@ -33,6 +43,16 @@ impl DenseQpSolver {
     /// whether `n_p` depends on the working set's normals
     /// (`||d_2||^2 <= dep_tol^2 ||d||^2`, or not a number).
     pub(super) fn transformed_normal(&mut self, p: usize, s: f64) -> Directions {
+        wide_if(
+            self.n >= WIDE_MIN_N,
+            #[inline(always)]
+            || self.transformed_normal_wide(p, s),
+        )
+    }
+
+    /// [`Self::transformed_normal`], inlined into its vectorised caller.
+    #[inline(always)]
+    fn transformed_normal_wide(&mut self, p: usize, s: f64) -> Directions {
         self.ensure_j();
         let (n, q) = (self.n, self.q);
         let j = &self.j[..n * n];
@@ -104,6 +124,16 @@ impl DenseQpSolver {
     /// rotations zero `d_{q+1..n}` (applied to the columns of `J`), and `d_1`
     /// becomes the new last column of `R`.
     pub(super) fn add_constraint(&mut self, p: usize, s: f64, up: f64, eq: bool) {
+        wide_if(
+            self.n >= WIDE_MIN_N,
+            #[inline(always)]
+            || self.add_constraint_wide(p, s, up, eq),
+        );
+    }
+
+    /// [`Self::add_constraint`], inlined into its vectorised caller.
+    #[inline(always)]
+    fn add_constraint_wide(&mut self, p: usize, s: f64, up: f64, eq: bool) {
         self.refined = false;
         let (n, q) = (self.n, self.q);
         for k in (q + 1..n).rev() {
@@ -131,6 +161,16 @@ impl DenseQpSolver {
     /// the triangular form of the Hessenberg remainder with Givens rotations
     /// on rows `k, k+1` of `R`, applied to columns `k, k+1` of `J`.
     pub(super) fn drop_constraint(&mut self, l: usize) {
+        wide_if(
+            self.n >= WIDE_MIN_N,
+            #[inline(always)]
+            || self.drop_constraint_wide(l),
+        );
+    }
+
+    /// [`Self::drop_constraint`], inlined into its vectorised caller.
+    #[inline(always)]
+    fn drop_constraint_wide(&mut self, l: usize) {
         self.refined = false;
         let (n, q) = (self.n, self.q);
         self.in_ws[self.ws_con[l]] = false;
@@ -178,6 +218,7 @@ pub(super) fn givens(a: f64, b: f64) -> (f64, f64, f64) {
 
 /// Rotates columns `k` and `k + 1` of the `n x n` matrix `a`:
 /// `a_k <- c a_k + s a_{k+1}`, `a_{k+1} <- -s a_k + c a_{k+1}`.
+#[inline(always)]
 pub(super) fn rotate_columns(a: &mut [f64], n: usize, k: usize, c: f64, s: f64) {
     let (left, right) = a.split_at_mut((k + 1) * n);
     let ca = &mut left[k * n..];

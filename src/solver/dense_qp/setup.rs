@@ -4,7 +4,7 @@
 #![allow(clippy::needless_range_loop)]
 
 use super::*;
-use crate::solver::kernels::{axpy, cholesky, dot};
+use crate::solver::kernels::{axpy, cholesky, dot, wide_if};
 
 impl DenseQpSolver {
     /// Checks capacities, slice lengths, finiteness and bound order.
@@ -73,6 +73,16 @@ impl DenseQpSolver {
     /// Cholesky `H = L L^T` (lower triangle of `H`), then the unconstrained
     /// minimiser `x_unc = -L^{-T} L^{-1} g` and the dependency tolerance.
     pub(super) fn factorize(&mut self, qp: &DenseQp<'_>) -> Result<(), DenseQpError> {
+        wide_if(
+            qp.n >= WIDE_MIN_N,
+            #[inline(always)]
+            || self.factorize_wide(qp),
+        )
+    }
+
+    /// [`Self::factorize`], inlined into its vectorised caller.
+    #[inline(always)]
+    fn factorize_wide(&mut self, qp: &DenseQp<'_>) -> Result<(), DenseQpError> {
         let n = qp.n;
         let l = &mut self.l[..n * n];
         for jc in 0..n {

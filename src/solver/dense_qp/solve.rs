@@ -5,7 +5,7 @@
 #![allow(clippy::needless_range_loop)]
 
 use super::*;
-use crate::solver::kernels::{axpy, dot, gemv, norm2};
+use crate::solver::kernels::{axpy, dot, gemv, norm2, wide_if};
 
 impl DenseQpSolver {
     /// Allocates a solver for problems with up to `max_n` variables and
@@ -194,6 +194,16 @@ impl DenseQpSolver {
         if self.j_ready {
             return;
         }
+        wide_if(
+            self.n >= WIDE_MIN_N,
+            #[inline(always)]
+            || self.form_j(),
+        );
+    }
+
+    /// `J = L^{-T}` ([`Self::ensure_j`]), inlined into its vectorised caller.
+    #[inline(always)]
+    fn form_j(&mut self) {
         debug_assert_eq!(self.q, 0, "J is formed before any constraint is added");
         let n = self.n;
         let l = &self.l[..n * n];
@@ -386,6 +396,16 @@ impl DenseQpSolver {
     /// multipliers, from the factors: with `w = R^{-T} (b_A - N^T x_unc)`,
     /// `x = x_unc + J_1 w` and `u = R^{-1} w`. Returns `false` if not finite.
     pub(super) fn solve_working_set(&mut self, qp: &DenseQp<'_>, x: &mut [f64]) -> bool {
+        wide_if(
+            qp.n >= WIDE_MIN_N,
+            #[inline(always)]
+            || self.solve_working_set_wide(qp, x),
+        )
+    }
+
+    /// [`Self::solve_working_set`], inlined into its vectorised caller.
+    #[inline(always)]
+    fn solve_working_set_wide(&mut self, qp: &DenseQp<'_>, x: &mut [f64]) -> bool {
         let (n, m, q) = (qp.n, qp.m, self.q);
         for k in 0..q {
             let (p, s) = (self.ws_con[k], self.ws_sign[k]);
@@ -464,6 +484,16 @@ impl DenseQpSolver {
         if self.refined {
             return false;
         }
+        wide_if(
+            qp.n >= WIDE_MIN_N,
+            #[inline(always)]
+            || self.refine_wide(qp, x),
+        )
+    }
+
+    /// [`Self::refine`] past its guard, inlined into its vectorised caller.
+    #[inline(always)]
+    fn refine_wide(&mut self, qp: &DenseQp<'_>, x: &mut [f64]) -> bool {
         self.refined = true;
         let (n, m, q) = (qp.n, qp.m, self.q);
         let mut moved = false;
