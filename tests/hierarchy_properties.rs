@@ -652,6 +652,22 @@ fn misuse_returns_typed_errors() {
         info[0].status,
         LevelStatus::Failed(LevelFailure::InvalidTaskOutput { index: 0 })
     );
+    // A weight of 0 does not hide a non-finite Jacobian entry (0 inf is
+    // not a number), nor does a huge finite one pass whose square
+    // overflows the level's norm.
+    for bad in [f64::INFINITY, f64::NEG_INFINITY, f64::NAN, 1e200] {
+        let mut task = p.levels[0].clone();
+        task.jacobian[(1, 2)] = bad;
+        task.weight = if bad.is_finite() { 1.0 } else { 0.0 };
+        let mut hqp = build(task, None);
+        let info = hqp.solve(&state, DT, &mut qdot).unwrap();
+        assert_eq!(
+            info[0].status,
+            LevelStatus::Failed(LevelFailure::InvalidTaskOutput { index: 0 }),
+            "Jacobian entry {bad}"
+        );
+        assert!(qdot.iter().all(|v| *v == 0.0));
+    }
 
     let inverted = ConstantRows {
         a: Mat::identity(n, n),

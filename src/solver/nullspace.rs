@@ -4,15 +4,19 @@
 use faer::linalg::matmul::matmul;
 use faer::{Accum, Mat, MatMut, MatRef, Par};
 
-use super::kernels::{axpy, dot};
+use super::kernels::{axpy, dot, wide_if};
 
 /// An orthonormal basis `Z` (`n x free`) of the nullspace of the task
 /// Jacobians of the levels solved so far; `N = Z Z^T`. `Z_0 = I`.
 #[derive(Debug)]
 pub(super) struct Nullspace {
     n: usize,
-    /// Column-major `n x n`; its first `free` columns are `Z`.
+    /// Column-major `n x n`; its first `free` columns are `Z`, unless `Z`
+    /// is still the identity.
     basis: Vec<f64>,
+    /// The `n x n` identity, `Z` before any level removed rank (so a new
+    /// tick starts without rewriting `basis`).
+    eye: Vec<f64>,
     free: usize,
     /// `Z` is still the identity (no level removed rank yet this tick).
     identity: bool,
@@ -31,6 +35,10 @@ pub(super) struct Nullspace {
     qr_y: Vec<f64>,
 }
 
+/// From this many free directions on, [`Nullspace::shrink`] runs through
+/// [`wide`](super::kernels::wide) (the same results to the bit).
+const WIDE_MIN_FREE: usize = 16;
+
 /// From this many multiply-adds on (`free x rank x kept`), `Q_2` is formed
 /// in the blocked form (whole-body levels); below it reflector by reflector,
 /// which costs less for an arm (and keeps its figures to the bit).
@@ -39,9 +47,14 @@ const BLOCKED_MIN_FLOPS: usize = 4096;
 impl Nullspace {
     /// Storage for `n` joints and levels of at most `max_rows` task rows.
     pub(super) fn new(n: usize, max_rows: usize) -> Self {
+        let mut eye = vec![0.0; n * n];
+        for i in 0..n {
+            eye[i + i * n] = 1.0;
+        }
         let mut z = Self {
             n,
             basis: vec![0.0; n * n],
+            eye,
             free: n,
             identity: true,
             qr_w: vec![0.0; max_rows * n],
@@ -59,13 +72,18 @@ impl Nullspace {
 
     /// `Z = I`.
     pub(super) fn reset(&mut self) {
-        let n = self.n;
-        self.basis.fill(0.0);
-        for i in 0..n {
-            self.basis[i + i * n] = 1.0;
-        }
-        self.free = n;
+        self.free = self.n;
         self.identity = true;
+    }
+
+    /// The storage `Z` lives in: `eye` while it is the identity.
+    #[inline]
+    fn storage(&self) -> &[f64] {
+        if self.identity {
+            &self.eye
+        } else {
+            &self.basis
+        }
     }
 
     /// Number of joints (rows of `Z`).
@@ -89,13 +107,13 @@ impl Nullspace {
     /// `Z`, column-major `n x free`.
     #[inline]
     pub(super) fn basis(&self) -> &[f64] {
-        &self.basis[..self.n * self.free]
+        &self.storage()[..self.n * self.free]
     }
 
     /// Column `j` of `Z`.
     #[inline]
     pub(super) fn column(&self, j: usize) -> &[f64] {
-        &self.basis[j * self.n..(j + 1) * self.n]
+        &self.storage()[j * self.n..(j + 1) * self.n]
     }
 
     /// `Z` as a matrix view.
@@ -183,6 +201,22 @@ impl Nullspace {
         rank_tolerance: f64,
         rank_floor: f64,
     ) -> usize {
+        wide_if(
+            self.free >= WIDE_MIN_FREE,
+            #[inline(always)]
+            || self.shrink_wide(m, rows, rank_tolerance, rank_floor),
+        )
+    }
+
+    /// [`Self::shrink`], inlined into its vectorised caller.
+    #[inline(always)]
+    fn shrink_wide(
+        &mut self,
+        m: &Mat<f64>,
+        rows: usize,
+        rank_tolerance: f64,
+        rank_floor: f64,
+    ) -> usize {
         let (n, nz) = (self.n, self.free);
         if rows == 0 || nz == 0 {
             return 0;
@@ -264,7 +298,7 @@ impl Nullspace {
         self.free = keep;
         if self.identity {
             // Z = I: the new basis is Q_2 itself.
-            self.basis[..n * keep].copy_from_slice(&self.qr_q[..n * keep]);
+            std::mem::swap(&mut self.basis, &mut self.qr_q);
             self.identity = false;
             return rank;
         }
@@ -277,7 +311,7 @@ impl Nullspace {
             1.0,
             Par::Seq,
         );
-        self.basis[..n * keep].copy_from_slice(&self.qr_z[..n * keep]);
+        std::mem::swap(&mut self.basis, &mut self.qr_z);
         rank
     }
 }

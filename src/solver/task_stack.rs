@@ -156,17 +156,20 @@ impl TaskStack {
                 *b = *sw * (f - gain * e);
                 finite &= b.is_finite();
             }
+            // A non-finite Jacobian entry makes `norm2` non-finite (its
+            // weighted square is infinite or not a number, and the sum of
+            // squares cannot cancel it), so the norm's check covers the
+            // entries too; `||A_k||_F` must be finite anyway: the level's
+            // scaling uses it.
             for j in 0..n {
                 for (v, sw) in w.a.col_as_slice_mut(j)[row..row + dim]
                     .iter_mut()
                     .zip(sqrt_weight.iter())
                 {
-                    finite &= v.is_finite();
                     *v *= sw;
                     norm2 += *v * *v;
                 }
             }
-            // `||A_k||_F` must be finite too: the level's scaling uses it.
             if !(finite && norm2.is_finite()) {
                 w.clear();
                 return Ok(Some(LevelFailure::InvalidTaskOutput { index }));
