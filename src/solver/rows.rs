@@ -254,21 +254,23 @@ impl ConstraintStack {
     fn check_rows(&mut self, row: usize, dim: usize) -> bool {
         let n = self.n;
         let general = self.info[row].joint.is_none();
-        let mut finite_rows = true;
         let c2 = &mut self.c2[row..row + dim];
         c2.fill(0.0);
         for j in 0..n {
             let col = &self.c_all.col_as_slice(j)[row..row + dim];
-            for (i, (&v, s)) in col.iter().zip(c2.iter_mut()).enumerate() {
-                finite_rows &= v.is_finite();
+            for (&v, s) in col.iter().zip(c2.iter_mut()) {
                 *s += v * v;
-                if general {
+            }
+            if general {
+                for (i, &v) in col.iter().enumerate() {
                     self.c_rows[(row + i) * n + j] = v;
                 }
             }
         }
-        // `||C_r||` must be finite too: the tolerances scale with it.
-        finite_rows &= self.c2[row..row + dim].iter().all(|v| v.is_finite());
+        // A non-finite coefficient makes its row's `||C_r||^2` non-finite
+        // (a sum of squares cannot cancel it), and `||C_r||` must be finite
+        // anyway: the tolerances scale with it.
+        let mut finite_rows = self.c2[row..row + dim].iter().all(|v| v.is_finite());
         // A constraint that says its rows are joint bounds
         // ([`Constraint::joint_bounds`]) is solved as bounds on `qdot_i`:
         // its rows must be `e_i^T` (a unit diagonal, nothing else).
