@@ -85,7 +85,26 @@ const WIDE_MIN_N: usize = 16;
 /// compiled: `f` is inlined into either).
 #[inline(always)]
 pub(crate) fn wide_if<R>(wide_enough: bool, f: impl FnOnce() -> R) -> R {
+    #[cfg(test)]
+    let wide_enough = wide_enough && !PLAIN.with(std::cell::Cell::get);
     if wide_enough { wide(f) } else { f() }
+}
+
+#[cfg(test)]
+thread_local! {
+    /// Set by [`with_plain_kernels`].
+    static PLAIN: std::cell::Cell<bool> = const { std::cell::Cell::new(false) };
+}
+
+/// Runs `f` with every kernel on its plain path (compiled for the
+/// baseline instruction set): the tests compare it with the wide path,
+/// bit for bit.
+#[cfg(test)]
+pub(crate) fn with_plain_kernels<R>(f: impl FnOnce() -> R) -> R {
+    PLAIN.with(|p| p.set(true));
+    let r = f();
+    PLAIN.with(|p| p.set(false));
+    r
 }
 
 /// `out = A x`, with `a` the column-major `rows x cols` matrix (`out`:

@@ -128,6 +128,8 @@ mod shortcut;
 mod task_stack;
 #[cfg(test)]
 pub(crate) mod test_support;
+#[cfg(test)]
+mod wide_tests;
 mod working_set;
 
 pub use builder::{ConstraintHandle, HqpBuilder, TaskHandle};
