@@ -211,16 +211,27 @@ fn cholesky_plain(a: &mut [f64], n: usize, pivot_tol: f64) -> Result<(), usize> 
         a[0] = d.sqrt();
         return Ok(());
     }
-    // Left-looking, column by column: L[j.., j] = A[j.., j] - sum_k L[j, k] L[j.., k].
+    // Left-looking, column by column: L[j.., j] = A[j.., j] - sum_k L[j, k] L[j.., k],
+    // the terms in increasing k (zero L[j, k] skipped), four at a time.
     for jc in 0..n {
         let (done, rest) = a.split_at_mut(jc * n);
         let col = &mut rest[jc..n];
         let ajj = col[0];
+        let mut pending = [(0.0, 0usize); 4];
+        let mut count = 0;
         for k in 0..jc {
             let ljk = done[jc + k * n];
             if ljk != 0.0 {
-                axpy(-ljk, &done[jc + k * n..(k + 1) * n], col);
+                pending[count] = (-ljk, jc + k * n);
+                count += 1;
+                if count == 4 {
+                    axpy4(&pending, done, col);
+                    count = 0;
+                }
             }
+        }
+        for &(alpha, start) in &pending[..count] {
+            axpy(alpha, &done[start..start + col.len()], col);
         }
         let djj = col[0];
         if !(ajj > 0.0 && djj > pivot_tol * ajj) {
@@ -234,6 +245,25 @@ fn cholesky_plain(a: &mut [f64], n: usize, pivot_tol: f64) -> Result<(), usize> 
         }
     }
     Ok(())
+}
+
+/// `y <- y + a_0 x_0 + ... + a_3 x_3`, the terms added in that order (so
+/// the same sums as four [`axpy`] calls, with a quarter of the loads and
+/// stores of `y`); `terms` holds each `a_t` and the offset of `x_t` in
+/// `src` (`y.len()` entries each).
+#[inline(always)]
+fn axpy4(terms: &[(f64, usize); 4], src: &[f64], y: &mut [f64]) {
+    let len = y.len();
+    let [(a0, s0), (a1, s1), (a2, s2), (a3, s3)] = *terms;
+    let (x0, x1, x2, x3) = (
+        &src[s0..s0 + len],
+        &src[s1..s1 + len],
+        &src[s2..s2 + len],
+        &src[s3..s3 + len],
+    );
+    for ((((yi, v0), v1), v2), v3) in y.iter_mut().zip(x0).zip(x1).zip(x2).zip(x3) {
+        *yi = *yi + a0 * v0 + a1 * v1 + a2 * v2 + a3 * v3;
+    }
 }
 
 /// Solves `L L^T x = b` in place (`b` becomes `x`), with `l` from
@@ -316,6 +346,71 @@ mod tests {
                     );
                 } else {
                     assert!((f - slow).abs() <= 1e-13, "gemv_t {rows}x{cols} column {k}");
+                }
+            }
+        }
+    }
+
+    /// The factorisation sums its terms as one axpy per earlier column, in
+    /// order, zero entries skipped: the batched loop gives those sums to
+    /// the bit (on matrices with zeros in `L`, so that batches form around
+    /// skipped terms).
+    #[test]
+    fn cholesky_sums_as_one_axpy_per_column() {
+        let mut x = 0x9e37_79b9_7f4a_7c15u64;
+        let mut rand = move || {
+            x ^= x << 13;
+            x ^= x >> 7;
+            x ^= x << 17;
+            (x >> 11) as f64 / (1u64 << 53) as f64 - 0.5
+        };
+        for n in [2, 3, 5, 6, 9, 12, 17, 30] {
+            // A = B B^T + n I with B lower triangular, banded (three
+            // diagonals) in its first half and dense in its second: L keeps
+            // the band's zeros (no fill-in), so batches form around skipped
+            // terms, and is dense below.
+            let mut b = vec![0.0; n * n];
+            for j in 0..n {
+                for i in j..n {
+                    if i - j <= 2 || 2 * j >= n {
+                        b[i + j * n] = rand();
+                    }
+                }
+            }
+            let mut a = vec![0.0; n * n];
+            for i in 0..n {
+                for j in 0..n {
+                    let s: f64 = (0..n).map(|k| b[i + k * n] * b[j + k * n]).sum();
+                    a[i + j * n] = s + if i == j { n as f64 } else { 0.0 };
+                }
+            }
+            let mut reference = a.clone();
+            for jc in 0..n {
+                for k in 0..jc {
+                    let ljk = reference[jc + k * n];
+                    if ljk != 0.0 {
+                        for i in jc..n {
+                            reference[i + jc * n] += -ljk * reference[i + k * n];
+                        }
+                    }
+                }
+                let ljj = reference[jc + jc * n].sqrt();
+                reference[jc + jc * n] = ljj;
+                let inv = 1.0 / ljj;
+                for i in jc + 1..n {
+                    reference[i + jc * n] *= inv;
+                }
+            }
+            let zeros = (0..n)
+                .flat_map(|j| (j..n).map(move |i| (i, j)))
+                .filter(|&(i, j)| reference[i + j * n] == 0.0)
+                .count();
+            assert!(n < 9 || zeros > 0, "n {n}: no zero in L");
+            assert_eq!(cholesky(&mut a, n, 1e-15), Ok(()));
+            for j in 0..n {
+                for i in j..n {
+                    let (got, want) = (a[i + j * n], reference[i + j * n]);
+                    assert_eq!(got.to_bits(), want.to_bits(), "n {n} entry ({i}, {j})");
                 }
             }
         }
