@@ -408,6 +408,13 @@ pub struct DenseQpSolver {
     mult: Vec<f64>,
     /// `C x` (length `m`).
     cx: Vec<f64>,
+    /// `c_p^T x_unc` of the general rows that joined a working set in this
+    /// solve (those whose `cx_unc_solve` is `solve_count`): a warm start's
+    /// working-set solves need them again after every drop.
+    cx_unc: Vec<f64>,
+    cx_unc_solve: Vec<u64>,
+    /// Solves so far (never 0 once a solve started).
+    solve_count: u64,
     /// `||c_i||_2` (length `m`).
     row_norm: Vec<f64>,
     /// Working set saved for warm starts: constraint index and side.

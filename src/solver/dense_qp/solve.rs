@@ -43,6 +43,9 @@ impl DenseQpSolver {
             active: vec![0; nc],
             mult: vec![0.0; nc],
             cx: vec![0.0; max_m],
+            cx_unc: vec![0.0; max_m],
+            cx_unc_solve: vec![0; max_m],
+            solve_count: 0,
             row_norm: vec![0.0; max_m],
             prev_con: vec![0; max_n],
             prev_sign: vec![0.0; max_n],
@@ -119,6 +122,7 @@ impl DenseQpSolver {
         self.m = m;
         self.compute_row_norms(qp);
         self.x_scale = norm2(&self.x_unc[..n]);
+        self.solve_count += 1;
         self.skipped[..n + m].fill(false);
         self.pinned[..n + m].fill(false);
         self.any_pinned = false;
@@ -410,11 +414,15 @@ impl DenseQpSolver {
         for k in 0..q {
             let (p, s) = (self.ws_con[k], self.ws_sign[k]);
             let nx = if p < m {
-                let mut acc = 0.0;
-                for jc in 0..n {
-                    acc += qp.c[p + jc * m] * self.x_unc[jc];
+                if self.cx_unc_solve[p] != self.solve_count {
+                    let mut acc = 0.0;
+                    for jc in 0..n {
+                        acc += qp.c[p + jc * m] * self.x_unc[jc];
+                    }
+                    self.cx_unc[p] = acc;
+                    self.cx_unc_solve[p] = self.solve_count;
                 }
-                s * acc
+                s * self.cx_unc[p]
             } else {
                 s * self.x_unc[p - m]
             };
