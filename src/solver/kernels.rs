@@ -357,13 +357,7 @@ mod tests {
     /// skipped terms).
     #[test]
     fn cholesky_sums_as_one_axpy_per_column() {
-        let mut x = 0x9e37_79b9_7f4a_7c15u64;
-        let mut rand = move || {
-            x ^= x << 13;
-            x ^= x >> 7;
-            x ^= x << 17;
-            (x >> 11) as f64 / (1u64 << 53) as f64 - 0.5
-        };
+        let mut rng = crate::solver::test_support::Lcg(9);
         for n in [2, 3, 5, 6, 9, 12, 17, 30] {
             // A = B B^T + n I with B lower triangular, banded (three
             // diagonals) in its first half and dense in its second: L keeps
@@ -373,17 +367,11 @@ mod tests {
             for j in 0..n {
                 for i in j..n {
                     if i - j <= 2 || 2 * j >= n {
-                        b[i + j * n] = rand();
+                        b[i + j * n] = rng.range(-0.5, 0.5);
                     }
                 }
             }
-            let mut a = vec![0.0; n * n];
-            for i in 0..n {
-                for j in 0..n {
-                    let s: f64 = (0..n).map(|k| b[i + k * n] * b[j + k * n]).sum();
-                    a[i + j * n] = s + if i == j { n as f64 } else { 0.0 };
-                }
-            }
+            let mut a = crate::solver::test_support::gram_plus_shift(&b, n, n as f64);
             let mut reference = a.clone();
             for jc in 0..n {
                 for k in 0..jc {

@@ -48,6 +48,19 @@ impl Lcg {
     }
 }
 
+/// `B B^T + shift I` for the column-major `n x n` matrix `b`: symmetric
+/// positive definite for `shift > 0`.
+pub(crate) fn gram_plus_shift(b: &[f64], n: usize, shift: f64) -> Vec<f64> {
+    let mut a = vec![0.0; n * n];
+    for i in 0..n {
+        for j in 0..n {
+            let s: f64 = (0..n).map(|k| b[i + k * n] * b[j + k * n]).sum();
+            a[i + j * n] = s + if i == j { shift } else { 0.0 };
+        }
+    }
+    a
+}
+
 /// Owned storage for a [`DenseQp`], with its objective and the largest
 /// violation of its rows at a point (for the tests that compare backends).
 #[cfg(any(feature = "clarabel", feature = "osqp"))]

@@ -8,7 +8,7 @@ use nalgebra::{Isometry3, Translation3, UnitQuaternion};
 
 use super::dense_qp::{DenseQp, DenseQpSettings, DenseQpSolver};
 use super::kernels::{cholesky, with_plain_kernels};
-use super::test_support::{Lcg, serial_chain};
+use super::test_support::{Lcg, gram_plus_shift, serial_chain};
 use super::{Hqp, HqpSettings};
 use crate::constraints::{JointPositionLimit, JointVelocityLimit};
 use crate::model::KinematicState;
@@ -22,15 +22,8 @@ fn bits(v: &[f64]) -> Vec<u64> {
 fn cholesky_is_the_same_wide_and_plain() {
     let mut rng = Lcg(11);
     for n in [16, 17, 24, 40, 64] {
-        // A = B B^T + n I.
         let b: Vec<f64> = (0..n * n).map(|_| rng.range(-1.0, 1.0)).collect();
-        let mut a = vec![0.0; n * n];
-        for i in 0..n {
-            for j in 0..n {
-                let s: f64 = (0..n).map(|k| b[i + k * n] * b[j + k * n]).sum();
-                a[i + j * n] = s + if i == j { n as f64 } else { 0.0 };
-            }
-        }
+        let a = gram_plus_shift(&b, n, n as f64);
         let mut wide = a.clone();
         assert_eq!(cholesky(&mut wide, n, 1e-15), Ok(()));
         let mut plain = a;
@@ -48,13 +41,7 @@ fn the_dense_qp_is_the_same_wide_and_plain() {
         // H = B B^T + I/10, rows through a point near the origin so that
         // the problem is feasible, bounds active on both sides.
         let b: Vec<f64> = (0..n * n).map(|_| rng.range(-1.0, 1.0)).collect();
-        let mut h = vec![0.0; n * n];
-        for i in 0..n {
-            for j in 0..n {
-                let s: f64 = (0..n).map(|k| b[i + k * n] * b[j + k * n]).sum();
-                h[i + j * n] = s + if i == j { 0.1 } else { 0.0 };
-            }
-        }
+        let h = gram_plus_shift(&b, n, 0.1);
         let g: Vec<f64> = (0..n).map(|_| rng.range(-10.0, 10.0)).collect();
         let c: Vec<f64> = (0..m * n).map(|_| rng.range(-1.0, 1.0)).collect();
         let lo: Vec<f64> = (0..m).map(|_| rng.range(-1.0, -0.1)).collect();
