@@ -12,6 +12,12 @@
 //! the machine's load): `benches/callgrind.sh` runs this binary under
 //! callgrind with `HQP_CALLGRIND_CASE=<case>` and `HQP_TICKS=0` and `=500`,
 //! and prints the difference over 500.
+//!
+//! **What a run did**: with `HQP_STATS=1` as well, a run prints per level
+//! how often the QP backend ran and its iterations, and a fingerprint of
+//! every tick's `qdot` bits (chain, humanoid and UR5 cases): two builds
+//! that print the same fingerprint ran the same closed loop to the bit,
+//! which is how a speed change that should move no digit is checked.
 
 #[path = "support/whole_body.rs"]
 #[allow(dead_code)] // `Case::name` and the spec types serve the tests
