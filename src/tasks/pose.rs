@@ -178,14 +178,20 @@ fn pose_error(
     }
     error[..6].copy_from_slice(e.as_slice());
     for j in 0..body_jacobian.ncols() {
-        let col = body_jacobian.col(j);
-        if (0..6).all(|r| col[r] == 0.0) {
+        // (Slices: the element-wise indexing of the matrix types checks
+        // bounds on every entry.)
+        let col = &body_jacobian.col_as_slice(j)[..6];
+        if col.iter().all(|v| *v == 0.0) {
             continue;
         }
-        let c = Vector6::from_fn(|r, _| col[r]);
-        let out = map * c;
-        for r in 0..6 {
-            jacobian[(r, j)] = out[r];
+        let out = map * Vector6::from_column_slice(col);
+        match jacobian.as_mut().col_mut(j).try_as_col_major_mut() {
+            Some(dst) => dst.as_slice_mut()[..6].copy_from_slice(out.as_slice()),
+            None => {
+                for r in 0..6 {
+                    jacobian[(r, j)] = out[r];
+                }
+            }
         }
     }
 }
