@@ -669,6 +669,28 @@ fn misuse_returns_typed_errors() {
         assert!(qdot.iter().all(|v| *v == 0.0));
     }
 
+    // A constraint coefficient that is not finite (NaN, either infinity)
+    // or whose square overflows the row's norm is refused, in a general
+    // row as in a bound's.
+    for bad in [f64::NAN, f64::INFINITY, f64::NEG_INFINITY, 1e200] {
+        let mut a = Mat::identity(n, n);
+        a[(2, 4)] = bad;
+        let rows = ConstantRows {
+            a,
+            lower: vec![-1.0; n],
+            upper: vec![1.0; n],
+            kind: ConstraintKind::Hard,
+        };
+        let mut hqp = build(p.levels[0].clone(), Some(rows));
+        let info = hqp.solve(&state, DT, &mut qdot).unwrap();
+        assert_eq!(
+            info[0].status,
+            LevelStatus::Failed(LevelFailure::InvalidConstraintRows { index: 0 }),
+            "coefficient {bad}"
+        );
+        assert!(qdot.iter().all(|v| *v == 0.0));
+    }
+
     let inverted = ConstantRows {
         a: Mat::identity(n, n),
         lower: vec![1.0; n],

@@ -78,8 +78,10 @@ pub(crate) const GEMV_MIN_FLOPS: usize = 1024;
 /// [`wide`]: below it the dispatch costs more than it saves.
 pub(crate) const WIDE_MIN_FLOPS: usize = 256;
 
-/// From this order on, [`cholesky`] runs through [`wide`].
-const WIDE_MIN_N: usize = 16;
+/// From this many variables (or free directions) on, the dense QP's
+/// updates and solves, the nullspace's QR and [`cholesky`] run through
+/// [`wide`]: an arm's few variables do not repay the dispatch.
+pub(crate) const WIDE_MIN_N: usize = 16;
 
 /// Runs `f` through [`wide`] when `wide_enough`, else as it is (both
 /// compiled: `f` is inlined into either).

@@ -4,7 +4,7 @@
 use faer::linalg::matmul::matmul;
 use faer::{Accum, Mat, MatMut, MatRef, Par};
 
-use super::kernels::{axpy, dot, wide_if};
+use super::kernels::{WIDE_MIN_N, axpy, dot, wide_if};
 
 /// An orthonormal basis `Z` (`n x free`) of the nullspace of the task
 /// Jacobians of the levels solved so far; `N = Z Z^T`. `Z_0 = I`.
@@ -34,10 +34,6 @@ pub(super) struct Nullspace {
     qr_tw: Vec<f64>,
     qr_y: Vec<f64>,
 }
-
-/// From this many free directions on, [`Nullspace::shrink`] runs through
-/// [`wide`](super::kernels::wide) (the same results to the bit).
-const WIDE_MIN_FREE: usize = 16;
 
 /// From this many multiply-adds on (`free x rank x kept`), `Q_2` is formed
 /// in the blocked form (whole-body levels); below it reflector by reflector,
@@ -202,7 +198,7 @@ impl Nullspace {
         rank_floor: f64,
     ) -> usize {
         wide_if(
-            self.free >= WIDE_MIN_FREE,
+            self.free >= WIDE_MIN_N,
             #[inline(always)]
             || self.shrink_wide(m, rows, rank_tolerance, rank_floor),
         )

@@ -73,6 +73,8 @@
 
 use std::fmt;
 
+use crate::solver::kernels::WIDE_MIN_N;
+
 mod factors;
 mod setup;
 mod solve;
@@ -107,11 +109,6 @@ const PINNED_TOL: f64 = 1e-12;
 const REFINE_TOL: f64 = 1e-12;
 /// At most this many refinement steps per working set and point.
 const REFINE_STEPS: usize = 3;
-/// From this many variables on, the factor updates and solves run through
-/// [`wide`](crate::solver::kernels::wide) (the host's widest vector
-/// instructions, with the same results to the bit); an arm's few
-/// variables do not repay the dispatch.
-const WIDE_MIN_N: usize = 16;
 
 /// A strictly convex QP in dense column-major storage.
 ///
