@@ -53,6 +53,18 @@
 //!   inherited rows no worse than they are; the set's own rows to 1e-12
 //!   after one step of iterative refinement) is the level QP's optimum,
 //!   since the QP is strictly convex; then no QP is formed.
+//!   A level with at least 16 free directions below a level that ended
+//!   with rows at their bounds also descends from that vertex: the rows
+//!   are still at their bounds where the level starts (`z = 0`, feasible),
+//!   and a primal active-set method there (move towards the minimiser with
+//!   the set held, let the first row crossed join, drop a member whose
+//!   multiplier has the wrong sign; at most 24 steps) finds the optimum of
+//!   a level that cannot move off the vertex (the joints the level above
+//!   holds at their velocity bounds) in a few steps, where the dense QP
+//!   rebuilds the vertex row by row. It is tried first on a level whose
+//!   last shortcut was a descent, and after failures it lets its next
+//!   1, 2, 4 .. 64 chances pass. Only the same KKT check accepts its
+//!   answer.
 //!   Otherwise the level goes to the QP backend. Soft rows of the level
 //!   itself never enter a guessed set (with a slack they might prefer to be
 //!   violated), so such levels go to the backend whenever a soft row is at

@@ -6,8 +6,11 @@
 //!
 //! The level's QP (hard mode) is strictly convex, so a point that satisfies
 //! its KKT conditions is its optimum. The working sets tried, in order: the
-//! level's set of the previous tick, its set of the tick before, and the
-//! empty one (the unconstrained minimiser); see [`Shortcut::solve`]. For a working set, the equality-constrained
+//! level's set of the previous tick, its set of the tick before, the
+//! empty one (the unconstrained minimiser), and, on a level with many free
+//! directions below one that ended at a vertex, a primal active-set descent
+//! from that vertex ([`Shortcut::descend`]); see [`Shortcut::solve`]. For a
+//! working set, the equality-constrained
 //! minimiser and its multipliers come from the level's small factorisation
 //! and the set's Schur complement ([`SetFactor`], updated row by row); they
 //! are accepted when every multiplier has the right sign, the set's rows sit
@@ -39,6 +42,16 @@ const GEMM_MIN_FLOPS: usize = 4096;
 /// remembered working set is factorised all at once
 /// ([`Shortcut::stage_rows`]) rather than row by row.
 const BATCH_MIN_FLOPS: usize = 4096;
+
+/// From this many free directions on, a level may descend from the vertex
+/// of the level above ([`Shortcut::try_descent`]). A smaller level's
+/// remembered sets and QP cost less than a descent (and an arm's levels
+/// keep their answers to the bit).
+const DESCENT_MIN_FREE: usize = super::kernels::WIDE_MIN_N;
+
+/// Steps of a descent ([`Shortcut::descend`]) before the level goes to the
+/// QP backend.
+const DESCENT_STEPS: usize = 24;
 
 /// How far (relative to the bound and `||C_r|| ||step||`) a row of the
 /// guessed working set may miss its bound in the shortcut's solution before
@@ -115,10 +128,20 @@ pub(super) struct Shortcut {
     /// alternates: see [`Self::solve`]).
     older: Vec<Vec<(usize, f64)>>,
     alternating: Vec<bool>,
+    /// Per level: chances of a descent ([`Self::try_descent`]) still to let
+    /// pass after descents that failed, and how many the next failure costs.
+    descent_pause: Vec<(u16, u16)>,
+    /// Per level: its last shortcut was a descent (tried first next tick).
+    descent_first: Vec<bool>,
     /// The guess of the level being solved as it was when its solve began
     /// (for [`Self::finish_level`]).
     start: Vec<(usize, f64)>,
     start_level: Option<usize>,
+    /// The set a descent starts from ([`Shortcut::stage_vertex`]).
+    vertex: Vec<(usize, f64)>,
+    /// The point of a descent ([`Shortcut::descend`]) and its joint step.
+    z_at: Vec<f64>,
+    step_at: Vec<f64>,
 }
 
 /// Which remembered set of a level [`Shortcut::solve`] tries.
@@ -157,8 +180,13 @@ impl Shortcut {
             guesses: (0..levels).map(|_| Vec::with_capacity(n)).collect(),
             older: (0..levels).map(|_| Vec::with_capacity(n)).collect(),
             alternating: vec![false; levels],
+            descent_pause: vec![(0, 0); levels],
+            descent_first: vec![false; levels],
             start: Vec::with_capacity(n),
             start_level: None,
+            vertex: Vec::with_capacity(n),
+            z_at: vec![0.0; n],
+            step_at: vec![0.0; n],
         }
     }
 
@@ -168,6 +196,8 @@ impl Shortcut {
             set.clear();
         }
         self.alternating.fill(false);
+        self.descent_pause.fill((0, 0));
+        self.descent_first.fill(false);
         self.start_level = None;
     }
 
@@ -181,7 +211,12 @@ impl Shortcut {
     ///    back on alternate ticks (a relay oscillation), and each tick's set
     ///    is then about the one of two ticks before, with most sides swapped
     ///    against last tick's;
-    /// 3. the empty one.
+    /// 3. the empty one;
+    /// 4. the descent from the level above's vertex ([`Self::try_descent`]),
+    ///    first instead when the level's last shortcut was one: below a level
+    ///    that holds most joints at their velocity bounds, a level often
+    ///    cannot move off that vertex, and its remembered sets (with sides
+    ///    swapped by a relay oscillation) rarely pass.
     ///
     /// Going from the first set to the second costs a few row updates of
     /// the set's factor, not a factorisation (the sides of common rows cost
@@ -204,6 +239,11 @@ impl Shortcut {
         if !self.factor(p, nz) {
             return false;
         }
+        // A level that its descent solved last time tries it first.
+        let descent_first = self.descent_first[k];
+        if descent_first && self.try_descent(p, stack, basis, step) {
+            return self.accept(k);
+        }
         let older_first = self.alternating[k] && !self.older[k].is_empty();
         let order = if older_first {
             [Remembered::Older, Remembered::Last]
@@ -225,13 +265,193 @@ impl Shortcut {
             if self.morph_to(p, stack, basis, which)
                 && self.evaluate(p, self.set.len(), stack, basis, step) == SetCheck::Accepted
             {
+                self.descent_first[k] = false;
                 return self.accept(k);
             }
         }
         let empty = self.evaluate(p, 0, stack, basis, step);
         if empty == SetCheck::Accepted {
+            self.descent_first[k] = false;
             self.guesses[k].clear();
             return true;
+        }
+        if !descent_first && self.try_descent(p, stack, basis, step) {
+            return self.accept(k);
+        }
+        false
+    }
+
+    /// The descent from the level above's vertex ([`Self::descend`]), for
+    /// a level of [`DESCENT_MIN_FREE`] free directions or more below one that
+    /// ended with rows at their bounds: those rows stay there where this
+    /// level starts (`z = 0`), and a level that cannot move off that vertex
+    /// (as below a level at its velocity bounds) has it, or one a few steps
+    /// away, as its optimum. A level whose descents fail lets its next 1, 2,
+    /// 4 .. 64 chances of one pass.
+    #[inline(never)]
+    fn try_descent(
+        &mut self,
+        p: &LevelProblem<'_>,
+        stack: &ConstraintStack,
+        basis: &Nullspace,
+        step: &mut [f64],
+    ) -> bool {
+        let k = p.level;
+        let (pause, penalty) = self.descent_pause[k];
+        if pause > 0 {
+            self.descent_pause[k].0 = pause - 1;
+            return false;
+        }
+        if k == 0 || basis.free() < DESCENT_MIN_FREE || self.guesses[k - 1].is_empty() {
+            return false;
+        }
+        self.clear_set(basis.free());
+        self.stage_vertex(p, stack, basis);
+        if self.descend(p, stack, basis, step) {
+            self.descent_pause[k] = (0, 0);
+            self.descent_first[k] = true;
+            return true;
+        }
+        self.descent_pause[k] = (penalty, (2 * penalty).clamp(1, 64));
+        false
+    }
+
+    /// Makes the set being checked the level above's final set (its rows
+    /// are at their bounds where this level starts), with the rows this
+    /// level held at the same sides in its remembered set (the older one
+    /// while it alternates) first: when the vertex has more rows than free
+    /// directions, those are the ones kept, and their multipliers have the
+    /// right sign more often than an arbitrary choice.
+    fn stage_vertex(&mut self, p: &LevelProblem<'_>, stack: &ConstraintStack, basis: &Nullspace) {
+        let k = p.level;
+        let mut next = std::mem::take(&mut self.vertex);
+        next.clear();
+        let above = &self.guesses[k - 1];
+        for &(r, side) in above {
+            self.mark[r] = side;
+        }
+        let own = if self.alternating[k] && !self.older[k].is_empty() {
+            &self.older[k]
+        } else {
+            &self.guesses[k]
+        };
+        for &(r, side) in own {
+            if self.mark[r] == side {
+                next.push((r, side));
+                self.mark[r] = 0.0;
+            }
+        }
+        for &(r, side) in above {
+            if self.mark[r] != 0.0 {
+                next.push((r, side));
+                self.mark[r] = 0.0;
+            }
+        }
+        self.morph_into(p, stack, basis, &next);
+        self.vertex = next;
+    }
+
+    /// A primal active-set descent from `z = 0` (the level above's
+    /// solution, feasible for every row), where the members of the set
+    /// being checked sit at their bounds: each step moves towards the
+    /// minimiser with the set's rows held, stopping at the first row
+    /// outside the set that it would cross (which joins), or, once that
+    /// minimiser is feasible, drops the member with the most negative
+    /// multiplier. A level that barely leaves the vertex the level above
+    /// ended at (joints at their velocity bounds that it cannot use) ends in
+    /// a few degenerate steps. At most [`DESCENT_STEPS`] steps; the answer
+    /// is accepted only by the KKT check ([`Self::evaluate`]).
+    fn descend(
+        &mut self,
+        p: &LevelProblem<'_>,
+        stack: &ConstraintStack,
+        basis: &Nullspace,
+        step: &mut [f64],
+    ) -> bool {
+        let k = p.level;
+        let (n, nz) = (basis.dim(), basis.free());
+        // `z = 0` must hold every row (a row new at this level may not).
+        for r in 0..stack.active[k] {
+            let (lo, hi) = stack.level_bounds(k, r);
+            if !(stack.val[r] >= lo && stack.val[r] <= hi) {
+                return false;
+            }
+        }
+        self.z_at[..nz].fill(0.0);
+        self.step_at[..n].fill(0.0);
+        for _ in 0..DESCENT_STEPS {
+            let w = self.set.len();
+            if self.solve_set(p, w, stack, nz, true).is_some() {
+                return false;
+            }
+            basis.step_into(&self.z, step);
+            // The first row outside the set crossed on the way from
+            // `step_at` to `step`, and the fraction of the way.
+            let mut block: Option<(usize, f64, f64)> = None;
+            let step_norm = norm2(&step[..n]);
+            // A full set leaves no direction: its minimiser is the vertex
+            // it is at (any step is rounding), and only its multipliers
+            // decide.
+            for r in 0..if w < nz { stack.active[k] } else { 0 } {
+                if self.side_of[r] != 0.0 {
+                    continue;
+                }
+                let (lo, hi) = stack.level_bounds(k, r);
+                let to = stack.val[r] + stack.row_times(r, step);
+                if to >= lo && to <= hi {
+                    continue;
+                }
+                // A row the step misses only by rounding does not block.
+                let finite_abs = |b: f64| if b.is_finite() { b.abs() } else { 0.0 };
+                let slack = WORKING_ROW_TOL
+                    * (finite_abs(lo).max(finite_abs(hi)) + stack.c2[r].sqrt() * step_norm);
+                if to >= lo - slack && to <= hi + slack {
+                    continue;
+                }
+                let from = stack.val[r] + stack.row_times(r, &self.step_at[..n]);
+                let (bound, side) = if to < lo { (lo, 1.0) } else { (hi, -1.0) };
+                let t = (bound - from) / (to - from);
+                let t = if t.is_nan() { 0.0 } else { t.clamp(0.0, 1.0) };
+                if block.is_none_or(|(_, bt, _)| t < bt) {
+                    block = Some((r, t, side));
+                }
+            }
+            match block {
+                Some((r, t, side)) => {
+                    for (a, b) in self.z_at[..nz].iter_mut().zip(&self.z[..nz]) {
+                        *a += t * (b - *a);
+                    }
+                    for (a, b) in self.step_at[..n].iter_mut().zip(&step[..n]) {
+                        *a += t * (b - *a);
+                    }
+                    if !self.push_row(p, stack, basis, r, side) {
+                        return false;
+                    }
+                }
+                None => {
+                    self.z_at[..nz].copy_from_slice(&self.z[..nz]);
+                    self.step_at[..n].copy_from_slice(&step[..n]);
+                    let mut worst: Option<(usize, f64)> = None;
+                    for (i, &(r, side)) in self.set.members().iter().enumerate() {
+                        let lambda = side * self.nu[i];
+                        if lambda.is_nan() {
+                            return false;
+                        }
+                        if lambda < 0.0
+                            && !stack.is_equality(k, r)
+                            && worst.is_none_or(|(_, l)| lambda < l)
+                        {
+                            worst = Some((i, lambda));
+                        }
+                    }
+                    match worst {
+                        Some((i, _)) => self.remove_member(i),
+                        None => {
+                            return self.evaluate(p, w, stack, basis, step) == SetCheck::Accepted;
+                        }
+                    }
+                }
+            }
         }
         false
     }
@@ -286,7 +506,23 @@ impl Shortcut {
             Remembered::Last => &mut self.guesses[k],
             Remembered::Older => &mut self.older[k],
         });
-        for &(r, side) in &wanted {
+        let complete = self.morph_into(p, stack, basis, &wanted);
+        match which {
+            Remembered::Last => self.guesses[k] = wanted,
+            Remembered::Older => self.older[k] = wanted,
+        }
+        complete
+    }
+
+    /// Turns the set being checked into `wanted` (see [`Self::morph_to`]).
+    fn morph_into(
+        &mut self,
+        p: &LevelProblem<'_>,
+        stack: &ConstraintStack,
+        basis: &Nullspace,
+        wanted: &[(usize, f64)],
+    ) -> bool {
+        for &(r, side) in wanted {
             self.mark[r] = side;
         }
         for i in (0..self.set.len()).rev() {
@@ -302,17 +538,13 @@ impl Shortcut {
         let nz = basis.free();
         let staged = self.set.len() == 0
             && wanted.len() * wanted.len() * nz >= BATCH_MIN_FLOPS
-            && self.stage_rows(p, stack, basis, &wanted);
+            && self.stage_rows(p, stack, basis, wanted);
         let mut complete = true;
-        for &(r, side) in &wanted {
+        for &(r, side) in wanted {
             self.mark[r] = 0.0;
             if !staged && self.side_of[r] == 0.0 {
                 complete &= self.push_row(p, stack, basis, r, side);
             }
-        }
-        match which {
-            Remembered::Last => self.guesses[k] = wanted,
-            Remembered::Older => self.older[k] = wanted,
         }
         complete
     }
@@ -400,10 +632,10 @@ impl Shortcut {
         r: usize,
         side: f64,
     ) -> bool {
-        if soft_row_of_level(p, stack, r) {
+        let nz = basis.free();
+        if soft_row_of_level(p, stack, r) || self.set.len() >= nz {
             return false;
         }
-        let nz = basis.free();
         let c = &mut self.normal[..nz];
         normal_into(stack, basis, r, c);
         let u = &mut self.normal_u[..nz];
@@ -490,6 +722,58 @@ impl Shortcut {
         true
     }
 
+    /// The equality-constrained minimiser `z` of the level's QP with the
+    /// first `w` members of the set being checked held at their bounds, and
+    /// their multipliers times their sides in `nu` (see [`Self::evaluate`]).
+    /// `Some(i)` when member `i` is held at a side without a finite bound
+    /// (nothing is computed then).
+    fn solve_set(
+        &mut self,
+        p: &LevelProblem<'_>,
+        w: usize,
+        stack: &ConstraintStack,
+        nz: usize,
+        hold: bool,
+    ) -> Option<usize> {
+        let k = p.level;
+        for (i, &(r, side)) in self.set.members()[..w].iter().enumerate() {
+            let (lo, hi) = stack.level_bounds(k, r);
+            let target = if side > 0.0 || lo == hi { lo } else { hi };
+            if !target.is_finite() {
+                return Some(i);
+            }
+            self.targets[i] = if hold {
+                dot(self.set.normal(i), &self.z_at[..nz])
+            } else {
+                target - stack.val[r]
+            };
+            self.nu[i] = self.targets[i] - dot(self.set.normal(i), &self.z_u[..nz]);
+        }
+        if w > 0 {
+            self.set.solve(&mut self.nu[..w]);
+        }
+        let x = &mut self.z[..nz];
+        x.copy_from_slice(&self.z_u[..nz]);
+        for (i, &nui) in self.nu[..w].iter().enumerate() {
+            axpy(nui, self.set.h_inverse_normal(i), x);
+        }
+        if w > 0 {
+            // One step of iterative refinement on the working rows: with
+            // `mu` small, `U` is large along the nullspace of `M`, and the
+            // first solve meets the targets only to about `eps / mu`.
+            let e = &mut self.refine[..w];
+            for (i, ei) in e.iter_mut().enumerate() {
+                *ei = self.targets[i] - dot(self.set.normal(i), x);
+            }
+            self.set.solve(e);
+            for (i, &ei) in e.iter().enumerate() {
+                self.nu[i] += ei;
+                axpy(ei, self.set.h_inverse_normal(i), x);
+            }
+        }
+        None
+    }
+
     /// The minimiser of the level's QP with the first `w` rows of the set
     /// being checked held at their bounds (`w` is `0` or the set's size),
     /// in `z` and its step `Z z` in `step`, checked by the KKT conditions:
@@ -515,38 +799,10 @@ impl Shortcut {
     ) -> SetCheck {
         let k = p.level;
         let nz = basis.free();
+        if let Some(i) = self.solve_set(p, w, stack, nz, false) {
+            return SetCheck::WrongSign(i);
+        }
         let members = &self.set.members()[..w];
-        for (i, &(r, side)) in members.iter().enumerate() {
-            let (lo, hi) = stack.level_bounds(k, r);
-            let target = if side > 0.0 || lo == hi { lo } else { hi };
-            if !target.is_finite() {
-                return SetCheck::WrongSign(i);
-            }
-            self.targets[i] = target - stack.val[r];
-            self.nu[i] = self.targets[i] - dot(self.set.normal(i), &self.z_u[..nz]);
-        }
-        if w > 0 {
-            self.set.solve(&mut self.nu[..w]);
-        }
-        let x = &mut self.z[..nz];
-        x.copy_from_slice(&self.z_u[..nz]);
-        for (i, &nui) in self.nu[..w].iter().enumerate() {
-            axpy(nui, self.set.h_inverse_normal(i), x);
-        }
-        if w > 0 {
-            // One step of iterative refinement on the working rows: with
-            // `mu` small, `U` is large along the nullspace of `M`, and the
-            // first solve meets the targets only to about `eps / mu`.
-            let e = &mut self.refine[..w];
-            for (i, ei) in e.iter_mut().enumerate() {
-                *ei = self.targets[i] - dot(self.set.normal(i), x);
-            }
-            self.set.solve(e);
-            for (i, &ei) in e.iter().enumerate() {
-                self.nu[i] += ei;
-                axpy(ei, self.set.h_inverse_normal(i), x);
-            }
-        }
         // The member with the most negative multiplier (an equality's may
         // have either sign).
         let mut worst: Option<(usize, f64)> = None;
@@ -827,6 +1083,60 @@ mod tests {
             accepted_empty > 50 && accepted_set > 50,
             "{accepted_empty} / {accepted_set}"
         );
+    }
+
+    /// A level below one that ended at a vertex: joints at a bound where
+    /// the level starts (`qdot = 0`), at times more of them than its free
+    /// directions (a degenerate vertex). The descent from that vertex gives
+    /// the QP's optimum whenever it accepts, and it accepts at least three
+    /// in four within its [`DESCENT_STEPS`] (random targets here often lie
+    /// far from the vertex; a control loop's rarely do).
+    #[test]
+    fn a_descent_from_the_vertex_above_gives_the_qp_optimum() {
+        let mut rng = Lcg(23);
+        let (mut tried, mut accepted, mut degenerate) = (0, 0, 0);
+        for t in 0..300 {
+            let n = [16, 21, 30][t % 3];
+            let rows = 1 + t % 4;
+            // Each joint at its lower or upper bound with probability
+            // `share`, else free in [-1, 1].
+            let share = [0.5, 0.8, 1.0][(t / 3) % 3];
+            let (mut lower, mut upper) = (vec![-1.0; n], vec![1.0; n]);
+            let mut above = Vec::new();
+            for j in 0..n {
+                if rng.range(0.0, 1.0) < share {
+                    if rng.range(0.0, 1.0) < 0.5 {
+                        lower[j] = 0.0;
+                        above.push((j, 1.0));
+                    } else {
+                        upper[j] = 0.0;
+                        above.push((j, -1.0));
+                    }
+                }
+            }
+            let bounds = ConstantRows::joint_box(
+                lower,
+                upper,
+                crate::constraints::ConstraintKind::Hard,
+                crate::constraints::JointBounds::Velocity,
+            );
+            let c = level_case(&mut rng, n, rows, t % 2 == 0, vec![bounds]);
+            let (problem, step_qp, _) = problem_and_optimum(&c);
+            let nz = c.basis.free();
+            degenerate += usize::from(above.len() > nz);
+            let mut shortcut = Shortcut::new(n, rows, c.stack.len(), 1, 1e-9);
+            shortcut.clear_set(nz);
+            assert!(shortcut.factor(&problem, nz), "case {t}");
+            shortcut.morph_into(&problem, &c.stack, &c.basis, &above);
+            let mut step = vec![0.0; n];
+            tried += 1;
+            if shortcut.descend(&problem, &c.stack, &c.basis, &mut step) {
+                accepted += 1;
+                assert_is_the_optimum(&step, &step_qp, t);
+            }
+        }
+        assert!(degenerate > 50, "{degenerate} degenerate vertices");
+        assert!(accepted * 4 >= tried * 3, "{accepted} of {tried} accepted");
     }
 
     /// A level whose last set has every side swapped against its optimum
