@@ -402,9 +402,7 @@ impl Shortcut {
                     continue;
                 }
                 // A row the step misses only by rounding does not block.
-                let finite_abs = |b: f64| if b.is_finite() { b.abs() } else { 0.0 };
-                let slack = WORKING_ROW_TOL
-                    * (finite_abs(lo).max(finite_abs(hi)) + stack.c2[r].sqrt() * step_norm);
+                let slack = row_slack(WORKING_ROW_TOL, lo, hi, stack.c2[r].sqrt(), step_norm);
                 if to >= lo - slack && to <= hi + slack {
                     continue;
                 }
@@ -860,7 +858,6 @@ impl Shortcut {
             if v >= lo && v <= hi {
                 continue;
             }
-            let finite_abs = |b: f64| if b.is_finite() { b.abs() } else { 0.0 };
             let in_set = with_set && self.side_of[r] != 0.0;
             let tol = if in_set {
                 WORKING_ROW_TOL
@@ -868,7 +865,7 @@ impl Shortcut {
                 self.feasibility_tolerance
             };
             let norm = stack.c2[r].sqrt();
-            let slack = tol * (finite_abs(lo).max(finite_abs(hi)) + norm * step_norm);
+            let slack = row_slack(tol, lo, hi, norm, step_norm);
             if v >= lo - slack && v <= hi + slack {
                 continue;
             }
@@ -913,6 +910,16 @@ impl Shortcut {
         }
         self.evaluate(p, self.set.len(), stack, basis, step)
     }
+}
+
+/// How far a row with bounds `lo`, `hi` and coefficient norm `norm` may
+/// miss them under a step of norm `step_norm`, at relative tolerance
+/// `tol`: `tol (max(|lo|, |hi|) + norm step_norm)`, an infinite bound
+/// counting as 0.
+#[inline]
+fn row_slack(tol: f64, lo: f64, hi: f64, norm: f64, step_norm: f64) -> f64 {
+    let finite_abs = |b: f64| if b.is_finite() { b.abs() } else { 0.0 };
+    tol * (finite_abs(lo).max(finite_abs(hi)) + norm * step_norm)
 }
 
 /// Whether hierarchy row `r` is a soft row of the level being solved (it
