@@ -721,10 +721,11 @@ impl Shortcut {
     }
 
     /// The equality-constrained minimiser `z` of the level's QP with the
-    /// first `w` members of the set being checked held at their bounds, and
-    /// their multipliers times their sides in `nu` (see [`Self::evaluate`]).
-    /// `Some(i)` when member `i` is held at a side without a finite bound
-    /// (nothing is computed then).
+    /// first `w` members of the set being checked held at their bounds (with
+    /// `hold`, where they are at the descent's point `z_at` instead: see
+    /// [`Self::descend`]), and their multipliers times their sides in `nu`
+    /// (see [`Self::evaluate`]). `Some(i)` when member `i` is held at a side
+    /// without a finite bound (nothing is computed then).
     fn solve_set(
         &mut self,
         p: &LevelProblem<'_>,
