@@ -114,3 +114,42 @@ fn regression_a_deep_compatible_chain_fails_no_level() {
     };
     check(spec, 6).unwrap();
 }
+
+/// The chain of [`far_conflicting_targets_fail_no_level`]: 40 DOF, 6
+/// levels, conflicting targets `pull` metres sideways.
+fn far_chain(pull: f64) -> ChainSpec {
+    ChainSpec {
+        n: 40,
+        levels: 6,
+        conflicting: true,
+        phase: 0.3,
+        pull,
+        keep: 6,
+    }
+}
+
+/// Conflicting targets far out of reach (1e3, 1e5 and 1e8 m) on a 40-DOF
+/// chain of 6 levels: below a level that holds its joints at their
+/// velocity bounds the levels descend from its vertex (at 1e3 and 1e5 m,
+/// 48 of 134 descents are accepted), and no level fails, the limits hold
+/// and strict priority holds.
+#[test]
+fn far_conflicting_targets_fail_no_level() {
+    for pull in [1e3, 1e5, 1e8] {
+        check(far_chain(pull), 12).unwrap();
+    }
+}
+
+/// Found in the review of 2026-12-24: with the targets 1e9 m away, level 3
+/// fails at tick 0 with `HardRowViolated` (a velocity row of level 1
+/// missed by 0.21; by 0.81, 70.8 and 4.69 at 1e10, 1e11 and 1e12 m, the
+/// last at level 2), and the levels below are skipped. It fails the same
+/// way with the descent turned off, so it comes from the QP at that scale
+/// (the level's unconstrained minimiser is many orders above its
+/// solution), not from the descent; left for the next session. The limits
+/// themselves hold: the failed level contributes nothing.
+#[test]
+#[ignore = "a level fails on a velocity row with targets 1e9 m away (pre-existing, see the doc comment)"]
+fn regression_targets_1e9_m_away_fail_no_level() {
+    check(far_chain(1e9), 12).unwrap();
+}
