@@ -14,7 +14,7 @@ use common::{ConstantRows, ConstantTask, Lcg};
 use faer::Mat;
 use hqp::constraints::{ConstraintKind, JointPositionLimit, JointVelocityLimit};
 use hqp::model::{KinematicState, Model};
-use hqp::solver::{Hqp, HqpSettings, LevelFailure, LevelStatus};
+use hqp::solver::{BackendKind, Hqp, HqpSettings, LevelFailure, LevelStatus};
 use hqp::tasks::{FramePositionTask, PostureTask};
 use nalgebra::Vector3;
 use proptest::prelude::*;
@@ -408,36 +408,52 @@ proptest! {
     }
 }
 
-/// The failure a huge target causes, when the level cannot keep the box, is
-/// a hard-row violation that names the velocity limit (constraint 1 of
-/// level 0), and then `qdot` is zero. (Since the dense QP refines its
-/// working set's KKT point, both dense backends keep the box up to targets
-/// 1e150 m away; at 1e200 m the level's numbers are past what a double
-/// holds.)
+/// A target 1e200 m and 1e300 m away (or a gain of 1e300): the exact
+/// backends reach for it at the velocity limit, `Optimal`. (Until
+/// 2026-12-24 both dense backends failed at 1e200 m with a hard-row
+/// violation of the velocity limit: the dense QP's answer missed the box
+/// by its rounding, and so did the fallback's range-space steps; they are
+/// taken in the working set's nullspace now.) The interior point only
+/// keeps the box.
 #[test]
-fn a_level_that_misses_a_hard_row_names_it() {
+fn a_target_1e300_m_away_is_reached_at_the_velocity_limit() {
     let v_max = common::vs050().velocity_limits();
-    let mut seen = false;
     for settings in all_settings() {
-        let (qdot, statuses) = vs050_reach(Vector3::new(1e200, 0.0, 0.4), 1.0, settings);
-        if let LevelStatus::Failed(f) = statuses[0] {
-            seen = true;
+        let exact = matches!(settings.backend, BackendKind::DenseActiveSet(_));
+        for (target, gain) in [(1e200, 1.0), (1e300, 1.0), (1.0, 1e300)] {
+            let (qdot, statuses) = vs050_reach(Vector3::new(target, 0.0, 0.4), gain, settings);
+            let what = format!("target {target:e} m, gain {gain:e}, {settings:?}");
+            assert_within_velocity_limits(&qdot, &v_max, &what);
+            if exact {
+                assert_eq!(statuses, [LevelStatus::Optimal; 2], "{what}");
+                let ratio = velocity_ratio(&qdot, &v_max);
+                assert!(ratio >= 1.0 - 1e-9, "{what}: max |qdot| / v_max = {ratio}");
+            }
+        }
+    }
+}
+
+/// A target past what a double holds (1e308 m, `f64::MAX`, or a gain of
+/// `f64::MAX`: the squares of the level's numbers overflow) fails the
+/// level as a non-finite answer or a backend failure, with `qdot` zero
+/// and the level below skipped.
+#[test]
+fn a_target_past_what_a_double_holds_fails_its_level() {
+    let v_max = common::vs050().velocity_limits();
+    for settings in all_settings() {
+        for (target, gain) in [(1e308, 1.0), (f64::MAX, 1.0), (1.0, f64::MAX)] {
+            let (qdot, statuses) = vs050_reach(Vector3::new(target, 0.0, 0.4), gain, settings);
+            let what = format!("target {target:e} m, gain {gain:e}, {settings:?}");
             assert!(
                 matches!(
-                    f,
-                    LevelFailure::HardRowViolated { level: 0, .. } | LevelFailure::Backend
+                    statuses[0],
+                    LevelStatus::Failed(LevelFailure::NonFiniteSolution | LevelFailure::Backend)
                 ),
-                "{f:?}"
+                "{what}: {statuses:?}"
             );
-            assert!(qdot.iter().all(|v| *v == 0.0), "{qdot:?}");
-            assert_eq!(statuses[1], LevelStatus::Skipped);
+            assert!(qdot.iter().all(|v| *v == 0.0), "{what}: {qdot:?}");
+            assert_eq!(statuses[1], LevelStatus::Skipped, "{what}");
+            assert_within_velocity_limits(&qdot, &v_max, &what);
         }
-        assert_within_velocity_limits(&qdot, &v_max, "1e200");
     }
-    // Keep the test honest: at 1e200 m at least one backend cannot solve
-    // the level to the box's accuracy.
-    assert!(
-        seen,
-        "no backend failed at 1e200 m; this test checks nothing"
-    );
 }

@@ -128,28 +128,37 @@ fn far_chain(pull: f64) -> ChainSpec {
     }
 }
 
-/// Conflicting targets far out of reach (1e3, 1e5 and 1e8 m) on a 40-DOF
+/// Conflicting targets far out of reach (1e3 m to 1e300 m) on a 40-DOF
 /// chain of 6 levels: below a level that holds its joints at their
 /// velocity bounds the levels descend from its vertex (at 1e3 and 1e5 m,
 /// 48 of 134 descents are accepted), and no level fails, the limits hold
-/// and strict priority holds.
+/// and strict priority holds. From 1e9 m on, the dense QP's answers miss
+/// their rows (its iterates are the unconstrained minimiser plus steps),
+/// and the levels are solved by the fallback's primal iterations; at
+/// 1e200 m the residuals' squares overflow, which their norm survives.
 #[test]
 fn far_conflicting_targets_fail_no_level() {
-    for pull in [1e3, 1e5, 1e8] {
+    for pull in [1e3, 1e5, 1e8, 1e20, 1e200, 1e300] {
         check(far_chain(pull), 12).unwrap();
     }
 }
 
 /// Found in the review of 2026-12-24: with the targets 1e9 m away, level 3
-/// fails at tick 0 with `HardRowViolated` (a velocity row of level 1
-/// missed by 0.21; by 0.81, 70.8 and 4.69 at 1e10, 1e11 and 1e12 m, the
-/// last at level 2), and the levels below are skipped. It fails the same
-/// way with the descent turned off, so it comes from the QP at that scale
-/// (the level's unconstrained minimiser is many orders above its
-/// solution), not from the descent; left for the next session. The limits
-/// themselves hold: the failed level contributes nothing.
+/// failed at tick 0 with `HardRowViolated` (a velocity row of level 1
+/// missed by 0.21), and the levels below were skipped. The dense QP's
+/// optimum missed the row by its rounding (its iterates are the level's
+/// unconstrained minimiser, many orders above the solution, plus steps);
+/// the fallback's primal iterations, which should have solved the level
+/// from `z = 0`, took their steps as `-H^{-1} g_x + H^{-1} A^T lambda` and
+/// drifted off their rows by the same rounding. They now step in the
+/// working set's nullspace. At 1e11 m the fixed iterations then cycled at
+/// a full vertex (a multiplier of -1.1e-4 against a gradient of about
+/// 1e13, rounding, dropped and put back by the next ratio test); a member
+/// that blocks the step right after it was dropped now stays.
 #[test]
-#[ignore = "a level fails on a velocity row with targets 1e9 m away (pre-existing, see the doc comment)"]
 fn regression_targets_1e9_m_away_fail_no_level() {
-    check(far_chain(1e9), 12).unwrap();
+    for pull in [1e9, 1e10, 1e11, 1e12] {
+        eprintln!("pull {pull}");
+        check(far_chain(pull), 12).unwrap();
+    }
 }

@@ -25,14 +25,40 @@
 //! zero-length steps of a degenerate vertex.
 //!
 //! Each iteration solves the equality-constrained problem on the working
-//! set afresh by its Schur complement (`H = L L^T` once; `U = H^{-1} A_W^T`,
-//! `S = A_W U`): O(w n^2) per iteration, fine for a fallback.
+//! set afresh in its nullspace: `A_W^T = Q R` (Householder), `Z` the last
+//! `n - w` columns of `Q`, the step `p = -Z (Z^T H Z)^{-1} Z^T g_x` and the
+//! multipliers from `R lambda = Q_1^T (H p + g_x)`. O(n^3) per iteration,
+//! fine for a fallback. The step never passes through `H^{-1} g_x`: the
+//! range-space form `p = -H^{-1} g_x + H^{-1} A_W^T lambda` cancels two
+//! terms of the size of the unconstrained minimiser, which far targets make
+//! many orders larger than the step (a level whose task is 1e9 m away
+//! missed its joint bounds by 0.2 that way), and the iterates drift off
+//! the set's rows by that rounding.
+
+use faer::linalg::matmul::matmul;
+use faer::{Accum, MatMut, MatRef, Par};
 
 use super::dense_qp::{DenseQp, DenseQpSettings, DenseQpSolver, DenseQpStatus};
 use super::kernels::{axpy, cholesky, cholesky_solve, dot};
 
 /// A Cholesky pivot must exceed this times its diagonal entry.
 const PIVOT_TOL: f64 = 4.0 * f64::EPSILON;
+
+/// A member whose normal keeps at most this fraction of its norm outside
+/// the span of the members before it is (numerically) dependent on them.
+const DEPENDENT_MEMBER: f64 = 1e-10;
+
+/// The multipliers solve `R lambda = Q_1^T (H p + g_x)`: member `k`'s is
+/// rounded by about this times `||g_x|| / |R_kk|`. A far target makes
+/// `g_x` many orders larger than the step, and a member dropped for a
+/// negative multiplier within that rounding can send the iterate to another
+/// vertex of the same objective to rounding, and back (a cycle, seen at
+/// targets 1e11 m away). So a member dropped for such a sign that comes
+/// back into the set ends the benefit of the doubt: from then on in the
+/// solve, only a sign beyond the rounding drops a member. (Until then every
+/// negative sign does, which resolves the small multipliers of boxes and
+/// rows that the rounding of the large ones does not reach.)
+const MULTIPLIER_NOISE: f64 = 16.0 * f64::EPSILON;
 
 /// A row whose rate along the step is at most this times its norm and the
 /// step's is moved only by rounding (the step is orthogonal to it up to
@@ -70,18 +96,32 @@ pub(super) struct FallbackQp {
     work: Work,
 }
 
-/// The iterations' workspace.
+/// The iterations' workspace (all `n x n` matrices column-major).
 #[derive(Debug)]
 struct Work {
+    /// The Cholesky factor of `H` (its positive definiteness, checked once),
+    /// then of the reduced Hessian `Z^T H Z`.
     l: Vec<f64>,
     set: Vec<Member>,
     /// Constraints set aside at the current vertex (dependent on the set).
     skipped: Vec<bool>,
-    /// Normals of the set (`n` each), `U = H^{-1} A_W^T`, `S`, multipliers,
-    /// gradient, direction.
+    /// The rounding of the multipliers at unit `|R_kk|`
+    /// ([`MULTIPLIER_NOISE`]), the constraints dropped for a sign within
+    /// their rounding, and whether one of them came back.
+    noise: f64,
+    doubted: Vec<bool>,
+    tolerant: bool,
+    /// `A_W^T` (the set's signed normals as columns), factorised in place
+    /// into `R` and the Householder vectors (below the diagonal, with
+    /// their leading entries in `v0` and their `2 / v^T v` in `beta`).
     normals: Vec<f64>,
-    u: Vec<f64>,
-    s: Vec<f64>,
+    v0: Vec<f64>,
+    beta: Vec<f64>,
+    /// `Z`, `H Z`, and `Z^T g_x` then the reduced step `y`.
+    z: Vec<f64>,
+    hz: Vec<f64>,
+    y: Vec<f64>,
+    /// Multipliers, gradient `g_x = H x + g`, direction.
     lambda: Vec<f64>,
     grad: Vec<f64>,
     p: Vec<f64>,
@@ -239,9 +279,15 @@ impl Work {
             l: vec![0.0; n * n],
             set: Vec::with_capacity(n),
             skipped: vec![false; n + m],
+            noise: 0.0,
+            doubted: vec![false; n + m],
+            tolerant: false,
             normals: vec![0.0; n * n],
-            u: vec![0.0; n * n],
-            s: vec![0.0; n * n],
+            v0: vec![0.0; n],
+            beta: vec![0.0; n],
+            z: vec![0.0; n * n],
+            hz: vec![0.0; n * n],
+            y: vec![0.0; n],
             lambda: vec![0.0; n],
             grad: vec![0.0; n],
             p: vec![0.0; n],
@@ -258,6 +304,8 @@ impl Work {
         cholesky(l, n, PIVOT_TOL).ok()?;
         self.set.clear();
         self.skipped[..n + m].fill(false);
+        self.doubted[..n + m].fill(false);
+        self.tolerant = false;
         let cap = 4 * (n + m) + 10;
         for iteration in 0..cap {
             if !self.newton_step(qp, x) {
@@ -308,6 +356,7 @@ impl Work {
                 if self.set.len() >= n {
                     return None;
                 }
+                self.tolerant |= self.doubted[member.index];
                 self.set.push(member);
                 continue;
             }
@@ -319,12 +368,20 @@ impl Work {
                     lo != hi
                 })
                 .map(|i| (i, self.lambda[i]))
-                .filter(|&(_, lambda)| lambda < 0.0 || lambda.is_nan())
+                .filter(|&(i, lambda)| {
+                    let floor = if self.tolerant {
+                        -self.noise(i, n)
+                    } else {
+                        0.0
+                    };
+                    lambda < floor || lambda.is_nan()
+                })
                 .min_by(|a, b| a.1.total_cmp(&b.1));
             match worst {
                 None => return Some(iteration as u32 + 1),
-                Some((i, _)) => {
-                    self.set.remove(i);
+                Some((i, lambda)) => {
+                    let index = self.set.remove(i).index;
+                    self.doubted[index] |= lambda >= -self.noise(i, n);
                     // Leaving the vertex: the rows set aside there may block
                     // again.
                     self.skipped[..n + m].fill(false);
@@ -334,27 +391,32 @@ impl Work {
         None
     }
 
+    /// The rounding of member `k`'s multiplier.
+    fn noise(&self, k: usize, n: usize) -> f64 {
+        self.noise / self.normals[k + k * n].abs()
+    }
+
     /// The step `p` from `x` to the minimiser on the working set, and the
-    /// multipliers (times the side) in `lambda`: with `g_x = H x + g`,
-    /// `p = -H^{-1} g_x + U lambda`, `S lambda = A_W H^{-1} g_x` (the step
-    /// keeps `A_W p = 0`).
+    /// multipliers (times the side) in `lambda`, in the set's nullspace
+    /// (see the module docs): `H p + g_x = A_W^T lambda`, `A_W p = 0`.
+    /// `false` if the last member's normal is (numerically) in the span of
+    /// the others, or the reduced Hessian is not positive definite.
     fn newton_step(&mut self, qp: &DenseQp<'_>, x: &[f64]) -> bool {
         let (n, m) = (qp.n, qp.m);
         let w = self.set.len();
-        let l = &self.l[..n * n];
-        // g_x = H x + g, then H^{-1} g_x into p (negated below).
+        let f = n - w;
+        // g_x = H x + g.
         let grad = &mut self.grad[..n];
         grad.copy_from_slice(&qp.g[..n]);
         for j in 0..n {
             axpy(x[j], &qp.h[j * n..(j + 1) * n], grad);
         }
-        let p = &mut self.p[..n];
-        p.copy_from_slice(grad);
-        cholesky_solve(l, n, p);
-        // Normals (signed) and U = H^{-1} A_W^T.
+        self.noise = MULTIPLIER_NOISE * dot(grad, grad).sqrt();
+        // A_W^T, then its Householder QR in place.
+        let a = &mut self.normals[..n * w];
+        a.fill(0.0);
         for (k, member) in self.set.iter().enumerate() {
-            let c = &mut self.normals[k * n..(k + 1) * n];
-            c.fill(0.0);
+            let c = &mut a[k * n..(k + 1) * n];
             if member.index < m {
                 for j in 0..n {
                     c[j] = member.side * qp.c[member.index + j * m];
@@ -362,37 +424,105 @@ impl Work {
             } else {
                 c[member.index - m] = member.side;
             }
-            let u = &mut self.u[k * n..(k + 1) * n];
-            u.copy_from_slice(c);
-            cholesky_solve(l, n, u);
         }
-        let s = &mut self.s[..w * w];
-        for b in 0..w {
-            for a in b..w {
-                s[a + b * w] = dot(
-                    &self.normals[a * n..(a + 1) * n],
-                    &self.u[b * n..(b + 1) * n],
-                );
+        for k in 0..w {
+            let (done, rest) = a.split_at_mut((k + 1) * n);
+            let col = &mut done[k * n..];
+            let full = dot(col, col).sqrt();
+            let tail = dot(&col[k..], &col[k..]).sqrt();
+            // (NaN counts as dependent.)
+            if tail.is_nan() || tail <= DEPENDENT_MEMBER * full {
+                return false;
+            }
+            // v = col[k..] - alpha e_1, alpha = -sign(col[k]) |col[k..]|.
+            let alpha = if col[k] >= 0.0 { -tail } else { tail };
+            let v0 = col[k] - alpha;
+            let vtv = v0 * v0 + dot(&col[k + 1..], &col[k + 1..]);
+            let beta = 2.0 / vtv;
+            col[k] = alpha; // R_kk; the vector's tail stays below it.
+            self.v0[k] = v0;
+            self.beta[k] = beta;
+            for c in rest.chunks_exact_mut(n).take(w - k - 1) {
+                let d = v0 * c[k] + dot(&col[k + 1..], &c[k + 1..]);
+                c[k] -= beta * d * v0;
+                axpy(-beta * d, &col[k + 1..], &mut c[k + 1..]);
             }
         }
-        if w > 0 && cholesky(s, w, PIVOT_TOL).is_err() {
+        // Z = H_0 ... H_{w-1} [0; I], the reflectors applied in reverse.
+        let z = &mut self.z[..n * f];
+        z.fill(0.0);
+        for c in 0..f {
+            z[w + c + c * n] = 1.0;
+        }
+        for k in (0..w).rev() {
+            let v = &a[k * n + k + 1..(k + 1) * n];
+            let (v0, beta) = (self.v0[k], self.beta[k]);
+            for c in z.chunks_exact_mut(n) {
+                let d = v0 * c[k] + dot(v, &c[k + 1..]);
+                c[k] -= beta * d * v0;
+                axpy(-beta * d, v, &mut c[k + 1..]);
+            }
+        }
+        // The reduced Hessian Z^T H Z and its Cholesky factor.
+        let h = MatRef::from_column_major_slice(&qp.h[..n * n], n, n);
+        let zm = MatRef::from_column_major_slice(&self.z[..n * f], n, f);
+        let hz = &mut self.hz[..n * f];
+        matmul(
+            MatMut::from_column_major_slice_mut(hz, n, f),
+            Accum::Replace,
+            h,
+            zm,
+            1.0,
+            Par::Seq,
+        );
+        let rh = &mut self.l[..f * f];
+        matmul(
+            MatMut::from_column_major_slice_mut(rh, f, f),
+            Accum::Replace,
+            zm.transpose(),
+            MatRef::from_column_major_slice(&self.hz[..n * f], n, f),
+            1.0,
+            Par::Seq,
+        );
+        if f > 0 && cholesky(rh, f, PIVOT_TOL).is_err() {
             return false;
         }
-        // lambda = S^{-1} A_W H^{-1} g_x (for the signed normals).
+        // y = -(Z^T H Z)^{-1} Z^T g_x, p = Z y.
+        let z = &self.z[..n * f];
+        let y = &mut self.y[..f];
+        for (c, yc) in y.iter_mut().enumerate() {
+            *yc = -dot(&z[c * n..(c + 1) * n], grad);
+        }
+        if f > 0 {
+            cholesky_solve(&self.l[..f * f], f, y);
+        }
+        let p = &mut self.p[..n];
+        p.fill(0.0);
+        for (c, &yc) in y.iter().enumerate() {
+            axpy(yc, &z[c * n..(c + 1) * n], p);
+        }
+        // lambda = R^{-1} Q_1^T (H p + g_x), with H p = (H Z) y.
+        let r = &mut self.grad[..n];
+        for (c, &yc) in y.iter().enumerate() {
+            axpy(yc, &self.hz[c * n..(c + 1) * n], r);
+        }
+        let a = &self.normals[..n * w];
+        for k in 0..w {
+            let v = &a[k * n + k + 1..(k + 1) * n];
+            let (v0, beta) = (self.v0[k], self.beta[k]);
+            let d = v0 * r[k] + dot(v, &r[k + 1..]);
+            r[k] -= beta * d * v0;
+            axpy(-beta * d, v, &mut r[k + 1..]);
+        }
         let lambda = &mut self.lambda[..w];
-        for k in 0..w {
-            lambda[k] = dot(&self.normals[k * n..(k + 1) * n], p);
+        for k in (0..w).rev() {
+            let mut s = r[k];
+            for (j, &lj) in lambda.iter().enumerate().skip(k + 1) {
+                s -= a[k + j * n] * lj;
+            }
+            lambda[k] = s / a[k + k * n];
         }
-        if w > 0 {
-            cholesky_solve(s, w, lambda);
-        }
-        for v in p.iter_mut() {
-            *v = -*v;
-        }
-        for k in 0..w {
-            axpy(lambda[k], &self.u[k * n..(k + 1) * n], p);
-        }
-        p.iter().all(|v| v.is_finite())
+        p.iter().all(|v| v.is_finite()) && lambda.iter().all(|v| v.is_finite())
     }
 }
 
@@ -427,4 +557,133 @@ fn max_row_norm(qp: &DenseQp<'_>) -> f64 {
 
 fn finite(b: f64) -> f64 {
     if b.is_finite() { b.abs() } else { 0.0 }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::solver::test_support::Lcg;
+
+    /// A QP whose optimum `x*` is known exactly: `n` variables in the box
+    /// `[-1, 1]`, the first `n - free` of them at a bound of the box at
+    /// `x*` with multipliers of size `scale`, the rest strictly inside; `m`
+    /// general rows inactive at `x*` (and at the start `0`); `H` of rank
+    /// `n / 2` plus `1e-6 I` (conditioned like 1e6, as a level QP is).
+    struct Known {
+        n: usize,
+        m: usize,
+        h: Vec<f64>,
+        g: Vec<f64>,
+        c: Vec<f64>,
+        lo: Vec<f64>,
+        hi: Vec<f64>,
+        xlo: Vec<f64>,
+        xhi: Vec<f64>,
+        x_star: Vec<f64>,
+    }
+
+    impl Known {
+        fn new(rng: &mut Lcg, n: usize, m: usize, free: usize, scale: f64) -> Self {
+            let rank = n / 2;
+            let b: Vec<f64> = (0..n * rank).map(|_| rng.range(-1.0, 1.0)).collect();
+            let mut h = vec![0.0; n * n];
+            for j in 0..n {
+                for i in 0..n {
+                    let s: f64 = (0..rank).map(|k| b[i + k * n] * b[j + k * n]).sum();
+                    h[i + j * n] = s / n as f64 + if i == j { 1e-6 } else { 0.0 };
+                }
+            }
+            let x_star: Vec<f64> = (0..n)
+                .map(|j| {
+                    if j < n - free {
+                        if rng.range(0.0, 1.0) < 0.5 { -1.0 } else { 1.0 }
+                    } else {
+                        rng.range(-0.5, 0.5)
+                    }
+                })
+                .collect();
+            // H x* + g = sum of lambda_j (signed normal e_j): +e_j at a
+            // lower bound, -e_j at an upper one.
+            let g: Vec<f64> = (0..n)
+                .map(|j| {
+                    let hx: f64 = (0..n).map(|i| h[j + i * n] * x_star[i]).sum();
+                    let lambda = if j < n - free {
+                        scale * rng.range(0.5, 1.5)
+                    } else {
+                        0.0
+                    };
+                    // x*_j = -1 (lower) gives +lambda, x*_j = 1 (upper) -lambda.
+                    -hx - x_star[j] * lambda
+                })
+                .collect();
+            let c: Vec<f64> = (0..m * n).map(|_| rng.range(-1.0, 1.0)).collect();
+            let (mut lo, mut hi) = (vec![0.0; m], vec![0.0; m]);
+            for i in 0..m {
+                let cx: f64 = (0..n).map(|j| c[i + j * m] * x_star[j]).sum();
+                lo[i] = cx.min(0.0) - 1.0;
+                hi[i] = cx.max(0.0) + 1.0;
+            }
+            Self {
+                n,
+                m,
+                h,
+                g,
+                c,
+                lo,
+                hi,
+                xlo: vec![-1.0; n],
+                xhi: vec![1.0; n],
+                x_star,
+            }
+        }
+
+        fn qp(&self) -> DenseQp<'_> {
+            DenseQp {
+                n: self.n,
+                m: self.m,
+                h: &self.h,
+                g: &self.g,
+                c: &self.c,
+                lo: &self.lo,
+                hi: &self.hi,
+                xlo: &self.xlo,
+                xhi: &self.xhi,
+            }
+        }
+    }
+
+    /// From the feasible point `0`, the primal iterations end at the known
+    /// optimum to 1e-9 with multipliers from 1 to 1e12 against a solution
+    /// of size 1 (the unconstrained minimiser up to 1e18 away): the steps
+    /// are taken in the working set's nullspace, not through the
+    /// unconstrained minimiser. (The range-space steps this replaced missed
+    /// by 7e-9 already at multipliers of 1.) Beyond that the multipliers of
+    /// the small members are resolved only to `eps` times the large ones,
+    /// which is where such a method ends.
+    #[test]
+    fn the_primal_iterations_find_the_optimum_of_a_far_unconstrained_minimiser() {
+        let mut rng = Lcg(0x5eed_fa11);
+        for scale in [1.0, 1e4, 1e8, 1e12] {
+            for case in 0..12 {
+                let (n, m) = (24, 10);
+                let free = 2 + case % 7;
+                let p = Known::new(&mut rng, n, m, free, scale);
+                let mut work = Work::new(n, m);
+                let mut x = vec![0.0; n];
+                let iterations = work.run(&p.qp(), &mut x);
+                assert!(
+                    iterations.is_some(),
+                    "scale {scale:e}, case {case}: no optimum"
+                );
+                let miss = x
+                    .iter()
+                    .zip(&p.x_star)
+                    .fold(0.0f64, |a, (x, s)| a.max((x - s).abs()));
+                assert!(
+                    miss <= 1e-9,
+                    "scale {scale:e}, case {case}: |x - x*| = {miss:e}"
+                );
+            }
+        }
+    }
 }

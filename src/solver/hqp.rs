@@ -804,9 +804,12 @@ impl Hqp {
         self.settings.hard_row_tolerance_at(self.dof, k)
     }
 
-    /// The first hard row that the new `qdot` misses, or a non-finite
-    /// `qdot`, as a failure of level `k`.
+    /// A non-finite `qdot`, or else the first hard row that it misses, as a
+    /// failure of level `k`.
     fn check_hard_rows(&self, k: usize, mode: Mode) -> Option<LevelFailure> {
+        if !self.qdot.iter().all(|v| v.is_finite()) {
+            return Some(LevelFailure::NonFiniteSolution);
+        }
         let tol = self.hard_row_tolerance(k);
         if let Some((r, violation)) = self.rows.find_violated(k, mode, &self.qdot, tol) {
             let row = self.rows.info[r];
@@ -817,8 +820,7 @@ impl Hqp {
                 violation,
             });
         }
-        let finite = self.qdot.iter().all(|v| v.is_finite());
-        (!finite).then_some(LevelFailure::NonFiniteSolution)
+        None
     }
 }
 

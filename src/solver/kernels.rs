@@ -189,6 +189,23 @@ pub(crate) fn norm2(x: &[f64]) -> f64 {
     dot(x, x).sqrt()
 }
 
+/// Euclidean norm of values that may be beyond `1e154` or below `1e-154`
+/// (a residual reported to the user: its squares would overflow or vanish),
+/// scaled by the largest entry when the plain sum of squares does not hold
+/// the norm.
+pub(crate) fn norm2_scaled(x: &[f64]) -> f64 {
+    let plain = norm2(x);
+    if plain.is_finite() && plain > 1e-150 {
+        return plain;
+    }
+    let big = x.iter().fold(0.0f64, |a, v| a.max(v.abs()));
+    if !(big.is_finite() && big > 0.0) {
+        return plain;
+    }
+    let inv = 1.0 / big;
+    big * x.iter().map(|v| (v * inv) * (v * inv)).sum::<f64>().sqrt()
+}
+
 /// In-place Cholesky `A = L L^T` of the `n x n` column-major `a` (lower
 /// triangle read and overwritten with `L`; the strict upper triangle is left
 /// alone). Fails with the column `j` whose pivot `d_j` is not above

@@ -6,7 +6,7 @@ use faer::Mat;
 use super::SolveError;
 use super::builder::LevelSpec;
 use super::info::{ItemKind, LevelFailure};
-use super::kernels::{axpy, norm2, zeros_padded};
+use super::kernels::{axpy, norm2_scaled, zeros_padded};
 use crate::tasks::TickContext;
 
 /// One level's tasks, stacked.
@@ -207,7 +207,7 @@ impl TaskStack {
     /// `||A_k qdot - b_k||`, using `scratch`.
     pub(super) fn residual(&self, k: usize, qdot: &[f64], scratch: &mut [f64]) -> f64 {
         self.residual_into(k, qdot, scratch);
-        norm2(&scratch[..self.levels[k].rows])
+        norm2_scaled(&scratch[..self.levels[k].rows])
     }
 }
 
