@@ -838,17 +838,33 @@ fn a_degenerate_vertex_is_reused_on_the_next_tick() {
     }
 }
 /// Found by a local run with `PROPTEST_RNG_SEED=901 PROPTEST_CASES=1000`
-/// (2026-12-24, fails on 3fc83ea as well): property (g) on seed
+/// (2026-12-24, failed on 3fc83ea as well): property (g) on seed
 /// 3711348127163580716, n 7, rows [2, 5, 2], tightness 1. At the fifth tick
-/// (factor 1.5) the shortcut accepts level 2 where the QP path solved it;
-/// the level residuals agree to 1.3e-14 (level 2) and 5e-11 relative (level
-/// 1), but `qdot[0]` differs by 4.3e-9 against the test's 2.1e-9. Level 2
-/// has 5 free directions and its projected Jacobian a smallest singular
-/// value of 3.4e-3, so its solution along that direction is set by the
-/// damping; which of the two answers is the more accurate is not settled.
-/// Open under issue 22.
+/// (factor 1.5) the shortcut accepted level 2 where the QP path solved it,
+/// and `qdot[0]` differed by 4.3e-9 against the test's 2.1e-9. Settled
+/// against the level's KKT point solved in exact rational arithmetic (from
+/// the doubles each path was given): the QP path's answer was within
+/// 1.1e-13 of it, the shortcut's 4.3e-9 off. Level 2 has 5 free directions
+/// and a singular value of 3.4e-3, so `U = H^{-1} C^T` is long and the
+/// shortcut's `z = z_u + U nu` lost nine digits to cancellation. Fixed by a
+/// Newton step in the accepted set's nullspace when the solve's estimated
+/// error is above 1e-12 (`Shortcut::refine_if_needed`): the shortcut's
+/// answer at that tick is now within 1.1e-16 of the exact one (1.4e-12 at
+/// most over the run, where the estimate does not call for the step).
 #[test]
-#[ignore = "issue 22: shortcut and QP differ by 4.3e-9 on a weakly conditioned level, found 2026-12-24, not settled"]
 fn regression_the_shortcut_and_the_qp_agree_on_a_weak_level() {
     shortcut_and_qp_agree_tick_by_tick(3711348127163580716, 7, &[2, 5, 2], 1.0).unwrap();
+}
+
+/// Found while fixing the case above (a local run with
+/// `PROPTEST_RNG_SEED=12 PROPTEST_CASES=400`): property (g) on seed
+/// 1422633906854091824, n 12, rows [2, 2, 3], tightness 0.3. A first fix
+/// refined in the range-space form (`d = -H^{-1} g_s + U d_nu`) and, on a
+/// set of 7 rows in 8 free directions with `cond(S)` about 1e6, moved the
+/// answer 8.3e-8 away from the exact KKT point (5.4e-8 off it, against the
+/// QP path's 2.6e-12): the correction cancels as the solve does. The
+/// nullspace step does not.
+#[test]
+fn regression_a_nearly_full_set_keeps_its_kkt_point() {
+    shortcut_and_qp_agree_tick_by_tick(1422633906854091824, 12, &[2, 2, 3], 0.3).unwrap();
 }

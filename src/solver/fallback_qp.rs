@@ -39,7 +39,10 @@ use faer::linalg::matmul::matmul;
 use faer::{Accum, MatMut, MatRef, Par};
 
 use super::dense_qp::{DenseQp, DenseQpSettings, DenseQpSolver, DenseQpStatus};
-use super::kernels::{axpy, cholesky, cholesky_solve, dot};
+use super::kernels::{
+    axpy, cholesky, cholesky_solve, dot, householder_apply_qt, householder_complement,
+    householder_qr,
+};
 
 /// A Cholesky pivot must exceed this times its diagonal entry.
 const PIVOT_TOL: f64 = 4.0 * f64::EPSILON;
@@ -166,6 +169,7 @@ impl FallbackQp {
     /// rather than from the level's shifted one, has the last word. `None`
     /// when neither method found an optimum: the backend's failure then
     /// stands.
+    #[inline(never)]
     pub(super) fn solve(
         &mut self,
         qp: &DenseQp<'_>,
@@ -425,44 +429,10 @@ impl Work {
                 c[member.index - m] = member.side;
             }
         }
-        for k in 0..w {
-            let (done, rest) = a.split_at_mut((k + 1) * n);
-            let col = &mut done[k * n..];
-            let full = dot(col, col).sqrt();
-            let tail = dot(&col[k..], &col[k..]).sqrt();
-            // (NaN counts as dependent.)
-            if tail.is_nan() || tail <= DEPENDENT_MEMBER * full {
-                return false;
-            }
-            // v = col[k..] - alpha e_1, alpha = -sign(col[k]) |col[k..]|.
-            let alpha = if col[k] >= 0.0 { -tail } else { tail };
-            let v0 = col[k] - alpha;
-            let vtv = v0 * v0 + dot(&col[k + 1..], &col[k + 1..]);
-            let beta = 2.0 / vtv;
-            col[k] = alpha; // R_kk; the vector's tail stays below it.
-            self.v0[k] = v0;
-            self.beta[k] = beta;
-            for c in rest.chunks_exact_mut(n).take(w - k - 1) {
-                let d = v0 * c[k] + dot(&col[k + 1..], &c[k + 1..]);
-                c[k] -= beta * d * v0;
-                axpy(-beta * d, &col[k + 1..], &mut c[k + 1..]);
-            }
+        if !householder_qr(a, n, w, DEPENDENT_MEMBER, &mut self.v0, &mut self.beta) {
+            return false;
         }
-        // Z = H_0 ... H_{w-1} [0; I], the reflectors applied in reverse.
-        let z = &mut self.z[..n * f];
-        z.fill(0.0);
-        for c in 0..f {
-            z[w + c + c * n] = 1.0;
-        }
-        for k in (0..w).rev() {
-            let v = &a[k * n + k + 1..(k + 1) * n];
-            let (v0, beta) = (self.v0[k], self.beta[k]);
-            for c in z.chunks_exact_mut(n) {
-                let d = v0 * c[k] + dot(v, &c[k + 1..]);
-                c[k] -= beta * d * v0;
-                axpy(-beta * d, v, &mut c[k + 1..]);
-            }
-        }
+        householder_complement(a, n, w, &self.v0, &self.beta, &mut self.z);
         // The reduced Hessian Z^T H Z and its Cholesky factor.
         let h = MatRef::from_column_major_slice(&qp.h[..n * n], n, n);
         let zm = MatRef::from_column_major_slice(&self.z[..n * f], n, f);
@@ -507,13 +477,7 @@ impl Work {
             axpy(yc, &self.hz[c * n..(c + 1) * n], r);
         }
         let a = &self.normals[..n * w];
-        for k in 0..w {
-            let v = &a[k * n + k + 1..(k + 1) * n];
-            let (v0, beta) = (self.v0[k], self.beta[k]);
-            let d = v0 * r[k] + dot(v, &r[k + 1..]);
-            r[k] -= beta * d * v0;
-            axpy(-beta * d, v, &mut r[k + 1..]);
-        }
+        householder_apply_qt(a, n, w, &self.v0, &self.beta, r);
         let lambda = &mut self.lambda[..w];
         for k in (0..w).rev() {
             let mut s = r[k];
@@ -562,7 +526,7 @@ fn finite(b: f64) -> f64 {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::solver::test_support::Lcg;
+    use crate::solver::test_support::{Lcg, OwnedQp};
 
     /// A QP whose optimum `x*` is known exactly: `n` variables in the box
     /// `[-1, 1]`, the first `n - free` of them at a bound of the box at
@@ -570,15 +534,7 @@ mod tests {
     /// general rows inactive at `x*` (and at the start `0`); `H` of rank
     /// `n / 2` plus `1e-6 I` (conditioned like 1e6, as a level QP is).
     struct Known {
-        n: usize,
-        m: usize,
-        h: Vec<f64>,
-        g: Vec<f64>,
-        c: Vec<f64>,
-        lo: Vec<f64>,
-        hi: Vec<f64>,
-        xlo: Vec<f64>,
-        xhi: Vec<f64>,
+        qp: OwnedQp,
         x_star: Vec<f64>,
     }
 
@@ -623,7 +579,7 @@ mod tests {
                 lo[i] = cx.min(0.0) - 1.0;
                 hi[i] = cx.max(0.0) + 1.0;
             }
-            Self {
+            let qp = OwnedQp {
                 n,
                 m,
                 h,
@@ -633,22 +589,8 @@ mod tests {
                 hi,
                 xlo: vec![-1.0; n],
                 xhi: vec![1.0; n],
-                x_star,
-            }
-        }
-
-        fn qp(&self) -> DenseQp<'_> {
-            DenseQp {
-                n: self.n,
-                m: self.m,
-                h: &self.h,
-                g: &self.g,
-                c: &self.c,
-                lo: &self.lo,
-                hi: &self.hi,
-                xlo: &self.xlo,
-                xhi: &self.xhi,
-            }
+            };
+            Self { qp, x_star }
         }
     }
 
@@ -670,7 +612,7 @@ mod tests {
                 let p = Known::new(&mut rng, n, m, free, scale);
                 let mut work = Work::new(n, m);
                 let mut x = vec![0.0; n];
-                let iterations = work.run(&p.qp(), &mut x);
+                let iterations = work.run(&p.qp.qp(), &mut x);
                 assert!(
                     iterations.is_some(),
                     "scale {scale:e}, case {case}: no optimum"

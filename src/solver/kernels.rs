@@ -206,6 +206,90 @@ pub(crate) fn norm2_scaled(x: &[f64]) -> f64 {
     big * x.iter().map(|v| (v * inv) * (v * inv)).sum::<f64>().sqrt()
 }
 
+/// In-place Householder QR `A = Q R` of the `n x w` column-major `a`
+/// (`w <= n`, no pivoting): `R` on and above the diagonal, each
+/// reflector's vector below it, with its leading entry in `v0[k]` and its
+/// `2 / v^T v` in `beta[k]` (`H_k = I - beta v v^T`, acting on rows
+/// `k..n`). `false` when column `k` keeps at most `dependent` of its norm
+/// outside the span of the columns before it (or is not a number): the
+/// columns from `k` on are then left part-way.
+pub(crate) fn householder_qr(
+    a: &mut [f64],
+    n: usize,
+    w: usize,
+    dependent: f64,
+    v0: &mut [f64],
+    beta: &mut [f64],
+) -> bool {
+    for k in 0..w {
+        let (done, rest) = a.split_at_mut((k + 1) * n);
+        let col = &mut done[k * n..];
+        let full = dot(col, col).sqrt();
+        let tail = dot(&col[k..], &col[k..]).sqrt();
+        if tail.is_nan() || tail <= dependent * full {
+            return false;
+        }
+        // v = col[k..] - alpha e_1, alpha = -sign(col[k]) |col[k..]|.
+        let alpha = if col[k] >= 0.0 { -tail } else { tail };
+        let lead = col[k] - alpha;
+        let b = 2.0 / (lead * lead + dot(&col[k + 1..], &col[k + 1..]));
+        col[k] = alpha; // R_kk; the vector's tail stays below it.
+        (v0[k], beta[k]) = (lead, b);
+        for c in rest.chunks_exact_mut(n).take(w - k - 1) {
+            let d = lead * c[k] + dot(&col[k + 1..], &c[k + 1..]);
+            c[k] -= b * d * lead;
+            axpy(-b * d, &col[k + 1..], &mut c[k + 1..]);
+        }
+    }
+    true
+}
+
+/// `x <- H_k x` for reflector `k` of [`householder_qr`]'s factor `a`.
+#[inline]
+fn reflect(a: &[f64], n: usize, k: usize, v0: f64, beta: f64, x: &mut [f64]) {
+    let v = &a[k * n + k + 1..(k + 1) * n];
+    let d = v0 * x[k] + dot(v, &x[k + 1..]);
+    x[k] -= beta * d * v0;
+    axpy(-beta * d, v, &mut x[k + 1..]);
+}
+
+/// `Q_2`, the last `n - w` columns of `Q` of [`householder_qr`]'s factor
+/// (an orthonormal basis of the complement of the span of `A`'s
+/// columns), into the column-major `n x (n - w)` `z`.
+pub(crate) fn householder_complement(
+    a: &[f64],
+    n: usize,
+    w: usize,
+    v0: &[f64],
+    beta: &[f64],
+    z: &mut [f64],
+) {
+    let z = &mut z[..n * (n - w)];
+    z.fill(0.0);
+    for c in 0..n - w {
+        z[w + c + c * n] = 1.0;
+    }
+    for k in (0..w).rev() {
+        for c in z.chunks_exact_mut(n) {
+            reflect(a, n, k, v0[k], beta[k], c);
+        }
+    }
+}
+
+/// `x <- Q^T x` with [`householder_qr`]'s factor.
+pub(crate) fn householder_apply_qt(
+    a: &[f64],
+    n: usize,
+    w: usize,
+    v0: &[f64],
+    beta: &[f64],
+    x: &mut [f64],
+) {
+    for k in 0..w {
+        reflect(a, n, k, v0[k], beta[k], x);
+    }
+}
+
 /// In-place Cholesky `A = L L^T` of the `n x n` column-major `a` (lower
 /// triangle read and overwritten with `L`; the strict upper triangle is left
 /// alone). Fails with the column `j` whose pivot `d_j` is not above

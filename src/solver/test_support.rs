@@ -62,8 +62,8 @@ pub(crate) fn gram_plus_shift(b: &[f64], n: usize, shift: f64) -> Vec<f64> {
 }
 
 /// Owned storage for a [`DenseQp`], with its objective and the largest
-/// violation of its rows at a point (for the tests that compare backends).
-#[cfg(any(feature = "clarabel", feature = "osqp"))]
+/// violation of its rows at a point (for the tests that compare backends,
+/// and the fallback's).
 #[derive(Debug, Clone)]
 pub(crate) struct OwnedQp {
     pub(crate) n: usize,
@@ -77,7 +77,6 @@ pub(crate) struct OwnedQp {
     pub(crate) xhi: Vec<f64>,
 }
 
-#[cfg(any(feature = "clarabel", feature = "osqp"))]
 impl OwnedQp {
     pub(crate) fn qp(&self) -> DenseQp<'_> {
         DenseQp {
@@ -92,7 +91,10 @@ impl OwnedQp {
             xhi: &self.xhi,
         }
     }
+}
 
+#[cfg(any(feature = "clarabel", feature = "osqp"))]
+impl OwnedQp {
     /// `1/2 x^T H x + g^T x`.
     pub(crate) fn objective(&self, x: &[f64]) -> f64 {
         let n = self.n;

@@ -156,11 +156,13 @@ impl SetFactor {
 
     /// Factorises `S = C U` of a set built by [`Self::stage`], all at once
     /// (faer's matmul for `S`, a Cholesky factorisation): for a large set
-    /// this costs a fraction of pushing its rows one by one. `false` when
-    /// `S` is not positive definite (a member depends on the others: the
-    /// caller then pushes the rows one by one, which leaves such rows out);
-    /// the set is empty then.
-    pub(super) fn factorize(&mut self) -> bool {
+    /// this costs a fraction of pushing its rows one by one. When a member
+    /// depends on the ones before it (`S` is not positive definite from
+    /// there), the set keeps the members before it, whose factor is the
+    /// leading block of the Cholesky factor computed so far; the caller
+    /// pushes the others one by one, which leaves dependent rows out.
+    /// Returns the members kept.
+    pub(super) fn factorize(&mut self) -> usize {
         let (w, dim, cap) = (self.len(), self.dim, self.cap);
         self.staged = false;
         let s = &mut self.s[..w * w];
@@ -172,17 +174,35 @@ impl SetFactor {
             1.0,
             Par::Seq,
         );
-        if cholesky(s, w, PIVOT_TOL).is_err() {
-            self.members.clear();
-            return false;
-        }
+        // (Left-looking: the columns before the failed one are final.)
+        let kept = cholesky(s, w, PIVOT_TOL).err().unwrap_or(w);
+        self.members.truncate(kept);
         // Column-major lower (entry (a, b) at a + b w) to row-major lower.
-        for a in 0..w {
+        for a in 0..kept {
             for b in 0..=a {
                 self.l[a * cap + b] = s[a + b * w];
             }
         }
-        true
+        kept
+    }
+
+    /// `(max_i L_ii / min_i L_ii)^2` of the factor `S = L L^T`: a lower
+    /// bound on the condition number of `S` (that of a triangular matrix is
+    /// at least the ratio of its extreme diagonal entries), which can be
+    /// far below it. `1` for an empty set.
+    pub(super) fn condition_estimate(&self) -> f64 {
+        let cap = self.cap;
+        let (mut lo, mut hi) = (f64::INFINITY, 0.0f64);
+        for a in 0..self.len() {
+            let d = self.l[a * cap + a];
+            lo = lo.min(d);
+            hi = hi.max(d);
+        }
+        if self.len() == 0 {
+            1.0
+        } else {
+            (hi / lo) * (hi / lo)
+        }
     }
 
     /// Removes member `i`; the members after it move up by one.
@@ -351,7 +371,7 @@ mod tests {
                 cs.copy_from_slice(c);
                 us.copy_from_slice(&u);
             }
-            assert!(staged.factorize(), "case {case}");
+            assert_eq!(staged.factorize(), w, "case {case}");
             assert_eq!(staged.members(), pushed.members());
             let rhs: Vec<f64> = (0..w).map(|_| rng.range(-1.0, 1.0)).collect();
             let (mut a, mut b) = (rhs.clone(), rhs.clone());
@@ -379,19 +399,28 @@ mod tests {
     }
 
     #[test]
-    fn a_dependent_set_is_not_factorised() {
+    fn a_dependent_set_keeps_the_members_before_the_dependent_one() {
         let mut f = SetFactor::new(3);
         f.clear(3);
-        for (r, c) in [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [1.0, 1.0, 0.0]]
-            .iter()
-            .enumerate()
-        {
+        let rows = [[2.0, 0.0, 0.0], [1.0, 1.0, 0.0], [1.0, 3.0, 0.0]];
+        for (r, c) in rows.iter().enumerate() {
             let (cs, us) = f.stage(r, 1.0).expect("room");
             cs.copy_from_slice(c);
             us.copy_from_slice(c);
         }
-        assert!(!f.factorize());
-        assert_eq!(f.len(), 0);
+        assert_eq!(f.factorize(), 2);
+        assert_eq!(f.members(), [(0, 1.0), (1, 1.0)]);
+        // The factor kept is the two rows' (H = I): S = [4 2; 2 2].
+        let mut v = [6.0, 4.0];
+        f.solve(&mut v);
+        assert!(
+            (v[0] - 1.0).abs() < 1e-15 && (v[1] - 1.0).abs() < 1e-15,
+            "{v:?}"
+        );
+        // The third row still depends on them; a fourth does not.
+        assert!(!f.push(2, 1.0, &rows[2], &rows[2]));
+        let c = [0.0, 0.0, 1.0];
+        assert!(f.push(3, 1.0, &c, &c));
     }
 
     #[test]
