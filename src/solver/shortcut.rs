@@ -811,9 +811,9 @@ impl Shortcut {
     /// After a set was accepted: refines its minimiser, and the step in
     /// `step`, when [`Self::needs_refinement`] says so (rarely: out of the
     /// shortcut's inlined paths). The refined step is kept only if it
-    /// misses no row outside the set by more than the accepted step did:
-    /// at a degenerate vertex such a row touches its bound, and the
-    /// accepted step may hold it only by its rounding.
+    /// is finite and misses no row outside the set by more than the
+    /// accepted step did: at a degenerate vertex such a row touches its
+    /// bound, and the accepted step may hold it only by its rounding.
     #[inline(never)]
     fn refine_if_needed(
         &mut self,
@@ -832,16 +832,16 @@ impl Shortcut {
         self.refine_stationarity(p, w, nz);
         basis.step_into(&self.z, step);
         let miss = |v: f64, lo: f64, hi: f64| (lo - v).max(v - hi).max(0.0);
-        let worse = (0..stack.active[k]).any(|r| {
-            if self.side_of[r] != 0.0 {
-                return false;
-            }
-            let (lo, hi) = stack.level_bounds(k, r);
-            let refined = stack.val[r] + stack.row_times(r, step);
-            let accepted = stack.val[r] + stack.row_times(r, &self.polish.step0[..n]);
-            let refined = miss(refined, lo, hi);
-            refined > miss(accepted, lo, hi) || refined.is_nan()
-        });
+        let worse = step[..n].iter().any(|v| !v.is_finite())
+            || (0..stack.active[k]).any(|r| {
+                if self.side_of[r] != 0.0 {
+                    return false;
+                }
+                let (lo, hi) = stack.level_bounds(k, r);
+                let refined = stack.val[r] + stack.row_times(r, step);
+                let accepted = stack.val[r] + stack.row_times(r, &self.polish.step0[..n]);
+                miss(refined, lo, hi) > miss(accepted, lo, hi)
+            });
         if worse {
             self.z[..nz].copy_from_slice(&self.polish.z0[..nz]);
             step[..n].copy_from_slice(&self.polish.step0[..n]);
