@@ -236,21 +236,19 @@ pub(crate) fn householder_qr(
         col[k] = alpha; // R_kk; the vector's tail stays below it.
         (v0[k], beta[k]) = (lead, b);
         for c in rest.chunks_exact_mut(n).take(w - k - 1) {
-            let d = lead * c[k] + dot(&col[k + 1..], &c[k + 1..]);
-            c[k] -= b * d * lead;
-            axpy(-b * d, &col[k + 1..], &mut c[k + 1..]);
+            reflect(&col[k + 1..], k, lead, b, c);
         }
     }
     true
 }
 
-/// `x <- H_k x` for reflector `k` of [`householder_qr`]'s factor `a`.
+/// `x <- H_k x` for reflector `k` of [`householder_qr`], whose vector is
+/// `v0` at row `k` and `tail` below it.
 #[inline]
-fn reflect(a: &[f64], n: usize, k: usize, v0: f64, beta: f64, x: &mut [f64]) {
-    let v = &a[k * n + k + 1..(k + 1) * n];
-    let d = v0 * x[k] + dot(v, &x[k + 1..]);
+fn reflect(tail: &[f64], k: usize, v0: f64, beta: f64, x: &mut [f64]) {
+    let d = v0 * x[k] + dot(tail, &x[k + 1..]);
     x[k] -= beta * d * v0;
-    axpy(-beta * d, v, &mut x[k + 1..]);
+    axpy(-beta * d, tail, &mut x[k + 1..]);
 }
 
 /// `Q_2`, the last `n - w` columns of `Q` of [`householder_qr`]'s factor
@@ -271,7 +269,7 @@ pub(crate) fn householder_complement(
     }
     for k in (0..w).rev() {
         for c in z.chunks_exact_mut(n) {
-            reflect(a, n, k, v0[k], beta[k], c);
+            reflect(&a[k * n + k + 1..(k + 1) * n], k, v0[k], beta[k], c);
         }
     }
 }
@@ -286,7 +284,7 @@ pub(crate) fn householder_apply_qt(
     x: &mut [f64],
 ) {
     for k in 0..w {
-        reflect(a, n, k, v0[k], beta[k], x);
+        reflect(&a[k * n + k + 1..(k + 1) * n], k, v0[k], beta[k], x);
     }
 }
 

@@ -135,7 +135,7 @@ pub(super) struct Shortcut {
     refine: Vec<f64>,
     /// The refinement of an accepted set's minimiser
     /// ([`Self::refine_stationarity`]).
-    polish: Polish,
+    refinement: Refinement,
     /// Relative feasibility tolerance for rows outside the working set.
     feasibility_tolerance: f64,
     /// Per level: the rows at a bound in its last solution, with their side
@@ -195,7 +195,7 @@ impl Shortcut {
             targets: vec![0.0; n],
             nu: vec![0.0; n],
             refine: vec![0.0; n],
-            polish: Polish::new(n, g),
+            refinement: Refinement::new(n, g),
             feasibility_tolerance,
             guesses: (0..levels).map(|_| Vec::with_capacity(n)).collect(),
             older: (0..levels).map(|_| Vec::with_capacity(n)).collect(),
@@ -827,8 +827,8 @@ impl Shortcut {
         if w == 0 || w >= nz || !self.needs_refinement(nz) {
             return;
         }
-        self.polish.z0[..nz].copy_from_slice(&self.z[..nz]);
-        self.polish.step0[..n].copy_from_slice(&step[..n]);
+        self.refinement.z0[..nz].copy_from_slice(&self.z[..nz]);
+        self.refinement.step0[..n].copy_from_slice(&step[..n]);
         self.refine_stationarity(p, w, nz);
         basis.step_into(&self.z, step);
         let miss = |v: f64, lo: f64, hi: f64| (lo - v).max(v - hi).max(0.0);
@@ -839,12 +839,12 @@ impl Shortcut {
                 }
                 let (lo, hi) = stack.level_bounds(k, r);
                 let refined = stack.val[r] + stack.row_times(r, step);
-                let accepted = stack.val[r] + stack.row_times(r, &self.polish.step0[..n]);
+                let accepted = stack.val[r] + stack.row_times(r, &self.refinement.step0[..n]);
                 miss(refined, lo, hi) > miss(accepted, lo, hi)
             });
         if worse {
-            self.z[..nz].copy_from_slice(&self.polish.z0[..nz]);
-            step[..n].copy_from_slice(&self.polish.step0[..n]);
+            self.z[..nz].copy_from_slice(&self.refinement.z0[..nz]);
+            step[..n].copy_from_slice(&self.refinement.step0[..n]);
         }
     }
 
@@ -871,7 +871,7 @@ impl Shortcut {
     /// they are. A set whose normals depend on each other is left as it is.
     fn refine_stationarity(&mut self, p: &LevelProblem<'_>, w: usize, nz: usize) {
         let (rows, f) = (p.rows, nz - w);
-        let q = &mut self.polish;
+        let q = &mut self.refinement;
         let a = &mut q.a[..nz * w];
         for i in 0..w {
             a[i * nz..(i + 1) * nz].copy_from_slice(self.set.normal(i));
@@ -1074,7 +1074,7 @@ impl Shortcut {
 /// factorised by Householder QR, the nullspace basis `Z_W`, `M Z_W`, the
 /// reduced Hessian and the reduced step.
 #[derive(Debug)]
-struct Polish {
+struct Refinement {
     a: Vec<f64>,
     v0: Vec<f64>,
     beta: Vec<f64>,
@@ -1088,7 +1088,7 @@ struct Polish {
     step0: Vec<f64>,
 }
 
-impl Polish {
+impl Refinement {
     /// For `n` free directions and levels of at most `rows` task rows.
     fn new(n: usize, rows: usize) -> Self {
         Self {
