@@ -544,12 +544,15 @@ impl Hqp {
         let n = self.dof;
         let rows = self.tasks.levels[k].rows;
         let nz = self.nullspace.free();
-        // M = A_k Z (a copy while Z is still I).
+        // M = A_k Z: a copy while Z is still I, the rows of Z for a posture
+        // or joint level (a row selection), else the product.
         if self.nullspace.is_identity() {
             self.m_k
                 .as_mut()
                 .submatrix_mut(0, 0, rows, n)
                 .copy_from(self.tasks.levels[k].a.as_ref());
+        } else if self.tasks.levels[k].selection {
+            self.tasks.levels[k].select_rows_into(self.nullspace.basis(), n, nz, &mut self.m_k);
         } else {
             matmul(
                 self.m_k.as_mut().submatrix_mut(0, 0, rows, nz),

@@ -38,7 +38,11 @@ pub(super) struct Nullspace {
 /// From this many multiply-adds on (`free x rank x kept`), `Q_2` is formed
 /// in the blocked form (whole-body levels); below it reflector by reflector,
 /// which costs less for an arm (and keeps its figures to the bit).
-const BLOCKED_MIN_FLOPS: usize = 4096;
+const BLOCKED_MIN_FLOPS: usize = 1024;
+
+/// From this many entries on, `Q_2`'s start `[0; I]` is written a column at
+/// a time.
+const LARGE_FILL: usize = 256;
 
 impl Nullspace {
     /// Storage for `n` joints and levels of at most `max_rows` task rows.
@@ -132,16 +136,17 @@ impl Nullspace {
         }
     }
 
-    /// `Q_2` (in `qr_q`, set to `[0; I]` by the caller) in the blocked form:
-    /// see [`Self::shrink`]. Kept out of line so that the arm-sized path of
-    /// `shrink` stays small.
+    /// `Q_2` (in `qr_q`) in the blocked form: see [`Self::shrink`]. Kept out
+    /// of line so that the arm-sized path of `shrink` stays small.
     #[inline(never)]
     fn form_q2_blocked(&mut self, nz: usize, rank: usize, keep: usize) {
         let q2 = &mut self.qr_q[..nz * keep];
         // Blocked (compact WY, Schreiber and Van Loan): H_1 ... H_rank =
         // I - V T V^T with T upper triangular, so
         // Q_2 = [0; I] - V (T V[rank.., :]^T), two products for faer's
-        // vectorised matmul instead of one reflector at a time.
+        // vectorised matmul instead of one reflector at a time. (The second
+        // product replaces, and the identity is added after: the same sums,
+        // without first filling `Q_2`.)
         let t = &mut self.qr_t[..rank * rank];
         t.fill(0.0);
         for i in 0..rank {
@@ -170,12 +175,15 @@ impl Nullspace {
         );
         matmul(
             MatMut::from_column_major_slice_mut(q2, nz, keep),
-            Accum::Add,
+            Accum::Replace,
             v,
             MatRef::from_column_major_slice(&self.qr_tw[..rank * keep], rank, keep),
             -1.0,
             Par::Seq,
         );
+        for c in 0..keep {
+            q2[rank + c + c * nz] += 1.0;
+        }
     }
 
     /// Shrinks the basis by the rank of `M = A_k Z` (the first `rows` rows
@@ -220,9 +228,9 @@ impl Nullspace {
         // W = M^T, column-major nz x rows.
         let w = &mut self.qr_w;
         for i in 0..nz {
-            let col = m.col_as_slice(i);
-            for c in 0..rows {
-                w[i + c * nz] = col[c];
+            let col = &m.col_as_slice(i)[..rows];
+            for (wc, &v) in w.chunks_exact_mut(nz).zip(col) {
+                wc[i] = v;
             }
         }
         let mut rank = 0;
@@ -258,8 +266,9 @@ impl Nullspace {
             let vtv = dot(&v[t..], &v[t..]);
             self.qr_beta[rank] = if vtv > 0.0 { 2.0 / vtv } else { 0.0 };
             let beta = self.qr_beta[rank];
-            // Apply to the remaining columns of W.
-            for c in t..rows {
+            // Apply to the columns after the pivot (the pivot's own column
+            // becomes R's, which nothing reads).
+            for c in t + 1..rows {
                 let col = &mut w[c * nz + t..(c + 1) * nz];
                 let d = dot(&v[t..], col);
                 axpy(-beta * d, &v[t..], col);
@@ -273,14 +282,22 @@ impl Nullspace {
         // by applying the reflectors to [0; I] in reverse order (each
         // H = I - beta v v^T, v zero above its own index).
         let keep = nz - rank;
-        let q2 = &mut self.qr_q[..nz * keep];
-        q2.fill(0.0);
-        for c in 0..keep {
-            q2[rank + c + c * nz] = 1.0;
-        }
         if nz * rank * keep >= BLOCKED_MIN_FLOPS {
             self.form_q2_blocked(nz, rank, keep);
         } else {
+            // [0; I]; a column at a time when large (one large fill is a
+            // `rep stos`, which callgrind counts per byte).
+            let q2 = &mut self.qr_q[..nz * keep];
+            if q2.len() < LARGE_FILL {
+                q2.fill(0.0);
+            } else {
+                for col in q2.chunks_exact_mut(nz) {
+                    col.fill(0.0);
+                }
+            }
+            for c in 0..keep {
+                q2[rank + c + c * nz] = 1.0;
+            }
             for h in (0..rank).rev() {
                 let v = &self.qr_v[h * nz + h..(h + 1) * nz];
                 let beta = self.qr_beta[h];

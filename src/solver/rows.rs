@@ -10,7 +10,7 @@ use faer::Mat;
 use super::SolveError;
 use super::builder::LevelSpec;
 use super::info::{ItemKind, LevelFailure};
-use super::kernels::{dot, norm2, zeros_padded};
+use super::kernels::{WIDE_MIN_FLOPS, dot, norm2, wide_if, zeros_padded};
 use crate::constraints::{ConstraintContext, ConstraintKind, ConstraintRows};
 
 /// One constraint row of the hierarchy.
@@ -256,12 +256,24 @@ impl ConstraintStack {
         let general = self.info[row].joint.is_none();
         let c2 = &mut self.c2[row..row + dim];
         c2.fill(0.0);
-        for j in 0..n {
-            let col = &self.c_all.col_as_slice(j)[row..row + dim];
-            for (&v, s) in col.iter().zip(c2.iter_mut()) {
-                *s += v * v;
-            }
-            if general {
+        // Row by row in the order of the columns, vectorised across the
+        // rows (the same sums either way).
+        let c_all = &self.c_all;
+        wide_if(
+            dim * n >= WIDE_MIN_FLOPS,
+            #[inline(always)]
+            || {
+                for j in 0..n {
+                    let col = &c_all.col_as_slice(j)[row..row + dim];
+                    for (&v, s) in col.iter().zip(c2.iter_mut()) {
+                        *s += v * v;
+                    }
+                }
+            },
+        );
+        if general {
+            for j in 0..n {
+                let col = &self.c_all.col_as_slice(j)[row..row + dim];
                 for (i, &v) in col.iter().enumerate() {
                     self.c_rows[(row + i) * n + j] = v;
                 }

@@ -6,7 +6,7 @@ use faer::Mat;
 use super::SolveError;
 use super::builder::LevelSpec;
 use super::info::{ItemKind, LevelFailure};
-use super::kernels::{axpy, norm2_scaled, zeros_padded};
+use super::kernels::{WIDE_MIN_FLOPS, axpy, norm2_scaled, wide_if, zeros_padded};
 use crate::tasks::TickContext;
 
 /// One level's tasks, stacked.
@@ -33,7 +33,21 @@ pub(super) struct LevelTasks {
     ///
     /// [`Hqp::set_task_enabled`]: super::Hqp::set_task_enabled
     pub(super) enabled: Vec<bool>,
+    /// When [`LevelTasks::selection`] holds: per row, its nonzero entry's
+    /// column and value (0 and 0 for a zero row); and scratch for the
+    /// count of its nonzero entries and the sum of their columns.
+    selected: Vec<usize>,
+    coefficient: Vec<f64>,
+    count: Vec<f64>,
+    column_sum: Vec<f64>,
+    /// `A_k` is a row selection this tick ([`LevelTasks::detect_selection`]).
+    pub(super) selection: bool,
 }
+
+/// From this many entries of `A_k` on, a level is checked for a row
+/// selection ([`LevelTasks::detect_selection`]); an arm's levels cost less
+/// as products than the check.
+const SELECTION_MIN_ENTRIES: usize = 256;
 
 /// Every level's tasks.
 #[derive(Debug)]
@@ -46,30 +60,7 @@ impl TaskStack {
     pub(super) fn new(n: usize, levels: &[LevelSpec]) -> Self {
         let levels = levels
             .iter()
-            .map(|level| {
-                let dims: Vec<usize> = level.tasks.iter().map(|t| t.dim()).collect();
-                let starts = dims
-                    .iter()
-                    .scan(0, |row, d| {
-                        let start = *row;
-                        *row += d;
-                        Some(start)
-                    })
-                    .collect();
-                let rows = dims.iter().sum();
-                LevelTasks {
-                    rows,
-                    dims,
-                    starts,
-                    sqrt_weight: vec![0.0; rows],
-                    a: zeros_padded(rows, n),
-                    b: vec![0.0; rows],
-                    error: vec![0.0; rows],
-                    feedforward: vec![0.0; rows],
-                    a_norm: 0.0,
-                    enabled: vec![true; level.tasks.len()],
-                }
-            })
+            .map(|level| LevelTasks::new(level.tasks.iter().map(|t| t.dim()).collect(), n))
             .collect();
         Self { n, levels }
     }
@@ -177,6 +168,7 @@ impl TaskStack {
             row += dim;
         }
         w.a_norm = norm2.sqrt();
+        w.detect_selection();
         Ok(None)
     }
 
@@ -193,6 +185,18 @@ impl TaskStack {
     pub(super) fn residual_into(&self, k: usize, qdot: &[f64], out: &mut [f64]) {
         let w = &self.levels[k];
         let res = &mut out[..w.rows];
+        if w.selection {
+            // The one product of each row, added to zero as the sum below
+            // would (the same bits, signed zeros included).
+            for ((r, b), (&j, &a)) in res
+                .iter_mut()
+                .zip(&w.b)
+                .zip(w.selected.iter().zip(&w.coefficient))
+            {
+                *r = (0.0 + qdot[j] * a) - b;
+            }
+            return;
+        }
         res.fill(0.0);
         for (j, &qj) in qdot.iter().enumerate() {
             if qj != 0.0 {
@@ -212,11 +216,234 @@ impl TaskStack {
 }
 
 impl LevelTasks {
+    /// Storage for tasks of `dims` rows each, on `n` joints.
+    fn new(dims: Vec<usize>, n: usize) -> Self {
+        let starts = dims
+            .iter()
+            .scan(0, |row, d| {
+                let start = *row;
+                *row += d;
+                Some(start)
+            })
+            .collect();
+        let rows = dims.iter().sum();
+        Self {
+            rows,
+            enabled: vec![true; dims.len()],
+            dims,
+            starts,
+            sqrt_weight: vec![0.0; rows],
+            a: zeros_padded(rows, n),
+            b: vec![0.0; rows],
+            error: vec![0.0; rows],
+            feedforward: vec![0.0; rows],
+            a_norm: 0.0,
+            selected: vec![0; rows],
+            coefficient: vec![0.0; rows],
+            count: vec![0.0; rows],
+            column_sum: vec![0.0; rows],
+            selection: false,
+        }
+    }
+
+    /// Finds whether `A_k` is a weighted row selection (at most one
+    /// nonzero entry per row, as in a posture or joint task), recording
+    /// each row's column and coefficient in [`Self::selection`]. Then
+    /// `A_k Z` is the selected rows of `Z`, scaled
+    /// ([`Self::select_rows_into`]), and `A_k qdot` the selected entries of
+    /// `qdot`: copies instead of products.
+    ///
+    /// Branch-free counts per row (nonzero entries, and the sum of their
+    /// columns, which is the column when there is one; exact in `f64`),
+    /// checked after columns 2, 4, 8, .. so that a dense level stops within
+    /// its first columns.
+    fn detect_selection(&mut self) {
+        let (rows, n) = (self.rows, self.a.ncols());
+        if rows * n < SELECTION_MIN_ENTRIES {
+            self.selection = false;
+            return;
+        }
+        self.selection = wide_if(
+            rows * n >= WIDE_MIN_FLOPS,
+            #[inline(always)]
+            || {
+                let count = &mut self.count[..rows];
+                let column = &mut self.column_sum[..rows];
+                count.fill(0.0);
+                column.fill(0.0);
+                let mut check = 2;
+                for j in 0..n {
+                    let jf = j as f64;
+                    for ((&v, c), s) in self.a.col_as_slice(j)[..rows]
+                        .iter()
+                        .zip(count.iter_mut())
+                        .zip(column.iter_mut())
+                    {
+                        let nonzero = if v != 0.0 { 1.0 } else { 0.0 };
+                        *c += nonzero;
+                        *s += nonzero * jf;
+                    }
+                    if j + 1 == check || j + 1 == n {
+                        if count.iter().any(|&c| c > 1.0) {
+                            return false;
+                        }
+                        check *= 2;
+                    }
+                }
+                true
+            },
+        );
+        if !self.selection {
+            return;
+        }
+        for r in 0..rows {
+            // The column sum of a row with one entry is that column.
+            let j = self.column_sum[r] as usize;
+            self.selected[r] = j;
+            self.coefficient[r] = if self.count[r] == 0.0 {
+                0.0
+            } else {
+                self.a.col_as_slice(j)[r]
+            };
+        }
+    }
+
+    /// `out = A_k Z` for a level that [`Self::selection`] found a row
+    /// selection: row `r` is `a_r Z[j_r, :]` (`z`: column-major, `n` rows,
+    /// `free` columns; `out`: its first `rows` rows of `free` columns). The
+    /// same numbers as the product, whose other terms are exact zeros.
+    pub(super) fn select_rows_into(&self, z: &[f64], n: usize, free: usize, out: &mut Mat<f64>) {
+        let rows = self.rows;
+        let (column, coefficient) = (&self.selected[..rows], &self.coefficient[..rows]);
+        for c in 0..free {
+            let zc = &z[c * n..(c + 1) * n];
+            for (o, (&j, &a)) in out.col_as_slice_mut(c)[..rows]
+                .iter_mut()
+                .zip(column.iter().zip(coefficient))
+            {
+                // Added to zero as the product would (a signed zero too).
+                *o = 0.0 + a * zc[j];
+            }
+        }
+    }
+
     /// No task: `A_k = 0`, `b_k = 0`.
     pub(super) fn clear(&mut self) {
         self.a.fill(0.0);
         self.b.fill(0.0);
         self.error.fill(0.0);
         self.a_norm = 0.0;
+        self.selection = false;
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::solver::test_support::Lcg;
+    use faer::linalg::matmul::matmul;
+    use faer::{Accum, MatRef, Par};
+
+    /// A level of `rows` rows on `n` joints with `A_k` from `entry(r, j)`.
+    fn level(rows: usize, n: usize, entry: impl Fn(usize, usize) -> f64) -> LevelTasks {
+        let mut level = LevelTasks::new(vec![rows], n);
+        for j in 0..n {
+            for r in 0..rows {
+                level.a[(r, j)] = entry(r, j);
+            }
+        }
+        level.detect_selection();
+        level
+    }
+
+    #[test]
+    fn a_selection_gives_the_products_bits() {
+        let mut rng = Lcg(7);
+        for case in 0..200 {
+            let n = 16 + case % 40;
+            let rows = 16 + (case * 7) % 50;
+            // Each row: zero, or one entry (any sign, any scale) at a
+            // random column.
+            let picks: Vec<Option<(usize, f64)>> = (0..rows)
+                .map(|_| {
+                    (rng.range(0.0, 1.0) > 0.2).then(|| {
+                        let j = (rng.range(0.0, n as f64) as usize).min(n - 1);
+                        (j, rng.range(-2.0, 2.0) * 10f64.powf(rng.range(-8.0, 8.0)))
+                    })
+                })
+                .collect();
+            let level = level(rows, n, |r, j| match picks[r] {
+                Some((c, v)) if c == j => v,
+                _ => 0.0,
+            });
+            assert!(level.selection, "case {case}");
+            let free = 1 + case % n;
+            let z: Vec<f64> = (0..n * free).map(|_| rng.range(-1.0, 1.0)).collect();
+            let mut selected = zeros_padded(rows, free);
+            level.select_rows_into(&z, n, free, &mut selected);
+            let mut product = zeros_padded(rows, free);
+            matmul(
+                product.as_mut(),
+                Accum::Replace,
+                level.a.as_ref(),
+                MatRef::from_column_major_slice(&z, n, free),
+                1.0,
+                Par::Seq,
+            );
+            for c in 0..free {
+                for r in 0..rows {
+                    assert_eq!(
+                        selected[(r, c)].to_bits(),
+                        product[(r, c)].to_bits(),
+                        "case {case}: ({r}, {c})"
+                    );
+                }
+            }
+            // The residual: the same bits as the sum over every column.
+            let stack = TaskStack {
+                n,
+                levels: vec![level],
+            };
+            let qdot: Vec<f64> = (0..n)
+                .map(|j| {
+                    if j % 5 == 0 {
+                        0.0
+                    } else {
+                        rng.range(-3.0, 3.0)
+                    }
+                })
+                .collect();
+            let mut fast = vec![0.0; rows];
+            stack.residual_into(0, &qdot, &mut fast);
+            let mut dense = stack;
+            dense.levels[0].selection = false;
+            let mut slow = vec![0.0; rows];
+            dense.residual_into(0, &qdot, &mut slow);
+            for r in 0..rows {
+                assert_eq!(fast[r].to_bits(), slow[r].to_bits(), "case {case}: row {r}");
+            }
+        }
+    }
+
+    #[test]
+    fn a_row_with_two_entries_is_not_a_selection() {
+        // The second entry of one row, at every column (between the checks
+        // at columns 2, 4, 8, .., and at the last).
+        let (rows, n) = (20, 37);
+        for second in 1..n {
+            let level = level(rows, n, |r, j| {
+                if (r == 5 && (j == 0 || j == second)) || (r != 5 && j == r) {
+                    1.0
+                } else {
+                    0.0
+                }
+            });
+            assert!(!level.selection, "second entry at column {second}");
+        }
+        // A dense level, and a posture with a zero row, as they are.
+        assert!(!level(20, 37, |r, j| (r + j) as f64 + 1.0).selection);
+        assert!(level(20, 37, |r, j| if r == j && r != 3 { 2.0 } else { 0.0 }).selection);
+        // Below the size checked, never a selection (products are cheaper).
+        assert!(!level(4, 6, |r, j| if r == j { 1.0 } else { 0.0 }).selection);
     }
 }
