@@ -18,6 +18,9 @@ pub(super) struct Nullspace {
     /// tick starts without rewriting `basis`).
     eye: Vec<f64>,
     free: usize,
+    /// Where `Z`'s first column starts in `basis` (a blocked update keeps
+    /// the last columns of the old basis, updated in place).
+    offset: usize,
     /// `Z` is still the identity (no level removed rank yet this tick).
     identity: bool,
     /// `(A_k Z)^T`, factorised in place.
@@ -25,8 +28,8 @@ pub(super) struct Nullspace {
     /// Householder vectors (`free` each) and their `2 / v^T v`.
     qr_v: Vec<f64>,
     qr_beta: Vec<f64>,
-    /// `Q_2`, the columns of `Q` that span the new nullspace, and the
-    /// product `Z Q_2`.
+    /// `Q_2`, the columns of `Q` that span the new nullspace (or `Z V` in a
+    /// blocked update), and the product `Z Q_2`.
     qr_q: Vec<f64>,
     qr_z: Vec<f64>,
     /// The blocked form of the reflectors: `T`, `T V_2^T` and `V^T v_i`.
@@ -56,6 +59,7 @@ impl Nullspace {
             basis: vec![0.0; n * n],
             eye,
             free: n,
+            offset: 0,
             identity: true,
             qr_w: vec![0.0; max_rows * n],
             qr_v: vec![0.0; n * n],
@@ -73,6 +77,7 @@ impl Nullspace {
     /// `Z = I`.
     pub(super) fn reset(&mut self) {
         self.free = self.n;
+        self.offset = 0;
         self.identity = true;
     }
 
@@ -82,7 +87,7 @@ impl Nullspace {
         if self.identity {
             &self.eye
         } else {
-            &self.basis
+            &self.basis[self.offset..]
         }
     }
 
@@ -130,23 +135,21 @@ impl Nullspace {
             step.copy_from_slice(z);
         } else {
             step.fill(0.0);
+            let basis = &self.basis[self.offset..];
             for (j, &zj) in z.iter().enumerate() {
-                axpy(zj, &self.basis[j * n..(j + 1) * n], step);
+                axpy(zj, &basis[j * n..(j + 1) * n], step);
             }
         }
     }
 
-    /// `Q_2` (in `qr_q`) in the blocked form: see [`Self::shrink`]. Kept out
-    /// of line so that the arm-sized path of `shrink` stays small.
+    /// The blocked (compact WY, Schreiber and Van Loan) form of the
+    /// reflectors: `H_1 ... H_rank = I - V T V^T` with `T` upper triangular
+    /// (in `qr_t`), and `T V[rank.., :]^T` (`rank x keep`, in `qr_tw`), so
+    /// that `Q_2 = [0; I] - V (T V[rank.., :]^T)`: products for faer's
+    /// vectorised matmul instead of one reflector at a time. Kept out of
+    /// line so that the arm-sized path of [`Self::shrink`] stays small.
     #[inline(never)]
-    fn form_q2_blocked(&mut self, nz: usize, rank: usize, keep: usize) {
-        let q2 = &mut self.qr_q[..nz * keep];
-        // Blocked (compact WY, Schreiber and Van Loan): H_1 ... H_rank =
-        // I - V T V^T with T upper triangular, so
-        // Q_2 = [0; I] - V (T V[rank.., :]^T), two products for faer's
-        // vectorised matmul instead of one reflector at a time. (The second
-        // product replaces, and the identity is added after: the same sums,
-        // without first filling `Q_2`.)
+    fn form_t_tw(&mut self, nz: usize, rank: usize, keep: usize) {
         let t = &mut self.qr_t[..rank * rank];
         t.fill(0.0);
         for i in 0..rank {
@@ -164,19 +167,26 @@ impl Nullspace {
             t[i + i * rank] = beta;
         }
         let v = MatRef::from_column_major_slice(&self.qr_v[..nz * rank], nz, rank);
-        let w = MatMut::from_column_major_slice_mut(&mut self.qr_tw[..rank * keep], rank, keep);
         matmul(
-            w,
+            MatMut::from_column_major_slice_mut(&mut self.qr_tw[..rank * keep], rank, keep),
             Accum::Replace,
             MatRef::from_column_major_slice(&self.qr_t[..rank * rank], rank, rank),
             v.submatrix(rank, 0, keep, rank).transpose(),
             1.0,
             Par::Seq,
         );
+    }
+
+    /// `Q_2` (in `qr_q`) in the blocked form ([`Self::form_t_tw`]): the
+    /// product replaces, and the identity is added after (no fill first).
+    #[inline(never)]
+    fn form_q2_blocked(&mut self, nz: usize, rank: usize, keep: usize) {
+        self.form_t_tw(nz, rank, keep);
+        let q2 = &mut self.qr_q[..nz * keep];
         matmul(
             MatMut::from_column_major_slice_mut(q2, nz, keep),
             Accum::Replace,
-            v,
+            MatRef::from_column_major_slice(&self.qr_v[..nz * rank], nz, rank),
             MatRef::from_column_major_slice(&self.qr_tw[..rank * keep], rank, keep),
             -1.0,
             Par::Seq,
@@ -184,6 +194,35 @@ impl Nullspace {
         for c in 0..keep {
             q2[rank + c + c * nz] += 1.0;
         }
+    }
+
+    /// `Z <- Z Q_2` in the blocked form, without forming `Q_2`:
+    /// `Z Q_2 = Z[:, rank..] - (Z V) (T V[rank.., :]^T)`, the last `keep`
+    /// columns of `Z` updated in place (`offset` then points at them). For
+    /// `rank` reflectors that is `n rank (nz + keep)` multiply-adds instead
+    /// of `n nz keep` (and `Q_2`'s `nz rank keep`).
+    #[inline(never)]
+    fn update_basis_blocked(&mut self, nz: usize, rank: usize, keep: usize) {
+        self.form_t_tw(nz, rank, keep);
+        let (n, offset) = (self.n, self.offset);
+        matmul(
+            MatMut::from_column_major_slice_mut(&mut self.qr_q[..n * rank], n, rank),
+            Accum::Replace,
+            MatRef::from_column_major_slice(&self.basis[offset..offset + n * nz], n, nz),
+            MatRef::from_column_major_slice(&self.qr_v[..nz * rank], nz, rank),
+            1.0,
+            Par::Seq,
+        );
+        let kept = offset + rank * n;
+        matmul(
+            MatMut::from_column_major_slice_mut(&mut self.basis[kept..kept + n * keep], n, keep),
+            Accum::Add,
+            MatRef::from_column_major_slice(&self.qr_q[..n * rank], n, rank),
+            MatRef::from_column_major_slice(&self.qr_tw[..rank * keep], rank, keep),
+            -1.0,
+            Par::Seq,
+        );
+        self.offset = kept;
     }
 
     /// Shrinks the basis by the rank of `M = A_k Z` (the first `rows` rows
@@ -282,7 +321,13 @@ impl Nullspace {
         // by applying the reflectors to [0; I] in reverse order (each
         // H = I - beta v v^T, v zero above its own index).
         let keep = nz - rank;
-        if nz * rank * keep >= BLOCKED_MIN_FLOPS {
+        let blocked = nz * rank * keep >= BLOCKED_MIN_FLOPS;
+        if blocked && !self.identity {
+            self.update_basis_blocked(nz, rank, keep);
+            self.free = keep;
+            return rank;
+        }
+        if blocked {
             self.form_q2_blocked(nz, rank, keep);
         } else {
             // [0; I]; a column at a time when large (one large fill is a
@@ -312,6 +357,7 @@ impl Nullspace {
         if self.identity {
             // Z = I: the new basis is Q_2 itself.
             std::mem::swap(&mut self.basis, &mut self.qr_q);
+            self.offset = 0;
             self.identity = false;
             return rank;
         }
@@ -319,12 +365,13 @@ impl Nullspace {
         matmul(
             MatMut::from_column_major_slice_mut(&mut self.qr_z[..n * keep], n, keep),
             Accum::Replace,
-            MatRef::from_column_major_slice(&self.basis[..n * nz], n, nz),
+            MatRef::from_column_major_slice(&self.basis[self.offset..self.offset + n * nz], n, nz),
             MatRef::from_column_major_slice(&self.qr_q[..nz * keep], nz, keep),
             1.0,
             Par::Seq,
         );
         std::mem::swap(&mut self.basis, &mut self.qr_z);
+        self.offset = 0;
         rank
     }
 }
@@ -372,13 +419,15 @@ mod tests {
         let mut rng = Lcg(7);
         for case in 0..240 {
             // Every fifth case a whole-body size, where `Q_2` is formed in
-            // the blocked form (`free x rank x kept >= 4096`).
+            // the blocked form (`free x rank x kept >= BLOCKED_MIN_FLOPS`)
+            // and, from the second level on, `Z` is updated in place
+            // (`update_basis_blocked`).
             let n = if case % 5 == 4 {
                 30 + case % 31
             } else {
                 2 + case % 11
             };
-            let levels = 1 + case % 3;
+            let levels = 1 + case % 4;
             let mut z = Nullspace::new(n, n);
             let mut stacked = Mat::<f64>::zeros(0, n);
             for _ in 0..levels {
@@ -411,6 +460,17 @@ mod tests {
                     (&stacked * z.as_mat()).norm_max() < 1e-10,
                     "case {case}: A Z != 0"
                 );
+                // `column`, `basis` and `step_into` read the same `Z`.
+                let coords: Vec<f64> = (0..z.free()).map(|_| rng.range(-1.0, 1.0)).collect();
+                let mut step = vec![0.0; n];
+                z.step_into(&coords, &mut step);
+                for (i, &si) in step.iter().enumerate() {
+                    let expect: f64 = (0..z.free()).map(|j| z.column(j)[i] * coords[j]).sum();
+                    assert!((si - expect).abs() < 1e-12, "case {case}: step_into");
+                    for j in 0..z.free() {
+                        assert_eq!(z.column(j)[i], z.as_mat()[(i, j)], "case {case}: column");
+                    }
+                }
                 let (p, svd_rank) = svd_nullspace_projector(&stacked, 1e-9);
                 assert_eq!(n - svd_rank, z.free(), "case {case}: rank");
                 let zzt = z.as_mat() * z.as_mat().transpose();

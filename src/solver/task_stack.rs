@@ -6,7 +6,7 @@ use faer::Mat;
 use super::SolveError;
 use super::builder::LevelSpec;
 use super::info::{ItemKind, LevelFailure};
-use super::kernels::{WIDE_MIN_FLOPS, axpy, norm2_scaled, wide_if, zeros_padded};
+use super::kernels::{WIDE_MIN_FLOPS, WIDE_MIN_N, axpy, norm2_scaled, wide, wide_if, zeros_padded};
 use crate::tasks::TickContext;
 
 /// One level's tasks, stacked.
@@ -40,6 +40,8 @@ pub(super) struct LevelTasks {
     coefficient: Vec<f64>,
     count: Vec<f64>,
     column_sum: Vec<f64>,
+    /// Scratch: the squares of each row's weighted entries, summed.
+    row_sums: Vec<f64>,
     /// `A_k` is a row selection this tick ([`LevelTasks::detect_selection`]).
     pub(super) selection: bool,
 }
@@ -152,13 +154,36 @@ impl TaskStack {
             // squares cannot cancel it), so the norm's check covers the
             // entries too; `||A_k||_F` must be finite anyway: the level's
             // scaling uses it.
-            for j in 0..n {
-                for (v, sw) in w.a.col_as_slice_mut(j)[row..row + dim]
-                    .iter_mut()
-                    .zip(sqrt_weight.iter())
-                {
-                    *v *= sw;
-                    norm2 += *v * *v;
+            if n >= WIDE_MIN_N {
+                // Whole-body: per-row sums, vectorised across the rows.
+                let sums = &mut w.row_sums[..dim];
+                sums.fill(0.0);
+                let a = &mut w.a;
+                wide(
+                    #[inline(always)]
+                    || {
+                        for j in 0..n {
+                            for ((v, sw), s) in a.col_as_slice_mut(j)[row..row + dim]
+                                .iter_mut()
+                                .zip(sqrt_weight.iter())
+                                .zip(sums.iter_mut())
+                            {
+                                *v *= sw;
+                                *s += *v * *v;
+                            }
+                        }
+                    },
+                );
+                norm2 += sums.iter().sum::<f64>();
+            } else {
+                for j in 0..n {
+                    for (v, sw) in w.a.col_as_slice_mut(j)[row..row + dim]
+                        .iter_mut()
+                        .zip(sqrt_weight.iter())
+                    {
+                        *v *= sw;
+                        norm2 += *v * *v;
+                    }
                 }
             }
             if !(finite && norm2.is_finite()) {
@@ -242,6 +267,7 @@ impl LevelTasks {
             coefficient: vec![0.0; rows],
             count: vec![0.0; rows],
             column_sum: vec![0.0; rows],
+            row_sums: vec![0.0; rows],
             selection: false,
         }
     }
