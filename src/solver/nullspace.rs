@@ -4,7 +4,7 @@
 use faer::linalg::matmul::matmul;
 use faer::{Accum, Mat, MatMut, MatRef, Par};
 
-use super::kernels::{WIDE_MIN_N, axpy, dot, wide_if};
+use super::kernels::{WIDE_MIN_FLOPS, WIDE_MIN_N, axpy, dot, gemv, wide_if};
 
 /// An orthonormal basis `Z` (`n x free`) of the nullspace of the task
 /// Jacobians of the levels solved so far; `N = Z Z^T`. `Z_0 = I`.
@@ -134,10 +134,14 @@ impl Nullspace {
         if self.identity {
             step.copy_from_slice(z);
         } else {
-            step.fill(0.0);
-            let basis = &self.basis[self.offset..];
-            for (j, &zj) in z.iter().enumerate() {
-                axpy(zj, &basis[j * n..(j + 1) * n], step);
+            let basis = self.basis();
+            if n * self.free >= WIDE_MIN_FLOPS {
+                self.step_wide(z, step);
+            } else {
+                step.fill(0.0);
+                for (j, &zj) in z.iter().enumerate() {
+                    axpy(zj, &basis[j * n..(j + 1) * n], step);
+                }
             }
         }
     }
@@ -175,6 +179,15 @@ impl Nullspace {
             1.0,
             Par::Seq,
         );
+    }
+
+    /// [`Self::step_into`] for a whole-body basis: four columns at a time
+    /// (the same sums as an axpy per column), faer's matmul from
+    /// [`GEMV_MIN_FLOPS`](super::kernels::GEMV_MIN_FLOPS) on. Out of line,
+    /// so that an arm's path stays small.
+    #[inline(never)]
+    fn step_wide(&self, z: &[f64], step: &mut [f64]) {
+        gemv(self.basis(), self.n, self.free, z, step);
     }
 
     /// `Q_2` (in `qr_q`) in the blocked form ([`Self::form_t_tw`]): the

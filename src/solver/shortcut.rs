@@ -40,6 +40,18 @@ const PIVOT_TOL: f64 = 4.0 * f64::EPSILON;
 /// loops, whose call costs less (arm-sized levels, unchanged to the bit).
 const GEMM_MIN_FLOPS: usize = 4096;
 
+/// From this many multiply-adds on, on a level of [`DESCENT_MIN_FREE`] free
+/// directions or more, the Gram matrix is formed by faer's matmul too.
+const GEMM_WIDE_MIN_FLOPS: usize = 512;
+
+/// Whether a Gram matrix of `flops` multiply-adds on a level of `free` free
+/// directions is formed by faer's matmul ([`GEMM_MIN_FLOPS`],
+/// [`GEMM_WIDE_MIN_FLOPS`]).
+#[inline]
+fn use_gemm(flops: usize, free: usize) -> bool {
+    flops >= GEMM_MIN_FLOPS || (free >= DESCENT_MIN_FREE && flops >= GEMM_WIDE_MIN_FLOPS)
+}
+
 /// From this many multiply-adds on (`w^2 free` for a set of `w` rows), a
 /// remembered working set is factorised all at once
 /// ([`Shortcut::stage_rows`]) rather than row by row.
@@ -702,7 +714,7 @@ impl Shortcut {
         let z = &mut self.z_u[..nz];
         if rows <= nz {
             let g = &mut self.gram[..rows * rows];
-            if rows * rows * nz >= GEMM_MIN_FLOPS {
+            if use_gemm(rows * rows * nz, nz) {
                 gram_product(g, p.m.as_ref().submatrix(0, 0, rows, nz));
             } else {
                 // Lower triangle of G, column b += M_bj M[b.., j].
@@ -732,7 +744,7 @@ impl Shortcut {
             }
         } else {
             let g = &mut self.gram[..nz * nz];
-            let gemm = nz * nz * rows >= GEMM_MIN_FLOPS;
+            let gemm = use_gemm(nz * nz * rows, nz);
             if gemm {
                 gram_product(g, p.m.as_ref().submatrix(0, 0, rows, nz).transpose());
             }
