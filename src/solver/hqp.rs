@@ -550,14 +550,14 @@ impl Hqp {
             self.m_k
                 .as_mut()
                 .submatrix_mut(0, 0, rows, n)
-                .copy_from(self.tasks.levels[k].a.as_ref());
+                .copy_from(self.tasks.levels[k].a());
         } else if self.tasks.levels[k].selection {
             self.tasks.levels[k].select_rows_into(self.nullspace.basis(), n, nz, &mut self.m_k);
         } else {
             matmul(
                 self.m_k.as_mut().submatrix_mut(0, 0, rows, nz),
                 Accum::Replace,
-                self.tasks.levels[k].a.as_ref(),
+                self.tasks.levels[k].a(),
                 self.nullspace.as_mat(),
                 1.0,
                 Par::Seq,

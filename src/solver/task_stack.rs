@@ -1,12 +1,12 @@
 //! The task stack: per level, the weighted task Jacobians `A_k` and desired
 //! rates `b_k`, evaluated and checked each tick.
 
-use faer::Mat;
+use faer::{Mat, MatMut, MatRef};
 
 use super::SolveError;
 use super::builder::LevelSpec;
 use super::info::{ItemKind, LevelFailure};
-use super::kernels::{WIDE_MIN_FLOPS, WIDE_MIN_N, axpy, norm2_scaled, wide, wide_if, zeros_padded};
+use super::kernels::{WIDE_MIN_FLOPS, WIDE_MIN_N, axpy, norm2_scaled, wide, wide_if};
 use crate::tasks::TickContext;
 
 /// One level's tasks, stacked.
@@ -19,9 +19,12 @@ pub(super) struct LevelTasks {
     starts: Vec<usize>,
     /// This tick's `sqrt(weight)` of every row.
     sqrt_weight: Vec<f64>,
-    /// `A_k`: the level's task Jacobians, weighted (`rows x n`), with `b_k`
-    /// (`-sqrt(w) gain e`) and the tasks' errors `e`.
-    pub(super) a: Mat<f64>,
+    /// `A_k`: the level's task Jacobians, weighted (`rows x n`, column-major
+    /// without padding: column `j` is `a[j * rows..(j + 1) * rows]`), with
+    /// `b_k` (`-sqrt(w) gain e`) and the tasks' errors `e`.
+    a: Vec<f64>,
+    /// Joints (columns of `A_k`).
+    n: usize,
     pub(super) b: Vec<f64>,
     error: Vec<f64>,
     /// The tasks' feed-forward terms (this tick).
@@ -106,7 +109,9 @@ impl TaskStack {
             // The task writes its Jacobian straight into A_k's rows, which
             // are then checked, weighted and summed up in one pass.
             let err = &mut w.error[row..row + dim];
-            let mut jac = w.a.as_mut().submatrix_mut(row, 0, dim, n);
+            let rows = w.rows;
+            let mut jac =
+                MatMut::from_column_major_slice_with_stride_mut(&mut w.a[row..], dim, n, rows);
             jac.fill(0.0);
             if !w.enabled[index] {
                 // Switched off: zero rows (what a weight of 0 gives), and
@@ -162,8 +167,8 @@ impl TaskStack {
                 wide(
                     #[inline(always)]
                     || {
-                        for j in 0..n {
-                            for ((v, sw), s) in a.col_as_slice_mut(j)[row..row + dim]
+                        for col in a.chunks_exact_mut(rows.max(1)) {
+                            for ((v, sw), s) in col[row..row + dim]
                                 .iter_mut()
                                 .zip(sqrt_weight.iter())
                                 .zip(sums.iter_mut())
@@ -176,11 +181,8 @@ impl TaskStack {
                 );
                 norm2 += sums.iter().sum::<f64>();
             } else {
-                for j in 0..n {
-                    for (v, sw) in w.a.col_as_slice_mut(j)[row..row + dim]
-                        .iter_mut()
-                        .zip(sqrt_weight.iter())
-                    {
+                for col in w.a.chunks_exact_mut(rows.max(1)) {
+                    for (v, sw) in col[row..row + dim].iter_mut().zip(sqrt_weight.iter()) {
                         *v *= sw;
                         norm2 += *v * *v;
                     }
@@ -225,7 +227,7 @@ impl TaskStack {
         res.fill(0.0);
         for (j, &qj) in qdot.iter().enumerate() {
             if qj != 0.0 {
-                axpy(qj, w.a.col_as_slice(j), res);
+                axpy(qj, w.column(j), res);
             }
         }
         for (r, b) in res.iter_mut().zip(&w.b) {
@@ -241,6 +243,17 @@ impl TaskStack {
 }
 
 impl LevelTasks {
+    /// `A_k` as a matrix view (`rows x n`).
+    pub(super) fn a(&self) -> MatRef<'_, f64> {
+        MatRef::from_column_major_slice(&self.a, self.rows, self.n)
+    }
+
+    /// Column `j` of `A_k`.
+    #[inline]
+    fn column(&self, j: usize) -> &[f64] {
+        &self.a[j * self.rows..(j + 1) * self.rows]
+    }
+
     /// Storage for tasks of `dims` rows each, on `n` joints.
     fn new(dims: Vec<usize>, n: usize) -> Self {
         let starts = dims
@@ -258,7 +271,8 @@ impl LevelTasks {
             dims,
             starts,
             sqrt_weight: vec![0.0; rows],
-            a: zeros_padded(rows, n),
+            a: vec![0.0; rows * n],
+            n,
             b: vec![0.0; rows],
             error: vec![0.0; rows],
             feedforward: vec![0.0; rows],
@@ -284,7 +298,7 @@ impl LevelTasks {
     /// checked after columns 2, 4, 8, .. so that a dense level stops within
     /// its first columns.
     fn detect_selection(&mut self) {
-        let (rows, n) = (self.rows, self.a.ncols());
+        let (rows, n) = (self.rows, self.n);
         if rows * n < SELECTION_MIN_ENTRIES {
             self.selection = false;
             return;
@@ -300,7 +314,7 @@ impl LevelTasks {
                 let mut check = 2;
                 for j in 0..n {
                     let jf = j as f64;
-                    for ((&v, c), s) in self.a.col_as_slice(j)[..rows]
+                    for ((&v, c), s) in self.a[j * rows..(j + 1) * rows]
                         .iter()
                         .zip(count.iter_mut())
                         .zip(column.iter_mut())
@@ -329,7 +343,7 @@ impl LevelTasks {
             self.coefficient[r] = if self.count[r] == 0.0 {
                 0.0
             } else {
-                self.a.col_as_slice(j)[r]
+                self.a[r + j * rows]
             };
         }
     }
@@ -366,6 +380,7 @@ impl LevelTasks {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::solver::kernels::zeros_padded;
     use crate::solver::test_support::Lcg;
     use faer::linalg::matmul::matmul;
     use faer::{Accum, MatRef, Par};
@@ -375,7 +390,7 @@ mod tests {
         let mut level = LevelTasks::new(vec![rows], n);
         for j in 0..n {
             for r in 0..rows {
-                level.a[(r, j)] = entry(r, j);
+                level.a[r + j * rows] = entry(r, j);
             }
         }
         level.detect_selection();
@@ -411,7 +426,7 @@ mod tests {
             matmul(
                 product.as_mut(),
                 Accum::Replace,
-                level.a.as_ref(),
+                level.a(),
                 MatRef::from_column_major_slice(&z, n, free),
                 1.0,
                 Par::Seq,
