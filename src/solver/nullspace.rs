@@ -11,8 +11,8 @@ use super::kernels::{WIDE_MIN_FLOPS, WIDE_MIN_N, axpy, dot, gemv, wide_if};
 #[derive(Debug)]
 pub(super) struct Nullspace {
     n: usize,
-    /// Column-major `n x n`; its first `free` columns are `Z`, unless `Z`
-    /// is still the identity.
+    /// Column-major `n x n`; `Z` is its `free` columns from `offset` on,
+    /// unless `Z` is still the identity.
     basis: Vec<f64>,
     /// The `n x n` identity, `Z` before any level removed rank (so a new
     /// tick starts without rewriting `basis`).
@@ -279,12 +279,8 @@ impl Nullspace {
         }
         // W = M^T, column-major nz x rows.
         let w = &mut self.qr_w;
-        for i in 0..nz {
-            let col = &m.col_as_slice(i)[..rows];
-            for (wc, &v) in w.chunks_exact_mut(nz).zip(col) {
-                wc[i] = v;
-            }
-        }
+        MatMut::from_column_major_slice_mut(&mut w[..nz * rows], nz, rows)
+            .copy_from(m.as_ref().submatrix(0, 0, rows, nz).transpose());
         let mut rank = 0;
         let mut threshold = rank_floor;
         for t in 0..rows.min(nz) {
