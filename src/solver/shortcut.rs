@@ -26,7 +26,8 @@ use faer::linalg::triangular_solve::{
 use faer::{Accum, Mat, MatMut, MatRef, Par};
 
 use super::kernels::{
-    axpy, cholesky, cholesky_solve, dot, householder_complement, householder_qr, norm2, wide,
+    WIDE_MIN_N, axpy, cholesky, cholesky_solve, dot, householder_complement, householder_qr, norm2,
+    wide,
 };
 use super::nullspace::Nullspace;
 use super::rows::ConstraintStack;
@@ -40,8 +41,9 @@ const PIVOT_TOL: f64 = 4.0 * f64::EPSILON;
 /// loops, whose call costs less (arm-sized levels, unchanged to the bit).
 const GEMM_MIN_FLOPS: usize = 4096;
 
-/// From this many multiply-adds on, on a level of [`DESCENT_MIN_FREE`] free
-/// directions or more, the Gram matrix is formed by faer's matmul too.
+/// From this many multiply-adds on, on a whole-body level (of
+/// [`WIDE_MIN_N`] free directions or more), the Gram matrix is formed by
+/// faer's matmul too.
 const GEMM_WIDE_MIN_FLOPS: usize = 512;
 
 /// Whether a Gram matrix of `flops` multiply-adds on a level of `free` free
@@ -49,7 +51,7 @@ const GEMM_WIDE_MIN_FLOPS: usize = 512;
 /// [`GEMM_WIDE_MIN_FLOPS`]).
 #[inline]
 fn use_gemm(flops: usize, free: usize) -> bool {
-    flops >= GEMM_MIN_FLOPS || (free >= DESCENT_MIN_FREE && flops >= GEMM_WIDE_MIN_FLOPS)
+    flops >= GEMM_MIN_FLOPS || (free >= WIDE_MIN_N && flops >= GEMM_WIDE_MIN_FLOPS)
 }
 
 /// From this many multiply-adds on (`w^2 free` for a set of `w` rows), a

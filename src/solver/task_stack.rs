@@ -6,7 +6,7 @@ use faer::{Mat, MatMut, MatRef};
 use super::SolveError;
 use super::builder::LevelSpec;
 use super::info::{ItemKind, LevelFailure};
-use super::kernels::{WIDE_MIN_FLOPS, WIDE_MIN_N, axpy, norm2_scaled, wide, wide_if};
+use super::kernels::{WIDE_MIN_N, axpy, norm2_scaled, wide};
 use crate::tasks::TickContext;
 
 /// One level's tasks, stacked.
@@ -50,8 +50,8 @@ pub(super) struct LevelTasks {
 }
 
 /// From this many entries of `A_k` on, a level is checked for a row
-/// selection ([`LevelTasks::detect_selection`]); an arm's levels cost less
-/// as products than the check.
+/// selection ([`LevelTasks::detect_selection`], vectorised); an arm's levels
+/// cost less as products than the check.
 const SELECTION_MIN_ENTRIES: usize = 256;
 
 /// Every level's tasks.
@@ -287,8 +287,8 @@ impl LevelTasks {
     }
 
     /// Finds whether `A_k` is a weighted row selection (at most one
-    /// nonzero entry per row, as in a posture or joint task), recording
-    /// each row's column and coefficient in [`Self::selection`]. Then
+    /// nonzero entry per row, as in a posture or joint task) and sets
+    /// [`Self::selection`], recording each row's column and coefficient. Then
     /// `A_k Z` is the selected rows of `Z`, scaled
     /// ([`Self::select_rows_into`]), and `A_k qdot` the selected entries of
     /// `qdot`: copies instead of products.
@@ -303,8 +303,7 @@ impl LevelTasks {
             self.selection = false;
             return;
         }
-        self.selection = wide_if(
-            rows * n >= WIDE_MIN_FLOPS,
+        self.selection = wide(
             #[inline(always)]
             || {
                 let count = &mut self.count[..rows];
