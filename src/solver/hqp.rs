@@ -552,7 +552,7 @@ impl Hqp {
                 .submatrix_mut(0, 0, rows, n)
                 .copy_from(self.tasks.levels[k].a());
         } else if self.tasks.levels[k].selection {
-            self.tasks.levels[k].select_rows_into(self.nullspace.basis(), n, nz, &mut self.m_k);
+            self.tasks.levels[k].select_rows_into(self.nullspace.basis(), nz, &mut self.m_k);
         } else {
             matmul(
                 self.m_k.as_mut().submatrix_mut(0, 0, rows, nz),

@@ -347,12 +347,11 @@ impl LevelTasks {
         }
     }
 
-    /// `out = A_k Z` for a level that [`Self::selection`] found a row
-    /// selection: row `r` is `a_r Z[j_r, :]` (`z`: column-major, `n` rows,
+    /// `out = A_k Z` for a level whose [`Self::selection`] holds: row `r` is `a_r Z[j_r, :]` (`z`: column-major, `n` rows,
     /// `free` columns; `out`: its first `rows` rows of `free` columns). The
     /// same numbers as the product, whose other terms are exact zeros.
-    pub(super) fn select_rows_into(&self, z: &[f64], n: usize, free: usize, out: &mut Mat<f64>) {
-        let rows = self.rows;
+    pub(super) fn select_rows_into(&self, z: &[f64], free: usize, out: &mut Mat<f64>) {
+        let (rows, n) = (self.rows, self.n);
         let (column, coefficient) = (&self.selected[..rows], &self.coefficient[..rows]);
         for c in 0..free {
             let zc = &z[c * n..(c + 1) * n];
@@ -420,7 +419,7 @@ mod tests {
             let free = 1 + case % n;
             let z: Vec<f64> = (0..n * free).map(|_| rng.range(-1.0, 1.0)).collect();
             let mut selected = zeros_padded(rows, free);
-            level.select_rows_into(&z, n, free, &mut selected);
+            level.select_rows_into(&z, free, &mut selected);
             let mut product = zeros_padded(rows, free);
             matmul(
                 product.as_mut(),
