@@ -265,6 +265,19 @@ fn shortcut_and_qp_agree_tick_by_tick(
     rows: &[usize],
     tightness: f64,
 ) -> Result<(), TestCaseError> {
+    agree_tick_by_tick(seed, n, rows, tightness, [dense(true), dense(false)]).map(|_| ())
+}
+
+/// The check of [`shortcut_and_qp_agree_tick_by_tick`] between any two
+/// settings; returns on how many ticks the first had fewer free directions
+/// at some level than the second.
+fn agree_tick_by_tick(
+    seed: u64,
+    n: usize,
+    rows: &[usize],
+    tightness: f64,
+    settings: [HqpSettings; 2],
+) -> Result<usize, TestCaseError> {
     let mut p = problem(seed, n, rows);
     p.bound *= tightness;
     let soft = ConstantRows {
@@ -273,7 +286,7 @@ fn shortcut_and_qp_agree_tick_by_tick(
     };
     let model = Arc::new(common::serial_chain(n));
     let state = KinematicState::new(model);
-    let build = |shortcut: bool| {
+    let build = |settings: HqpSettings| {
         let mut b = Hqp::builder(state.model());
         let handles: Vec<_> = p
             .levels
@@ -284,10 +297,11 @@ fn shortcut_and_qp_agree_tick_by_tick(
         b.constraint(0, velocity_box(n, p.bound));
         b.constraint(0, soft.clone());
         b.constraint(rows.len() - 1, p.rows.clone());
-        (b.build(dense(shortcut)).unwrap(), handles)
+        (b.build(settings).unwrap(), handles)
     };
-    let (mut with, handles) = build(true);
-    let (mut without, handles_without) = build(false);
+    let (mut with, handles) = build(settings[0]);
+    let (mut without, handles_without) = build(settings[1]);
+    let mut fewer = 0;
     for factor in [1.0, 1.0, 0.8, 1.5, 1.5, -0.7, 0.1, 0.1] {
         let (mut q1, mut q2) = (vec![0.0; n], vec![0.0; n]);
         for (k, (h, h_without)) in handles.iter().zip(&handles_without).enumerate() {
@@ -298,22 +312,30 @@ fn shortcut_and_qp_agree_tick_by_tick(
                 }
             }
         }
-        let status = |info: &[hqp::solver::LevelInfo]| -> Vec<LevelStatus> {
-            info.iter().map(|l| l.status).collect()
-        };
-        let s1 = status(with.solve(&state, DT, &mut q1).unwrap());
-        let s2 = status(without.solve(&state, DT, &mut q2).unwrap());
+        let i1 = with.solve(&state, DT, &mut q1).unwrap().to_vec();
+        let i2 = without.solve(&state, DT, &mut q2).unwrap().to_vec();
+        let s1: Vec<_> = i1.iter().map(|l| l.status).collect();
+        let s2: Vec<_> = i2.iter().map(|l| l.status).collect();
         prop_assert_eq!(&s1, &s2, "factor {}", factor);
+        if i1
+            .iter()
+            .zip(&i2)
+            .any(|(a, b)| a.free_directions < b.free_directions)
+        {
+            fewer += 1;
+        }
         if let Some(i) = qdot_mismatch(&q1, &q2) {
             prop_assert!(
                 false,
-                "factor {factor}, joint {i}: {} with the shortcut, {} without",
+                "factor {factor}, joint {i}: {} with {:?}, {} with {:?}",
                 q1[i],
-                q2[i]
+                settings[0],
+                q2[i],
+                settings[1]
             );
         }
     }
-    Ok(())
+    Ok(fewer)
 }
 
 fn solve_with(
@@ -492,6 +514,20 @@ proptest! {
         tightness in prop::sample::select(vec![0.05, 0.3, 1.0]),
     ) {
         shortcut_and_qp_agree_tick_by_tick(seed, n, &rows, tightness)?;
+    }
+
+    /// (g') The same with and without freezing the rows that block a level
+    /// ([`HqpSettings::freeze_blocking_rows`]), on levels wide enough to
+    /// freeze (16 free directions or more).
+    #[test]
+    fn freezing_the_blocking_rows_gives_the_same_solution(
+        seed in any::<u64>(),
+        n in prop::sample::select(vec![16usize, 20, 30]),
+        rows in prop::collection::vec(1usize..8, 1..5),
+        tightness in prop::sample::select(vec![0.05, 0.3, 1.0]),
+    ) {
+        let on = HqpSettings::default();
+        agree_tick_by_tick(seed, n, &rows, tightness, [on, on.with_freeze_blocking_rows(false)])?;
     }
 
     /// (h) A repeated tick (same state, same tasks) gives the same qdot and
@@ -867,4 +903,30 @@ fn regression_the_shortcut_and_the_qp_agree_on_a_weak_level() {
 #[test]
 fn regression_a_nearly_full_set_keeps_its_kkt_point() {
     shortcut_and_qp_agree_tick_by_tick(1422633906854091824, 12, &[2, 2, 3], 0.3).unwrap();
+}
+
+/// Property (g') on 400 fixed random hierarchies (16, 20 and 30 DOF, 1 to 4
+/// levels of 1 to 7 rows, velocity boxes at 5%, 30% and 100%): every one
+/// gives the same statuses and `qdot` with and without freezing, and at
+/// least 50 of them freeze rows on some tick (76 when written), so that
+/// the property is exercised whatever the proptest seed draws.
+#[test]
+fn freezing_is_exercised_and_changes_no_solution() {
+    let on = HqpSettings::default();
+    let mut rng = Lcg(99);
+    let mut engaged = 0;
+    for s in 0..400u64 {
+        let n = [16usize, 20, 30][s as usize % 3];
+        let levels = 1 + (rng.range(0.0, 4.0) as usize).min(3);
+        let rows: Vec<usize> = (0..levels)
+            .map(|_| 1 + (rng.range(0.0, 7.0) as usize).min(6))
+            .collect();
+        let tightness = [0.05, 0.3, 1.0][(s as usize / 3) % 3];
+        let settings = [on, on.with_freeze_blocking_rows(false)];
+        match agree_tick_by_tick(s * 7919 + 1, n, &rows, tightness, settings) {
+            Ok(fewer) => engaged += usize::from(fewer > 0),
+            Err(e) => panic!("case {s} ({n} DOF, rows {rows:?}, tightness {tightness}): {e}"),
+        }
+    }
+    assert!(engaged >= 50, "{engaged} of 400 froze a row");
 }

@@ -326,17 +326,19 @@ fn whole_body_ticks_do_not_allocate() {
     ];
     for mut case in cases {
         case.tick();
-        let mut backend_levels = 0;
+        let (mut backend_levels, mut frozen_rows) = (0, 0);
         let n = allocations_in(|| {
             for _ in 0..100 {
-                backend_levels += case.tick().iter().filter(|l| l.used_backend).count();
+                let info = case.tick();
+                backend_levels += info.iter().filter(|l| l.used_backend).count();
+                frozen_rows += info.iter().map(|l| l.frozen_rows).sum::<usize>();
             }
         });
         assert_eq!(n, 0, "{}: {n} heap allocations in 100 ticks", case.name);
         if case.name.contains("conflicting") {
             assert!(
-                backend_levels > 0,
-                "{}: the backend path was not exercised",
+                backend_levels > 0 && frozen_rows > 0,
+                "{}: the backend path ({backend_levels} levels) or freezing ({frozen_rows} rows) was not exercised",
                 case.name
             );
         }

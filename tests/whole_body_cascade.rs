@@ -74,6 +74,56 @@ proptest! {
     }
 }
 
+/// On how many of `ticks` ticks of the closed loop freezing the rows that
+/// block a level ([`HqpSettings::freeze_blocking_rows`]) left some level
+/// fewer free directions than the same hierarchy without freezing has at
+/// the same configuration. (That freezing changes no answer is checked on
+/// well-conditioned random hierarchies, property (g') of
+/// `tests/hierarchy_properties.rs`: on these long chains the shortcut and
+/// the QP themselves agree only to about 1e-5 of a lower level's residual.)
+fn ticks_that_freeze(spec: ChainSpec, ticks: usize) -> usize {
+    let on = HqpSettings::default();
+    let mut frozen = chain_with(&spec, on);
+    let mut plain = chain_with(&spec, on.with_freeze_blocking_rows(false));
+    let mut froze = 0;
+    for _ in 0..ticks {
+        plain.q.copy_from_slice(&frozen.q);
+        let with = frozen.tick().to_vec();
+        let without = plain.tick();
+        if with
+            .iter()
+            .zip(without)
+            .any(|(a, b)| a.free_directions < b.free_directions)
+        {
+            froze += 1;
+        }
+    }
+    froze
+}
+
+/// The properties above hold with rows frozen: in the bench's conflicting
+/// chains, which [`the_bench_chains_fail_no_level`] checks, levels end at
+/// vertices and freeze rows on 52 (24 DOF) to 100 (48 DOF, 8 levels) of
+/// their first 100 ticks.
+#[test]
+fn the_conflicting_bench_chains_freeze_rows() {
+    for (n, levels) in [(24, 8), (48, 4), (48, 8), (96, 8)] {
+        let spec = ChainSpec {
+            n,
+            levels,
+            conflicting: true,
+            phase: 0.0,
+            pull: 0.3,
+            keep: levels,
+        };
+        let froze = ticks_that_freeze(spec, 100);
+        assert!(
+            froze >= 25,
+            "{n} DOF, {levels} levels: {froze} of 100 ticks froze a row"
+        );
+    }
+}
+
 /// The bench's hardest cases, a few ticks each.
 #[test]
 fn the_bench_chains_fail_no_level() {

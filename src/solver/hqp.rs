@@ -8,6 +8,7 @@ use faer::{Accum, Mat, Par};
 use super::builder::{ConstraintHandle, HqpBuilder, LevelSpec, TaskHandle};
 #[cfg(feature = "clarabel")]
 use super::clarabel_backend::ClarabelBackend;
+use super::freeze::{FREEZE_MIN_FREE, Freezer};
 use super::info::{ItemKind, LevelFailure, LevelInfo, LevelStatus};
 use super::kernels::{dot, zeros_padded};
 use super::level_qp::{LevelQp, QpSettings};
@@ -56,6 +57,8 @@ pub struct Hqp {
     step: Vec<f64>,
     /// `M = A_k Z` and the residual `A_k qdot - b_k` (any level).
     m_k: Mat<f64>,
+    /// The rows that block a level, frozen for the levels below.
+    freezer: Freezer,
     residual: Vec<f64>,
     /// The state one step ahead, when a task needs it.
     prediction: Option<Prediction>,
@@ -165,6 +168,7 @@ impl Hqp {
             previous_qdot: vec![0.0; n],
             step: vec![0.0; n],
             m_k: zeros_padded(max_rows, n),
+            freezer: Freezer::new(n),
             residual: vec![0.0; max_rows],
             prediction,
         })
@@ -464,6 +468,7 @@ impl Hqp {
         self.rows.clip_joint_bounds();
         // 3. The cascade: qdot = 0, Z = I, then level by level.
         self.nullspace.reset();
+        self.shortcut.frozen.fill(false);
         self.qdot.fill(0.0);
         self.rows.begin_cascade();
         let mut stopped = false;
@@ -639,6 +644,7 @@ impl Hqp {
         self.qdot_before.copy_from_slice(&self.qdot);
         self.take_step();
         let mut failure = self.check_hard_rows(k, mode);
+        let polished = failure.is_some();
         if failure.is_some() && mode == Mode::Hard {
             failure = self.polish(k, rows, mu, !shortcut);
         }
@@ -673,14 +679,52 @@ impl Hqp {
         }
         self.shortcut.finish_level(k);
         if k + 1 < self.levels.len() {
+            self.freezer.candidates().clear();
+            if self.settings.freeze_blocking_rows
+                && mode == Mode::Hard
+                && !polished
+                && nz >= FREEZE_MIN_FREE
+            {
+                self.find_blocking(k, rows, mu, shortcut);
+            }
             self.info[k].rank = self.nullspace.shrink(
                 &self.m_k,
                 rows,
                 self.settings.rank_tolerance,
                 self.settings.rank_floor,
             );
+            self.info[k].frozen_rows = self.freezer.freeze(
+                &self.rows,
+                &mut self.nullspace,
+                &mut self.shortcut.frozen,
+                self.settings.rank_tolerance,
+                self.settings.rank_floor,
+            );
         }
         status
+    }
+
+    /// The candidates for freezing after level `k`: its final working set
+    /// with the multipliers of its KKT point (from the shortcut's accepted
+    /// set, or recomputed for the QP's).
+    fn find_blocking(&mut self, k: usize, rows: usize, mu: f64, shortcut: bool) {
+        let candidates = self.freezer.candidates();
+        if shortcut {
+            self.shortcut.blocking_candidates(k, &self.rows, candidates);
+        } else {
+            // The QP's set at the values the level started from (those the
+            // shortcut's KKT system is relative to).
+            self.rows.swap_values();
+            let problem = LevelProblem::new(k, &self.m_k, rows, &self.residual, mu);
+            self.shortcut.qp_blocking_candidates(
+                &problem,
+                &self.rows,
+                &self.nullspace,
+                &self.step,
+                candidates,
+            );
+            self.rows.swap_values();
+        }
     }
 
     /// Level `k` contributes nothing: its own rows keep the value they have

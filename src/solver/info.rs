@@ -212,6 +212,10 @@ pub struct LevelInfo {
     /// Directions of `v` the levels above left free for this level (the
     /// dimension of their nullspace; `nv` for the first level).
     pub free_directions: usize,
+    /// Rows this level held at their bounds for the levels below
+    /// ([`HqpSettings::freeze_blocking_rows`](super::HqpSettings::freeze_blocking_rows)):
+    /// they block its tasks, and no motion left below could move them.
+    pub frozen_rows: usize,
     /// `true` when this level's tasks ask for motion but the levels above left no
     /// motion that changes them (`A_k N = 0` to the rank tolerance, e.g. a
     /// posture below a full pose task on a 6-DOF arm): the level's tasks
@@ -236,6 +240,7 @@ impl LevelInfo {
             time: Duration::ZERO,
             rank: 0,
             free_directions: 0,
+            frozen_rows: 0,
             no_freedom: false,
             clipped_rows: 0,
             active: vec![false; total_rows],
@@ -252,6 +257,7 @@ impl LevelInfo {
         self.time = Duration::ZERO;
         self.rank = 0;
         self.free_directions = 0;
+        self.frozen_rows = 0;
         self.no_freedom = false;
     }
 

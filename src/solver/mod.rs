@@ -14,7 +14,8 @@
 //!
 //! then `qdot_k = qdot_{k-1} + Z_{k-1} z*`, where the columns of `Z_{k-1}`
 //! (`dof x free`) are an orthonormal basis of the nullspace of
-//! `A_1 .. A_{k-1}` (`Z_0 = I`; `N = Z Z^T` is the projector of the seed
+//! `A_1 .. A_{k-1}` and of the rows the levels above froze (see below;
+//! `Z_0 = I`; `N = Z Z^T` is the projector of the seed
 //! paper's eq. 16, and with the damping the two formulations have the same
 //! solution). Because every lower level moves inside that nullspace,
 //! `A_j qdot` of a higher level j is kept exactly: strict priority. A
@@ -69,6 +70,17 @@
 //!   itself never enter a guessed set (with a slack they might prefer to be
 //!   violated), so such levels go to the backend whenever a soft row is at
 //!   its bound. [`HqpSettings::active_set_shortcut`] turns this off.
+//! * **Frozen rows.** After a level of 16 free directions or more, the
+//!   members of its final working set that no direction left to the
+//!   levels below can move join the nullspace, so those levels do not
+//!   rebuild the level's vertex in their QPs. The certificate: with `d_i`
+//!   the members' normals in the nullspace left by the level's tasks and
+//!   `s_i` their sides, weights `lambda >= 0` with `sum lambda_i s_i d_i = 0`
+//!   pin every row of positive weight (along a direction that keeps all
+//!   members feasible, each term of that sum is `>= 0`). The level's
+//!   multipliers, projected onto the nullspace of `[s_i d_i]` (which
+//!   removes the damping's share), are the weights tried. See
+//!   [`HqpSettings::freeze_blocking_rows`].
 //! * **Conflicting joint bounds.** Before the cascade, the hard joint bounds
 //!   of each level are intersected joint by joint in order of precedence
 //!   (velocity, acceleration, position, other: see
@@ -124,6 +136,7 @@ mod clarabel_backend;
 pub mod dense_qp;
 mod error;
 mod fallback_qp;
+mod freeze;
 mod hqp;
 mod info;
 mod kernels;

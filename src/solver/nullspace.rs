@@ -61,7 +61,7 @@ impl Nullspace {
             free: n,
             offset: 0,
             identity: true,
-            qr_w: vec![0.0; max_rows * n],
+            qr_w: vec![0.0; max_rows.max(n) * n],
             qr_v: vec![0.0; n * n],
             qr_beta: vec![0.0; n],
             qr_q: vec![0.0; n * n],

@@ -370,6 +370,12 @@ impl ConstraintStack {
         }
     }
 
+    /// Swaps the values with those before the last
+    /// [`Self::update_values`] (twice: as they were).
+    pub(super) fn swap_values(&mut self) {
+        std::mem::swap(&mut self.val, &mut self.before);
+    }
+
     /// Goes back to the values before the last [`Self::update_values`].
     pub(super) fn restore_values(&mut self) {
         self.val.copy_from_slice(&self.before);

@@ -120,6 +120,23 @@ pub struct HqpSettings {
     /// turn it off to have the backend solve every level, e.g. to compare
     /// backends on the QPs themselves. Default `true`.
     pub active_set_shortcut: bool,
+    /// After a level, hold the rows of its final working set that no
+    /// motion left to the levels below could move (the joints a conflicting
+    /// level pressed to their velocity bounds, typically) at their bounds,
+    /// as part of the nullspace the levels below work in: those levels then
+    /// have few or no free directions left instead of rebuilding that
+    /// vertex row by row in their QPs. A row is frozen only with a
+    /// certificate that it cannot move (nonnegative weights on the set's
+    /// normals that sum to zero in the new nullspace, from the level's
+    /// multipliers; see the solver's module docs), so no direction a lower
+    /// level could use is lost: the answer is the same, up to rounding and
+    /// the damping's share (a lower level's damping is relative to its
+    /// free directions). Applies to levels of 16 free directions or more
+    /// solved in hard mode with [`Self::active_set_shortcut`] on (its
+    /// factorisation gives the multipliers); smaller levels are unchanged
+    /// to the bit. [`LevelInfo::frozen_rows`](super::LevelInfo::frozen_rows)
+    /// counts them. Default `true`.
+    pub freeze_blocking_rows: bool,
     /// What happens below a failed level. Default
     /// [`AfterFailure::SkipLower`].
     pub after_failure: AfterFailure,
@@ -136,6 +153,7 @@ impl Default for HqpSettings {
             hard_row_tolerance: 1e-9,
             backend: BackendKind::default(),
             active_set_shortcut: true,
+            freeze_blocking_rows: true,
             after_failure: AfterFailure::SkipLower,
         }
     }
@@ -192,6 +210,12 @@ impl HqpSettings {
     /// Sets [`Self::backend`].
     pub fn with_backend(mut self, backend: BackendKind) -> Self {
         self.backend = backend;
+        self
+    }
+
+    /// Sets [`Self::freeze_blocking_rows`].
+    pub fn with_freeze_blocking_rows(mut self, freeze_blocking_rows: bool) -> Self {
+        self.freeze_blocking_rows = freeze_blocking_rows;
         self
     }
 
@@ -260,6 +284,7 @@ mod tests {
         assert_eq!(s.active_tolerance, 1e-7);
         assert_eq!(s.hard_row_tolerance, 1e-9);
         assert!(s.active_set_shortcut);
+        assert!(s.freeze_blocking_rows);
         assert_eq!(s.after_failure, AfterFailure::SkipLower);
         assert_eq!(
             s.backend,

@@ -25,6 +25,7 @@ use faer::linalg::triangular_solve::{
 };
 use faer::{Accum, Mat, MatMut, MatRef, Par};
 
+use super::freeze::Blocking;
 use super::kernels::{
     WIDE_MIN_N, axpy, cholesky, cholesky_solve, dot, householder_complement, householder_qr, norm2,
     wide,
@@ -164,6 +165,11 @@ pub(super) struct Shortcut {
     /// Per level: chances of a descent ([`Self::try_descent`]) still to let
     /// pass after descents that failed, and how many the next failure costs.
     descent_pause: Vec<(u16, u16)>,
+    /// Per row of the constraint stack: held at its bound by a level above
+    /// in this solve ([`HqpSettings::freeze_blocking_rows`](super::HqpSettings::freeze_blocking_rows)).
+    pub(super) frozen: Vec<bool>,
+    /// The level whose Hessian [`Self::factor`] holds.
+    factored: Option<usize>,
     /// Per level: its last shortcut was a descent (tried first next tick).
     descent_first: Vec<bool>,
     /// The guess of the level being solved as it was when its solve began
@@ -215,6 +221,8 @@ impl Shortcut {
             older: (0..levels).map(|_| Vec::with_capacity(n)).collect(),
             alternating: vec![false; levels],
             descent_pause: vec![(0, 0); levels],
+            frozen: vec![false; constraint_rows],
+            factored: None,
             descent_first: vec![false; levels],
             start: Vec::with_capacity(n),
             start_level: None,
@@ -270,9 +278,11 @@ impl Shortcut {
         self.start_level = Some(k);
         let nz = basis.free();
         self.clear_set(nz);
+        self.factored = None;
         if !self.factor(p, nz) {
             return false;
         }
+        self.factored = Some(k);
         // A level that its descent solved last time tries it first.
         let descent_first = self.descent_first[k];
         if descent_first && self.try_descent(p, stack, basis, step) {
@@ -509,6 +519,73 @@ impl Shortcut {
         true
     }
 
+    /// The members of the accepted set (the one last solved) with their
+    /// multipliers (`>= 0` on the side held), pushed to `out`: the
+    /// candidates for [`HqpSettings::freeze_blocking_rows`](super::HqpSettings::freeze_blocking_rows).
+    pub(super) fn blocking_candidates(
+        &self,
+        level: usize,
+        stack: &ConstraintStack,
+        out: &mut Vec<Blocking>,
+    ) {
+        for (i, &(row, side)) in self.set.members().iter().enumerate() {
+            out.push(Blocking {
+                row,
+                side,
+                weight: side * self.nu[i],
+                equality: stack.is_equality(level, row),
+            });
+        }
+    }
+
+    /// After the QP solved level `p.level` (its final set is the level's
+    /// guess, its joint step `step`): that set's multipliers by its KKT
+    /// system, then [`Self::blocking_candidates`]. None is pushed unless the
+    /// set can be formed whole, its multipliers have the right signs and its
+    /// minimiser is the QP's step (to 1e-9 of the step's length, plus
+    /// 1e-12): the KKT point of that set is then the QP's, and so are its
+    /// multipliers. Needs [`Self::factor`] of this level first, and the
+    /// row values the level started from in `stack` (the KKT system is
+    /// relative to them).
+    pub(super) fn qp_blocking_candidates(
+        &mut self,
+        p: &LevelProblem<'_>,
+        stack: &ConstraintStack,
+        basis: &Nullspace,
+        step: &[f64],
+        out: &mut Vec<Blocking>,
+    ) {
+        let (k, nz, n) = (p.level, basis.free(), basis.dim());
+        if self.factored != Some(k) || self.guesses[k].is_empty() {
+            return;
+        }
+        self.clear_set(nz);
+        if !self.morph_to(p, stack, basis, Remembered::Last) {
+            return;
+        }
+        let w = self.set.len();
+        if self.solve_set(p, w, stack, nz, false).is_some() {
+            return;
+        }
+        for (i, &(r, side)) in self.set.members().iter().enumerate() {
+            if !(side * self.nu[i] >= 0.0 || stack.is_equality(k, r)) {
+                return;
+            }
+        }
+        let own = &mut self.step_at[..n];
+        basis.step_into(&self.z, own);
+        let limit = 1e-9 * norm2(&step[..n]) + 1e-12;
+        // (A NaN fails the test.)
+        if !own
+            .iter()
+            .zip(&step[..n])
+            .all(|(a, b)| (a - b).abs() <= limit)
+        {
+            return;
+        }
+        self.blocking_candidates(k, stack, out);
+    }
+
     /// Remembers level `k`'s sets for the next tick, once its final set is
     /// its guess (the one the shortcut accepted, or the QP's): the set it
     /// started the tick with becomes the older one, and the level
@@ -568,7 +645,9 @@ impl Shortcut {
         wanted: &[(usize, f64)],
     ) -> bool {
         for &(r, side) in wanted {
-            self.mark[r] = side;
+            if !self.frozen[r] {
+                self.mark[r] = side;
+            }
         }
         for i in (0..self.set.len()).rev() {
             let r = self.set.members()[i].0;
@@ -584,12 +663,18 @@ impl Shortcut {
         // At once, as many rows as there are free directions (the leading
         // ones that are independent stay), then the rest one by one.
         let batch = wanted.len().min(nz);
-        if self.set.len() == 0 && batch * batch * nz >= BATCH_MIN_FLOPS {
+        if self.set.len() == 0
+            && batch * batch * nz >= BATCH_MIN_FLOPS
+            && !wanted[..batch].iter().any(|&(r, _)| self.frozen[r])
+        {
             self.stage_rows(p, stack, basis, &wanted[..batch]);
         }
         let mut complete = true;
         for &(r, side) in wanted {
             self.mark[r] = 0.0;
+            if self.frozen[r] {
+                continue;
+            }
             if self.side_of[r] == 0.0 {
                 complete &= self.push_row(p, stack, basis, r, side);
             }
