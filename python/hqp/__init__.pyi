@@ -533,6 +533,7 @@ class HqpSettings:
         active_tolerance: Optional[float] = None,
         hard_row_tolerance: Optional[float] = None,
         active_set_shortcut: Optional[bool] = None,
+        freeze_blocking_rows: Optional[bool] = None,
         after_failure: Optional[str] = None,
     ) -> None:
         """Raises SolveError for a value out of range. after_failure: 'skip_lower' or 'solve_lower'."""
@@ -585,6 +586,9 @@ class LevelInfo:
     def rank(self) -> int: ...
     @property
     def free_directions(self) -> int: ...
+    @property
+    def frozen_rows(self) -> int:
+        """Rows this level held at their bounds for the levels below."""
     @property
     def active_count(self) -> int: ...
     @property

@@ -24,7 +24,7 @@ impl PyHqpSettings {
     /// The defaults, with any of the fields given. `after_failure`:
     /// `'skip_lower'` (default) or `'solve_lower'`.
     #[new]
-    #[pyo3(signature = (*, damping = None, rank_tolerance = None, rank_floor = None, relaxation_weight = None, active_tolerance = None, hard_row_tolerance = None, active_set_shortcut = None, after_failure = None))]
+    #[pyo3(signature = (*, damping = None, rank_tolerance = None, rank_floor = None, relaxation_weight = None, active_tolerance = None, hard_row_tolerance = None, active_set_shortcut = None, freeze_blocking_rows = None, after_failure = None))]
     #[allow(clippy::too_many_arguments)]
     fn new(
         damping: Option<f64>,
@@ -34,6 +34,7 @@ impl PyHqpSettings {
         active_tolerance: Option<f64>,
         hard_row_tolerance: Option<f64>,
         active_set_shortcut: Option<bool>,
+        freeze_blocking_rows: Option<bool>,
         after_failure: Option<&str>,
     ) -> PyResult<Self> {
         let mut s = HqpSettings::default();
@@ -57,6 +58,9 @@ impl PyHqpSettings {
         }
         if let Some(v) = active_set_shortcut {
             s = s.with_active_set_shortcut(v);
+        }
+        if let Some(v) = freeze_blocking_rows {
+            s = s.with_freeze_blocking_rows(v);
         }
         match after_failure {
             None | Some("skip_lower") => {}
@@ -214,6 +218,9 @@ pub(crate) struct PyLevelInfo {
     rank: usize,
     /// Directions the levels above left free for this level.
     free_directions: usize,
+    /// Rows this level held at their bounds for the levels below (rows
+    /// that block its tasks and that no motion left below could move).
+    frozen_rows: usize,
     /// Active inequality rows at the solution.
     active_count: usize,
     /// Wall time of the level [s].
@@ -243,6 +250,7 @@ fn level_info(py: Python<'_>, i: &LevelInfo, culprit: Option<&str>) -> PyResult<
         used_backend: i.used_backend,
         rank: i.rank,
         free_directions: i.free_directions,
+        frozen_rows: i.frozen_rows,
         active_count: i.active_count(),
         time: i.time.as_secs_f64(),
     })

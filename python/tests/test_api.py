@@ -366,3 +366,56 @@ def test_reprs_are_short(panda):
     t = hqp.PostureTask(PANDA_Q0, gain=2.0)
     assert repr(t) == "PostureTask(gain=2.0, weight=1.0, level=None)"
     assert repr(hqp.JointPositionLimit(panda)) == "JointPositionLimit(rows=7, level=None)"
+
+
+def _chain_urdf(n):
+    """The Rust benches' chain: n revolute joints (axes z, y, x), 1.2 m, limits +-2 rad and 2 rad/s."""
+    step = 1.2 / n
+    xml = '<robot name="chain"><link name="l0"/>'
+    for i in range(n):
+        axis = ["0 0 1", "0 1 0", "1 0 0"][i % 3]
+        z = 0.0 if i == 0 else step
+        xml += (
+            f'<link name="l{i + 1}"/><joint name="j{i:03}" type="revolute"><parent link="l{i}"/>'
+            f'<child link="l{i + 1}"/><origin xyz="0 0 {z}"/><axis xyz="{axis}"/>'
+            '<limit lower="-2" upper="2" velocity="2" effort="1"/></joint>'
+        )
+    xml += (
+        f'<link name="tip"/><joint name="tip_joint" type="fixed"><parent link="l{n}"/>'
+        f'<child link="tip"/><origin xyz="0 0 {step}"/></joint></robot>'
+    )
+    return xml
+
+
+def test_a_conflicting_level_freezes_its_blocking_rows_and_can_be_told_not_to():
+    n = 24
+    model = hqp.Model.from_urdf_string(_chain_urdf(n))
+    q0 = 0.3 * np.sin(0.9 * np.arange(n))
+    state = hqp.KinematicState(model)
+    state.update(q0)
+    tip, middle = model.frame_id("tip"), model.frame_id("l12")
+
+    def run(settings):
+        b = hqp.HqpBuilder(model)
+        b.constraint(0, hqp.JointPositionLimit(model))
+        b.constraint(0, hqp.JointVelocityLimit(model))
+        b.task(0, hqp.FramePositionTask(tip, state.point_position(tip, [0.0, 0.0, 0.0]), gain=5.0))
+        # Pulled 0.3 m sideways, and a posture far away: the joints end at
+        # their velocity bounds.
+        pulled = state.point_position(middle, [0.0, 0.0, 0.0]) + np.array([0.0, 0.3, 0.0])
+        b.task(1, hqp.FramePositionTask(middle, pulled, gain=5.0))
+        b.task(2, hqp.PostureTask(np.full(n, 1.5), gain=5.0))
+        solver = b.build(settings)
+        s = hqp.KinematicState(model)
+        q, frozen = q0.copy(), 0
+        for _ in range(40):
+            s.update(q)
+            qdot = solver.solve(s, 0.002)
+            assert all(level.status.is_solved for level in solver.info)
+            assert np.all(np.abs(qdot) <= 2.0 + 1e-8)
+            frozen += sum(level.frozen_rows for level in solver.info)
+            q = model.integrate(q, qdot, 0.002)
+        return frozen
+
+    assert run(hqp.HqpSettings()) > 0
+    assert run(hqp.HqpSettings(freeze_blocking_rows=False)) == 0

@@ -37,7 +37,7 @@
 
 use faer::Mat;
 
-use super::kernels::{WIDE_MIN_N, dot, zeros_padded};
+use super::kernels::{WIDE_MIN_N, dot, wide, zeros_padded};
 use super::nullspace::Nullspace;
 use super::rows::ConstraintStack;
 
@@ -49,6 +49,50 @@ pub(super) const FREEZE_MIN_FREE: usize = WIDE_MIN_N;
 /// A row is frozen when its projected weight exceeds this share of the
 /// largest; a weight below minus this share means no certificate.
 const FREEZE_WEIGHT: f64 = 1e-6;
+
+/// The rows frozen so far in a solve, one flag per row of the constraint
+/// stack.
+#[derive(Debug)]
+pub(super) struct FrozenRows {
+    flags: Vec<bool>,
+    any: bool,
+}
+
+impl FrozenRows {
+    /// No row frozen, for a stack of `rows` rows.
+    pub(super) fn new(rows: usize) -> Self {
+        Self {
+            flags: vec![false; rows],
+            any: false,
+        }
+    }
+
+    /// Whether row `r` is frozen.
+    #[inline(always)]
+    pub(super) fn contains(&self, r: usize) -> bool {
+        self.any && self.flags[r]
+    }
+
+    /// Whether any row is.
+    #[inline(always)]
+    pub(super) fn any(&self) -> bool {
+        self.any
+    }
+
+    /// Thaws every row (at the start of a solve).
+    #[inline]
+    pub(super) fn clear(&mut self) {
+        if self.any {
+            self.flags.fill(false);
+            self.any = false;
+        }
+    }
+
+    fn insert(&mut self, r: usize) {
+        self.flags[r] = true;
+        self.any = true;
+    }
+}
 
 /// A member of a level's final working set: a candidate for freezing.
 #[derive(Debug, Clone, Copy)]
@@ -69,10 +113,14 @@ pub(super) struct Blocking {
 #[derive(Debug)]
 pub(super) struct Freezer {
     candidates: Vec<Blocking>,
-    /// `s_i d_i^T` as rows (`w x free`), then the frozen ones first.
-    normals: Mat<f64>,
-    /// The same, column-major with stride `w`, for the QR.
+    /// `[s_i d_i]^T` (`w x free`, column-major with stride `w`), and a copy
+    /// for the QR.
+    normals_t: Vec<f64>,
     d: Vec<f64>,
+    /// The candidates frozen (their indices), and their normals as rows
+    /// (`f x free`) for the nullspace update.
+    picked: Vec<usize>,
+    normals: Mat<f64>,
     weights: Vec<f64>,
     v: Vec<f64>,
     beta: Vec<f64>,
@@ -83,8 +131,10 @@ impl Freezer {
     pub(super) fn new(n: usize) -> Self {
         Self {
             candidates: Vec::with_capacity(n),
-            normals: zeros_padded(n, n),
+            normals_t: vec![0.0; n * n],
             d: vec![0.0; n * n],
+            picked: Vec::with_capacity(n),
+            normals: zeros_padded(n, n),
             weights: vec![0.0; n],
             v: vec![0.0; n * n],
             beta: vec![0.0; n],
@@ -98,13 +148,13 @@ impl Freezer {
 
     /// Freezes the candidates that no motion in `basis` (the nullspace
     /// already shrunk by the level's tasks) can move, as the module docs
-    /// say: flags them in `frozen` (one entry per row of `stack`) and
-    /// shrinks `basis` by their normals. Returns how many were frozen.
+    /// say: adds them to `frozen` and shrinks `basis` by their normals.
+    /// Returns how many were frozen.
     pub(super) fn freeze(
         &mut self,
         stack: &ConstraintStack,
         basis: &mut Nullspace,
-        frozen: &mut [bool],
+        frozen: &mut FrozenRows,
         rank_tolerance: f64,
         rank_floor: f64,
     ) -> usize {
@@ -113,15 +163,33 @@ impl Freezer {
         if w == 0 || free == 0 {
             return 0;
         }
-        for (i, b) in self.candidates.iter().enumerate() {
-            for j in 0..free {
-                self.normals[(i, j)] = b.side * stack.row_times(b.row, basis.column(j));
+        wide(
+            #[inline(always)]
+            || self.freeze_wide(stack, basis, frozen, rank_tolerance, rank_floor),
+        )
+    }
+
+    /// [`Self::freeze`] past its guard, inlined into its vectorised caller.
+    #[inline(always)]
+    fn freeze_wide(
+        &mut self,
+        stack: &ConstraintStack,
+        basis: &mut Nullspace,
+        frozen: &mut FrozenRows,
+        rank_tolerance: f64,
+        rank_floor: f64,
+    ) -> usize {
+        let (w, free) = (self.candidates.len(), basis.free());
+        // [s_i d_i]^T, column-major (w x free), and a copy for the QR.
+        let normals = &mut self.normals_t[..w * free];
+        for (j, out) in normals.chunks_exact_mut(w).enumerate() {
+            let column = basis.column(j);
+            for (o, b) in out.iter_mut().zip(&self.candidates) {
+                *o = b.side * stack.row_times(b.row, column);
             }
         }
         let d = &mut self.d[..w * free];
-        for j in 0..free {
-            d[j * w..(j + 1) * w].copy_from_slice(&self.normals.col_as_slice(j)[..w]);
-        }
+        d.copy_from_slice(normals);
         let weights = &mut self.weights[..w];
         for (x, b) in weights.iter_mut().zip(&self.candidates) {
             *x = b.weight;
@@ -143,18 +211,22 @@ impl Freezer {
             .iter()
             .zip(&self.candidates)
             .all(|(&x, b)| b.equality || x >= -floor);
-        // (A NaN weight fails both tests.)
+        // (A NaN weight fails the certificate.)
         if largest.is_nan() || largest <= 0.0 || !certificate {
             return 0;
         }
-        let mut f = 0;
+        self.picked.clear();
         for (i, (&weight, b)) in weights.iter().zip(&self.candidates).enumerate() {
             if b.equality || weight > floor {
-                frozen[b.row] = true;
-                for j in 0..free {
-                    self.normals[(f, j)] = self.normals[(i, j)];
-                }
-                f += 1;
+                frozen.insert(b.row);
+                self.picked.push(i);
+            }
+        }
+        let f = self.picked.len();
+        for (j, column) in normals.chunks_exact(w).enumerate() {
+            let out = self.normals.col_as_slice_mut(j);
+            for (o, &i) in out.iter_mut().zip(&self.picked) {
+                *o = column[i];
             }
         }
         if f > 0 {
@@ -166,9 +238,13 @@ impl Freezer {
 
 /// Projects `x` (length `w`) onto the orthogonal complement of the span of
 /// the `c` columns of `a` (`w x c`, column-major with stride `w`;
-/// destroyed), found by a Householder QR with column pivoting that stops at
-/// a column of norm at most `tol` times the first pivot's. `v`
-/// (`w x min(w, c)`) and `beta` hold the reflectors. Returns the rank found.
+/// destroyed): Householder reflectors are built column by column, each
+/// column first reflected by those before it; a column whose part below
+/// the rows taken is at most `tol` times its length lies in their span (to
+/// `tol`) and adds none. `v` (`w x min(w, c)`) and `beta` hold the
+/// reflectors. Returns the dimension of the span found. (No pivoting: only
+/// the span is wanted, not a rank-revealing order, and the pivots' norm
+/// updates would double the cost.)
 pub(super) fn project_off_columns(
     a: &mut [f64],
     w: usize,
@@ -179,41 +255,30 @@ pub(super) fn project_off_columns(
     x: &mut [f64],
 ) -> usize {
     let mut rank = 0;
-    let mut threshold = 0.0;
-    for t in 0..w.min(c) {
-        // Pivot: the remaining column of largest norm (rows t..w).
-        let (mut p, mut best) = (t, -1.0);
-        for col in t..c {
-            let tail = &a[col * w + t..(col + 1) * w];
-            let norm2 = dot(tail, tail);
-            if norm2 > best {
-                (p, best) = (col, norm2);
-            }
-        }
-        let norm = best.sqrt();
-        if t == 0 {
-            threshold = tol * norm;
-        }
-        if norm.is_nan() || norm <= threshold {
+    for col in 0..c {
+        if rank == w {
             break;
         }
-        if p != t {
-            for i in 0..w {
-                a.swap(i + p * w, i + t * w);
-            }
+        let column = &mut a[col * w..(col + 1) * w];
+        for t in 0..rank {
+            reflect(&v[t * w + t..(t + 1) * w], beta[t], &mut column[t..]);
         }
+        // (Reflections keep the length.)
+        let full = dot(column, column).sqrt();
+        let tail = dot(&column[rank..], &column[rank..]).sqrt();
+        if tail.is_nan() || tail <= tol * full {
+            continue;
+        }
+        let t = rank;
         let vt = &mut v[t * w..(t + 1) * w];
-        vt[t..].copy_from_slice(&a[t * w + t..(t + 1) * w]);
-        let alpha = if vt[t] >= 0.0 { -norm } else { norm };
+        vt[t..].copy_from_slice(&column[t..]);
+        let alpha = if vt[t] >= 0.0 { -tail } else { tail };
         vt[t] -= alpha;
         let vv = dot(&vt[t..], &vt[t..]);
         if vv.is_nan() || vv <= 0.0 {
-            break;
+            continue;
         }
         beta[t] = 2.0 / vv;
-        for col in t + 1..c {
-            reflect(&vt[t..], beta[t], &mut a[col * w + t..(col + 1) * w]);
-        }
         reflect(&vt[t..], beta[t], &mut x[t..]);
         rank += 1;
     }
@@ -226,6 +291,7 @@ pub(super) fn project_off_columns(
 }
 
 /// `y <- (I - beta v v^T) y`.
+#[inline(always)]
 fn reflect(v: &[f64], beta: f64, y: &mut [f64]) {
     let s = beta * dot(v, y);
     for (yi, &vi) in y.iter_mut().zip(v) {
@@ -245,9 +311,9 @@ mod tests {
 
     /// Over random shapes, ranks (dependent columns, zero columns) and
     /// scales: the projection is orthogonal to every column, leaves a
-    /// vector already orthogonal to them as it is, the rank is the
-    /// construction's, and what it removed lies in the columns' span (the
-    /// projection of the removed part is zero).
+    /// vector already orthogonal to them as it is, the span's dimension is
+    /// the construction's rank, and what it removed lies in the columns'
+    /// span (the projection of the removed part is zero).
     #[test]
     fn the_projection_is_onto_the_complement_of_the_columns() {
         let mut rng = Lcg(17);

@@ -468,7 +468,7 @@ impl Hqp {
         self.rows.clip_joint_bounds();
         // 3. The cascade: qdot = 0, Z = I, then level by level.
         self.nullspace.reset();
-        self.shortcut.frozen.fill(false);
+        self.shortcut.frozen.clear();
         self.qdot.fill(0.0);
         self.rows.begin_cascade();
         let mut stopped = false;
@@ -679,12 +679,11 @@ impl Hqp {
         }
         self.shortcut.finish_level(k);
         if k + 1 < self.levels.len() {
-            self.freezer.candidates().clear();
-            if self.settings.freeze_blocking_rows
+            let freeze = self.settings.freeze_blocking_rows
                 && mode == Mode::Hard
                 && !polished
-                && nz >= FREEZE_MIN_FREE
-            {
+                && nz >= FREEZE_MIN_FREE;
+            if freeze {
                 self.find_blocking(k, rows, mu, shortcut);
             }
             self.info[k].rank = self.nullspace.shrink(
@@ -693,13 +692,15 @@ impl Hqp {
                 self.settings.rank_tolerance,
                 self.settings.rank_floor,
             );
-            self.info[k].frozen_rows = self.freezer.freeze(
-                &self.rows,
-                &mut self.nullspace,
-                &mut self.shortcut.frozen,
-                self.settings.rank_tolerance,
-                self.settings.rank_floor,
-            );
+            if freeze {
+                self.info[k].frozen_rows = self.freezer.freeze(
+                    &self.rows,
+                    &mut self.nullspace,
+                    &mut self.shortcut.frozen,
+                    self.settings.rank_tolerance,
+                    self.settings.rank_floor,
+                );
+            }
         }
         status
     }
@@ -709,11 +710,20 @@ impl Hqp {
     /// set, or recomputed for the QP's).
     fn find_blocking(&mut self, k: usize, rows: usize, mu: f64, shortcut: bool) {
         let candidates = self.freezer.candidates();
+        candidates.clear();
         if shortcut {
             self.shortcut.blocking_candidates(k, &self.rows, candidates);
-        } else {
-            // The QP's set at the values the level started from (those the
-            // shortcut's KKT system is relative to).
+        } else if !self.qp.blocking_candidates(
+            k,
+            self.nullspace.free(),
+            &self.rows,
+            &self.info[k].active,
+            self.settings.active_tolerance,
+            candidates,
+        ) {
+            // No exact multipliers from the backend: the KKT system of the
+            // QP's final set, at the values the level started from (those
+            // the shortcut's KKT system is relative to).
             self.rows.swap_values();
             let problem = LevelProblem::new(k, &self.m_k, rows, &self.residual, mu);
             self.shortcut.qp_blocking_candidates(

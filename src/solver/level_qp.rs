@@ -9,6 +9,7 @@ use faer::Mat;
 
 use super::dense_qp::DenseQp;
 use super::fallback_qp::FallbackQp;
+use super::freeze::Blocking;
 use super::kernels::{dot, zeros_padded};
 use super::nullspace::Nullspace;
 use super::qp::{QpBackend, QpOutcome, QpStatus};
@@ -422,6 +423,82 @@ impl LevelQp {
     /// Forgets the backend's warm starts.
     pub(super) fn reset_warm_start(&mut self) {
         self.backend.reset_warm_start();
+    }
+
+    /// The candidates for freezing after level `k` (hard mode) from the
+    /// backend's last QP ([`QpBackend::multipliers`]): its rows and box
+    /// entries with a nonzero multiplier, as the hierarchy rows at that
+    /// bound (as [`Self::remember_working_set`] maps them), each with its
+    /// multiplier's size as the weight. `false` (and nothing pushed) when
+    /// the backend has no exact multipliers, the shape is not the last
+    /// QP's, or a row is not at its bound to `1e-11 (1 + |bound|)`: the
+    /// certificate holds only for rows at their bounds.
+    pub(super) fn blocking_candidates(
+        &self,
+        k: usize,
+        nz: usize,
+        stack: &ConstraintStack,
+        active: &[bool],
+        tol: f64,
+        out: &mut Vec<Blocking>,
+    ) -> bool {
+        let (mq, nx) = self.last_shape;
+        let Some(mult) = self
+            .backend
+            .multipliers(Mode::Hard.slot(k))
+            .filter(|m| m.len() == mq + nx && nx == nz)
+        else {
+            return false;
+        };
+        let at_bound_row = |joint: usize, upper: bool| {
+            (0..stack.active[k]).find(|&r| {
+                stack.info[r].joint == Some(joint)
+                    && active[r]
+                    && (stack.at_upper_bound(r, stack.val[r], tol) == upper
+                        || stack.relax_lo[r] == stack.relax_hi[r])
+            })
+        };
+        for (q, &lambda) in mult.iter().enumerate() {
+            if lambda == 0.0 {
+                continue;
+            }
+            // (Lower bound: lambda > 0.)
+            let upper = lambda < 0.0;
+            let row = if q < mq {
+                let row = self.rows[q];
+                if row.slack.is_some() {
+                    continue;
+                }
+                match stack.info[row.source].joint {
+                    Some(j) => at_bound_row(j, upper),
+                    None => Some(row.source),
+                }
+            } else {
+                at_bound_row(q - mq, upper)
+            };
+            let Some(r) = row else {
+                out.clear();
+                return false;
+            };
+            let (bound, side) = if upper {
+                (stack.relax_hi[r], -1.0)
+            } else {
+                (stack.relax_lo[r], 1.0)
+            };
+            let equality = stack.relax_lo[r] == stack.relax_hi[r];
+            let off = (stack.val[r] - bound).abs();
+            if off.is_nan() || off > 1e-11 * (1.0 + bound.abs()) {
+                out.clear();
+                return false;
+            }
+            out.push(Blocking {
+                row: r,
+                side,
+                weight: lambda.abs(),
+                equality,
+            });
+        }
+        true
     }
 
     /// Remembers the rows at a bound in level `k`'s solution (`active`, at

@@ -56,6 +56,17 @@ pub(crate) trait QpBackend: std::fmt::Debug + Send {
         None
     }
 
+    /// The multipliers of the last solve in `slot`, if the backend's are
+    /// exact (the layout of
+    /// [`DenseQpSolver::multipliers`](super::dense_qp::DenseQpSolver::multipliers)):
+    /// the hierarchy tries them as the weights that certify rows frozen
+    /// (see [`HqpSettings::freeze_blocking_rows`](super::HqpSettings::freeze_blocking_rows)).
+    /// Default `None`.
+    fn multipliers(&self, slot: usize) -> Option<&[f64]> {
+        let _ = slot;
+        None
+    }
+
     /// Forgets every slot's warm start, so the next solve does not depend
     /// on the previous ones (default: nothing is kept).
     fn reset_warm_start(&mut self) {}
@@ -120,6 +131,10 @@ impl QpBackend for DenseActiveSetBackend {
 
     fn working_set(&self, slot: usize) -> Option<&[i8]> {
         self.slots.get(slot)?.as_ref().map(|s| s.active_rows())
+    }
+
+    fn multipliers(&self, slot: usize) -> Option<&[f64]> {
+        self.slots.get(slot)?.as_ref().map(|s| s.multipliers())
     }
 }
 

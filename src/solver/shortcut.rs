@@ -25,7 +25,7 @@ use faer::linalg::triangular_solve::{
 };
 use faer::{Accum, Mat, MatMut, MatRef, Par};
 
-use super::freeze::Blocking;
+use super::freeze::{Blocking, FrozenRows};
 use super::kernels::{
     WIDE_MIN_N, axpy, cholesky, cholesky_solve, dot, householder_complement, householder_qr, norm2,
     wide,
@@ -167,7 +167,7 @@ pub(super) struct Shortcut {
     descent_pause: Vec<(u16, u16)>,
     /// Per row of the constraint stack: held at its bound by a level above
     /// in this solve ([`HqpSettings::freeze_blocking_rows`](super::HqpSettings::freeze_blocking_rows)).
-    pub(super) frozen: Vec<bool>,
+    pub(super) frozen: FrozenRows,
     /// The level whose Hessian [`Self::factor`] holds.
     factored: Option<usize>,
     /// Per level: its last shortcut was a descent (tried first next tick).
@@ -221,7 +221,7 @@ impl Shortcut {
             older: (0..levels).map(|_| Vec::with_capacity(n)).collect(),
             alternating: vec![false; levels],
             descent_pause: vec![(0, 0); levels],
-            frozen: vec![false; constraint_rows],
+            frozen: FrozenRows::new(constraint_rows),
             factored: None,
             descent_first: vec![false; levels],
             start: Vec::with_capacity(n),
@@ -645,7 +645,7 @@ impl Shortcut {
         wanted: &[(usize, f64)],
     ) -> bool {
         for &(r, side) in wanted {
-            if !self.frozen[r] {
+            if !self.frozen.contains(r) {
                 self.mark[r] = side;
             }
         }
@@ -665,14 +665,17 @@ impl Shortcut {
         let batch = wanted.len().min(nz);
         if self.set.len() == 0
             && batch * batch * nz >= BATCH_MIN_FLOPS
-            && !wanted[..batch].iter().any(|&(r, _)| self.frozen[r])
+            && !(self.frozen.any()
+                && wanted[..batch]
+                    .iter()
+                    .any(|&(r, _)| self.frozen.contains(r)))
         {
             self.stage_rows(p, stack, basis, &wanted[..batch]);
         }
         let mut complete = true;
         for &(r, side) in wanted {
             self.mark[r] = 0.0;
-            if self.frozen[r] {
+            if self.frozen.contains(r) {
                 continue;
             }
             if self.side_of[r] == 0.0 {
