@@ -124,6 +124,46 @@ fn the_conflicting_bench_chains_freeze_rows() {
     }
 }
 
+/// With a backend that reports no multipliers (Clarabel), the
+/// certificate's weights come from the shortcut's accepted sets, and from
+/// the KKT system of the QP's final set where that reproduces the QP's
+/// step: rows are frozen, and no level fails, with the limits held to the
+/// interior-point method's accuracy.
+#[cfg(feature = "clarabel")]
+#[test]
+fn freezing_after_an_interior_point_level_fails_no_level() {
+    use hqp::solver::{BackendKind, ClarabelSettings};
+    let settings =
+        HqpSettings::default().with_backend(BackendKind::Clarabel(ClarabelSettings::default()));
+    let spec = ChainSpec {
+        n: 24,
+        levels: 4,
+        conflicting: true,
+        phase: 0.0,
+        pull: 0.3,
+        keep: 4,
+    };
+    let mut case = chain_with(&spec, settings);
+    let mut frozen = 0;
+    for tick in 0..60 {
+        let info = case.tick();
+        for (k, level) in info.iter().enumerate() {
+            assert!(
+                !matches!(level.status, LevelStatus::Failed(_) | LevelStatus::Skipped),
+                "tick {tick}, level {}: {:?}",
+                k + 1,
+                level.status
+            );
+        }
+        frozen += info.iter().map(|l| l.frozen_rows).sum::<usize>();
+        assert!(
+            case.qdot.iter().all(|v| v.abs() <= 2.0 + 1e-7),
+            "tick {tick}"
+        );
+    }
+    assert!(frozen > 0, "no row was frozen in 60 ticks");
+}
+
 /// The bench's hardest cases, a few ticks each.
 #[test]
 fn the_bench_chains_fail_no_level() {

@@ -706,8 +706,9 @@ impl Hqp {
     }
 
     /// The candidates for freezing after level `k`: its final working set
-    /// with the multipliers of its KKT point (from the shortcut's accepted
-    /// set, or recomputed for the QP's).
+    /// with the multipliers of its KKT point: the shortcut's accepted set,
+    /// the dense QP's rows with their multipliers, or (a backend without
+    /// exact multipliers) the KKT system of the QP's final set.
     fn find_blocking(&mut self, k: usize, rows: usize, mu: f64, shortcut: bool) {
         let candidates = self.freezer.candidates();
         candidates.clear();
