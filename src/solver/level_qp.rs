@@ -450,14 +450,7 @@ impl LevelQp {
         else {
             return false;
         };
-        let at_bound_row = |joint: usize, upper: bool| {
-            (0..stack.active[k]).find(|&r| {
-                stack.info[r].joint == Some(joint)
-                    && active[r]
-                    && (stack.at_upper_bound(r, stack.val[r], tol) == upper
-                        || stack.relax_lo[r] == stack.relax_hi[r])
-            })
-        };
+        let at_bound_row = |joint, upper| at_bound_row(stack, k, active, tol, joint, upper);
         for (q, &lambda) in mult.iter().enumerate() {
             if lambda == 0.0 {
                 continue;
@@ -531,17 +524,7 @@ impl LevelQp {
         };
         if let Some(set) = reported {
             let cap = nz.min(guess.capacity());
-            // A joint's QP row (or box entry, while Z = I) carries the
-            // intersected bounds of all its joint-bound rows: the one of
-            // them at the bound of the reported side is the row to guess.
-            let at_bound_row = |joint: usize, upper: bool| {
-                (0..stack.active[k]).find(|&r| {
-                    stack.info[r].joint == Some(joint)
-                        && active[r]
-                        && (stack.at_upper_bound(r, stack.val[r], tol) == upper
-                            || stack.relax_lo[r] == stack.relax_hi[r])
-                })
-            };
+            let at_bound_row = |joint, upper| at_bound_row(stack, k, active, tol, joint, upper);
             for (q, &a) in set.iter().enumerate() {
                 if a == 0 || guess.len() >= cap {
                     continue;
@@ -588,6 +571,27 @@ impl LevelQp {
             guess.push((r, side));
         }
     }
+}
+
+/// The hierarchy row of level `k` behind a joint's QP row or box entry at
+/// its `upper` (or lower) bound: a joint's QP row (or box entry, while
+/// `Z = I`) carries the intersected bounds of all its joint-bound rows, and
+/// the one of them active (`active`) at the bound of that side (or fixed)
+/// is the row meant.
+fn at_bound_row(
+    stack: &ConstraintStack,
+    k: usize,
+    active: &[bool],
+    tol: f64,
+    joint: usize,
+    upper: bool,
+) -> Option<usize> {
+    (0..stack.active[k]).find(|&r| {
+        stack.info[r].joint == Some(joint)
+            && active[r]
+            && (stack.at_upper_bound(r, stack.val[r], tol) == upper
+                || stack.relax_lo[r] == stack.relax_hi[r])
+    })
 }
 
 /// The buffers of a level QP (`DenseQp`'s fields), sized for the largest
