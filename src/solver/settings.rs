@@ -132,9 +132,11 @@ pub struct HqpSettings {
     /// level could use is lost: the answer is the same, up to rounding and
     /// the damping's share (a lower level's damping is relative to its
     /// free directions). Applies to levels of 16 free directions or more
-    /// solved in hard mode with [`Self::active_set_shortcut`] on (its
-    /// factorisation gives the multipliers); smaller levels are unchanged
-    /// to the bit. [`LevelInfo::frozen_rows`](super::LevelInfo::frozen_rows)
+    /// solved in hard mode; the multipliers come from the shortcut's
+    /// accepted set or the dense backend's QP, and with Clarabel or OSQP
+    /// from the shortcut's factorisation (so with
+    /// [`Self::active_set_shortcut`] on). Smaller levels are unchanged to
+    /// the bit. [`LevelInfo::frozen_rows`](super::LevelInfo::frozen_rows)
     /// counts them. Default `true`.
     pub freeze_blocking_rows: bool,
     /// What happens below a failed level. Default
