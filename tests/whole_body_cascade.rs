@@ -81,8 +81,7 @@ proptest! {
 /// well-conditioned random hierarchies, property (g') of
 /// `tests/hierarchy_properties.rs`: on these long chains the shortcut and
 /// the QP themselves agree only to about 1e-5 of a lower level's residual.)
-fn ticks_that_freeze(spec: ChainSpec, ticks: usize) -> usize {
-    let on = HqpSettings::default();
+fn ticks_that_freeze(spec: ChainSpec, on: HqpSettings, ticks: usize) -> usize {
     let mut frozen = chain_with(&spec, on);
     let mut plain = chain_with(&spec, on.with_freeze_blocking_rows(false));
     let mut froze = 0;
@@ -104,7 +103,7 @@ fn ticks_that_freeze(spec: ChainSpec, ticks: usize) -> usize {
 /// The properties above hold with rows frozen: in the bench's conflicting
 /// chains, which [`the_bench_chains_fail_no_level`] checks, levels end at
 /// vertices and freeze rows on 52 (24 DOF) to 100 (48 DOF, 8 levels) of
-/// their first 100 ticks.
+/// their first 100 ticks; and so they do with the shortcut off.
 #[test]
 fn the_conflicting_bench_chains_freeze_rows() {
     for (n, levels) in [(24, 8), (48, 4), (48, 8), (96, 8)] {
@@ -116,12 +115,27 @@ fn the_conflicting_bench_chains_freeze_rows() {
             pull: 0.3,
             keep: levels,
         };
-        let froze = ticks_that_freeze(spec, 100);
+        let froze = ticks_that_freeze(spec, HqpSettings::default(), 100);
         assert!(
             froze >= 25,
             "{n} DOF, {levels} levels: {froze} of 100 ticks froze a row"
         );
     }
+    // Without the shortcut, the dense QP's multipliers certify the rows.
+    let spec = ChainSpec {
+        n: 48,
+        levels: 4,
+        conflicting: true,
+        phase: 0.0,
+        pull: 0.3,
+        keep: 4,
+    };
+    let settings = HqpSettings::default().with_active_set_shortcut(false);
+    let froze = ticks_that_freeze(spec, settings, 100);
+    assert!(
+        froze >= 25,
+        "without the shortcut: {froze} of 100 ticks froze a row"
+    );
 }
 
 /// With a backend that reports no multipliers (Clarabel), the
