@@ -713,7 +713,7 @@ impl Hqp {
         let candidates = self.freezer.candidates();
         candidates.clear();
         if shortcut {
-            self.shortcut.blocking_candidates(k, &self.rows, candidates);
+            self.shortcut.accepted_candidates(k, &self.rows, candidates);
         } else if !self.qp.blocking_candidates(
             k,
             self.nullspace.free(),

@@ -317,6 +317,9 @@ impl Shortcut {
         if empty == SetCheck::Accepted {
             self.descent_first[k] = false;
             self.guesses[k].clear();
+            // The set checked before holds no answer: what was accepted is
+            // the empty set (see `accepted_candidates`).
+            self.clear_set(nz);
             return true;
         }
         if !descent_first && self.try_descent(p, stack, basis, step) {
@@ -535,6 +538,21 @@ impl Shortcut {
                 weight: side * self.nu[i],
                 equality: stack.is_equality(level, row),
             });
+        }
+    }
+
+    /// [`Self::blocking_candidates`] of the set this solve accepted, once
+    /// [`Self::solve`] returned `true` for `level`: nothing when the set
+    /// being checked is not the accepted one (the level's guess), so that
+    /// members of a set that failed never pass for blocking rows.
+    pub(super) fn accepted_candidates(
+        &self,
+        level: usize,
+        stack: &ConstraintStack,
+        out: &mut Vec<Blocking>,
+    ) {
+        if self.set.members() == self.guesses[level].as_slice() {
+            self.blocking_candidates(level, stack, out);
         }
     }
 
