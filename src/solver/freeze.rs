@@ -35,9 +35,10 @@
 //! is relative to the directions left (as it always is), so an answer may
 //! move by the damping's share where a level keeps some freedom.
 
-use faer::Mat;
+use faer::linalg::matmul::matmul;
+use faer::{Accum, Mat, MatMut, MatRef, Par};
 
-use super::kernels::{WIDE_MIN_N, dot, wide, zeros_padded};
+use super::kernels::{WIDE_MIN_N, cholesky, cholesky_solve, dot, wide, zeros_padded};
 use super::nullspace::Nullspace;
 use super::rows::ConstraintStack;
 
@@ -124,6 +125,10 @@ pub(super) struct Freezer {
     weights: Vec<f64>,
     v: Vec<f64>,
     beta: Vec<f64>,
+    /// The Gram matrix `[s_i d_i]^T [s_i d_i]`'s factor, and a vector of
+    /// the free directions.
+    gram: Vec<f64>,
+    y: Vec<f64>,
 }
 
 impl Freezer {
@@ -138,6 +143,8 @@ impl Freezer {
             weights: vec![0.0; n],
             v: vec![0.0; n * n],
             beta: vec![0.0; n],
+            gram: vec![0.0; n * n],
+            y: vec![0.0; n],
         }
     }
 
@@ -195,16 +202,20 @@ impl Freezer {
             *x = b.weight;
         }
         // The weights' part in the row space of [s_i d_i] is what makes
-        // their combination nonzero: take it out.
-        project_off_columns(
-            d,
-            w,
-            free,
-            rank_tolerance,
-            &mut self.v,
-            &mut self.beta,
-            weights,
-        );
+        // their combination nonzero: take it out. With more candidates than
+        // free directions (a vertex) and `[s_i d_i]` well conditioned, by
+        // its Gram matrix; else by the QR.
+        if !(w > free && project_by_gram(normals, w, free, &mut self.gram, &mut self.y, weights)) {
+            project_off_columns(
+                d,
+                w,
+                free,
+                rank_tolerance,
+                &mut self.v,
+                &mut self.beta,
+                weights,
+            );
+        }
         let largest = weights.iter().fold(0.0f64, |a, &x| a.max(x.abs()));
         let floor = FREEZE_WEIGHT * largest;
         let certificate = weights
@@ -290,6 +301,50 @@ pub(super) fn project_off_columns(
     rank
 }
 
+/// Pivots of the Gram matrix below this share of their diagonal send
+/// [`project_by_gram`] to the QR (the normal equations square the
+/// condition number: at this limit, `cond <= 1e4` and the weights are
+/// exact to about `1e-8` of the largest, far below [`FREEZE_WEIGHT`]).
+const GRAM_PIVOT_TOL: f64 = 1e-8;
+
+/// [`project_off_columns`] of `x` for a matrix `e` (`w x c`, column-major,
+/// not destroyed) of full column rank: `x - E (E^T E)^{-1} E^T x`, the
+/// Gram matrix by faer's product. `false` (and `x` as it was) when the
+/// Gram matrix is not positive definite to [`GRAM_PIVOT_TOL`].
+fn project_by_gram(
+    e: &[f64],
+    w: usize,
+    c: usize,
+    gram: &mut [f64],
+    y: &mut [f64],
+    x: &mut [f64],
+) -> bool {
+    let ev = MatRef::from_column_major_slice(e, w, c);
+    let g = &mut gram[..c * c];
+    matmul(
+        MatMut::from_column_major_slice_mut(g, c, c),
+        Accum::Replace,
+        ev.transpose(),
+        ev,
+        1.0,
+        Par::Seq,
+    );
+    if cholesky(g, c, GRAM_PIVOT_TOL).is_err() {
+        return false;
+    }
+    let y = &mut y[..c];
+    for (j, yj) in y.iter_mut().enumerate() {
+        *yj = dot(&e[j * w..(j + 1) * w], x);
+    }
+    cholesky_solve(g, c, y);
+    for (j, &yj) in y.iter().enumerate() {
+        for (xi, &eij) in x.iter_mut().zip(&e[j * w..(j + 1) * w]) {
+            *xi -= yj * eij;
+        }
+    }
+    true
+}
+
 /// `y <- (I - beta v v^T) y`.
 #[inline(always)]
 fn reflect(v: &[f64], beta: f64, y: &mut [f64]) {
@@ -303,6 +358,43 @@ fn reflect(v: &[f64], beta: f64, y: &mut [f64]) {
 mod tests {
     use super::*;
     use crate::solver::test_support::Lcg;
+
+    /// On full-column-rank matrices with more rows than columns, the
+    /// Gram-matrix projection is the QR's to 1e-12; on a rank-deficient
+    /// one it declines.
+    #[test]
+    fn the_gram_projection_is_the_qr_projection() {
+        let mut rng = Lcg(23);
+        for case in 0..200 {
+            let c = 1 + (rng.range(0.0, 10.0) as usize);
+            let w = c + 1 + (rng.range(0.0, 10.0) as usize);
+            let mut e: Vec<f64> = (0..w * c).map(|_| rng.range(-1.0, 1.0)).collect();
+            let x0: Vec<f64> = (0..w).map(|_| rng.range(-1.0, 1.0)).collect();
+            let (mut gram, mut y) = (vec![0.0; c * c], vec![0.0; c]);
+            let (mut v, mut beta) = (vec![0.0; w * c], vec![0.0; c]);
+            let mut by_gram = x0.clone();
+            assert!(
+                project_by_gram(&e, w, c, &mut gram, &mut y, &mut by_gram),
+                "case {case}"
+            );
+            let mut by_qr = x0.clone();
+            project_off_columns(&mut e.clone(), w, c, 1e-10, &mut v, &mut beta, &mut by_qr);
+            for (a, b) in by_gram.iter().zip(&by_qr) {
+                assert!((a - b).abs() <= 1e-12, "case {case}: {a} vs {b}");
+            }
+            if c >= 2 {
+                // Column 1 a copy of column 0: rank deficient.
+                let (first, rest) = e.split_at_mut(w);
+                rest[..w].copy_from_slice(first);
+                let mut x = x0.clone();
+                assert!(
+                    !project_by_gram(&e, w, c, &mut gram, &mut y, &mut x),
+                    "case {case}"
+                );
+                assert_eq!(x, x0);
+            }
+        }
+    }
 
     /// `A^T x` for `a` (`w x c`, column-major).
     fn at_times(a: &[f64], w: usize, c: usize, x: &[f64]) -> Vec<f64> {
