@@ -114,8 +114,8 @@ pub(super) struct Blocking {
 #[derive(Debug)]
 pub(super) struct Freezer {
     candidates: Vec<Blocking>,
-    /// `[s_i d_i]^T` (`w x free`, column-major with stride `w`), and a copy
-    /// for the QR.
+    /// `[s_i d_i]^T` (`w x free`, column-major with stride `w`), and the
+    /// copy the QR works on.
     normals_t: Vec<f64>,
     d: Vec<f64>,
     /// The candidates frozen (their indices), and their normals as rows
@@ -187,7 +187,7 @@ impl Freezer {
         rank_floor: f64,
     ) -> usize {
         let (w, free) = (self.candidates.len(), basis.free());
-        // [s_i d_i]^T, column-major (w x free), and a copy for the QR.
+        // [s_i d_i]^T, column-major (w x free).
         let normals = &mut self.normals_t[..w * free];
         for (j, out) in normals.chunks_exact_mut(w).enumerate() {
             let column = basis.column(j);
@@ -195,8 +195,6 @@ impl Freezer {
                 *o = b.side * stack.row_times(b.row, column);
             }
         }
-        let d = &mut self.d[..w * free];
-        d.copy_from_slice(normals);
         let weights = &mut self.weights[..w];
         for (x, b) in weights.iter_mut().zip(&self.candidates) {
             *x = b.weight;
@@ -206,6 +204,9 @@ impl Freezer {
         // free directions (a vertex) and `[s_i d_i]` well conditioned, by
         // its Gram matrix; else by the QR.
         if !(w > free && project_by_gram(normals, w, free, &mut self.gram, &mut self.y, weights)) {
+            // (The QR destroys its matrix: a copy.)
+            let d = &mut self.d[..w * free];
+            d.copy_from_slice(normals);
             project_off_columns(
                 d,
                 w,

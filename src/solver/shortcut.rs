@@ -541,19 +541,22 @@ impl Shortcut {
         }
     }
 
-    /// [`Self::blocking_candidates`] of the set this solve accepted, once
-    /// [`Self::solve`] returned `true` for `level`: nothing when the set
-    /// being checked is not the accepted one (the level's guess), so that
-    /// members of a set that failed never pass for blocking rows.
+    /// [`Self::blocking_candidates`] once [`Self::solve`] returned `true`
+    /// for `level`: the set being checked is then the one accepted, the
+    /// level's guess (an accepted empty set clears the set checked before
+    /// it), so a failed set's members never pass for blocking rows.
     pub(super) fn accepted_candidates(
         &self,
         level: usize,
         stack: &ConstraintStack,
         out: &mut Vec<Blocking>,
     ) {
-        if self.set.members() == self.guesses[level].as_slice() {
-            self.blocking_candidates(level, stack, out);
-        }
+        debug_assert_eq!(
+            self.set.members(),
+            self.guesses[level].as_slice(),
+            "the set being checked is the accepted one"
+        );
+        self.blocking_candidates(level, stack, out);
     }
 
     /// After the QP solved level `p.level` (its final set is the level's
