@@ -53,6 +53,11 @@ struct Stats {
     backend: Vec<usize>,
     iterations: Vec<u64>,
     statuses: Vec<std::collections::BTreeMap<String, usize>>,
+    /// Per level: the sum over ticks of its active rows, of the rows that
+    /// entered or left its active set since the tick before, and that set.
+    active: Vec<usize>,
+    changed: Vec<usize>,
+    last_active: Vec<Vec<bool>>,
     /// A hash of every tick's `qdot` bits: two builds that print the same
     /// one ran the same closed loop to the bit (a speed change that should
     /// not move a digit is checked with it).
@@ -95,7 +100,20 @@ fn case_with_stats(
             s.backend.resize(info.len(), 0);
             s.iterations.resize(info.len(), 0);
             s.statuses.resize(info.len(), Default::default());
+            s.active.resize(info.len(), 0);
+            s.changed.resize(info.len(), 0);
+            s.last_active.resize(info.len(), Vec::new());
             for (k, level) in info.iter().enumerate() {
+                let now = level.active_rows();
+                s.active[k] += level.active_count();
+                let last = &s.last_active[k];
+                let changed = if last.len() == now.len() {
+                    last.iter().zip(now).filter(|(a, b)| a != b).count()
+                } else {
+                    now.iter().filter(|a| **a).count()
+                };
+                s.changed[k] += changed;
+                s.last_active[k] = now.to_vec();
                 s.backend[k] += usize::from(level.used_backend);
                 s.iterations[k] += u64::from(level.iterations);
                 *s.statuses[k]
@@ -242,10 +260,13 @@ fn main() {
             let s = stats.borrow();
             for k in 0..s.backend.len() {
                 println!(
-                    "level {}: backend {} of {ticks} ticks, {:.1} iterations per tick; {:?}",
+                    "level {}: backend {} of {ticks} ticks, {:.1} iterations per tick, \
+                     {:.1} active rows ({:.1} changed) per tick; {:?}",
                     k + 1,
                     s.backend[k],
                     s.iterations[k] as f64 / ticks.max(1) as f64,
+                    s.active[k] as f64 / ticks.max(1) as f64,
+                    s.changed[k] as f64 / ticks.max(1) as f64,
                     s.statuses[k]
                 );
             }

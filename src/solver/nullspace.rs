@@ -36,6 +36,10 @@ pub(super) struct Nullspace {
     qr_t: Vec<f64>,
     qr_tw: Vec<f64>,
     qr_y: Vec<f64>,
+    /// The columns of `M` that are not zero ([`Self::shrink_wide`]), and
+    /// the columns of `Z` at them.
+    live: Vec<usize>,
+    qr_g: Vec<f64>,
 }
 
 /// From this many multiply-adds on (`free x rank x kept`), `Q_2` is formed
@@ -69,6 +73,8 @@ impl Nullspace {
             qr_t: vec![0.0; n * n],
             qr_tw: vec![0.0; n * n],
             qr_y: vec![0.0; n],
+            live: vec![0; n],
+            qr_g: vec![0.0; n * n],
         };
         z.reset();
         z
@@ -265,6 +271,12 @@ impl Nullspace {
     }
 
     /// [`Self::shrink`], inlined into its vectorised caller.
+    ///
+    /// The columns of `M` that are exactly zero are in its nullspace as
+    /// they are: those columns of `Z` stay, and the QR runs on the others
+    /// alone ([`Self::shrink_live`]). On a tree they are the joints outside
+    /// the level's chains (a humanoid's feet do not move its arms), seen
+    /// through the columns of `Z` that are still unit vectors.
     #[inline(always)]
     fn shrink_wide(
         &mut self,
@@ -273,14 +285,142 @@ impl Nullspace {
         rank_tolerance: f64,
         rank_floor: f64,
     ) -> usize {
-        let (n, nz) = (self.n, self.free);
+        let nz = self.free;
         if rows == 0 || nz == 0 {
             return 0;
         }
+        // (An arm's level has no zero column worth the scan.)
+        let mut live = if nz >= WIDE_MIN_N { 0 } else { nz };
+        for j in 0..if nz >= WIDE_MIN_N { nz } else { 0 } {
+            // (A NaN is not zero: its column stays in the QR.)
+            if m.col_as_slice(j)[..rows].iter().any(|&v| v != 0.0) {
+                self.live[live] = j;
+                live += 1;
+            }
+        }
+        if live == 0 {
+            return 0;
+        }
+        if live < nz {
+            return self.shrink_live(m, rows, live, rank_tolerance, rank_floor);
+        }
         // W = M^T, column-major nz x rows.
-        let w = &mut self.qr_w;
-        MatMut::from_column_major_slice_mut(&mut w[..nz * rows], nz, rows)
+        MatMut::from_column_major_slice_mut(&mut self.qr_w[..nz * rows], nz, rows)
             .copy_from(m.as_ref().submatrix(0, 0, rows, nz).transpose());
+        let rank = self.factor_w(nz, rows, rank_tolerance, rank_floor);
+        if rank == 0 {
+            return 0;
+        }
+        let n = self.n;
+        let keep = nz - rank;
+        let blocked = nz * rank * keep >= BLOCKED_MIN_FLOPS;
+        if blocked && !self.identity {
+            self.update_basis_blocked(nz, rank, keep);
+            self.free = keep;
+            return rank;
+        }
+        self.form_q2(nz, rank, keep);
+        self.free = keep;
+        if self.identity {
+            // Z = I: the new basis is Q_2 itself.
+            std::mem::swap(&mut self.basis, &mut self.qr_q);
+            self.offset = 0;
+            self.identity = false;
+            return rank;
+        }
+        // Z <- Z Q_2 (n x keep), through a scratch product.
+        matmul(
+            MatMut::from_column_major_slice_mut(&mut self.qr_z[..n * keep], n, keep),
+            Accum::Replace,
+            MatRef::from_column_major_slice(&self.basis[self.offset..self.offset + n * nz], n, nz),
+            MatRef::from_column_major_slice(&self.qr_q[..nz * keep], nz, keep),
+            1.0,
+            Par::Seq,
+        );
+        std::mem::swap(&mut self.basis, &mut self.qr_z);
+        self.offset = 0;
+        rank
+    }
+
+    /// [`Self::shrink_wide`] when only the `live` columns of `M` listed in
+    /// `self.live` are not zero: `W = M[:, live]^T` (`live x rows`) is
+    /// factorised, and `Z <- [Z[:, live] Q_2, Z[:, zero]]`, the columns of
+    /// `Z` at the zero columns of `M` kept as they are.
+    #[inline(always)]
+    fn shrink_live(
+        &mut self,
+        m: &Mat<f64>,
+        rows: usize,
+        live: usize,
+        rank_tolerance: f64,
+        rank_floor: f64,
+    ) -> usize {
+        let (n, nz) = (self.n, self.free);
+        for (i, &j) in self.live[..live].iter().enumerate() {
+            let col = &m.col_as_slice(j)[..rows];
+            for (c, &v) in col.iter().enumerate() {
+                self.qr_w[i + c * live] = v;
+            }
+        }
+        let rank = self.factor_w(live, rows, rank_tolerance, rank_floor);
+        if rank == 0 {
+            return 0;
+        }
+        let kept_live = live - rank;
+        self.form_q2(live, rank, kept_live);
+        let keep = nz - rank;
+        let z = &mut self.qr_z[..n * keep];
+        if self.identity {
+            // Z[:, live] Q_2 is Q_2 scattered to the live joints.
+            z.fill(0.0);
+            for c in 0..kept_live {
+                for (i, &j) in self.live[..live].iter().enumerate() {
+                    z[j + c * n] = self.qr_q[i + c * live];
+                }
+            }
+        } else {
+            let basis = &self.basis[self.offset..self.offset + n * nz];
+            for (i, &j) in self.live[..live].iter().enumerate() {
+                self.qr_g[i * n..(i + 1) * n].copy_from_slice(&basis[j * n..(j + 1) * n]);
+            }
+            matmul(
+                MatMut::from_column_major_slice_mut(&mut z[..n * kept_live], n, kept_live),
+                Accum::Replace,
+                MatRef::from_column_major_slice(&self.qr_g[..n * live], n, live),
+                MatRef::from_column_major_slice(&self.qr_q[..live * kept_live], live, kept_live),
+                1.0,
+                Par::Seq,
+            );
+        }
+        // The columns at the zero columns of M, in order.
+        let mut c = kept_live;
+        let mut next_live = 0;
+        for j in 0..nz {
+            if next_live < live && self.live[next_live] == j {
+                next_live += 1;
+                continue;
+            }
+            let col = &mut z[c * n..(c + 1) * n];
+            if self.identity {
+                col[j] = 1.0;
+            } else {
+                col.copy_from_slice(&self.basis[self.offset + j * n..self.offset + (j + 1) * n]);
+            }
+            c += 1;
+        }
+        std::mem::swap(&mut self.basis, &mut self.qr_z);
+        self.offset = 0;
+        self.identity = false;
+        self.free = keep;
+        rank
+    }
+
+    /// Householder QR with column pivoting of `W` (`nz x rows` in `qr_w`),
+    /// stopped at the rank (see [`Self::shrink`]): the reflectors in `qr_v`
+    /// and `qr_beta`. Returns the rank.
+    #[inline(always)]
+    fn factor_w(&mut self, nz: usize, rows: usize, rank_tolerance: f64, rank_floor: f64) -> usize {
+        let w = &mut self.qr_w;
         let mut rank = 0;
         let mut threshold = rank_floor;
         for t in 0..rows.min(nz) {
@@ -323,65 +463,42 @@ impl Nullspace {
             }
             rank += 1;
         }
-        if rank == 0 {
-            return 0;
-        }
-        // Q_2 = H_1 ... H_rank [0; I]: the last nz - rank columns of Q,
-        // by applying the reflectors to [0; I] in reverse order (each
-        // H = I - beta v v^T, v zero above its own index).
-        let keep = nz - rank;
-        let blocked = nz * rank * keep >= BLOCKED_MIN_FLOPS;
-        if blocked && !self.identity {
-            self.update_basis_blocked(nz, rank, keep);
-            self.free = keep;
-            return rank;
-        }
-        if blocked {
-            self.form_q2_blocked(nz, rank, keep);
-        } else {
-            // [0; I]; a column at a time when large (one large fill is a
-            // `rep stos`, which callgrind counts per byte).
-            let q2 = &mut self.qr_q[..nz * keep];
-            if q2.len() < LARGE_FILL {
-                q2.fill(0.0);
-            } else {
-                for col in q2.chunks_exact_mut(nz) {
-                    col.fill(0.0);
-                }
-            }
-            for c in 0..keep {
-                q2[rank + c + c * nz] = 1.0;
-            }
-            for h in (0..rank).rev() {
-                let v = &self.qr_v[h * nz + h..(h + 1) * nz];
-                let beta = self.qr_beta[h];
-                for c in 0..keep {
-                    let col = &mut q2[c * nz + h..(c + 1) * nz];
-                    let d = dot(v, col);
-                    axpy(-beta * d, v, col);
-                }
-            }
-        }
-        self.free = keep;
-        if self.identity {
-            // Z = I: the new basis is Q_2 itself.
-            std::mem::swap(&mut self.basis, &mut self.qr_q);
-            self.offset = 0;
-            self.identity = false;
-            return rank;
-        }
-        // Z <- Z Q_2 (n x keep), through a scratch product.
-        matmul(
-            MatMut::from_column_major_slice_mut(&mut self.qr_z[..n * keep], n, keep),
-            Accum::Replace,
-            MatRef::from_column_major_slice(&self.basis[self.offset..self.offset + n * nz], n, nz),
-            MatRef::from_column_major_slice(&self.qr_q[..nz * keep], nz, keep),
-            1.0,
-            Par::Seq,
-        );
-        std::mem::swap(&mut self.basis, &mut self.qr_z);
-        self.offset = 0;
         rank
+    }
+
+    /// `Q_2 = H_1 ... H_rank [0; I]` (`nz x keep`, in `qr_q`): the last
+    /// `nz - rank` columns of `Q`, in the blocked form from
+    /// [`BLOCKED_MIN_FLOPS`] on, else by applying the reflectors to
+    /// `[0; I]` in reverse order (each `H = I - beta v v^T`, `v` zero above
+    /// its own index).
+    #[inline(always)]
+    fn form_q2(&mut self, nz: usize, rank: usize, keep: usize) {
+        if nz * rank * keep >= BLOCKED_MIN_FLOPS {
+            self.form_q2_blocked(nz, rank, keep);
+            return;
+        }
+        // [0; I]; a column at a time when large (one large fill is a
+        // `rep stos`, which callgrind counts per byte).
+        let q2 = &mut self.qr_q[..nz * keep];
+        if q2.len() < LARGE_FILL {
+            q2.fill(0.0);
+        } else {
+            for col in q2.chunks_exact_mut(nz) {
+                col.fill(0.0);
+            }
+        }
+        for c in 0..keep {
+            q2[rank + c + c * nz] = 1.0;
+        }
+        for h in (0..rank).rev() {
+            let v = &self.qr_v[h * nz + h..(h + 1) * nz];
+            let beta = self.qr_beta[h];
+            for c in 0..keep {
+                let col = &mut q2[c * nz + h..(c + 1) * nz];
+                let d = dot(v, col);
+                axpy(-beta * d, v, col);
+            }
+        }
     }
 }
 
@@ -442,7 +559,20 @@ mod tests {
             for _ in 0..levels {
                 let rows = 1 + (rng.range(0.0, n as f64) as usize).min(n - 1);
                 let rank = 1 + (rng.range(0.0, rows as f64) as usize).min(rows - 1);
-                let a = low_rank(&mut rng, rows, n, rank);
+                let mut a = low_rank(&mut rng, rows, n, rank);
+                // Every other whole-body case, the rows of a tree's branch:
+                // zero outside a random block of joints, so that `M` has
+                // zero columns (the QR on the others alone, `shrink_live`,
+                // from `Z = I` and from a basis with unit columns).
+                if n >= 30 && case % 10 == 4 {
+                    let start = rng.range(0.0, n as f64 / 2.0) as usize;
+                    let len = 1 + rng.range(0.0, n as f64 / 2.0) as usize;
+                    for j in (0..n).filter(|&j| j < start || j >= start + len) {
+                        for i in 0..rows {
+                            a[(i, j)] = 0.0;
+                        }
+                    }
+                }
                 let free_before = z.free();
                 let mut m = zeros_padded(rows, n);
                 let mz = m_times_z(&a, &z);

@@ -5,6 +5,9 @@
 #![allow(clippy::needless_range_loop)]
 
 use super::*;
+use faer::linalg::triangular_inverse::invert_lower_triangular;
+use faer::{MatMut, MatRef, Par};
+
 use crate::solver::kernels::{axpy, dot, gemv, norm2, wide_if};
 
 impl DenseQpSolver {
@@ -210,6 +213,19 @@ impl DenseQpSolver {
     fn form_j(&mut self) {
         debug_assert_eq!(self.q, 0, "J is formed before any constraint is added");
         let n = self.n;
+        if n >= WIDE_MIN_N {
+            // Whole-body: faer's blocked inverse (products of blocks), into
+            // `J^T`'s lower triangle, `J`'s strict lower one zero.
+            let j = &mut self.j[..n * n];
+            j.fill(0.0);
+            invert_lower_triangular(
+                MatMut::from_column_major_slice_mut(j, n, n).transpose_mut(),
+                MatRef::from_column_major_slice(&self.l[..n * n], n, n),
+                Par::Seq,
+            );
+            self.j_ready = true;
+            return;
+        }
         let l = &self.l[..n * n];
         // Y = L^{-1} column by column (forward substitution in axpy form, so
         // the dependency chains stay short), stored in the R buffer, which
@@ -428,29 +444,57 @@ impl DenseQpSolver {
             };
             self.w[k] = s * Self::bound(qp, p, s) - nx;
         }
-        // Forward substitution with R^T (lower triangular).
-        for i in 0..q {
-            let mut acc = self.w[i];
-            for k in 0..i {
-                acc -= self.r[k + i * n] * self.w[k];
+        if n >= WIDE_MIN_N {
+            self.working_set_substitutions_wide(q, x);
+        } else {
+            // Forward substitution with R^T (lower triangular).
+            for i in 0..q {
+                let mut acc = self.w[i];
+                for k in 0..i {
+                    acc -= self.r[k + i * n] * self.w[k];
+                }
+                self.w[i] = acc / self.r[i + i * n];
             }
-            self.w[i] = acc / self.r[i + i * n];
-        }
-        x.copy_from_slice(&self.x_unc[..n]);
-        for k in 0..q {
-            axpy(self.w[k], &self.j[k * n..(k + 1) * n], x);
+            x.copy_from_slice(&self.x_unc[..n]);
+            for k in 0..q {
+                axpy(self.w[k], &self.j[k * n..(k + 1) * n], x);
+            }
+            // Back substitution u = R^{-1} w.
+            for i in (0..q).rev() {
+                let mut acc = self.w[i];
+                for k in i + 1..q {
+                    acc -= self.r[i + k * n] * self.u[k];
+                }
+                self.u[i] = acc / self.r[i + i * n];
+            }
         }
         self.refined = false;
         self.cx_current = false;
-        // Back substitution u = R^{-1} w.
-        for i in (0..q).rev() {
-            let mut acc = self.w[i];
-            for k in i + 1..q {
-                acc -= self.r[i + k * n] * self.u[k];
-            }
-            self.u[i] = acc / self.r[i + i * n];
-        }
         x.iter().all(|v| v.is_finite()) && self.u[..q].iter().all(|v| v.is_finite())
+    }
+
+    /// The substitutions of [`Self::solve_working_set`] on a whole-body
+    /// problem, each a sequence of vector kernels: `w <- R^{-T} w` by dot
+    /// products with `R`'s columns, `x = x_unc + J_1 w` by one product, and
+    /// `u = R^{-1} w` column by column (axpy form).
+    #[inline(always)]
+    fn working_set_substitutions_wide(&mut self, q: usize, x: &mut [f64]) {
+        let n = self.n;
+        for i in 0..q {
+            let (done, rest) = self.w.split_at_mut(i);
+            rest[0] = (rest[0] - dot(&self.r[i * n..i * n + i], done)) / self.r[i + i * n];
+        }
+        gemv(&self.j[..n * q], n, q, &self.w[..q], x);
+        for (xi, &x0) in x.iter_mut().zip(&self.x_unc[..n]) {
+            *xi += x0;
+        }
+        let u = &mut self.u[..q];
+        u.copy_from_slice(&self.w[..q]);
+        for i in (0..q).rev() {
+            u[i] /= self.r[i + i * n];
+            let (head, tail) = u.split_at_mut(i);
+            axpy(-tail[0], &self.r[i * n..i * n + i], head);
+        }
     }
 
     /// Whether every constraint set aside as degenerate in this solve holds
