@@ -40,6 +40,9 @@ pub(super) struct Nullspace {
     /// the columns of `Z` at them.
     live: Vec<usize>,
     qr_g: Vec<f64>,
+    /// The squared norms of `W`'s remaining columns (downdated), and each
+    /// as it was last computed ([`Self::factor_w_wide`]).
+    qr_norms: Vec<f64>,
 }
 
 /// From this many multiply-adds on (`free x rank x kept`), `Q_2` is formed
@@ -72,9 +75,10 @@ impl Nullspace {
             qr_z: vec![0.0; n * n],
             qr_t: vec![0.0; n * n],
             qr_tw: vec![0.0; n * n],
-            qr_y: vec![0.0; n],
+            qr_y: vec![0.0; max_rows.max(n)],
             live: vec![0; n],
             qr_g: vec![0.0; n * n],
+            qr_norms: vec![0.0; 2 * max_rows.max(n)],
         };
         z.reset();
         z
@@ -420,6 +424,9 @@ impl Nullspace {
     /// and `qr_beta`. Returns the rank.
     #[inline(always)]
     fn factor_w(&mut self, nz: usize, rows: usize, rank_tolerance: f64, rank_floor: f64) -> usize {
+        if nz >= WIDE_MIN_N {
+            return self.factor_w_wide(nz, rows, rank_tolerance, rank_floor);
+        }
         let w = &mut self.qr_w;
         let mut rank = 0;
         let mut threshold = rank_floor;
@@ -462,6 +469,130 @@ impl Nullspace {
                 axpy(-beta * d, &v[t..], col);
             }
             rank += 1;
+        }
+        rank
+    }
+
+    /// [`Self::factor_w`] for a whole-body `W` (`nz >= WIDE_MIN_N`): the
+    /// same pivots and reflectors, with the columns' norms downdated from
+    /// step to step instead of recomputed (Businger and Golub; the
+    /// safeguard of LAPACK's `dlaqp2`: a norm that fell to `sqrt(eps)` of
+    /// the one last computed is computed again), and each reflector applied
+    /// to the remaining columns as one product and one rank-1 update once
+    /// they are large. The pivot's norm, which decides the rank, is always
+    /// computed afresh; when it falls to the threshold, every remaining norm
+    /// is, before the factorisation stops.
+    #[inline(always)]
+    fn factor_w_wide(
+        &mut self,
+        nz: usize,
+        rows: usize,
+        rank_tolerance: f64,
+        rank_floor: f64,
+    ) -> usize {
+        /// From this many entries on, a reflector is applied to the
+        /// remaining columns by faer's products.
+        const BLOCK_MIN: usize = 256;
+        let recompute = f64::EPSILON.sqrt();
+        let w = &mut self.qr_w;
+        let (norms, last) = self.qr_norms.split_at_mut(nz.max(rows));
+        for c in 0..rows {
+            let col = &w[c * nz..(c + 1) * nz];
+            norms[c] = dot(col, col);
+            last[c] = norms[c];
+        }
+        let mut rank = 0;
+        let mut threshold = rank_floor;
+        let mut exact = true;
+        let mut t = 0;
+        while t < rows.min(nz) {
+            // Pivot: the remaining column of largest (downdated) norm.
+            let (mut p, mut best) = (t, -1.0);
+            for (c, &v) in norms[..rows].iter().enumerate().skip(t) {
+                if v > best {
+                    (p, best) = (c, v);
+                }
+            }
+            let tail = &w[p * nz + t..(p + 1) * nz];
+            let norm = dot(tail, tail).sqrt();
+            if t == 0 {
+                threshold = (rank_tolerance * norm).max(rank_floor);
+            }
+            if norm <= threshold {
+                if exact {
+                    break;
+                }
+                // The downdated norms may have picked the wrong column:
+                // all of them afresh, then the pivot again.
+                for c in t..rows {
+                    let tail = &w[c * nz + t..(c + 1) * nz];
+                    norms[c] = dot(tail, tail);
+                    last[c] = norms[c];
+                }
+                exact = true;
+                continue;
+            }
+            exact = false;
+            if p != t {
+                for i in 0..nz {
+                    w.swap(i + p * nz, i + t * nz);
+                }
+                norms.swap(p, t);
+                last.swap(p, t);
+            }
+            // Householder v with (I - 2 v v^T / v^T v) w_t = -sign(w_tt) |w_t| e_t.
+            let v = &mut self.qr_v[rank * nz..(rank + 1) * nz];
+            v.fill(0.0);
+            v[t..].copy_from_slice(&w[t + t * nz..(t + 1) * nz]);
+            let alpha = if v[t] >= 0.0 { -norm } else { norm };
+            v[t] -= alpha;
+            let vtv = dot(&v[t..], &v[t..]);
+            self.qr_beta[rank] = if vtv > 0.0 { 2.0 / vtv } else { 0.0 };
+            let beta = self.qr_beta[rank];
+            // Apply to the columns after the pivot (the pivot's own column
+            // becomes R's, which nothing reads).
+            let (len, cols) = (nz - t, rows - t - 1);
+            if len * cols >= BLOCK_MIN {
+                let d = &mut self.qr_y[..cols];
+                let block = &mut w[t + (t + 1) * nz..];
+                let vt = MatRef::from_column_major_slice(&v[t..], len, 1);
+                matmul(
+                    MatMut::from_column_major_slice_mut(d, cols, 1),
+                    Accum::Replace,
+                    MatRef::from_column_major_slice_with_stride(block, len, cols, nz).transpose(),
+                    vt,
+                    1.0,
+                    Par::Seq,
+                );
+                matmul(
+                    MatMut::from_column_major_slice_with_stride_mut(block, len, cols, nz),
+                    Accum::Add,
+                    vt,
+                    MatRef::from_column_major_slice(d, cols, 1).transpose(),
+                    -beta,
+                    Par::Seq,
+                );
+            } else {
+                for c in t + 1..rows {
+                    let col = &mut w[c * nz + t..(c + 1) * nz];
+                    let d = dot(&v[t..], col);
+                    axpy(-beta * d, &v[t..], col);
+                }
+            }
+            // Downdate the remaining norms by the entries that row t took.
+            for c in t + 1..rows {
+                let x = w[t + c * nz];
+                let left = norms[c] - x * x;
+                if left <= recompute * last[c] {
+                    let tail = &w[c * nz + t + 1..(c + 1) * nz];
+                    norms[c] = dot(tail, tail);
+                    last[c] = norms[c];
+                } else {
+                    norms[c] = left;
+                }
+            }
+            rank += 1;
+            t += 1;
         }
         rank
     }
