@@ -5,12 +5,13 @@
 //! stack in the remaining freedom, solved by the backend with the slack
 //! modes a level goes through (hard, soft, elastic).
 
-use faer::Mat;
+use faer::linalg::matmul::matmul;
+use faer::{Accum, Mat, MatMut, Par};
 
 use super::dense_qp::DenseQp;
 use super::fallback_qp::FallbackQp;
 use super::freeze::Blocking;
-use super::kernels::{dot, zeros_padded};
+use super::kernels::{WIDE_MIN_N, dot, zeros_padded};
 use super::nullspace::Nullspace;
 use super::qp::{QpBackend, QpOutcome, QpStatus};
 use super::rows::{ConstraintStack, Mode, widen_inherited};
@@ -242,16 +243,37 @@ impl LevelQp {
         let res = &p.residual[..rows];
         let g = &mut self.buf.g[..nx];
         g.fill(0.0);
-        for j in 0..nz {
-            let mj = &p.m.col_as_slice(j)[..rows];
-            for i in 0..=j {
-                let v = scale * dot(&p.m.col_as_slice(i)[..rows], mj);
-                h[i + j * nx] = v;
-                h[j + i * nx] = v;
+        if nz >= WIDE_MIN_N {
+            // Whole-body: `M^T M` by faer's product, its lower triangle
+            // mirrored (the backends read a symmetric `H`).
+            let m = p.m.as_ref().submatrix(0, 0, rows, nz);
+            matmul(
+                MatMut::from_column_major_slice_with_stride_mut(h, nz, nz, nx),
+                Accum::Replace,
+                m.transpose(),
+                m,
+                scale,
+                Par::Seq,
+            );
+            for j in 0..nz {
+                for i in 0..j {
+                    h[i + j * nx] = h[j + i * nx];
+                }
+                h[j + j * nx] += settings.damping;
+                g[j] = scale * dot(&p.m.col_as_slice(j)[..rows], res);
             }
-            h[j + j * nx] += settings.damping;
-            // g = [M^T r * scale; 0]
-            g[j] = scale * dot(mj, res);
+        } else {
+            for j in 0..nz {
+                let mj = &p.m.col_as_slice(j)[..rows];
+                for i in 0..=j {
+                    let v = scale * dot(&p.m.col_as_slice(i)[..rows], mj);
+                    h[i + j * nx] = v;
+                    h[j + i * nx] = v;
+                }
+                h[j + j * nx] += settings.damping;
+                // g = [M^T r * scale; 0]
+                g[j] = scale * dot(mj, res);
+            }
         }
         let (xlo, xhi) = (&mut self.buf.xlo[..nx], &mut self.buf.xhi[..nx]);
         xlo[..nz].fill(f64::NEG_INFINITY);
