@@ -36,6 +36,10 @@ pub(super) struct Nullspace {
     qr_t: Vec<f64>,
     qr_tw: Vec<f64>,
     qr_y: Vec<f64>,
+    /// `Z` may have columns that are unit vectors (it is the identity, or
+    /// [`Self::shrink_live`] kept some of its columns since): only then can
+    /// `M = A_k Z` have zero columns.
+    unit_columns: bool,
     /// The columns of `M` that are not zero ([`Self::shrink_wide`]), and
     /// the columns of `Z` at them.
     live: Vec<usize>,
@@ -76,6 +80,7 @@ impl Nullspace {
             qr_t: vec![0.0; n * n],
             qr_tw: vec![0.0; n * n],
             qr_y: vec![0.0; max_rows.max(n)],
+            unit_columns: true,
             live: vec![0; n],
             qr_g: vec![0.0; n * n],
             qr_norms: vec![0.0; 2 * max_rows.max(n)],
@@ -89,6 +94,7 @@ impl Nullspace {
         self.free = self.n;
         self.offset = 0;
         self.identity = true;
+        self.unit_columns = true;
     }
 
     /// The storage `Z` lives in: `eye` while it is the identity.
@@ -293,9 +299,11 @@ impl Nullspace {
         if rows == 0 || nz == 0 {
             return 0;
         }
-        // (An arm's level has no zero column worth the scan.)
-        let mut live = if nz >= WIDE_MIN_N { 0 } else { nz };
-        for j in 0..if nz >= WIDE_MIN_N { nz } else { 0 } {
+        // Only columns of `Z` that are still unit vectors give `M` zero
+        // columns; an arm's level has none worth the scan.
+        let scan = self.unit_columns && nz >= WIDE_MIN_N;
+        let mut live = if scan { 0 } else { nz };
+        for j in 0..if scan { nz } else { 0 } {
             // (A NaN is not zero: its column stays in the QR.)
             if m.col_as_slice(j)[..rows].iter().any(|&v| v != 0.0) {
                 self.live[live] = j;
@@ -318,6 +326,8 @@ impl Nullspace {
         let n = self.n;
         let keep = nz - rank;
         let blocked = nz * rank * keep >= BLOCKED_MIN_FLOPS;
+        // Every column of the new basis mixes the old ones.
+        self.unit_columns = false;
         if blocked && !self.identity {
             self.update_basis_blocked(nz, rank, keep);
             self.free = keep;

@@ -164,6 +164,11 @@ pub struct DenseQpSettings {
     /// solves alternate between two sets (a control loop caught in a cycle
     /// of period two, whose bound constraints swap sides every tick), and
     /// the start is the working set of the solve before the previous.
+    /// From 16 variables on, the members whose multiplier at that set is
+    /// negative and whose constraint has a finite bound on its other side
+    /// start on that side (a bound that swaps sides from one solve to the
+    /// next costs no drop and re-add); the members still negative are
+    /// dropped, one at a time.
     /// The result is still the exact optimum; when the previous working set
     /// cannot be used (dimensions changed, numerical trouble) the solver
     /// silently falls back to a cold start.

@@ -10,6 +10,11 @@ use faer::{MatMut, MatRef, Par};
 
 use crate::solver::kernels::{axpy, dot, gemv, norm2, wide_if};
 
+/// From this size on, `J = L^{-T}` is formed by faer's blocked triangular
+/// inverse (at 96 variables about a third cheaper than the substitutions;
+/// at 24 dearer).
+const BLOCKED_INVERSE_MIN_N: usize = 64;
+
 impl DenseQpSolver {
     /// Allocates a solver for problems with up to `max_n` variables and
     /// `max_m` general rows.
@@ -213,9 +218,9 @@ impl DenseQpSolver {
     fn form_j(&mut self) {
         debug_assert_eq!(self.q, 0, "J is formed before any constraint is added");
         let n = self.n;
-        if n >= WIDE_MIN_N {
-            // Whole-body: faer's blocked inverse (products of blocks), into
-            // `J^T`'s lower triangle, `J`'s strict lower one zero.
+        if n >= BLOCKED_INVERSE_MIN_N {
+            // Faer's blocked inverse (products of blocks), into `J^T`'s
+            // lower triangle, `J`'s strict lower one zero.
             let j = &mut self.j[..n * n];
             j.fill(0.0);
             invert_lower_triangular(
@@ -355,7 +360,9 @@ impl DenseQpSolver {
     /// Re-adds the previous working set, or the one before it while the
     /// solves alternate (see [`DenseQpSettings::warm_start`]; inequalities
     /// only, after the equality phase), recomputes the primal-dual pair for
-    /// it and drops members with negative multipliers until the pair is dual
+    /// it, moves members with negative multipliers to their other bound
+    /// once ([`Self::flip_wrong_sides`], from [`WIDE_MIN_N`] variables) and
+    /// drops members with negative multipliers until the pair is dual
     /// feasible. Returns `false` when a cold start is needed.
     pub(super) fn seed_warm(&mut self, qp: &DenseQp<'_>, x: &mut [f64]) -> bool {
         // The set of the solve before the previous while the solves
@@ -392,9 +399,16 @@ impl DenseQpSolver {
         if added == 0 {
             return true;
         }
+        let mut flipped = qp.n < WIDE_MIN_N;
         loop {
             if !self.solve_working_set(qp, x) {
                 return false;
+            }
+            if !flipped {
+                flipped = true;
+                if self.flip_wrong_sides(qp) {
+                    continue;
+                }
             }
             // Drop the most negative inequality multiplier, if any.
             let mut worst = None;
@@ -410,6 +424,33 @@ impl DenseQpSolver {
                 None => return true,
             }
         }
+    }
+
+    /// Moves every warm-start member with a negative multiplier whose
+    /// constraint is two-sided, with a finite other bound, to that bound:
+    /// a control loop whose joints sit at their velocity bounds swaps many
+    /// of their sides from one tick to the next. The normal changes sign,
+    /// so column `k` of `R` does (`L^{-1} N D = Q (R D)`); `J` stays.
+    /// (The multipliers are finite: [`Self::solve_working_set`] checked.)
+    /// Returns whether any moved.
+    fn flip_wrong_sides(&mut self, qp: &DenseQp<'_>) -> bool {
+        let n = self.n;
+        let mut any = false;
+        for k in 0..self.q {
+            if self.ws_eq[k] || self.u[k] >= 0.0 {
+                continue;
+            }
+            let (p, s) = (self.ws_con[k], self.ws_sign[k]);
+            if !Self::bound(qp, p, -s).is_finite() {
+                continue;
+            }
+            self.ws_sign[k] = -s;
+            for v in &mut self.r[k * n..k * n + k + 1] {
+                *v = -*v;
+            }
+            any = true;
+        }
+        any
     }
 
     /// Minimiser of the objective on `{ n_k^T x = b_k, k in A }` and its
