@@ -613,10 +613,13 @@ impl Hqp {
         }
 
         let problem = LevelProblem::new(k, &self.m_k, rows, &self.residual, mu);
-        let shortcut = self.settings.active_set_shortcut
-            && self
+        let shortcut = self.settings.active_set_shortcut && !self.shortcut.paused(k, nz) && {
+            let solved = self
                 .shortcut
                 .solve(&problem, &self.rows, &self.nullspace, &mut self.step);
+            self.shortcut.record(k, nz, solved);
+            solved
+        };
         let outcome = if shortcut {
             None
         } else {

@@ -18,6 +18,10 @@
 //! holds (inherited rows no worse than they are) to the dense QP's
 //! feasibility tolerance, as the QP itself would accept it. Whatever the
 //! guess, only that check accepts it: a guess costs time, never accuracy.
+//! A whole-body level whose shortcut failed goes to the backend directly
+//! for its next 1, 2, 4 .. 8 ticks, until a shortcut succeeds again
+//! ([`Shortcut::paused`]): below a relay oscillation, the remembered sets
+//! fail on most ticks, and trying them costs about half a QP.
 
 use faer::linalg::matmul::matmul;
 use faer::linalg::triangular_solve::{
@@ -69,6 +73,9 @@ const DESCENT_MIN_FREE: usize = super::kernels::WIDE_MIN_N;
 /// Steps of a descent ([`Shortcut::descend`]) before the level goes to the
 /// QP backend.
 const DESCENT_STEPS: usize = 24;
+
+/// The longest pause of a level's shortcut after failures ([`Shortcut::solve`]).
+const PAUSE_MAX: u16 = 8;
 
 /// An accepted set's minimiser is refined ([`Shortcut::refine_stationarity`])
 /// when the estimated relative error of its solve,
@@ -165,6 +172,10 @@ pub(super) struct Shortcut {
     /// Per level: chances of a descent ([`Self::try_descent`]) still to let
     /// pass after descents that failed, and how many the next failure costs.
     descent_pause: Vec<(u16, u16)>,
+    /// Per level of [`WIDE_MIN_N`] free directions or more: ticks still to
+    /// go to the backend directly after shortcuts that failed, and how many
+    /// the next failure costs.
+    pause: Vec<(u16, u16)>,
     /// Per row of the constraint stack: held at its bound by a level above
     /// in this solve ([`HqpSettings::freeze_blocking_rows`](super::HqpSettings::freeze_blocking_rows)).
     pub(super) frozen: FrozenRows,
@@ -221,6 +232,7 @@ impl Shortcut {
             older: (0..levels).map(|_| Vec::with_capacity(n)).collect(),
             alternating: vec![false; levels],
             descent_pause: vec![(0, 0); levels],
+            pause: vec![(0, 0); levels],
             frozen: FrozenRows::new(constraint_rows),
             factored: None,
             descent_first: vec![false; levels],
@@ -239,6 +251,7 @@ impl Shortcut {
         }
         self.alternating.fill(false);
         self.descent_pause.fill((0, 0));
+        self.pause.fill((0, 0));
         self.descent_first.fill(false);
         self.start_level = None;
     }
@@ -326,6 +339,40 @@ impl Shortcut {
             return self.accept(p, stack, basis, step);
         }
         false
+    }
+
+    /// Whether level `k`'s shortcut sits this tick out (`free` free
+    /// directions): on a whole-body level, a failed shortcut skips the
+    /// level's next 1, 2, 4 .. [`PAUSE_MAX`] ticks, until one succeeds
+    /// again ([`Self::record`]). A level whose remembered sets keep failing
+    /// (a relay oscillation's swapped sides) then costs its QP alone, most
+    /// ticks. The pause costs time, never accuracy: the QP solves the same
+    /// problem.
+    #[inline(always)]
+    pub(super) fn paused(&mut self, k: usize, free: usize) -> bool {
+        if free < WIDE_MIN_N || self.pause[k].0 == 0 {
+            return false;
+        }
+        self.pause[k].0 -= 1;
+        // No factor of this level's Hessian this tick: the QP's blocking
+        // candidates must not be read from an older one.
+        self.factored = None;
+        true
+    }
+
+    /// Records whether level `k`'s shortcut (of `free` free directions)
+    /// succeeded, for [`Self::paused`].
+    #[inline(always)]
+    pub(super) fn record(&mut self, k: usize, free: usize, solved: bool) {
+        if free < WIDE_MIN_N {
+            return;
+        }
+        let penalty = self.pause[k].1;
+        self.pause[k] = if solved {
+            (0, 0)
+        } else {
+            (penalty, (2 * penalty).clamp(1, PAUSE_MAX))
+        };
     }
 
     /// The descent from the level above's vertex ([`Self::descend`]), for
@@ -1638,6 +1685,43 @@ mod tests {
     /// (a loop that alternates) is solved from its older set: the step is
     /// the QP's optimum, the level is then marked as alternating, and the
     /// set it started with becomes the older one.
+    /// A whole-body level's failed shortcuts pause it for 1, 2, 4, 8, 8 ..
+    /// ticks, a success ends the pause, and an arm's level never pauses.
+    #[test]
+    fn failed_shortcuts_pause_a_whole_body_level_for_doubling_ticks() {
+        let mut shortcut = Shortcut::new(WIDE_MIN_N, 4, 8, 2, 1e-9);
+        let wide = WIDE_MIN_N;
+        // Ticks until the level's shortcut runs again, after each failure.
+        let mut pauses = Vec::new();
+        for _ in 0..6 {
+            assert!(!shortcut.paused(0, wide));
+            shortcut.record(0, wide, false);
+            let mut skipped = 0;
+            while shortcut.paused(0, wide) {
+                skipped += 1;
+            }
+            pauses.push(skipped);
+        }
+        assert_eq!(pauses, [0, 1, 2, 4, 8, 8]);
+        // A success: no pause after the next failure either.
+        shortcut.record(0, wide, true);
+        assert!(!shortcut.paused(0, wide));
+        shortcut.record(0, wide, false);
+        assert!(!shortcut.paused(0, wide));
+        shortcut.record(0, wide, false);
+        assert!(shortcut.paused(0, wide));
+        // Level 1 is separate; an arm-sized level never pauses.
+        assert!(!shortcut.paused(1, wide));
+        for _ in 0..4 {
+            shortcut.record(1, wide - 1, false);
+            assert!(!shortcut.paused(1, wide - 1));
+        }
+        // `reset` forgets the pauses.
+        shortcut.record(0, wide, false);
+        shortcut.reset();
+        assert!(!shortcut.paused(0, wide));
+    }
+
     #[test]
     fn an_alternating_level_is_solved_from_its_older_set() {
         let mut rng = Lcg(17);
