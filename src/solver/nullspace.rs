@@ -462,15 +462,9 @@ impl Nullspace {
                     w.swap(i + p * nz, i + t * nz);
                 }
             }
-            // Householder v with (I - 2 v v^T / v^T v) w_t = -sign(w_tt) |w_t| e_t.
             let v = &mut self.qr_v[rank * nz..(rank + 1) * nz];
-            v.fill(0.0);
-            v[t..].copy_from_slice(&w[t + t * nz..(t + 1) * nz]);
-            let alpha = if v[t] >= 0.0 { -norm } else { norm };
-            v[t] -= alpha;
-            let vtv = dot(&v[t..], &v[t..]);
-            self.qr_beta[rank] = if vtv > 0.0 { 2.0 / vtv } else { 0.0 };
-            let beta = self.qr_beta[rank];
+            let beta = householder_vector(&w[t + t * nz..(t + 1) * nz], norm, t, v);
+            self.qr_beta[rank] = beta;
             // Apply to the columns after the pivot (the pivot's own column
             // becomes R's, which nothing reads).
             for c in t + 1..rows {
@@ -550,15 +544,9 @@ impl Nullspace {
                 norms.swap(p, t);
                 last.swap(p, t);
             }
-            // Householder v with (I - 2 v v^T / v^T v) w_t = -sign(w_tt) |w_t| e_t.
             let v = &mut self.qr_v[rank * nz..(rank + 1) * nz];
-            v.fill(0.0);
-            v[t..].copy_from_slice(&w[t + t * nz..(t + 1) * nz]);
-            let alpha = if v[t] >= 0.0 { -norm } else { norm };
-            v[t] -= alpha;
-            let vtv = dot(&v[t..], &v[t..]);
-            self.qr_beta[rank] = if vtv > 0.0 { 2.0 / vtv } else { 0.0 };
-            let beta = self.qr_beta[rank];
+            let beta = householder_vector(&w[t + t * nz..(t + 1) * nz], norm, t, v);
+            self.qr_beta[rank] = beta;
             // Apply to the columns after the pivot (the pivot's own column
             // becomes R's, which nothing reads).
             let (len, cols) = (nz - t, rows - t - 1);
@@ -641,6 +629,19 @@ impl Nullspace {
             }
         }
     }
+}
+
+/// The Householder vector `v` (`v[..t]` zero, `v[t..]` from the column's
+/// tail `x` of norm `norm`) with `(I - beta v v^T) x = -sign(x_0) |x| e_0`,
+/// and its `beta = 2 / v^T v` (0 for a zero `v`).
+#[inline(always)]
+fn householder_vector(x: &[f64], norm: f64, t: usize, v: &mut [f64]) -> f64 {
+    v.fill(0.0);
+    v[t..].copy_from_slice(x);
+    let alpha = if v[t] >= 0.0 { -norm } else { norm };
+    v[t] -= alpha;
+    let vtv = dot(&v[t..], &v[t..]);
+    if vtv > 0.0 { 2.0 / vtv } else { 0.0 }
 }
 
 #[cfg(test)]
