@@ -316,24 +316,37 @@ mod whole_body;
 /// hierarchy solve, integration): the G1 humanoid on a free flyer, and a
 /// 48-DOF chain with 4 conflicting levels, where most joints sit at a
 /// velocity bound and levels go to the QP backend (and its fallback) every
-/// tick. One tick before the count.
+/// tick, a 24-DOF chain with 8 such levels, and a 96-DOF chain with 8,
+/// whose level QPs of 64 variables or more form `J = L^{-T}` by faer's
+/// blocked inverse. One tick before the count.
 #[test]
 fn whole_body_ticks_do_not_allocate() {
     let cases = [
         whole_body::humanoid(hqp::solver::HqpSettings::default()),
         whole_body::chain(48, 4, true, hqp::solver::HqpSettings::default()),
         whole_body::chain(24, 8, true, hqp::solver::HqpSettings::default()),
+        whole_body::chain(96, 8, true, hqp::solver::HqpSettings::default()),
     ];
     for mut case in cases {
         case.tick();
-        let (mut backend_levels, mut frozen_rows) = (0, 0);
+        let (mut backend_levels, mut frozen_rows, mut widest_backend) = (0, 0, 0);
         let n = allocations_in(|| {
             for _ in 0..100 {
                 let info = case.tick();
-                backend_levels += info.iter().filter(|l| l.used_backend).count();
+                for level in info.iter().filter(|l| l.used_backend) {
+                    backend_levels += 1;
+                    widest_backend = widest_backend.max(level.free_directions);
+                }
                 frozen_rows += info.iter().map(|l| l.frozen_rows).sum::<usize>();
             }
         });
+        if case.name.contains("96dof") {
+            assert!(
+                widest_backend >= 64,
+                "{}: no backend level of 64 free directions or more ({widest_backend})",
+                case.name
+            );
+        }
         assert_eq!(n, 0, "{}: {n} heap allocations in 100 ticks", case.name);
         if case.name.contains("conflicting") {
             assert!(
