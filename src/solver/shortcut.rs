@@ -18,8 +18,9 @@
 //! holds (inherited rows no worse than they are) to the dense QP's
 //! feasibility tolerance, as the QP itself would accept it. Whatever the
 //! guess, only that check accepts it: a guess costs time, never accuracy.
-//! A whole-body level whose shortcut failed goes to the backend directly
-//! for its next 1, 2, 4 .. 8 ticks, until a shortcut succeeds again
+//! A whole-body level whose shortcut fails on consecutive tries goes to
+//! the backend directly for 1, then 2, 4 and at most 8 ticks after each
+//! failure from the second on, until a shortcut succeeds again
 //! ([`Shortcut::paused`]): below a relay oscillation, the remembered sets
 //! fail on most ticks, and trying them costs about half a QP.
 
@@ -74,7 +75,8 @@ const DESCENT_MIN_FREE: usize = super::kernels::WIDE_MIN_N;
 /// QP backend.
 const DESCENT_STEPS: usize = 24;
 
-/// The longest pause of a level's shortcut after failures ([`Shortcut::solve`]).
+/// The longest pause of a level's shortcut after failures
+/// ([`Shortcut::paused`]), in ticks.
 const PAUSE_MAX: u16 = 8;
 
 /// An accepted set's minimiser is refined ([`Shortcut::refine_stationarity`])
@@ -342,9 +344,10 @@ impl Shortcut {
     }
 
     /// Whether level `k`'s shortcut sits this tick out (`free` free
-    /// directions): on a whole-body level, a failed shortcut skips the
-    /// level's next 1, 2, 4 .. [`PAUSE_MAX`] ticks, until one succeeds
-    /// again ([`Self::record`]). A level whose remembered sets keep failing
+    /// directions): on a whole-body level, the second failure in a row
+    /// skips the level's next tick, the next ones 2, 4 and at most
+    /// [`PAUSE_MAX`] ticks, until a shortcut succeeds again
+    /// ([`Self::record`]). A level whose remembered sets keep failing
     /// (a relay oscillation's swapped sides) then costs its QP alone, most
     /// ticks. The pause costs time, never accuracy: the QP solves the same
     /// problem.
@@ -1681,12 +1684,9 @@ mod tests {
         );
     }
 
-    /// A level whose last set has every side swapped against its optimum
-    /// (a loop that alternates) is solved from its older set: the step is
-    /// the QP's optimum, the level is then marked as alternating, and the
-    /// set it started with becomes the older one.
-    /// A whole-body level's failed shortcuts pause it for 1, 2, 4, 8, 8 ..
-    /// ticks, a success ends the pause, and an arm's level never pauses.
+    /// A whole-body level's failed shortcuts pause it for 0, 1, 2, 4, 8,
+    /// 8 .. ticks, a success ends the pause, and an arm's level never
+    /// pauses.
     #[test]
     fn failed_shortcuts_pause_a_whole_body_level_for_doubling_ticks() {
         let mut shortcut = Shortcut::new(WIDE_MIN_N, 4, 8, 2, 1e-9);
@@ -1722,6 +1722,10 @@ mod tests {
         assert!(!shortcut.paused(0, wide));
     }
 
+    /// A level whose last set has every side swapped against its optimum
+    /// (a loop that alternates) is solved from its older set: the step is
+    /// the QP's optimum, the level is then marked as alternating, and the
+    /// set it started with becomes the older one.
     #[test]
     fn an_alternating_level_is_solved_from_its_older_set() {
         let mut rng = Lcg(17);
