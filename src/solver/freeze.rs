@@ -38,7 +38,9 @@
 use faer::linalg::matmul::matmul;
 use faer::{Accum, Mat, MatMut, MatRef, Par};
 
-use super::kernels::{WIDE_MIN_N, cholesky, cholesky_solve, dot, wide, zeros_padded};
+use super::kernels::{
+    WIDE_MIN_N, cholesky, cholesky_solve, dot, householder_vector, wide, zeros_padded,
+};
 use super::nullspace::Nullspace;
 use super::rows::ConstraintStack;
 
@@ -283,14 +285,11 @@ pub(super) fn project_off_columns(
         }
         let t = rank;
         let vt = &mut v[t * w..(t + 1) * w];
-        vt[t..].copy_from_slice(&column[t..]);
-        let alpha = if vt[t] >= 0.0 { -tail } else { tail };
-        vt[t] -= alpha;
-        let vv = dot(&vt[t..], &vt[t..]);
-        if vv.is_nan() || vv <= 0.0 {
+        // (A zero `beta`: `v^T v` not positive, or not a number.)
+        beta[t] = householder_vector(&column[t..], tail, t, vt);
+        if beta[t] == 0.0 {
             continue;
         }
-        beta[t] = 2.0 / vv;
         reflect(&vt[t..], beta[t], &mut x[t..]);
         rank += 1;
     }

@@ -206,6 +206,19 @@ pub(crate) fn norm2_scaled(x: &[f64]) -> f64 {
     big * x.iter().map(|v| (v * inv) * (v * inv)).sum::<f64>().sqrt()
 }
 
+/// The Householder vector `v` (`v[..t]` zero, `v[t..]` from the column's
+/// tail `x` of norm `norm`) with `(I - beta v v^T) x = -sign(x_0) |x| e_0`,
+/// and its `beta = 2 / v^T v` (0 for a zero `v`).
+#[inline(always)]
+pub(crate) fn householder_vector(x: &[f64], norm: f64, t: usize, v: &mut [f64]) -> f64 {
+    v.fill(0.0);
+    v[t..].copy_from_slice(x);
+    let alpha = if v[t] >= 0.0 { -norm } else { norm };
+    v[t] -= alpha;
+    let vtv = dot(&v[t..], &v[t..]);
+    if vtv > 0.0 { 2.0 / vtv } else { 0.0 }
+}
+
 /// In-place Householder QR `A = Q R` of the `n x w` column-major `a`
 /// (`w <= n`, no pivoting): `R` on and above the diagonal, each
 /// reflector's vector below it, with its leading entry in `v0[k]` and its

@@ -4,7 +4,7 @@
 use faer::linalg::matmul::matmul;
 use faer::{Accum, Mat, MatMut, MatRef, Par};
 
-use super::kernels::{WIDE_MIN_FLOPS, WIDE_MIN_N, axpy, dot, gemv, wide_if};
+use super::kernels::{WIDE_MIN_FLOPS, WIDE_MIN_N, axpy, dot, gemv, householder_vector, wide_if};
 
 /// An orthonormal basis `Z` (`n x free`) of the nullspace of the task
 /// Jacobians of the levels solved so far; `N = Z Z^T`. `Z_0 = I`.
@@ -629,19 +629,6 @@ impl Nullspace {
             }
         }
     }
-}
-
-/// The Householder vector `v` (`v[..t]` zero, `v[t..]` from the column's
-/// tail `x` of norm `norm`) with `(I - beta v v^T) x = -sign(x_0) |x| e_0`,
-/// and its `beta = 2 / v^T v` (0 for a zero `v`).
-#[inline(always)]
-fn householder_vector(x: &[f64], norm: f64, t: usize, v: &mut [f64]) -> f64 {
-    v.fill(0.0);
-    v[t..].copy_from_slice(x);
-    let alpha = if v[t] >= 0.0 { -norm } else { norm };
-    v[t] -= alpha;
-    let vtv = dot(&v[t..], &v[t..]);
-    if vtv > 0.0 { 2.0 / vtv } else { 0.0 }
 }
 
 #[cfg(test)]
