@@ -65,18 +65,22 @@ proptest! {
         );
     }
 
-    /// Realistic sizes: KKT conditions.
+    /// Realistic sizes, whole-body levels included (from 32 variables the
+    /// Hessian and `J` are factorised by faer's blocked kernels): KKT
+    /// conditions.
     #[test]
-    fn medium_problems_satisfy_kkt(n in 5usize..=40, m in 0usize..=80, seed in any::<u64>()) {
+    fn medium_problems_satisfy_kkt(n in 5usize..=48, m in 0usize..=96, seed in any::<u64>()) {
         let p = random_problem(Shape { n, m, seed });
         let (x, info, solver) = solve_default(&p);
         prop_assert_eq!(info.status, DenseQpStatus::Optimal);
         assert_kkt(&p, &x, &solver)?;
     }
 
-    /// Warm start from a related problem reaches the same optimum as a cold start.
+    /// Warm start from a related problem reaches the same optimum as a cold
+    /// start (up to whole-body sizes: the wrong-side flips from 16
+    /// variables, the blocked factorisations from 32).
     #[test]
-    fn warm_start_matches_cold(n in 2usize..=20, m in 0usize..=30, seed in any::<u64>(), seed2 in any::<u64>()) {
+    fn warm_start_matches_cold(n in 2usize..=40, m in 0usize..=60, seed in any::<u64>(), seed2 in any::<u64>()) {
         let p = random_problem(Shape { n, m, seed });
         // A different problem of the same shape seeds the working set.
         let other = random_problem(Shape { n, m, seed: seed2 });

@@ -45,6 +45,33 @@ pub(crate) fn dot(a: &[f64], b: &[f64]) -> f64 {
     (acc[0] + acc[2]) + (acc[1] + acc[3]) + tail
 }
 
+/// The index of the first entry of `data` that is not finite (infinite or
+/// not a number). A branch-free pass over each chunk (vectorised), and a
+/// scan for the index only in a chunk that holds one: a whole-body QP's
+/// Hessian and rows are thousands of entries, checked every solve.
+pub(crate) fn first_non_finite(data: &[f64]) -> Option<usize> {
+    const CHUNK: usize = 64;
+    for (c, chunk) in data.chunks(CHUNK).enumerate() {
+        // `v * 0` is a zero for a finite `v` and NaN for an infinite or NaN
+        // one: four sums of those stay zero unless the chunk holds one.
+        let mut acc = [0.0f64; 4];
+        let quads = chunk.chunks_exact(4);
+        let tail = quads.remainder().iter().fold(0.0, |a, v| a + v * 0.0);
+        for x in quads {
+            for t in 0..4 {
+                acc[t] += x[t] * 0.0;
+            }
+        }
+        if ((acc[0] + acc[1]) + (acc[2] + acc[3]) + tail).is_nan() {
+            return chunk
+                .iter()
+                .position(|v| !v.is_finite())
+                .map(|i| c * CHUNK + i);
+        }
+    }
+    None
+}
+
 /// A `rows x cols` zero matrix whose column padding is zero too.
 ///
 /// faer rounds a matrix's column stride up for alignment and leaves the
@@ -131,27 +158,36 @@ pub(crate) fn gemv(a: &[f64], rows: usize, cols: usize, x: &[f64], out: &mut [f6
     wide_if(
         rows * cols >= WIDE_MIN_FLOPS,
         #[inline(always)]
-        || {
-            out.fill(0.0);
-            let mut blocks = a.chunks_exact(4 * rows.max(1));
-            let mut xs = x.chunks_exact(4);
-            for (block, xb) in (&mut blocks).zip(&mut xs) {
-                let (c0, rest) = block.split_at(rows);
-                let (c1, rest) = rest.split_at(rows);
-                let (c2, c3) = rest.split_at(rows);
-                for ((((o, v0), v1), v2), v3) in out.iter_mut().zip(c0).zip(c1).zip(c2).zip(c3) {
-                    *o = *o + xb[0] * v0 + xb[1] * v1 + xb[2] * v2 + xb[3] * v3;
-                }
-            }
-            for (col, &xj) in blocks
-                .remainder()
-                .chunks_exact(rows.max(1))
-                .zip(xs.remainder())
-            {
-                axpy(xj, col, out);
-            }
-        },
+        || gemv_columns(a, rows, cols, x, out),
     );
+}
+
+/// [`gemv`]'s plain loops at any size, inlined into the caller (which may
+/// run them through [`wide`]): `out = A x` four columns at a time, each
+/// entry summed in column order from zero, as a scalar loop over a row
+/// sums it.
+#[inline(always)]
+pub(crate) fn gemv_columns(a: &[f64], rows: usize, cols: usize, x: &[f64], out: &mut [f64]) {
+    let out = &mut out[..rows];
+    let (a, x) = (&a[..rows * cols], &x[..cols]);
+    out.fill(0.0);
+    let mut blocks = a.chunks_exact(4 * rows.max(1));
+    let mut xs = x.chunks_exact(4);
+    for (block, xb) in (&mut blocks).zip(&mut xs) {
+        let (c0, rest) = block.split_at(rows);
+        let (c1, rest) = rest.split_at(rows);
+        let (c2, c3) = rest.split_at(rows);
+        for ((((o, v0), v1), v2), v3) in out.iter_mut().zip(c0).zip(c1).zip(c2).zip(c3) {
+            *o = *o + xb[0] * v0 + xb[1] * v1 + xb[2] * v2 + xb[3] * v3;
+        }
+    }
+    for (col, &xj) in blocks
+        .remainder()
+        .chunks_exact(rows.max(1))
+        .zip(xs.remainder())
+    {
+        axpy(xj, col, out);
+    }
 }
 
 /// `out = A^T x`, with `a` the column-major `rows x cols` matrix (`out`:
@@ -176,8 +212,8 @@ pub(crate) fn gemv_t(a: &[f64], rows: usize, cols: usize, x: &[f64], out: &mut [
         rows * cols >= WIDE_MIN_FLOPS,
         #[inline(always)]
         || {
-            for (k, o) in out.iter_mut().enumerate() {
-                *o = dot(&a[k * rows..(k + 1) * rows], x);
+            for (o, col) in out.iter_mut().zip(a.chunks_exact(rows.max(1))) {
+                *o = dot(col, x);
             }
         },
     );
@@ -361,6 +397,58 @@ fn cholesky_plain(a: &mut [f64], n: usize, pivot_tol: f64) -> Result<(), usize> 
     Ok(())
 }
 
+/// From this size on, a dense QP's Hessian is factorised by
+/// [`cholesky_blocked`].
+pub(crate) const BLOCKED_CHOLESKY_MIN_N: usize = 32;
+
+/// Bytes of scratch memory [`cholesky_blocked`] needs for up to `n` rows.
+pub(crate) fn cholesky_scratch_bytes(n: usize) -> usize {
+    faer::linalg::cholesky::llt::factor::cholesky_in_place_scratch::<f64>(
+        n,
+        Par::Seq,
+        Default::default(),
+    )
+    .unaligned_bytes_required()
+}
+
+/// [`cholesky`] by faer's blocked factorisation (its products
+/// vectorised), with the same test of each pivot `d_j = L_jj^2` against
+/// `pivot_tol * A_jj` (`diag`: scratch for `A`'s diagonal, `n` entries);
+/// `scratch` from [`cholesky_scratch_bytes`].
+pub(crate) fn cholesky_blocked(
+    a: &mut [f64],
+    n: usize,
+    pivot_tol: f64,
+    diag: &mut [f64],
+    scratch: &mut [std::mem::MaybeUninit<u8>],
+) -> Result<(), usize> {
+    use faer::linalg::cholesky::llt::factor::{LltError, LltRegularization, cholesky_in_place};
+    let diag = &mut diag[..n];
+    for (j, d) in diag.iter_mut().enumerate() {
+        *d = a[j + j * n];
+    }
+    let factored = cholesky_in_place(
+        MatMut::from_column_major_slice_mut(&mut a[..n * n], n, n),
+        LltRegularization::default(),
+        Par::Seq,
+        faer::dyn_stack::MemStack::new(scratch),
+        Default::default(),
+    );
+    // The first pivot that fails either test (faer's columns after a
+    // non-positive pivot are not factorised).
+    let done = match factored {
+        Ok(_) => n,
+        Err(LltError::NonPositivePivot { index }) => index,
+    };
+    for (j, &ajj) in diag[..done].iter().enumerate() {
+        let ljj = a[j + j * n];
+        if !(ajj > 0.0 && ljj * ljj > pivot_tol * ajj) {
+            return Err(j);
+        }
+    }
+    if done < n { Err(done) } else { Ok(()) }
+}
+
 /// `y <- y + a_0 x_0 + ... + a_3 x_3`, the terms added in that order (so
 /// the same sums as four [`axpy`] calls, with a quarter of the loads and
 /// stores of `y`); `terms` holds each `a_t` and the offset of `x_t` in
@@ -409,6 +497,102 @@ pub(crate) fn cholesky_solve(l: &[f64], n: usize, b: &mut [f64]) {
 mod tests {
     use super::*;
 
+    /// `cholesky_blocked` (faer's) agrees with `cholesky` to rounding on
+    /// positive definite matrices, and fails at the same column on
+    /// indefinite ones and on one whose pivot is positive but below the
+    /// relative tolerance.
+    #[test]
+    fn blocked_cholesky_agrees_with_the_left_looking_one() {
+        let mut seed = 0x9e37_79b9_7f4a_7c15u64;
+        let mut rand = move || {
+            seed ^= seed << 13;
+            seed ^= seed >> 7;
+            seed ^= seed << 17;
+            (seed >> 11) as f64 / (1u64 << 53) as f64 - 0.5
+        };
+        for n in [1usize, 2, 5, 32, 33, 47, 64, 90] {
+            // A = B B^T + n I / 10, and a copy with column `bad` made
+            // dependent on the one before it.
+            let b: Vec<f64> = (0..n * n).map(|_| rand()).collect();
+            let mut a = vec![0.0; n * n];
+            for i in 0..n {
+                for j in 0..n {
+                    a[i + j * n] = (0..n).map(|k| b[i + k * n] * b[j + k * n]).sum::<f64>()
+                        + if i == j { n as f64 / 10.0 } else { 0.0 };
+                }
+            }
+            let (mut plain, mut fast) = (a.clone(), a.clone());
+            let mut diag = vec![0.0; n];
+            let mut scratch = vec![std::mem::MaybeUninit::new(0); cholesky_scratch_bytes(n)];
+            assert_eq!(cholesky(&mut plain, n, 4.0 * f64::EPSILON), Ok(()));
+            assert_eq!(
+                cholesky_blocked(&mut fast, n, 4.0 * f64::EPSILON, &mut diag, &mut scratch),
+                Ok(())
+            );
+            for j in 0..n {
+                for i in j..n {
+                    let (p, f) = (plain[i + j * n], fast[i + j * n]);
+                    assert!((p - f).abs() <= 1e-12 * (1.0 + p.abs()), "n {n} ({i}, {j})");
+                }
+            }
+            if n < 2 {
+                continue;
+            }
+            let bad = n / 2;
+            for (tweak, expected) in [(0.0, bad), (1e-300, bad), (-1.0, bad)] {
+                // Row and column `bad` copy `bad - 1`: pivot `bad` is zero
+                // (plus `tweak` on the diagonal).
+                let mut s = a.clone();
+                for k in 0..n {
+                    s[bad + k * n] = s[bad - 1 + k * n];
+                }
+                for k in 0..n {
+                    s[k + bad * n] = s[k + (bad - 1) * n];
+                }
+                s[bad + bad * n] = s[bad - 1 + (bad - 1) * n] + tweak;
+                let (mut plain, mut fast) = (s.clone(), s.clone());
+                let tol = 1e-10;
+                assert_eq!(
+                    cholesky(&mut plain, n, tol),
+                    Err(expected),
+                    "n {n} tweak {tweak}"
+                );
+                assert_eq!(
+                    cholesky_blocked(&mut fast, n, tol, &mut diag, &mut scratch),
+                    Err(expected),
+                    "n {n} tweak {tweak}"
+                );
+            }
+        }
+    }
+
+    /// `first_non_finite` finds the first infinite or NaN entry wherever it
+    /// sits (first, inside or across chunks, last), and none in finite data.
+    #[test]
+    fn first_non_finite_finds_the_first_bad_entry() {
+        for len in [0usize, 1, 7, 63, 64, 65, 200] {
+            let data: Vec<f64> = (0..len).map(|i| i as f64 - 50.0).collect();
+            assert_eq!(first_non_finite(&data), None, "len {len}");
+            for bad in [f64::NAN, f64::INFINITY, f64::NEG_INFINITY] {
+                for at in [0, len / 2, len.saturating_sub(1)] {
+                    if at >= len {
+                        continue;
+                    }
+                    let mut d = data.clone();
+                    d[at] = bad;
+                    if at + 70 < len {
+                        d[at + 70] = f64::NAN;
+                    }
+                    assert_eq!(first_non_finite(&d), Some(at), "len {len} at {at}");
+                }
+            }
+        }
+        assert_eq!(
+            first_non_finite(&[f64::MAX, -f64::MAX, f64::MIN_POSITIVE, 0.0]),
+            None
+        );
+    }
+
     /// `gemv` / `gemv_t` compute the plain loops' sums to the bit below
     /// `GEMV_MIN_FLOPS` (with and without `wide`), and agree with them to
     /// rounding above it (faer's kernel sums in its own order).
@@ -431,6 +615,7 @@ mod tests {
             (48, 47),
             (96, 11),
             (7, 200),
+            (41, 9),
             (1, 1024),
             (0, 3),
             (3, 0),

@@ -146,9 +146,7 @@ impl DenseQpSolver {
             self.d[k] = 0.0;
             rotate_columns(&mut self.j[..n * n], n, k - 1, c, sn);
         }
-        for i in 0..=q {
-            self.r[i + q * n] = self.d[i];
-        }
+        self.r[q * n..q * n + q + 1].copy_from_slice(&self.d[..=q]);
         self.ws_con[q] = p;
         self.ws_sign[q] = s;
         self.ws_eq[q] = eq;
@@ -175,9 +173,9 @@ impl DenseQpSolver {
         let (n, q) = (self.n, self.q);
         self.in_ws[self.ws_con[l]] = false;
         for k in l + 1..q {
-            for i in 0..=k {
-                self.r[i + (k - 1) * n] = self.r[i + k * n];
-            }
+            // Column k's first k + 1 entries (its part of R and the
+            // subdiagonal entry the rotations below remove) move one left.
+            self.r.copy_within(k * n..k * n + k + 1, (k - 1) * n);
             self.ws_con[k - 1] = self.ws_con[k];
             self.ws_sign[k - 1] = self.ws_sign[k];
             self.ws_eq[k - 1] = self.ws_eq[k];

@@ -415,6 +415,9 @@ pub struct DenseQpSolver {
     /// working-set solves need them again after every drop.
     cx_unc: Vec<f64>,
     cx_unc_solve: Vec<u64>,
+    /// The solve in which `cx_unc` was computed for every row at once (a
+    /// whole-body problem's first working-set solve).
+    cx_unc_all: u64,
     /// Solves so far (never 0 once a solve started).
     solve_count: u64,
     /// `||c_i||_2` (length `m`).
@@ -438,6 +441,9 @@ pub struct DenseQpSolver {
     mark: Vec<f64>,
     /// Dependency tolerance for the current factorisation.
     dep_tol: f64,
+    /// Scratch memory of the Hessian's blocked factorisation
+    /// ([`kernels::cholesky_blocked`](crate::solver::kernels)).
+    factor_stack: Vec<std::mem::MaybeUninit<u8>>,
 }
 
 /// Result of a step computation towards constraint `p`.

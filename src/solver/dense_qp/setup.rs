@@ -4,7 +4,9 @@
 #![allow(clippy::needless_range_loop)]
 
 use super::*;
-use crate::solver::kernels::{axpy, cholesky, dot, wide_if};
+use crate::solver::kernels::{
+    BLOCKED_CHOLESKY_MIN_N, axpy, cholesky, cholesky_blocked, dot, first_non_finite, wide_if,
+};
 
 impl DenseQpSolver {
     /// Checks capacities, slice lengths, finiteness and bound order.
@@ -43,7 +45,7 @@ impl DenseQpSolver {
             }
         }
         for (what, data) in [("h", qp.h), ("g", qp.g), ("c", qp.c)] {
-            if let Some(index) = data.iter().position(|v| !v.is_finite()) {
+            if let Some(index) = first_non_finite(data) {
                 return Err(DenseQpError::NonFinite { what, index });
             }
         }
@@ -88,7 +90,12 @@ impl DenseQpSolver {
         for jc in 0..n {
             l[jc + jc * n..(jc + 1) * n].copy_from_slice(&qp.h[jc + jc * n..(jc + 1) * n]);
         }
-        cholesky(l, n, PIVOT_TOL).map_err(|column| DenseQpError::NotPositiveDefinite { column })?;
+        if n >= BLOCKED_CHOLESKY_MIN_N {
+            cholesky_blocked(l, n, PIVOT_TOL, &mut self.w, &mut self.factor_stack)
+        } else {
+            cholesky(l, n, PIVOT_TOL)
+        }
+        .map_err(|column| DenseQpError::NotPositiveDefinite { column })?;
         let (mut dmin, mut dmax) = (f64::INFINITY, 0.0f64);
         for i in 0..n {
             dmin = dmin.min(l[i + i * n]);

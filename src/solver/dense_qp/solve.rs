@@ -8,12 +8,12 @@ use super::*;
 use faer::linalg::triangular_inverse::invert_lower_triangular;
 use faer::{MatMut, MatRef, Par};
 
-use crate::solver::kernels::{axpy, dot, gemv, norm2, wide_if};
+use crate::solver::kernels::{axpy, dot, gemv, gemv_columns, norm2, wide_if};
 
 /// From this size on, `J = L^{-T}` is formed by faer's blocked triangular
 /// inverse (at 96 variables about a third cheaper than the substitutions;
 /// at 24 dearer).
-const BLOCKED_INVERSE_MIN_N: usize = 64;
+const BLOCKED_INVERSE_MIN_N: usize = 32;
 
 impl DenseQpSolver {
     /// Allocates a solver for problems with up to `max_n` variables and
@@ -53,6 +53,7 @@ impl DenseQpSolver {
             cx: vec![0.0; max_m],
             cx_unc: vec![0.0; max_m],
             cx_unc_solve: vec![0; max_m],
+            cx_unc_all: 0,
             solve_count: 0,
             row_norm: vec![0.0; max_m],
             prev_con: vec![0; max_n],
@@ -68,6 +69,10 @@ impl DenseQpSolver {
             alternating: false,
             mark: vec![0.0; nc],
             dep_tol: DEPENDENCY_TOL_MIN,
+            factor_stack: vec![
+                std::mem::MaybeUninit::new(0);
+                crate::solver::kernels::cholesky_scratch_bytes(max_n)
+            ],
         }
     }
 
@@ -468,10 +473,18 @@ impl DenseQpSolver {
     #[inline(always)]
     fn solve_working_set_wide(&mut self, qp: &DenseQp<'_>, x: &mut [f64]) -> bool {
         let (n, m, q) = (qp.n, qp.m, self.q);
+        if n >= WIDE_MIN_N && q > 0 && self.cx_unc_all != self.solve_count {
+            // Every row's `c_p^T x_unc` at once, column by column
+            // (contiguous and vectorised; the same sums, in the same order,
+            // as the row-by-row loop below, which strides through `C`).
+            gemv_columns(qp.c, m, n, &self.x_unc[..n], &mut self.cx_unc[..m]);
+            self.cx_unc_all = self.solve_count;
+        }
+        let all = self.cx_unc_all == self.solve_count;
         for k in 0..q {
             let (p, s) = (self.ws_con[k], self.ws_sign[k]);
             let nx = if p < m {
-                if self.cx_unc_solve[p] != self.solve_count {
+                if !all && self.cx_unc_solve[p] != self.solve_count {
                     let mut acc = 0.0;
                     for jc in 0..n {
                         acc += qp.c[p + jc * m] * self.x_unc[jc];
