@@ -400,6 +400,17 @@ impl Hqp {
         self.qp.reset_warm_start();
     }
 
+    /// Every level QP the dense backend solved since the last call, in
+    /// order, with the solver slot (level and mode) it went to; empty with
+    /// another backend. Cargo feature `qp-trace`, for benchmarks: with it,
+    /// each backend solve allocates a copy of its problem. The crate's
+    /// `benches/qp_replay.rs` replays a trace through
+    /// [`DenseQpSolver`](super::dense_qp::DenseQpSolver) alone.
+    #[cfg(feature = "qp-trace")]
+    pub fn take_qp_trace(&mut self) -> Vec<super::dense_qp::TracedQp> {
+        self.qp.take_qp_trace()
+    }
+
     /// Solves the hierarchy at `state` for a control period `dt` \[s\] and
     /// writes the joint velocity \[rad/s\] into `qdot`.
     ///

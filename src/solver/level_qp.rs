@@ -447,6 +447,12 @@ impl LevelQp {
         self.backend.reset_warm_start();
     }
 
+    /// The QPs the backend recorded ([`Hqp::take_qp_trace`](super::Hqp::take_qp_trace)).
+    #[cfg(feature = "qp-trace")]
+    pub(super) fn take_qp_trace(&mut self) -> Vec<super::dense_qp::TracedQp> {
+        self.backend.take_trace()
+    }
+
     /// The candidates for freezing after level `k` (hard mode) from the
     /// backend's last QP ([`QpBackend::multipliers`]): its rows and box
     /// entries with a nonzero multiplier, as the hierarchy rows at that

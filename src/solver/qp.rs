@@ -70,6 +70,13 @@ pub(crate) trait QpBackend: std::fmt::Debug + Send {
     /// Forgets every slot's warm start, so the next solve does not depend
     /// on the previous ones (default: nothing is kept).
     fn reset_warm_start(&mut self) {}
+
+    /// The QPs recorded since the last call (cargo feature `qp-trace`; the
+    /// dense backend records, the others do not).
+    #[cfg(feature = "qp-trace")]
+    fn take_trace(&mut self) -> Vec<super::dense_qp::TracedQp> {
+        Vec::new()
+    }
 }
 
 /// The dense Goldfarb-Idnani active-set backend (see [`super::dense_qp`]):
@@ -79,6 +86,9 @@ pub(crate) trait QpBackend: std::fmt::Debug + Send {
 pub(crate) struct DenseActiveSetBackend {
     settings: super::dense_qp::DenseQpSettings,
     slots: Vec<Option<super::dense_qp::DenseQpSolver>>,
+    /// Every QP solved since the last [`QpBackend::take_trace`].
+    #[cfg(feature = "qp-trace")]
+    trace: Vec<super::dense_qp::TracedQp>,
 }
 
 impl DenseActiveSetBackend {
@@ -87,11 +97,18 @@ impl DenseActiveSetBackend {
         Self {
             settings,
             slots: Vec::new(),
+            #[cfg(feature = "qp-trace")]
+            trace: Vec::new(),
         }
     }
 }
 
 impl QpBackend for DenseActiveSetBackend {
+    #[cfg(feature = "qp-trace")]
+    fn take_trace(&mut self) -> Vec<super::dense_qp::TracedQp> {
+        std::mem::take(&mut self.trace)
+    }
+
     fn reset_warm_start(&mut self) {
         for solver in self.slots.iter_mut().flatten() {
             solver.reset_warm_start();
@@ -113,6 +130,8 @@ impl QpBackend for DenseActiveSetBackend {
                 iterations: 0,
             };
         };
+        #[cfg(feature = "qp-trace")]
+        self.trace.push(super::dense_qp::TracedQp::record(slot, qp));
         match solver.solve(qp, &self.settings, x) {
             Ok(info) => QpOutcome {
                 status: match info.status {

@@ -142,6 +142,70 @@ pub struct DenseQp<'a> {
     pub xhi: &'a [f64],
 }
 
+/// A level QP as the hierarchy passed it to the dense backend (cargo
+/// feature `qp-trace`; see [`Hqp::take_qp_trace`](crate::solver::Hqp::take_qp_trace)):
+/// an owned copy of a [`DenseQp`] and the solver slot it was solved in
+/// (one slot per level and mode, each warm-started from its own previous
+/// solve).
+#[cfg(feature = "qp-trace")]
+#[derive(Debug, Clone, PartialEq)]
+pub struct TracedQp {
+    /// The backend's solver slot.
+    pub slot: usize,
+    /// Variables.
+    pub n: usize,
+    /// General rows.
+    pub m: usize,
+    /// [`DenseQp::h`].
+    pub h: Vec<f64>,
+    /// [`DenseQp::g`].
+    pub g: Vec<f64>,
+    /// [`DenseQp::c`].
+    pub c: Vec<f64>,
+    /// [`DenseQp::lo`].
+    pub lo: Vec<f64>,
+    /// [`DenseQp::hi`].
+    pub hi: Vec<f64>,
+    /// [`DenseQp::xlo`].
+    pub xlo: Vec<f64>,
+    /// [`DenseQp::xhi`].
+    pub xhi: Vec<f64>,
+}
+
+#[cfg(feature = "qp-trace")]
+impl TracedQp {
+    /// A copy of `qp`, solved in `slot`.
+    pub(crate) fn record(slot: usize, qp: &DenseQp<'_>) -> Self {
+        Self {
+            slot,
+            n: qp.n,
+            m: qp.m,
+            h: qp.h.to_vec(),
+            g: qp.g.to_vec(),
+            c: qp.c.to_vec(),
+            lo: qp.lo.to_vec(),
+            hi: qp.hi.to_vec(),
+            xlo: qp.xlo.to_vec(),
+            xhi: qp.xhi.to_vec(),
+        }
+    }
+
+    /// The problem, to pass to [`DenseQpSolver::solve`].
+    pub fn qp(&self) -> DenseQp<'_> {
+        DenseQp {
+            n: self.n,
+            m: self.m,
+            h: &self.h,
+            g: &self.g,
+            c: &self.c,
+            lo: &self.lo,
+            hi: &self.hi,
+            xlo: &self.xlo,
+            xhi: &self.xhi,
+        }
+    }
+}
+
 /// Solver settings. See [`DenseQpSettings::default`] for the defaults;
 /// build them with `DenseQpSettings::default()` and the `with_*` setters.
 #[derive(Debug, Clone, Copy, PartialEq)]
