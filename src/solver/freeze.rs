@@ -39,7 +39,8 @@ use faer::linalg::matmul::matmul;
 use faer::{Accum, Mat, MatMut, MatRef, Par};
 
 use super::kernels::{
-    WIDE_MIN_N, cholesky, cholesky_solve, dot, householder_vector, wide, zeros_padded,
+    BLOCKED_CHOLESKY_MIN_N, WIDE_MIN_N, cholesky, cholesky_blocked, cholesky_scratch_bytes,
+    cholesky_solve, dot, householder_vector, wide, zeros_padded,
 };
 use super::nullspace::Nullspace;
 use super::rows::ConstraintStack;
@@ -131,6 +132,10 @@ pub(super) struct Freezer {
     /// the free directions.
     gram: Vec<f64>,
     y: Vec<f64>,
+    /// Scratch of the Gram matrix's blocked factorisation (its diagonal,
+    /// faer's memory).
+    gram_diag: Vec<f64>,
+    gram_stack: Vec<std::mem::MaybeUninit<u8>>,
 }
 
 impl Freezer {
@@ -147,6 +152,8 @@ impl Freezer {
             beta: vec![0.0; n],
             gram: vec![0.0; n * n],
             y: vec![0.0; n],
+            gram_diag: vec![0.0; n],
+            gram_stack: vec![std::mem::MaybeUninit::new(0); cholesky_scratch_bytes(n)],
         }
     }
 
@@ -205,7 +212,13 @@ impl Freezer {
         // their combination nonzero: take it out. With more candidates than
         // free directions (a vertex) and `[s_i d_i]` well conditioned, by
         // its Gram matrix; else by the QR.
-        if !(w > free && project_by_gram(normals, w, free, &mut self.gram, &mut self.y, weights)) {
+        let gram = GramScratch {
+            gram: &mut self.gram,
+            y: &mut self.y,
+            diag: &mut self.gram_diag,
+            stack: &mut self.gram_stack,
+        };
+        if !(w > free && project_by_gram(normals, w, free, gram, weights)) {
             // (The QR destroys its matrix: a copy.)
             let d = &mut self.d[..w * free];
             d.copy_from_slice(normals);
@@ -307,18 +320,28 @@ pub(super) fn project_off_columns(
 /// exact to about `1e-8` of the largest, far below [`FREEZE_WEIGHT`]).
 const GRAM_PIVOT_TOL: f64 = 1e-8;
 
+/// The workspace of [`project_by_gram`]: the Gram matrix (`c x c`), a
+/// vector of `c`, and the scratch of its blocked factorisation.
+struct GramScratch<'a> {
+    gram: &'a mut [f64],
+    y: &'a mut [f64],
+    diag: &'a mut [f64],
+    stack: &'a mut [std::mem::MaybeUninit<u8>],
+}
+
 /// [`project_off_columns`] of `x` for a matrix `e` (`w x c`, column-major,
 /// not destroyed) of full column rank: `x - E (E^T E)^{-1} E^T x`, the
-/// Gram matrix by faer's product. `false` (and `x` as it was) when the
-/// Gram matrix is not positive definite to [`GRAM_PIVOT_TOL`].
-fn project_by_gram(
-    e: &[f64],
-    w: usize,
-    c: usize,
-    gram: &mut [f64],
-    y: &mut [f64],
-    x: &mut [f64],
-) -> bool {
+/// Gram matrix by faer's product and, from [`BLOCKED_CHOLESKY_MIN_N`]
+/// columns on, factorised by faer's blocked Cholesky. `false` (and `x` as
+/// it was) when the Gram matrix is not positive definite to
+/// [`GRAM_PIVOT_TOL`].
+fn project_by_gram(e: &[f64], w: usize, c: usize, scratch: GramScratch<'_>, x: &mut [f64]) -> bool {
+    let GramScratch {
+        gram,
+        y,
+        diag,
+        stack,
+    } = scratch;
     let ev = MatRef::from_column_major_slice(e, w, c);
     let g = &mut gram[..c * c];
     matmul(
@@ -329,7 +352,12 @@ fn project_by_gram(
         1.0,
         Par::Seq,
     );
-    if cholesky(g, c, GRAM_PIVOT_TOL).is_err() {
+    let factored = if c >= BLOCKED_CHOLESKY_MIN_N {
+        cholesky_blocked(g, c, GRAM_PIVOT_TOL, diag, stack)
+    } else {
+        cholesky(g, c, GRAM_PIVOT_TOL)
+    };
+    if factored.is_err() {
         return false;
     }
     let y = &mut y[..c];
@@ -359,22 +387,55 @@ mod tests {
     use super::*;
     use crate::solver::test_support::Lcg;
 
+    /// [`project_by_gram`]'s workspace for `c` columns.
+    struct Workspace {
+        gram: Vec<f64>,
+        y: Vec<f64>,
+        diag: Vec<f64>,
+        stack: Vec<std::mem::MaybeUninit<u8>>,
+    }
+
+    impl Workspace {
+        fn new(c: usize) -> Self {
+            Self {
+                gram: vec![0.0; c * c],
+                y: vec![0.0; c],
+                diag: vec![0.0; c],
+                stack: vec![std::mem::MaybeUninit::new(0); cholesky_scratch_bytes(c)],
+            }
+        }
+
+        fn scratch(&mut self) -> GramScratch<'_> {
+            GramScratch {
+                gram: &mut self.gram,
+                y: &mut self.y,
+                diag: &mut self.diag,
+                stack: &mut self.stack,
+            }
+        }
+    }
+
     /// On full-column-rank matrices with more rows than columns, the
     /// Gram-matrix projection is the QR's to 1e-12; on a rank-deficient
-    /// one it declines.
+    /// one it declines. (A quarter of the cases have 32 to 47 columns:
+    /// faer's blocked factorisation.)
     #[test]
     fn the_gram_projection_is_the_qr_projection() {
         let mut rng = Lcg(23);
         for case in 0..200 {
-            let c = 1 + (rng.range(0.0, 10.0) as usize);
+            let c = if case % 4 == 3 {
+                32 + (rng.range(0.0, 16.0) as usize)
+            } else {
+                1 + (rng.range(0.0, 10.0) as usize)
+            };
             let w = c + 1 + (rng.range(0.0, 10.0) as usize);
             let mut e: Vec<f64> = (0..w * c).map(|_| rng.range(-1.0, 1.0)).collect();
             let x0: Vec<f64> = (0..w).map(|_| rng.range(-1.0, 1.0)).collect();
-            let (mut gram, mut y) = (vec![0.0; c * c], vec![0.0; c]);
+            let mut work = Workspace::new(c);
             let (mut v, mut beta) = (vec![0.0; w * c], vec![0.0; c]);
             let mut by_gram = x0.clone();
             assert!(
-                project_by_gram(&e, w, c, &mut gram, &mut y, &mut by_gram),
+                project_by_gram(&e, w, c, work.scratch(), &mut by_gram),
                 "case {case}"
             );
             let mut by_qr = x0.clone();
@@ -388,7 +449,7 @@ mod tests {
                 rest[..w].copy_from_slice(first);
                 let mut x = x0.clone();
                 assert!(
-                    !project_by_gram(&e, w, c, &mut gram, &mut y, &mut x),
+                    !project_by_gram(&e, w, c, work.scratch(), &mut x),
                     "case {case}"
                 );
                 assert_eq!(x, x0);

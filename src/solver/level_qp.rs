@@ -239,7 +239,17 @@ impl LevelQp {
         let nx = nz + slacks;
         // H = [M^T M * scale + damping I, 0; 0, diag(rho * scale)]
         let h = &mut self.buf.h[..nx * nx];
-        h.fill(0.0);
+        if nz >= WIDE_MIN_N {
+            // The product below writes `H`'s first `nz` rows of its first
+            // `nz` columns: zero the rest alone (a whole-body `H` is
+            // thousands of entries).
+            for col in h[..nz * nx].chunks_exact_mut(nx) {
+                col[nz..].fill(0.0);
+            }
+            h[nz * nx..].fill(0.0);
+        } else {
+            h.fill(0.0);
+        }
         let res = &p.residual[..rows];
         let g = &mut self.buf.g[..nx];
         g.fill(0.0);
@@ -367,14 +377,14 @@ impl LevelQp {
         }
         // Pass 2: the rows' coefficients, column-major mq x nx.
         let c = &mut self.buf.c[..mq * nx];
-        c.fill(0.0);
+        // (Every entry of the first `nz` columns is written below; the
+        // slacks' columns are zero but for their rows' own entries.)
+        c[nz * mq..].fill(0.0);
         for j in 0..nz {
             let cn = self.cn.col_as_slice(j);
             let out = &mut c[j * mq..(j + 1) * mq];
             for (o, row) in out.iter_mut().zip(&self.rows[..mq]) {
-                if !row.frozen {
-                    *o = cn[row.source];
-                }
+                *o = if row.frozen { 0.0 } else { cn[row.source] };
             }
         }
         for (q, row) in self.rows[..mq].iter().enumerate() {
