@@ -17,11 +17,13 @@ use hqp::solver::{HqpBuilder, HqpSettings, ItemKind, LevelFailure, LevelStatus, 
 use hqp::tasks::{PostureTask, TaskError};
 
 /// A velocity box `|qdot_i| <= 1` that says it is joint bounds, with
-/// `scale` on its diagonal (1 is honest).
+/// `scale` on its diagonal and `coupling` off it (1 and 0 are honest).
 #[derive(Debug)]
 struct ScaledBox {
     n: usize,
     scale: f64,
+    /// Written at row 0, column 1 (an entry off the diagonal).
+    coupling: f64,
 }
 
 impl Constraint for ScaledBox {
@@ -43,6 +45,7 @@ impl Constraint for ScaledBox {
             lower[i] = -1.0;
             upper[i] = 1.0;
         }
+        a[(0, 1)] = self.coupling;
         Ok(())
     }
     fn kind(&self) -> ConstraintKind {
@@ -110,7 +113,14 @@ fn a_constraint_at_an_absurd_level_is_an_error_at_build() {
     let model = chain(3);
     let mut b = HqpBuilder::new(&model);
     b.task(0, far_posture(3));
-    b.constraint(HqpBuilder::MAX_LEVELS, ScaledBox { n: 3, scale: 1.0 });
+    b.constraint(
+        HqpBuilder::MAX_LEVELS,
+        ScaledBox {
+            n: 3,
+            scale: 1.0,
+            coupling: 0.0,
+        },
+    );
     assert!(matches!(
         b.build(HqpSettings::default()),
         Err(SolveError::LevelOutOfRange {
@@ -141,16 +151,35 @@ fn the_last_allowed_level_builds_and_solves() {
 fn joint_bounds_whose_rows_are_not_the_identity_fail_their_level() {
     let model = chain(3);
     let state = KinematicState::new(model.clone());
-    for (scale, honest) in [(1.0, true), (2.0, false), (0.0, false), (-1.0, false)] {
+    // (scale, coupling, honest): an entry off the diagonal, however small,
+    // is not a joint bound (1 + 1e-18 rounds to 1: a row-norm test would
+    // let it through); a signed zero is a zero.
+    for (scale, coupling, honest) in [
+        (1.0, 0.0, true),
+        (1.0, -0.0, true),
+        (2.0, 0.0, false),
+        (0.0, 0.0, false),
+        (-1.0, 0.0, false),
+        (1.0, 1e-9, false),
+        (1.0, 1e-300, false),
+        (1.0, f64::NAN, false),
+    ] {
         let mut b = HqpBuilder::new(&model);
-        b.constraint(0, ScaledBox { n: 3, scale });
+        b.constraint(
+            0,
+            ScaledBox {
+                n: 3,
+                scale,
+                coupling,
+            },
+        );
         b.task(0, far_posture(3));
         let mut hqp = b.build(HqpSettings::default()).unwrap();
         let mut qdot = vec![f64::NAN; 3];
         let status = hqp.solve(&state, 0.01, &mut qdot).unwrap()[0].status;
         assert!(
             qdot.iter().all(|v| v.is_finite()),
-            "scale {scale}: {qdot:?}"
+            "scale {scale}, coupling {coupling:e}: {qdot:?}"
         );
         if honest {
             assert_eq!(status, LevelStatus::Optimal);
@@ -162,7 +191,7 @@ fn joint_bounds_whose_rows_are_not_the_identity_fail_their_level() {
             assert_eq!(
                 status,
                 LevelStatus::Failed(LevelFailure::InvalidConstraintRows { index: 0 }),
-                "scale {scale}"
+                "scale {scale}, coupling {coupling:e}"
             );
             assert_eq!(hqp.culprit(0), Some("scaled box"));
         }

@@ -72,6 +72,22 @@ pub(crate) fn first_non_finite(data: &[f64]) -> Option<usize> {
     None
 }
 
+/// `sum |x_i|` by four partial sums (vectorised): zero exactly when every
+/// entry is a zero of either sign (a sum of non-negative numbers never
+/// rounds to zero), NaN when one is.
+#[inline(always)]
+pub(crate) fn abs_sum(x: &[f64]) -> f64 {
+    let mut acc = [0.0f64; 4];
+    let quads = x.chunks_exact(4);
+    let tail: f64 = quads.remainder().iter().map(|v| v.abs()).sum();
+    for q in quads {
+        for t in 0..4 {
+            acc[t] += q[t].abs();
+        }
+    }
+    (acc[0] + acc[2]) + (acc[1] + acc[3]) + tail
+}
+
 /// A `rows x cols` zero matrix whose column padding is zero too.
 ///
 /// faer rounds a matrix's column stride up for alignment and leaves the

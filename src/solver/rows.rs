@@ -10,7 +10,7 @@ use faer::Mat;
 use super::SolveError;
 use super::builder::LevelSpec;
 use super::info::{ItemKind, LevelFailure};
-use super::kernels::{WIDE_MIN_FLOPS, dot, norm2, wide_if, zeros_padded};
+use super::kernels::{WIDE_MIN_FLOPS, abs_sum, dot, norm2, wide_if, zeros_padded};
 use crate::constraints::{ConstraintContext, ConstraintKind, ConstraintRows};
 
 /// One constraint row of the hierarchy.
@@ -227,8 +227,17 @@ impl ConstraintStack {
                     self.make_inert(row, dim);
                     continue;
                 }
-                let mut a = self.c_all.as_mut().submatrix_mut(row, 0, dim, n);
-                a.fill(0.0);
+                if self.info[row].joint.is_some() {
+                    // A joint-bound block holds the identity (its check
+                    // passed) or zeros (made inert) from the tick before:
+                    // its diagonal alone makes it zero again.
+                    for i in 0..dim {
+                        self.c_all[(row + i, i)] = 0.0;
+                    }
+                } else {
+                    self.c_all.as_mut().submatrix_mut(row, 0, dim, n).fill(0.0);
+                }
+                let a = self.c_all.as_mut().submatrix_mut(row, 0, dim, n);
                 let lower = &mut self.lo[row..row + dim];
                 let upper = &mut self.hi[row..row + dim];
                 lower.fill(f64::NEG_INFINITY);
@@ -254,6 +263,9 @@ impl ConstraintStack {
     fn check_rows(&mut self, row: usize, dim: usize) -> bool {
         let n = self.n;
         let general = self.info[row].joint.is_none();
+        if !general {
+            return self.check_joint_rows(row, dim) && self.check_bounds(row, dim);
+        }
         let c2 = &mut self.c2[row..row + dim];
         c2.fill(0.0);
         // Row by row in the order of the columns, vectorised across the
@@ -282,17 +294,43 @@ impl ConstraintStack {
         // A non-finite coefficient makes its row's `||C_r||^2` non-finite
         // (a sum of squares cannot cancel it), and `||C_r||` must be finite
         // anyway: the tolerances scale with it.
-        let mut finite_rows = self.c2[row..row + dim].iter().all(|v| v.is_finite());
-        // A constraint that says its rows are joint bounds
-        // ([`Constraint::joint_bounds`]) is solved as bounds on `qdot_i`:
-        // its rows must be `e_i^T` (a unit diagonal, nothing else).
-        if !general {
-            finite_rows &=
-                (0..dim).all(|i| self.c2[row + i] == 1.0 && self.c_all[(row + i, i)] == 1.0);
-        }
-        let bounds_ok = (row..row + dim)
-            .all(|i| !self.lo[i].is_nan() && !self.hi[i].is_nan() && self.lo[i] <= self.hi[i]);
-        finite_rows && bounds_ok
+        let finite_rows = self.c2[row..row + dim].iter().all(|v| v.is_finite());
+        finite_rows && self.check_bounds(row, dim)
+    }
+
+    /// A constraint that says its rows are joint bounds
+    /// ([`Constraint::joint_bounds`]) is solved as bounds on `qdot_i`: its
+    /// rows must be `e_i^T`, a unit diagonal and nothing else (exactly: an
+    /// entry off the diagonal of `1e-300` fails; a signed zero is a zero).
+    /// Column by column, contiguous: with the diagonal entry set aside
+    /// (zeroed, then put back), the sum of the column's magnitudes is zero
+    /// only if every other entry is (a NaN makes it NaN). `||C_r||^2 = 1`
+    /// for each row then.
+    fn check_joint_rows(&mut self, row: usize, dim: usize) -> bool {
+        debug_assert_eq!(dim, self.n, "joint bounds have a row per joint");
+        let c_all = &mut self.c_all;
+        let identity = wide_if(
+            dim * dim >= WIDE_MIN_FLOPS,
+            #[inline(always)]
+            || {
+                let mut ok = true;
+                for j in 0..dim {
+                    let col = &mut c_all.col_as_slice_mut(j)[row..row + dim];
+                    let diagonal = std::mem::replace(&mut col[j], 0.0);
+                    ok &= diagonal == 1.0 && abs_sum(col) == 0.0;
+                    col[j] = diagonal;
+                }
+                ok
+            },
+        );
+        self.c2[row..row + dim].fill(1.0);
+        identity
+    }
+
+    /// The bounds of freshly written rows: no NaN, `lower <= upper`.
+    fn check_bounds(&self, row: usize, dim: usize) -> bool {
+        (row..row + dim)
+            .all(|i| !self.lo[i].is_nan() && !self.hi[i].is_nan() && self.lo[i] <= self.hi[i])
     }
 
     /// Rows that constrain nothing: no coefficients, infinite bounds.
