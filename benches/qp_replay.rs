@@ -32,7 +32,7 @@ use std::hint::black_box;
 
 use criterion::{Criterion, criterion_group};
 use hqp::solver::HqpSettings;
-use hqp::solver::dense_qp::{DenseQpSettings, DenseQpSolver, TracedQp};
+use hqp::solver::dense_qp::{DenseQpSettings, DenseQpSolver, OwnedQp, TracedQp};
 
 /// Ticks of the recorded closed loop (one run of `benches/whole_body.rs`).
 const TICKS: usize = 500;
@@ -59,11 +59,11 @@ fn record(n: usize, levels: usize, ticks: usize) -> Vec<TracedQp> {
 /// `h g c lo hi xlo xhi` (`f64`), all little-endian.
 fn save(trace: &[TracedQp], path: &str) -> std::io::Result<()> {
     let mut bytes = Vec::new();
-    for t in trace {
-        for v in [t.slot, t.n, t.m] {
+    for TracedQp { slot, problem: p } in trace {
+        for v in [*slot, p.n, p.m] {
             bytes.extend_from_slice(&(v as u64).to_le_bytes());
         }
-        for part in [&t.h, &t.g, &t.c, &t.lo, &t.hi, &t.xlo, &t.xhi] {
+        for part in [&p.h, &p.g, &p.c, &p.lo, &p.hi, &p.xlo, &p.xhi] {
             for v in part {
                 bytes.extend_from_slice(&v.to_le_bytes());
             }
@@ -88,8 +88,7 @@ fn load(path: &str) -> std::io::Result<Vec<TracedQp>> {
     let mut trace = Vec::new();
     while let Ok(head) = take(3) {
         let [slot, n, m] = [0, 1, 2].map(|i| head[i].to_bits() as usize);
-        trace.push(TracedQp {
-            slot,
+        let problem = OwnedQp {
             n,
             m,
             h: take(n * n)?,
@@ -99,7 +98,8 @@ fn load(path: &str) -> std::io::Result<Vec<TracedQp>> {
             hi: take(m)?,
             xlo: take(n)?,
             xhi: take(n)?,
-        });
+        };
+        trace.push(TracedQp { slot, problem });
     }
     Ok(trace)
 }
@@ -127,15 +127,15 @@ fn replay(trace: &[TracedQp], solvers: &mut Vec<DenseQpSolver>, x: &mut [f64]) -
     let settings = DenseQpSettings::default().with_warm_start(true);
     let (max_n, max_m) = trace
         .iter()
-        .fold((1, 1), |(n, m), t| (n.max(t.n), m.max(t.m)));
+        .fold((1, 1), |(n, m), t| (n.max(t.problem.n), m.max(t.problem.m)));
     let slots = trace.iter().map(|t| t.slot + 1).max().unwrap_or(0);
     solvers.clear();
     solvers.extend((0..slots).map(|_| DenseQpSolver::new(max_n, max_m)));
     let (mut iterations, mut fingerprint) = (0, 0xcbf2_9ce4_8422_2325u64);
     for t in trace {
-        let x = &mut x[..t.n];
+        let x = &mut x[..t.problem.n];
         let info = solvers[t.slot]
-            .solve(&t.qp(), &settings, x)
+            .solve(&t.problem.qp(), &settings, x)
             .expect("a recorded QP is valid");
         iterations += info.iterations;
         for v in x.iter() {

@@ -131,7 +131,10 @@ impl QpBackend for DenseActiveSetBackend {
             };
         };
         #[cfg(feature = "qp-trace")]
-        self.trace.push(super::dense_qp::TracedQp::record(slot, qp));
+        self.trace.push(super::dense_qp::TracedQp {
+            slot,
+            problem: super::dense_qp::OwnedQp::from_qp(qp),
+        });
         match solver.solve(qp, &self.settings, x) {
             Ok(info) => QpOutcome {
                 status: match info.status {

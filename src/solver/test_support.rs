@@ -61,39 +61,11 @@ pub(crate) fn gram_plus_shift(b: &[f64], n: usize, shift: f64) -> Vec<f64> {
     a
 }
 
-/// Owned storage for a [`DenseQp`], with its objective and the largest
-/// violation of its rows at a point (for the tests that compare backends,
-/// and the fallback's).
-#[derive(Debug, Clone)]
-pub(crate) struct OwnedQp {
-    pub(crate) n: usize,
-    pub(crate) m: usize,
-    pub(crate) h: Vec<f64>,
-    pub(crate) g: Vec<f64>,
-    pub(crate) c: Vec<f64>,
-    pub(crate) lo: Vec<f64>,
-    pub(crate) hi: Vec<f64>,
-    pub(crate) xlo: Vec<f64>,
-    pub(crate) xhi: Vec<f64>,
-}
+/// Owned storage for a [`DenseQp`], with (below) its objective and the
+/// largest violation of its rows at a point (for the tests that compare
+/// backends, and the fallback's).
+pub(crate) use super::dense_qp::OwnedQp;
 
-impl OwnedQp {
-    pub(crate) fn qp(&self) -> DenseQp<'_> {
-        DenseQp {
-            n: self.n,
-            m: self.m,
-            h: &self.h,
-            g: &self.g,
-            c: &self.c,
-            lo: &self.lo,
-            hi: &self.hi,
-            xlo: &self.xlo,
-            xhi: &self.xhi,
-        }
-    }
-}
-
-#[cfg(any(feature = "clarabel", feature = "osqp"))]
 impl OwnedQp {
     /// `1/2 x^T H x + g^T x`.
     pub(crate) fn objective(&self, x: &[f64]) -> f64 {

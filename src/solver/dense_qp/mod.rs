@@ -142,19 +142,13 @@ pub struct DenseQp<'a> {
     pub xhi: &'a [f64],
 }
 
-/// A level QP as the hierarchy passed it to the dense backend (cargo
-/// feature `qp-trace`; see [`Hqp::take_qp_trace`](crate::solver::Hqp::take_qp_trace)):
-/// an owned copy of a [`DenseQp`] and the solver slot it was solved in
-/// (one slot per level and mode, each warm-started from its own previous
-/// solve).
-#[cfg(feature = "qp-trace")]
+/// A [`DenseQp`] that owns its data (the same fields, as vectors): a
+/// problem to keep, copy or replay.
 #[derive(Debug, Clone, PartialEq)]
-pub struct TracedQp {
-    /// The backend's solver slot.
-    pub slot: usize,
-    /// Variables.
+pub struct OwnedQp {
+    /// [`DenseQp::n`].
     pub n: usize,
-    /// General rows.
+    /// [`DenseQp::m`].
     pub m: usize,
     /// [`DenseQp::h`].
     pub h: Vec<f64>,
@@ -172,12 +166,10 @@ pub struct TracedQp {
     pub xhi: Vec<f64>,
 }
 
-#[cfg(feature = "qp-trace")]
-impl TracedQp {
-    /// A copy of `qp`, solved in `slot`.
-    pub(crate) fn record(slot: usize, qp: &DenseQp<'_>) -> Self {
+impl OwnedQp {
+    /// A copy of `qp` (allocates).
+    pub fn from_qp(qp: &DenseQp<'_>) -> Self {
         Self {
-            slot,
             n: qp.n,
             m: qp.m,
             h: qp.h.to_vec(),
@@ -190,7 +182,7 @@ impl TracedQp {
         }
     }
 
-    /// The problem, to pass to [`DenseQpSolver::solve`].
+    /// The problem as [`DenseQpSolver::solve`] takes it.
     pub fn qp(&self) -> DenseQp<'_> {
         DenseQp {
             n: self.n,
@@ -204,6 +196,19 @@ impl TracedQp {
             xhi: &self.xhi,
         }
     }
+}
+
+/// A level QP as the hierarchy passed it to the dense backend (cargo
+/// feature `qp-trace`; see [`Hqp::take_qp_trace`](crate::solver::Hqp::take_qp_trace)),
+/// with the solver slot it was solved in (one slot per level and mode,
+/// each warm-started from its own previous solve).
+#[cfg(feature = "qp-trace")]
+#[derive(Debug, Clone, PartialEq)]
+pub struct TracedQp {
+    /// The backend's solver slot.
+    pub slot: usize,
+    /// The problem.
+    pub problem: OwnedQp,
 }
 
 /// Solver settings. See [`DenseQpSettings::default`] for the defaults;
