@@ -5,7 +5,8 @@
 mod common;
 
 use common::{
-    Problem, Rng, Shape, brute_force, kkt, norm, random_problem, solve_default, solve_linear,
+    Problem, ProblemExt, Rng, Shape, brute_force, kkt, norm, random_problem, solve_default,
+    solve_linear,
 };
 use hqp::solver::dense_qp::{DenseQp, DenseQpError, DenseQpSettings, DenseQpSolver, DenseQpStatus};
 

@@ -4,7 +4,7 @@
 #[path = "dense_qp_support/mod.rs"]
 mod common;
 
-use common::{Problem, Shape, brute_force, kkt, random_problem, solve_default};
+use common::{Problem, ProblemExt, Shape, brute_force, kkt, random_problem, solve_default};
 use hqp::solver::dense_qp::{DenseQpSettings, DenseQpSolver, DenseQpStatus};
 use proptest::prelude::*;
 

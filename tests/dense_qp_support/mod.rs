@@ -4,7 +4,7 @@
 // Dense reference linear algebra reads best with explicit indices.
 #![allow(clippy::needless_range_loop)]
 
-use hqp::solver::dense_qp::{DenseQp, DenseQpSolver};
+use hqp::solver::dense_qp::DenseQpSolver;
 
 /// SplitMix64 pseudo-random generator (deterministic, dependency free).
 pub struct Rng(u64);
@@ -39,37 +39,24 @@ impl Rng {
     }
 }
 
-/// An owned QP in the solver's layout.
-#[derive(Debug, Clone)]
-pub struct Problem {
-    pub n: usize,
-    pub m: usize,
-    pub h: Vec<f64>,
-    pub g: Vec<f64>,
-    pub c: Vec<f64>,
-    pub lo: Vec<f64>,
-    pub hi: Vec<f64>,
-    pub xlo: Vec<f64>,
-    pub xhi: Vec<f64>,
+/// An owned QP in the solver's layout (the crate's own), with the
+/// helpers below.
+pub use hqp::solver::dense_qp::OwnedQp as Problem;
+
+/// The tests' helpers on a [`Problem`].
+pub trait ProblemExt {
+    /// Unconstrained problem with the given H and g.
+    fn unconstrained(n: usize, h: Vec<f64>, g: Vec<f64>) -> Self;
+    /// Row `i` of C.
+    fn row(&self, i: usize) -> Vec<f64>;
+    /// `1/2 x^T H x + g^T x` and the magnitude `1/2 |x^T H x| + |g^T x|`.
+    fn objective(&self, x: &[f64]) -> (f64, f64);
+    /// (value, lower, upper, row norm) of constraint `k` (rows, then box).
+    fn constraint(&self, k: usize, x: &[f64]) -> (f64, f64, f64, f64);
 }
 
-impl Problem {
-    pub fn qp(&self) -> DenseQp<'_> {
-        DenseQp {
-            n: self.n,
-            m: self.m,
-            h: &self.h,
-            g: &self.g,
-            c: &self.c,
-            lo: &self.lo,
-            hi: &self.hi,
-            xlo: &self.xlo,
-            xhi: &self.xhi,
-        }
-    }
-
-    /// Unconstrained problem with the given H and g.
-    pub fn unconstrained(n: usize, h: Vec<f64>, g: Vec<f64>) -> Self {
+impl ProblemExt for Problem {
+    fn unconstrained(n: usize, h: Vec<f64>, g: Vec<f64>) -> Self {
         Self {
             n,
             m: 0,
@@ -83,21 +70,18 @@ impl Problem {
         }
     }
 
-    /// Row `i` of C.
-    pub fn row(&self, i: usize) -> Vec<f64> {
+    fn row(&self, i: usize) -> Vec<f64> {
         (0..self.n).map(|j| self.c[i + j * self.m]).collect()
     }
 
-    /// `1/2 x^T H x + g^T x` and the magnitude `1/2 |x^T H x| + |g^T x|`.
-    pub fn objective(&self, x: &[f64]) -> (f64, f64) {
+    fn objective(&self, x: &[f64]) -> (f64, f64) {
         let hx = mat_vec(&self.h, self.n, self.n, x);
         let quad = 0.5 * dot(x, &hx);
         let lin = dot(&self.g, x);
         (quad + lin, quad.abs() + lin.abs())
     }
 
-    /// (value, lower, upper, row norm) of constraint `k` (rows, then box).
-    pub fn constraint(&self, k: usize, x: &[f64]) -> (f64, f64, f64, f64) {
+    fn constraint(&self, k: usize, x: &[f64]) -> (f64, f64, f64, f64) {
         if k < self.m {
             let r = self.row(k);
             (dot(&r, x), self.lo[k], self.hi[k], norm(&r))
