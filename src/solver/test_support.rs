@@ -66,6 +66,7 @@ pub(crate) fn gram_plus_shift(b: &[f64], n: usize, shift: f64) -> Vec<f64> {
 /// backends, and the fallback's).
 pub(crate) use super::dense_qp::OwnedQp;
 
+#[cfg(any(feature = "clarabel", feature = "osqp"))]
 impl OwnedQp {
     /// `1/2 x^T H x + g^T x`.
     pub(crate) fn objective(&self, x: &[f64]) -> f64 {
