@@ -166,15 +166,21 @@ impl TaskStack {
                 let a = &mut w.a;
                 wide(
                     #[inline(always)]
-                    || {
-                        for col in a.chunks_exact_mut(rows.max(1)) {
-                            for ((v, sw), s) in col[row..row + dim]
-                                .iter_mut()
-                                .zip(sqrt_weight.iter())
-                                .zip(sums.iter_mut())
-                            {
-                                *v *= sw;
-                                *s += *v * *v;
+                    || match dim {
+                        // A pose's and a position's rows: their sums stay
+                        // in registers across the columns.
+                        6 => weigh_rows::<6>(a, rows, row, sqrt_weight, sums),
+                        3 => weigh_rows::<3>(a, rows, row, sqrt_weight, sums),
+                        _ => {
+                            for col in a.chunks_exact_mut(rows.max(1)) {
+                                for ((v, sw), s) in col[row..row + dim]
+                                    .iter_mut()
+                                    .zip(sqrt_weight.iter())
+                                    .zip(sums.iter_mut())
+                                {
+                                    *v *= sw;
+                                    *s += *v * *v;
+                                }
                             }
                         }
                     },
@@ -240,6 +246,32 @@ impl TaskStack {
         self.residual_into(k, qdot, scratch);
         norm2_scaled(&scratch[..self.levels[k].rows])
     }
+}
+
+/// Weights a task's `D` rows (from `row` on) in every column of `a`
+/// (column-major, `rows` per column) by `sqrt_weight` and adds each
+/// weighted entry's square to its row's sum, in column order: the loop of
+/// [`TaskStack::evaluate`] with the row count known, so that the sums stay
+/// in registers (the same operations in the same order, the same bits).
+#[inline(always)]
+fn weigh_rows<const D: usize>(
+    a: &mut [f64],
+    rows: usize,
+    row: usize,
+    sqrt_weight: &[f64],
+    sums: &mut [f64],
+) {
+    let mut sw = [0.0f64; D];
+    sw.copy_from_slice(&sqrt_weight[..D]);
+    let mut s = [0.0f64; D];
+    for col in a.chunks_exact_mut(rows.max(1)) {
+        let c = &mut col[row..row + D];
+        for i in 0..D {
+            c[i] *= sw[i];
+            s[i] += c[i] * c[i];
+        }
+    }
+    sums[..D].copy_from_slice(&s);
 }
 
 impl LevelTasks {
