@@ -519,24 +519,13 @@ mod tests {
     /// relative tolerance.
     #[test]
     fn blocked_cholesky_agrees_with_the_left_looking_one() {
-        let mut seed = 0x9e37_79b9_7f4a_7c15u64;
-        let mut rand = move || {
-            seed ^= seed << 13;
-            seed ^= seed >> 7;
-            seed ^= seed << 17;
-            (seed >> 11) as f64 / (1u64 << 53) as f64 - 0.5
-        };
+        use crate::solver::test_support::{Lcg, gram_plus_shift};
+        let mut rng = Lcg(0x9e37_79b9_7f4a_7c15);
         for n in [1usize, 2, 5, 32, 33, 47, 64, 90] {
             // A = B B^T + n I / 10, and a copy with column `bad` made
             // dependent on the one before it.
-            let b: Vec<f64> = (0..n * n).map(|_| rand()).collect();
-            let mut a = vec![0.0; n * n];
-            for i in 0..n {
-                for j in 0..n {
-                    a[i + j * n] = (0..n).map(|k| b[i + k * n] * b[j + k * n]).sum::<f64>()
-                        + if i == j { n as f64 / 10.0 } else { 0.0 };
-                }
-            }
+            let b: Vec<f64> = (0..n * n).map(|_| rng.range(-0.5, 0.5)).collect();
+            let a = gram_plus_shift(&b, n, n as f64 / 10.0);
             let (mut plain, mut fast) = (a.clone(), a.clone());
             let mut diag = vec![0.0; n];
             let mut scratch = vec![std::mem::MaybeUninit::new(0); cholesky_scratch_bytes(n)];

@@ -257,13 +257,13 @@ impl ConstraintStack {
     }
 
     /// One pass over freshly written rows: all finite (`||C_r||^2` too),
-    /// and the row-major copy of the general rows; then the bounds (no NaN,
+    /// and the row-major copy of general rows, or the exact check of joint
+    /// bounds ([`Self::check_joint_rows`]); then the bounds (no NaN,
     /// `lower <= upper`). (A constraint's rows are all plain joint bounds or
     /// none.)
     fn check_rows(&mut self, row: usize, dim: usize) -> bool {
         let n = self.n;
-        let general = self.info[row].joint.is_none();
-        if !general {
+        if self.info[row].joint.is_some() {
             return self.check_joint_rows(row, dim) && self.check_bounds(row, dim);
         }
         let c2 = &mut self.c2[row..row + dim];
@@ -283,12 +283,10 @@ impl ConstraintStack {
                 }
             },
         );
-        if general {
-            for j in 0..n {
-                let col = &self.c_all.col_as_slice(j)[row..row + dim];
-                for (i, &v) in col.iter().enumerate() {
-                    self.c_rows[(row + i) * n + j] = v;
-                }
+        for j in 0..n {
+            let col = &self.c_all.col_as_slice(j)[row..row + dim];
+            for (i, &v) in col.iter().enumerate() {
+                self.c_rows[(row + i) * n + j] = v;
             }
         }
         // A non-finite coefficient makes its row's `||C_r||^2` non-finite
