@@ -45,7 +45,11 @@ impl Constraint for ScaledBox {
             lower[i] = -1.0;
             upper[i] = 1.0;
         }
-        a[(0, 1)] = self.coupling;
+        // (Written only when it is not +0: an honest constraint leaves
+        // the zeros it was handed alone.)
+        if self.coupling.to_bits() != 0 {
+            a[(0, 1)] = self.coupling;
+        }
         Ok(())
     }
     fn kind(&self) -> ConstraintKind {
@@ -194,6 +198,62 @@ fn joint_bounds_whose_rows_are_not_the_identity_fail_their_level() {
                 "scale {scale}, coupling {coupling:e}"
             );
             assert_eq!(hqp.culprit(0), Some("scaled box"));
+        }
+    }
+}
+
+/// Joint-bound blocks are not rewritten from zero each tick (only their
+/// diagonal is cleared): a tick whose rows were refused must leave nothing
+/// behind, so the honest tick after it solves as a plain box again, and a
+/// refused tick is refused whatever the tick before it held.
+#[test]
+fn a_refused_joint_bound_tick_leaves_nothing_for_the_next() {
+    let model = chain(3);
+    let state = KinematicState::new(model.clone());
+    let mut b = HqpBuilder::new(&model);
+    let handle = b.constraint(
+        0,
+        ScaledBox {
+            n: 3,
+            scale: 1.0,
+            coupling: 0.0,
+        },
+    );
+    b.task(0, far_posture(3));
+    let mut hqp = b.build(HqpSettings::default()).unwrap();
+    let honest = (1.0, 0.0);
+    for (tick, (scale, coupling)) in [
+        honest,
+        (1.0, 0.5),
+        honest,
+        (2.0, 0.0),
+        honest,
+        (1.0, f64::NAN),
+        honest,
+        (1.0, 1e-300),
+        (1.0, 1e-300),
+        honest,
+        honest,
+    ]
+    .into_iter()
+    .enumerate()
+    {
+        let c = hqp.constraint_mut(handle).unwrap();
+        (c.scale, c.coupling) = (scale, coupling);
+        let mut qdot = vec![f64::NAN; 3];
+        let status = hqp.solve(&state, 0.01, &mut qdot).unwrap()[0].status;
+        if (scale, coupling) == honest {
+            assert_eq!(status, LevelStatus::Optimal, "tick {tick}");
+            assert!(
+                qdot.iter().all(|v| (v - 1.0).abs() < 1e-9),
+                "tick {tick}: {qdot:?}"
+            );
+        } else {
+            assert_eq!(
+                status,
+                LevelStatus::Failed(LevelFailure::InvalidConstraintRows { index: 0 }),
+                "tick {tick}"
+            );
         }
     }
 }
