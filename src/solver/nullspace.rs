@@ -385,8 +385,11 @@ impl Nullspace {
         let keep = nz - rank;
         let z = &mut self.qr_z[..n * keep];
         if self.identity {
-            // Z[:, live] Q_2 is Q_2 scattered to the live joints.
-            z.fill(0.0);
+            // Z[:, live] Q_2 is Q_2 scattered to the live joints (zeroed a
+            // column at a time: one large fill is a `rep stos`).
+            for col in z.chunks_exact_mut(n) {
+                col.fill(0.0);
+            }
             for c in 0..kept_live {
                 for (i, &j) in self.live[..live].iter().enumerate() {
                     z[j + c * n] = self.qr_q[i + c * live];

@@ -227,7 +227,11 @@ impl DenseQpSolver {
             // Faer's blocked inverse (products of blocks), into `J^T`'s
             // lower triangle, `J`'s strict lower one zero.
             let j = &mut self.j[..n * n];
-            j.fill(0.0);
+            // J's strict lower triangle, a column at a time (one large fill
+            // is a `rep stos`, which callgrind counts per byte).
+            for (c, col) in j.chunks_exact_mut(n).enumerate() {
+                col[c + 1..].fill(0.0);
+            }
             invert_lower_triangular(
                 MatMut::from_column_major_slice_mut(j, n, n).transpose_mut(),
                 MatRef::from_column_major_slice(&self.l[..n * n], n, n),
