@@ -10,7 +10,7 @@ use super::builder::{ConstraintHandle, HqpBuilder, LevelSpec, TaskHandle};
 use super::clarabel_backend::ClarabelBackend;
 use super::freeze::{FREEZE_MIN_FREE, Freezer};
 use super::info::{ItemKind, LevelFailure, LevelInfo, LevelStatus};
-use super::kernels::{dot, zeros_padded};
+use super::kernels::{WIDE_MIN_N, dot, zeros_padded};
 use super::level_qp::{LevelQp, QpSettings};
 use super::nullspace::Nullspace;
 use super::qp::{DenseActiveSetBackend, QpBackend, QpStatus};
@@ -563,10 +563,18 @@ impl Hqp {
         // M = A_k Z: a copy while Z is still I, the rows of Z for a posture
         // or joint level (a row selection), else the product.
         if self.nullspace.is_identity() {
-            self.m_k
-                .as_mut()
-                .submatrix_mut(0, 0, rows, n)
-                .copy_from(self.tasks.levels[k].a());
+            if n < WIDE_MIN_N {
+                // Column by column: faer's general copy costs an arm more.
+                let level = &self.tasks.levels[k];
+                for j in 0..n {
+                    self.m_k.col_as_slice_mut(j)[..rows].copy_from_slice(level.column(j));
+                }
+            } else {
+                self.m_k
+                    .as_mut()
+                    .submatrix_mut(0, 0, rows, n)
+                    .copy_from(self.tasks.levels[k].a());
+            }
         } else if self.tasks.levels[k].selection {
             self.tasks.levels[k].select_rows_into(self.nullspace.basis(), nz, &mut self.m_k);
         } else {

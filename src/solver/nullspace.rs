@@ -316,9 +316,20 @@ impl Nullspace {
         if live < nz {
             return self.shrink_live(m, rows, live, rank_tolerance, rank_floor);
         }
-        // W = M^T, column-major nz x rows.
-        MatMut::from_column_major_slice_mut(&mut self.qr_w[..nz * rows], nz, rows)
-            .copy_from(m.as_ref().submatrix(0, 0, rows, nz).transpose());
+        // W = M^T, column-major nz x rows: faer's transposing copy for a
+        // whole-body level, an arm's few entries one by one (a column of M
+        // is a row of W).
+        let w = &mut self.qr_w[..nz * rows];
+        if nz >= WIDE_MIN_N {
+            MatMut::from_column_major_slice_mut(w, nz, rows)
+                .copy_from(m.as_ref().submatrix(0, 0, rows, nz).transpose());
+        } else {
+            for i in 0..nz {
+                for (c, &v) in m.col_as_slice(i)[..rows].iter().enumerate() {
+                    w[i + c * nz] = v;
+                }
+            }
+        }
         let rank = self.factor_w(nz, rows, rank_tolerance, rank_floor);
         if rank == 0 {
             return 0;

@@ -282,7 +282,7 @@ impl LevelTasks {
 
     /// Column `j` of `A_k`.
     #[inline]
-    fn column(&self, j: usize) -> &[f64] {
+    pub(super) fn column(&self, j: usize) -> &[f64] {
         &self.a[j * self.rows..(j + 1) * self.rows]
     }
 
