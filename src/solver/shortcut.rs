@@ -877,6 +877,17 @@ impl Shortcut {
             let g = &mut self.gram[..rows * rows];
             if use_gemm(rows * rows * nz, nz) {
                 gram_product(g, p.m.as_ref().submatrix(0, 0, rows, nz));
+            } else if (1..=6).contains(&rows) {
+                // An arm's task rows: G stays in registers.
+                g.fill(0.0);
+                match rows {
+                    1 => gram_lower_fixed::<1>(p.m, nz, g),
+                    2 => gram_lower_fixed::<2>(p.m, nz, g),
+                    3 => gram_lower_fixed::<3>(p.m, nz, g),
+                    4 => gram_lower_fixed::<4>(p.m, nz, g),
+                    5 => gram_lower_fixed::<5>(p.m, nz, g),
+                    _ => gram_lower_fixed::<6>(p.m, nz, g),
+                }
             } else {
                 // Lower triangle of G, column b += M_bj M[b.., j].
                 g.fill(0.0);
@@ -1314,6 +1325,31 @@ fn count_common(mark: &mut [f64], a: &[(usize, f64)], b: &[(usize, f64)]) -> usi
         mark[r] = 0.0;
     }
     common
+}
+
+/// The lower triangle of `G = M M^T` for the first `D` rows and `nz`
+/// columns of `m` into the column-major `g` (`D x D`; its upper triangle
+/// is left as it is): the general loop of [`Shortcut::factor`] (column `b`
+/// of `G` plus `M_bj M[b.., j]` for each column `j` whose `M_bj` is not
+/// zero) with the row count known, so that `G` stays in registers (the
+/// same products, added in the same order: the same bits).
+#[inline(always)]
+fn gram_lower_fixed<const D: usize>(m: &Mat<f64>, nz: usize, g: &mut [f64]) {
+    let mut acc = [[0.0f64; D]; D];
+    for j in 0..nz {
+        let col = &m.col_as_slice(j)[..D];
+        for b in 0..D {
+            let cb = col[b];
+            if cb != 0.0 {
+                for a in b..D {
+                    acc[b][a] += cb * col[a];
+                }
+            }
+        }
+    }
+    for (b, column) in acc.iter().enumerate() {
+        g[b * D + b..(b + 1) * D].copy_from_slice(&column[b..]);
+    }
 }
 
 /// `G = A A^T` into the column-major `g` (`rows(A)` squared entries), with

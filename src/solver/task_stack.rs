@@ -230,14 +230,25 @@ impl TaskStack {
             }
             return;
         }
-        res.fill(0.0);
-        for (j, &qj) in qdot.iter().enumerate() {
-            if qj != 0.0 {
-                axpy(qj, w.column(j), res);
+        match w.rows {
+            // An arm's task rows: the sums stay in registers.
+            1 => residual_fixed::<1>(&w.a, &w.b, qdot, res),
+            2 => residual_fixed::<2>(&w.a, &w.b, qdot, res),
+            3 => residual_fixed::<3>(&w.a, &w.b, qdot, res),
+            4 => residual_fixed::<4>(&w.a, &w.b, qdot, res),
+            5 => residual_fixed::<5>(&w.a, &w.b, qdot, res),
+            6 => residual_fixed::<6>(&w.a, &w.b, qdot, res),
+            _ => {
+                res.fill(0.0);
+                for (j, &qj) in qdot.iter().enumerate() {
+                    if qj != 0.0 {
+                        axpy(qj, w.column(j), res);
+                    }
+                }
+                for (r, b) in res.iter_mut().zip(&w.b) {
+                    *r -= b;
+                }
             }
-        }
-        for (r, b) in res.iter_mut().zip(&w.b) {
-            *r -= b;
         }
     }
 
@@ -245,6 +256,25 @@ impl TaskStack {
     pub(super) fn residual(&self, k: usize, qdot: &[f64], scratch: &mut [f64]) -> f64 {
         self.residual_into(k, qdot, scratch);
         norm2_scaled(&scratch[..self.levels[k].rows])
+    }
+}
+
+/// `out = A q - b` for `D` rows (`a` column-major, `D` per column): the
+/// general loop of [`TaskStack::residual_into`] with the row count known,
+/// so that the sums stay in registers (the same products, added in the same
+/// order, exact-zero entries of `q` skipped: the same bits).
+#[inline(always)]
+fn residual_fixed<const D: usize>(a: &[f64], b: &[f64], q: &[f64], out: &mut [f64]) {
+    let mut acc = [0.0f64; D];
+    for (col, &qj) in a.chunks_exact(D).zip(q) {
+        if qj != 0.0 {
+            for (s, &v) in acc.iter_mut().zip(col) {
+                *s += qj * v;
+            }
+        }
+    }
+    for ((o, s), &bi) in out.iter_mut().zip(acc).zip(b) {
+        *o = s - bi;
     }
 }
 
