@@ -187,10 +187,20 @@ impl TaskStack {
                 );
                 norm2 += sums.iter().sum::<f64>();
             } else {
-                for col in w.a.chunks_exact_mut(rows.max(1)) {
-                    for (v, sw) in col[row..row + dim].iter_mut().zip(sqrt_weight.iter()) {
-                        *v *= sw;
-                        norm2 += *v * *v;
+                let a = &mut w.a;
+                match dim {
+                    // An arm's usual task sizes, the row count known.
+                    2 => weigh_rows_into_sum::<2>(a, rows, row, sqrt_weight, &mut norm2),
+                    3 => weigh_rows_into_sum::<3>(a, rows, row, sqrt_weight, &mut norm2),
+                    6 => weigh_rows_into_sum::<6>(a, rows, row, sqrt_weight, &mut norm2),
+                    _ => {
+                        for col in a.chunks_exact_mut(rows.max(1)) {
+                            for (v, sw) in col[row..row + dim].iter_mut().zip(sqrt_weight.iter())
+                            {
+                                *v *= sw;
+                                norm2 += *v * *v;
+                            }
+                        }
                     }
                 }
             }
@@ -257,6 +267,32 @@ impl TaskStack {
         self.residual_into(k, qdot, scratch);
         norm2_scaled(&scratch[..self.levels[k].rows])
     }
+}
+
+/// Weights a task's `D` rows (from `row` on) in every column of `a`
+/// (column-major, `rows` per column) by `sqrt_weight` and adds each
+/// weighted entry's square to `norm2`, column by column: the arm-sized
+/// loop of [`TaskStack::evaluate`] with the row count known (the same
+/// operations in the same order, the same bits).
+#[inline(always)]
+fn weigh_rows_into_sum<const D: usize>(
+    a: &mut [f64],
+    rows: usize,
+    row: usize,
+    sqrt_weight: &[f64],
+    norm2: &mut f64,
+) {
+    let mut sw = [0.0f64; D];
+    sw.copy_from_slice(&sqrt_weight[..D]);
+    let mut sum = *norm2;
+    for col in a.chunks_exact_mut(rows.max(1)) {
+        let c = &mut col[row..row + D];
+        for i in 0..D {
+            c[i] *= sw[i];
+            sum += c[i] * c[i];
+        }
+    }
+    *norm2 = sum;
 }
 
 /// `out = A q - b` for `D` rows (`a` column-major, `D` per column): the
