@@ -365,9 +365,24 @@ pub(crate) fn cholesky(a: &mut [f64], n: usize, pivot_tol: f64) -> Result<(), us
     )
 }
 
-/// [`cholesky`], inlined into its (vectorised or plain) caller.
+/// [`cholesky`], inlined into its (vectorised or plain) caller; an arm's
+/// sizes each with `n` known to the compiler (the same code: the same
+/// bits).
 #[inline(always)]
 fn cholesky_plain(a: &mut [f64], n: usize, pivot_tol: f64) -> Result<(), usize> {
+    match n {
+        2 => cholesky_sized(a, 2, pivot_tol),
+        3 => cholesky_sized(a, 3, pivot_tol),
+        4 => cholesky_sized(a, 4, pivot_tol),
+        5 => cholesky_sized(a, 5, pivot_tol),
+        6 => cholesky_sized(a, 6, pivot_tol),
+        _ => cholesky_sized(a, n, pivot_tol),
+    }
+}
+
+/// [`cholesky_plain`] for one size.
+#[inline(always)]
+fn cholesky_sized(a: &mut [f64], n: usize, pivot_tol: f64) -> Result<(), usize> {
     if n == 1 {
         // The common case of a one-row working set.
         let d = a[0];
@@ -488,6 +503,21 @@ fn axpy4(terms: &[(f64, usize); 4], src: &[f64], y: &mut [f64]) {
 /// [`cholesky`].
 #[inline]
 pub(crate) fn cholesky_solve(l: &[f64], n: usize, b: &mut [f64]) {
+    // An arm's sizes each with `n` known to the compiler (the same code:
+    // the same bits).
+    match n {
+        2 => cholesky_solve_sized(l, 2, b),
+        3 => cholesky_solve_sized(l, 3, b),
+        4 => cholesky_solve_sized(l, 4, b),
+        5 => cholesky_solve_sized(l, 5, b),
+        6 => cholesky_solve_sized(l, 6, b),
+        _ => cholesky_solve_sized(l, n, b),
+    }
+}
+
+/// [`cholesky_solve`] for one size.
+#[inline(always)]
+fn cholesky_solve_sized(l: &[f64], n: usize, b: &mut [f64]) {
     if n == 1 {
         b[0] /= l[0] * l[0];
         return;
