@@ -121,6 +121,10 @@ pub(super) struct Freezer {
     /// copy the QR works on.
     normals_t: Vec<f64>,
     d: Vec<f64>,
+    /// The candidates' joints when they are all plain joint bounds, and
+    /// their sides.
+    joints: Vec<usize>,
+    sides: Vec<f64>,
     /// The candidates frozen (their indices), and their normals as rows
     /// (`f x free`) for the nullspace update.
     picked: Vec<usize>,
@@ -145,6 +149,8 @@ impl Freezer {
             candidates: Vec::with_capacity(n),
             normals_t: vec![0.0; n * n],
             d: vec![0.0; n * n],
+            joints: Vec::with_capacity(n),
+            sides: vec![0.0; n],
             picked: Vec::with_capacity(n),
             normals: zeros_padded(n, n),
             weights: vec![0.0; n],
@@ -196,12 +202,32 @@ impl Freezer {
         rank_floor: f64,
     ) -> usize {
         let (w, free) = (self.candidates.len(), basis.free());
-        // [s_i d_i]^T, column-major (w x free).
+        // [s_i d_i]^T, column-major (w x free): for candidates that are all
+        // plain joint bounds (a whole-body vertex), `d_i` is the row of `Z`
+        // at the joint, gathered column by column.
         let normals = &mut self.normals_t[..w * free];
-        for (j, out) in normals.chunks_exact_mut(w).enumerate() {
-            let column = basis.column(j);
-            for (o, b) in out.iter_mut().zip(&self.candidates) {
-                *o = b.side * stack.row_times(b.row, column);
+        self.joints.clear();
+        if w <= self.sides.len() {
+            self.joints
+                .extend(self.candidates.iter().map_while(|b| stack.joint_of(b.row)));
+        }
+        if self.joints.len() == w {
+            let (sides, joints) = (&mut self.sides[..w], &self.joints[..w]);
+            for (s, b) in sides.iter_mut().zip(&self.candidates) {
+                *s = b.side;
+            }
+            for (j, out) in normals.chunks_exact_mut(w).enumerate() {
+                let column = basis.column(j);
+                for ((o, &s), &i) in out.iter_mut().zip(sides.iter()).zip(joints) {
+                    *o = s * column[i];
+                }
+            }
+        } else {
+            for (j, out) in normals.chunks_exact_mut(w).enumerate() {
+                let column = basis.column(j);
+                for (o, b) in out.iter_mut().zip(&self.candidates) {
+                    *o = b.side * stack.row_times(b.row, column);
+                }
             }
         }
         let weights = &mut self.weights[..w];

@@ -381,6 +381,12 @@ impl ConstraintStack {
         self.relax_hi.copy_from_slice(&self.hi);
     }
 
+    /// The joint of row `r` when it is a plain bound on it (`C_r = e_i^T`).
+    #[inline(always)]
+    pub(super) fn joint_of(&self, r: usize) -> Option<usize> {
+        self.info[r].joint
+    }
+
     /// `C_r v` for row `r`: `v_i` for a plain bound on joint `i`, else the
     /// row's coefficients times `v`.
     #[inline(always)]
