@@ -624,9 +624,9 @@ fn at_bound_row(
     joint: usize,
     upper: bool,
 ) -> Option<usize> {
-    (0..stack.active[k]).find(|&r| {
-        stack.info[r].joint == Some(joint)
-            && active[r]
+    let rows = stack.rows_of_joint(joint);
+    rows.iter().copied().take_while(|&r| r < stack.active[k]).find(|&r| {
+        active[r]
             && (stack.at_upper_bound(r, stack.val[r], tol) == upper
                 || stack.relax_lo[r] == stack.relax_hi[r])
     })

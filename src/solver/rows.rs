@@ -86,6 +86,10 @@ pub(super) struct ConstraintStack {
     /// constraint); and how many were clipped this tick.
     clip_order: Vec<Vec<usize>>,
     any_hard_joint_bounds: bool,
+    /// The plain joint-bound rows of each joint, in increasing order: those
+    /// of joint `j` are `joint_rows[joint_start[j]..joint_start[j + 1]]`.
+    joint_start: Vec<usize>,
+    joint_rows: Vec<usize>,
     pub(super) clipped: Vec<usize>,
     clip_lo: Vec<f64>,
     clip_hi: Vec<f64>,
@@ -162,6 +166,20 @@ impl ConstraintStack {
             })
             .collect();
         let any_hard_joint_bounds = clip_order.iter().any(|rows| !rows.is_empty());
+        // (A counting sort: the rows of each joint stay in order.)
+        let mut joint_start = vec![0; n + 1];
+        for j in info.iter().filter_map(|r| r.joint) {
+            joint_start[j + 1] += 1;
+        }
+        for j in 0..n {
+            joint_start[j + 1] += joint_start[j];
+        }
+        let mut joint_rows = vec![0; joint_start[n]];
+        let mut next = joint_start.clone();
+        for (r, j) in info.iter().enumerate().filter_map(|(r, i)| Some((r, i.joint?))) {
+            joint_rows[next[j]] = r;
+            next[j] += 1;
+        }
         let enabled = ranges.iter().map(|r| vec![true; r.len()]).collect();
         Self {
             enabled,
@@ -173,6 +191,8 @@ impl ConstraintStack {
             slacks,
             clip_order,
             any_hard_joint_bounds,
+            joint_start,
+            joint_rows,
             clipped: vec![0; levels_n],
             clip_lo: vec![f64::NEG_INFINITY; n],
             clip_hi: vec![f64::INFINITY; n],
@@ -379,6 +399,13 @@ impl ConstraintStack {
         self.val.fill(0.0);
         self.relax_lo.copy_from_slice(&self.lo);
         self.relax_hi.copy_from_slice(&self.hi);
+    }
+
+    /// The plain joint-bound rows of joint `j` (`C_r = e_j^T`), in
+    /// increasing order.
+    #[inline]
+    pub(super) fn rows_of_joint(&self, j: usize) -> &[usize] {
+        &self.joint_rows[self.joint_start[j]..self.joint_start[j + 1]]
     }
 
     /// The joint of row `r` when it is a plain bound on it (`C_r = e_i^T`).
