@@ -96,6 +96,8 @@ pub(super) struct FallbackQp {
     dual: DenseQpSolver,
     /// The dual method's first optimum, when it misses the check.
     dual_x: Vec<f64>,
+    /// `C x` of a feasibility check ([`Self::is_feasible`]).
+    values: Vec<f64>,
     work: Work,
 }
 
@@ -141,6 +143,7 @@ impl FallbackQp {
             xhi: vec![0.0; n],
             dual: DenseQpSolver::new(n, m),
             dual_x: vec![0.0; n],
+            values: vec![0.0; m],
             work: Work::new(n, m),
         }
     }
@@ -150,12 +153,25 @@ impl FallbackQp {
     /// hierarchy's hard-row check of a joint bound, so that an answer that
     /// passes here is not failed there. (Evaluating `C_i x` itself rounds
     /// by about `eps ||C_i|| ||x||`, far below this.)
-    pub(super) fn is_feasible(qp: &DenseQp<'_>, x: &[f64], tol: f64) -> bool {
+    ///
+    /// `values` (at least `qp.m` entries) receives `C x`, formed column by
+    /// column (each row's products added in the order of its columns).
+    pub(super) fn is_feasible(qp: &DenseQp<'_>, x: &[f64], tol: f64, values: &mut [f64]) -> bool {
         let (n, m) = (qp.n, qp.m);
         let within = |v: f64, lo: f64, hi: f64| {
             v >= lo - tol * (1.0 + finite(lo)) && v <= hi + tol * (1.0 + finite(hi))
         };
-        (0..m).all(|i| within(row(qp, i, x), qp.lo[i], qp.hi[i]))
+        let values = &mut values[..m];
+        values.fill(0.0);
+        for (column, &xj) in qp.c[..m * n].chunks_exact(m.max(1)).zip(x) {
+            for (v, &c) in values.iter_mut().zip(column) {
+                *v += c * xj;
+            }
+        }
+        values
+            .iter()
+            .zip(qp.lo.iter().zip(qp.hi))
+            .all(|(&v, (&lo, &hi))| within(v, lo, hi))
             && (0..n).all(|j| within(x[j], qp.xlo[j], qp.xhi[j]))
     }
 
@@ -214,7 +230,7 @@ impl FallbackQp {
             let spread =
                 max_row_norm(&scaled).max(1.0) * x.iter().map(|v| v * v).sum::<f64>().sqrt();
             unscale(d, x);
-            if Self::is_feasible(qp, x, tol) {
+            if Self::is_feasible(qp, x, tol, &mut self.values) {
                 return Some(iterations);
             }
             if dual_optimum.is_none() {
@@ -227,13 +243,14 @@ impl FallbackQp {
             }
             t = tighter;
         }
-        if let Some(start) = start.filter(|s| Self::is_feasible(qp, s, tol)) {
+        if let Some(start) = start.filter(|s| Self::is_feasible(qp, s, tol, &mut self.values)) {
             for j in 0..n {
                 x[j] = start[j] / d[j];
             }
             let primal = self.work.run(&scaled, x);
             unscale(d, x);
-            if let Some(primal) = primal.filter(|_| Self::is_feasible(qp, x, tol)) {
+            if let Some(primal) = primal.filter(|_| Self::is_feasible(qp, x, tol, &mut self.values))
+            {
                 return Some(primal);
             }
         }

@@ -75,6 +75,8 @@ pub(super) struct LevelQp {
     start: Vec<f64>,
     backend_x: Vec<f64>,
     cz2: Vec<f64>,
+    /// `C x` of the backend's answer, checked.
+    row_values: Vec<f64>,
     /// The tolerance the last QP's answer was checked against.
     last_check_tol: f64,
 }
@@ -118,6 +120,7 @@ impl LevelQp {
             start: vec![0.0; max_nx],
             backend_x: vec![0.0; max_nx],
             cz2: vec![0.0; stack.len()],
+            row_values: vec![0.0; max_m],
             last_check_tol: 0.0,
         }
     }
@@ -403,7 +406,10 @@ impl LevelQp {
         // An exact backend's optimum must hold its rows: the dual method
         // sets aside rows it finds dependent at a degenerate vertex, and a
         // later step can take one of them far out.
-        if solved && (!settings.verify || FallbackQp::is_feasible(&qp, &self.x[..nx], check_tol)) {
+        if solved
+            && (!settings.verify
+                || FallbackQp::is_feasible(&qp, &self.x[..nx], check_tol, &mut self.row_values))
+        {
             return outcome;
         }
         // The backend gave up: the fallback tries again on the equilibrated
@@ -625,11 +631,14 @@ fn at_bound_row(
     upper: bool,
 ) -> Option<usize> {
     let rows = stack.rows_of_joint(joint);
-    rows.iter().copied().take_while(|&r| r < stack.active[k]).find(|&r| {
-        active[r]
-            && (stack.at_upper_bound(r, stack.val[r], tol) == upper
-                || stack.relax_lo[r] == stack.relax_hi[r])
-    })
+    rows.iter()
+        .copied()
+        .take_while(|&r| r < stack.active[k])
+        .find(|&r| {
+            active[r]
+                && (stack.at_upper_bound(r, stack.val[r], tol) == upper
+                    || stack.relax_lo[r] == stack.relax_hi[r])
+        })
 }
 
 /// The buffers of a level QP (`DenseQp`'s fields), sized for the largest

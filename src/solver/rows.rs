@@ -176,7 +176,11 @@ impl ConstraintStack {
         }
         let mut joint_rows = vec![0; joint_start[n]];
         let mut next = joint_start.clone();
-        for (r, j) in info.iter().enumerate().filter_map(|(r, i)| Some((r, i.joint?))) {
+        for (r, j) in info
+            .iter()
+            .enumerate()
+            .filter_map(|(r, i)| Some((r, i.joint?)))
+        {
             joint_rows[next[j]] = r;
             next[j] += 1;
         }

@@ -195,8 +195,7 @@ impl TaskStack {
                     6 => weigh_rows_into_sum::<6>(a, rows, row, sqrt_weight, &mut norm2),
                     _ => {
                         for col in a.chunks_exact_mut(rows.max(1)) {
-                            for (v, sw) in col[row..row + dim].iter_mut().zip(sqrt_weight.iter())
-                            {
+                            for (v, sw) in col[row..row + dim].iter_mut().zip(sqrt_weight.iter()) {
                                 *v *= sw;
                                 norm2 += *v * *v;
                             }
