@@ -184,11 +184,22 @@ impl LevelQp {
     fn project_rows(&mut self, k: usize, stack: &ConstraintStack, basis: &Nullspace) {
         let nz = basis.free();
         let active = stack.active[k];
-        for j in 0..nz {
-            let zc = basis.column(j);
-            let out = &mut self.cn.col_as_slice_mut(j)[..active];
-            for (r, o) in out.iter_mut().enumerate() {
-                *o = stack.row_times(r, zc);
+        if let Some(joints) = stack.active_joints(k) {
+            // Joint bounds only (a whole-body level's limits): rows of `Z`.
+            for j in 0..nz {
+                let zc = basis.column(j);
+                let out = &mut self.cn.col_as_slice_mut(j)[..active];
+                for (o, &i) in out.iter_mut().zip(joints) {
+                    *o = zc[i];
+                }
+            }
+        } else {
+            for j in 0..nz {
+                let zc = basis.column(j);
+                let out = &mut self.cn.col_as_slice_mut(j)[..active];
+                for (r, o) in out.iter_mut().enumerate() {
+                    *o = stack.row_times(r, zc);
+                }
             }
         }
         let cz2 = &mut self.cz2[..active];

@@ -90,6 +90,10 @@ pub(super) struct ConstraintStack {
     /// of joint `j` are `joint_rows[joint_start[j]..joint_start[j + 1]]`.
     joint_start: Vec<usize>,
     joint_rows: Vec<usize>,
+    /// Per level: whether every row active at it is a plain joint bound;
+    /// and per row, its joint (0 for other rows).
+    joint_only: Vec<bool>,
+    row_joint: Vec<usize>,
     pub(super) clipped: Vec<usize>,
     clip_lo: Vec<f64>,
     clip_hi: Vec<f64>,
@@ -113,6 +117,18 @@ pub(super) struct ConstraintStack {
     /// ([`Hqp::set_constraint_enabled`](super::Hqp::set_constraint_enabled)):
     /// an off constraint is not evaluated and its rows constrain nothing.
     pub(super) enabled: Vec<Vec<bool>>,
+}
+
+/// Per level of `levels` levels: whether every row introduced at or above
+/// it (`info` is in level order) is a plain joint bound.
+fn joint_bounds_only(info: &[RowInfo], levels: usize) -> Vec<bool> {
+    (0..levels)
+        .map(|k| {
+            info.iter()
+                .take_while(|r| r.level <= k)
+                .all(|r| r.joint.is_some())
+        })
+        .collect()
 }
 
 impl ConstraintStack {
@@ -174,6 +190,8 @@ impl ConstraintStack {
         for j in 0..n {
             joint_start[j + 1] += joint_start[j];
         }
+        let joint_only = joint_bounds_only(&info, levels_n);
+        let row_joint = info.iter().map(|r| r.joint.unwrap_or(0)).collect();
         let mut joint_rows = vec![0; joint_start[n]];
         let mut next = joint_start.clone();
         for (r, j) in info
@@ -197,6 +215,8 @@ impl ConstraintStack {
             any_hard_joint_bounds,
             joint_start,
             joint_rows,
+            joint_only,
+            row_joint,
             clipped: vec![0; levels_n],
             clip_lo: vec![f64::NEG_INFINITY; n],
             clip_hi: vec![f64::INFINITY; n],
@@ -403,6 +423,13 @@ impl ConstraintStack {
         self.val.fill(0.0);
         self.relax_lo.copy_from_slice(&self.lo);
         self.relax_hi.copy_from_slice(&self.hi);
+    }
+
+    /// The joints of the rows active at level `k`, when every one of them is
+    /// a plain joint bound (`C_r = e_j^T`).
+    #[inline]
+    pub(super) fn active_joints(&self, k: usize) -> Option<&[usize]> {
+        self.joint_only[k].then(|| &self.row_joint[..self.active[k]])
     }
 
     /// The plain joint-bound rows of joint `j` (`C_r = e_j^T`), in
