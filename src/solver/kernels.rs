@@ -786,4 +786,35 @@ mod tests {
         assert_eq!(y[6], 13.0);
         assert_eq!(norm2(&[3.0, 4.0]), 5.0);
     }
+
+    /// The Cholesky factorisation and solve of 2 to 6 unknowns, each
+    /// instantiated for its size, give the bits of the same code with the
+    /// size unknown to the compiler, and fail at the same column.
+    #[test]
+    fn sized_cholesky_gives_the_bits_of_the_general_code() {
+        use crate::solver::test_support::{Lcg, gram_plus_shift};
+        let mut rng = Lcg(17);
+        for case in 0..300 {
+            let n = 2 + case % 5;
+            // Positive definite, or not (a negative shift).
+            let shift = if case % 4 == 0 { -0.5 } else { 1e-3 };
+            let b: Vec<f64> = (0..n * n).map(|_| rng.range(-1.0, 1.0)).collect();
+            let a = gram_plus_shift(&b, n, shift);
+            let (mut sized, mut general) = (a.clone(), a);
+            let tol = 4.0 * f64::EPSILON;
+            let r = cholesky(&mut sized, n, tol);
+            let unknown = std::hint::black_box(n);
+            assert_eq!(r, cholesky_sized(&mut general, unknown, tol), "size {n}");
+            let bits = |v: &[f64]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+            assert_eq!(bits(&sized), bits(&general), "size {n}");
+            if r.is_err() {
+                continue;
+            }
+            let b: Vec<f64> = (0..n).map(|_| rng.range(-1.0, 1.0)).collect();
+            let (mut x, mut y) = (b.clone(), b);
+            cholesky_solve(&sized, n, &mut x);
+            cholesky_solve_sized(&general, unknown, &mut y);
+            assert_eq!(bits(&x), bits(&y), "solve, size {n}");
+        }
+    }
 }

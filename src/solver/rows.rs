@@ -703,4 +703,46 @@ mod tests {
         )]);
         assert_eq!(s.len(), 0);
     }
+
+    /// Each joint's index lists exactly its plain joint-bound rows, in
+    /// order; a level sees only joint rows exactly when every row active at
+    /// it is one.
+    #[test]
+    fn each_joints_bound_rows_are_indexed_in_order() {
+        use crate::solver::test_support::Lcg;
+        let boxed = |kind| {
+            ConstantRows::joint_box(vec![-1.0, -1.0], vec![1.0, 1.0], ConstraintKind::Hard, kind)
+        };
+        let mut levels = vec![
+            LevelSpec::default(),
+            LevelSpec::default(),
+            LevelSpec::default(),
+        ];
+        levels[0]
+            .constraints
+            .push(Box::new(boxed(JointBounds::Position)));
+        levels[0]
+            .constraints
+            .push(Box::new(boxed(JointBounds::Velocity)));
+        levels[1]
+            .constraints
+            .push(Box::new(ConstantRows::random_general(&mut Lcg(3), 3, 2)));
+        levels[2]
+            .constraints
+            .push(Box::new(boxed(JointBounds::Velocity)));
+        let s = ConstraintStack::new(2, &levels);
+        for j in 0..2 {
+            let expected: Vec<usize> = (0..s.len())
+                .filter(|&r| s.info[r].joint == Some(j))
+                .collect();
+            assert_eq!(s.rows_of_joint(j), expected, "joint {j}");
+            assert_eq!(expected.len(), 3, "joint {j}");
+            for &r in &expected {
+                assert_eq!(s.joint_of(r), Some(j));
+            }
+        }
+        assert_eq!(s.active_joints(0), Some(&[0, 1, 0, 1][..]));
+        assert_eq!(s.active_joints(1), None);
+        assert_eq!(s.active_joints(2), None);
+    }
 }

@@ -1801,4 +1801,50 @@ mod tests {
             "{from_older} levels solved from the older set"
         );
     }
+
+    /// The fixed-size Gram matrix gives the general loop's bits (zero and
+    /// signed-zero entries included), for 1 to 6 rows.
+    #[test]
+    fn the_fixed_size_gram_matrix_gives_the_general_loops_bits() {
+        let mut rng = Lcg(13);
+        for case in 0..400 {
+            let rows = 1 + case % 6;
+            let nz = 1 + (case * 7) % 20;
+            let mut m = crate::solver::kernels::zeros_padded(rows + case % 3, nz);
+            for j in 0..nz {
+                for r in 0..rows {
+                    m[(r, j)] = match (rng.range(0.0, 6.0)) as usize {
+                        0 => 0.0,
+                        1 => -0.0,
+                        _ => rng.range(-2.0, 2.0),
+                    };
+                }
+            }
+            // The general loop of `Shortcut::factor`.
+            let mut expected = vec![0.0; rows * rows];
+            for j in 0..nz {
+                let col = &m.col_as_slice(j)[..rows];
+                for b in 0..rows {
+                    if col[b] != 0.0 {
+                        axpy(
+                            col[b],
+                            &col[b..],
+                            &mut expected[b + b * rows..(b + 1) * rows],
+                        );
+                    }
+                }
+            }
+            let mut got = vec![0.0; rows * rows];
+            match rows {
+                1 => gram_lower_fixed::<1>(&m, nz, &mut got),
+                2 => gram_lower_fixed::<2>(&m, nz, &mut got),
+                3 => gram_lower_fixed::<3>(&m, nz, &mut got),
+                4 => gram_lower_fixed::<4>(&m, nz, &mut got),
+                5 => gram_lower_fixed::<5>(&m, nz, &mut got),
+                _ => gram_lower_fixed::<6>(&m, nz, &mut got),
+            }
+            let bits = |v: &[f64]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+            assert_eq!(bits(&got), bits(&expected), "{rows} rows, {nz} columns");
+        }
+    }
 }

@@ -582,4 +582,78 @@ mod tests {
         // Below the size checked, never a selection (products are cheaper).
         assert!(!level(4, 6, |r, j| if r == j { 1.0 } else { 0.0 }).selection);
     }
+
+    /// Random entries with exact zeros and signed zeros among them.
+    fn hostile(rng: &mut Lcg) -> f64 {
+        match (rng.range(0.0, 8.0)) as usize {
+            0 => 0.0,
+            1 => -0.0,
+            2 => rng.range(-1e-300, 1e-300),
+            3 => rng.range(-1e200, 1e200),
+            _ => rng.range(-3.0, 3.0),
+        }
+    }
+
+    /// The fixed-size residual and weighting give the general loops' bits
+    /// (zero and signed-zero entries of `qdot` and `A` included).
+    #[test]
+    fn fixed_size_residual_and_weighting_give_the_general_loops_bits() {
+        let mut rng = Lcg(11);
+        for case in 0..600 {
+            let d = 1 + case % 6;
+            let n = 1 + (case * 5) % 15;
+            let a: Vec<f64> = (0..d * n).map(|_| hostile(&mut rng)).collect();
+            let b: Vec<f64> = (0..d).map(|_| hostile(&mut rng)).collect();
+            let q: Vec<f64> = (0..n).map(|_| hostile(&mut rng)).collect();
+            // The general loop of `residual_into`.
+            let mut expected = vec![0.0; d];
+            for (j, &qj) in q.iter().enumerate() {
+                if qj != 0.0 {
+                    axpy(qj, &a[j * d..(j + 1) * d], &mut expected);
+                }
+            }
+            for (r, b) in expected.iter_mut().zip(&b) {
+                *r -= b;
+            }
+            let mut got = vec![f64::NAN; d];
+            match d {
+                1 => residual_fixed::<1>(&a, &b, &q, &mut got),
+                2 => residual_fixed::<2>(&a, &b, &q, &mut got),
+                3 => residual_fixed::<3>(&a, &b, &q, &mut got),
+                4 => residual_fixed::<4>(&a, &b, &q, &mut got),
+                5 => residual_fixed::<5>(&a, &b, &q, &mut got),
+                _ => residual_fixed::<6>(&a, &b, &q, &mut got),
+            }
+            let bits = |v: &[f64]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+            assert_eq!(
+                bits(&got),
+                bits(&expected),
+                "residual, {d} rows, {n} joints"
+            );
+
+            // A task of `d` rows from row `row` of a level of `rows` rows.
+            if !matches!(d, 2 | 3 | 6) {
+                continue;
+            }
+            let (row, rows) = (case % 3, case % 3 + d + case % 2);
+            let level: Vec<f64> = (0..rows * n).map(|_| hostile(&mut rng)).collect();
+            let sw: Vec<f64> = (0..d).map(|_| rng.range(0.0, 3.0)).collect();
+            let start = hostile(&mut rng);
+            let (mut expected, mut expected_sum) = (level.clone(), start);
+            for col in expected.chunks_exact_mut(rows) {
+                for (v, s) in col[row..row + d].iter_mut().zip(&sw) {
+                    *v *= s;
+                    expected_sum += *v * *v;
+                }
+            }
+            let (mut got, mut got_sum) = (level, start);
+            match d {
+                2 => weigh_rows_into_sum::<2>(&mut got, rows, row, &sw, &mut got_sum),
+                3 => weigh_rows_into_sum::<3>(&mut got, rows, row, &sw, &mut got_sum),
+                _ => weigh_rows_into_sum::<6>(&mut got, rows, row, &sw, &mut got_sum),
+            }
+            assert_eq!(bits(&got), bits(&expected), "weights, {d} rows");
+            assert_eq!(got_sum.to_bits(), expected_sum.to_bits(), "sum, {d} rows");
+        }
+    }
 }
