@@ -465,6 +465,13 @@ impl ConstraintStack {
     #[inline]
     pub(super) fn update_values(&mut self, qdot: &[f64]) {
         std::mem::swap(&mut self.val, &mut self.before);
+        if self.joint_only.last() == Some(&true) {
+            // Joint bounds only (a whole-body hierarchy's limits): gathered.
+            for (v, &j) in self.val.iter_mut().zip(&self.row_joint) {
+                *v = qdot[j];
+            }
+            return;
+        }
         for r in 0..self.info.len() {
             self.val[r] = self.row_times(r, qdot);
         }

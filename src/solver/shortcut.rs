@@ -1189,8 +1189,13 @@ impl Shortcut {
         step_norm: f64,
     ) -> Result<Option<(usize, bool)>, ()> {
         let mut missed: Option<(usize, bool, f64)> = None;
+        let joints = stack.active_joints(k);
         for r in 0..stack.active[k] {
-            let d = stack.row_times(r, step);
+            let d = match joints {
+                // Joint bounds only: the step's entry at the joint.
+                Some(joints) => step[joints[r]],
+                None => stack.row_times(r, step),
+            };
             let (lo, hi) = stack.level_bounds(k, r);
             let v = stack.val[r] + d;
             if v >= lo && v <= hi {
