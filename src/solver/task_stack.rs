@@ -268,11 +268,9 @@ impl TaskStack {
     }
 }
 
-/// Weights a task's `D` rows (from `row` on) in every column of `a`
-/// (column-major, `rows` per column) by `sqrt_weight` and adds each
-/// weighted entry's square to `norm2`, column by column: the arm-sized
-/// loop of [`TaskStack::evaluate`] with the row count known (the same
-/// operations in the same order, the same bits).
+/// [`weigh_rows_with`], each weighted entry's square added to `norm2`
+/// in turn: the arm-sized loop of [`TaskStack::evaluate`] with the row
+/// count known (the same operations in the same order, the same bits).
 #[inline(always)]
 fn weigh_rows_into_sum<const D: usize>(
     a: &mut [f64],
@@ -281,16 +279,8 @@ fn weigh_rows_into_sum<const D: usize>(
     sqrt_weight: &[f64],
     norm2: &mut f64,
 ) {
-    let mut sw = [0.0f64; D];
-    sw.copy_from_slice(&sqrt_weight[..D]);
     let mut sum = *norm2;
-    for col in a.chunks_exact_mut(rows.max(1)) {
-        let c = &mut col[row..row + D];
-        for i in 0..D {
-            c[i] *= sw[i];
-            sum += c[i] * c[i];
-        }
-    }
+    weigh_rows_with::<D>(a, rows, row, sqrt_weight, |_, square| sum += square);
     *norm2 = sum;
 }
 
@@ -313,9 +303,8 @@ fn residual_fixed<const D: usize>(a: &[f64], b: &[f64], q: &[f64], out: &mut [f6
     }
 }
 
-/// Weights a task's `D` rows (from `row` on) in every column of `a`
-/// (column-major, `rows` per column) by `sqrt_weight` and adds each
-/// weighted entry's square to its row's sum, in column order: the loop of
+/// [`weigh_rows_with`], each weighted entry's square added to its row's
+/// sum (`sums`, `D` entries): the whole-body loop of
 /// [`TaskStack::evaluate`] with the row count known, so that the sums stay
 /// in registers (the same operations in the same order, the same bits).
 #[inline(always)]
@@ -326,17 +315,32 @@ fn weigh_rows<const D: usize>(
     sqrt_weight: &[f64],
     sums: &mut [f64],
 ) {
+    let mut s = [0.0f64; D];
+    weigh_rows_with::<D>(a, rows, row, sqrt_weight, |i, square| s[i] += square);
+    sums[..D].copy_from_slice(&s);
+}
+
+/// Weights a task's `D` rows (from `row` on) in every column of `a`
+/// (column-major, `rows` per column) by `sqrt_weight`, and hands each
+/// weighted entry's square to `add` with its row (`0..D`), column by
+/// column and in row order within a column.
+#[inline(always)]
+fn weigh_rows_with<const D: usize>(
+    a: &mut [f64],
+    rows: usize,
+    row: usize,
+    sqrt_weight: &[f64],
+    mut add: impl FnMut(usize, f64),
+) {
     let mut sw = [0.0f64; D];
     sw.copy_from_slice(&sqrt_weight[..D]);
-    let mut s = [0.0f64; D];
     for col in a.chunks_exact_mut(rows.max(1)) {
         let c = &mut col[row..row + D];
         for i in 0..D {
             c[i] *= sw[i];
-            s[i] += c[i] * c[i];
+            add(i, c[i] * c[i]);
         }
     }
-    sums[..D].copy_from_slice(&s);
 }
 
 impl LevelTasks {
