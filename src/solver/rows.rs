@@ -449,7 +449,7 @@ impl ConstraintStack {
     /// row's coefficients times `v`.
     #[inline(always)]
     pub(super) fn row_times(&self, r: usize, v: &[f64]) -> f64 {
-        match self.info[r].joint {
+        match self.joint_of(r) {
             Some(i) => v[i],
             // A row without coefficients (a distance row beyond its
             // influence, a collision set's free row) is 0 for any finite
