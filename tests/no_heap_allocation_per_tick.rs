@@ -330,12 +330,14 @@ fn whole_body_ticks_do_not_allocate() {
     for mut case in cases {
         case.tick();
         let (mut backend_levels, mut frozen_rows, mut widest_backend) = (0, 0, 0);
+        let mut joint_space_levels = 0;
         let n = allocations_in(|| {
             for _ in 0..100 {
                 let info = case.tick();
                 for level in info.iter().filter(|l| l.used_backend) {
                     backend_levels += 1;
                     widest_backend = widest_backend.max(level.free_directions);
+                    joint_space_levels += usize::from(level.joint_space);
                 }
                 frozen_rows += info.iter().map(|l| l.frozen_rows).sum::<usize>();
             }
@@ -348,6 +350,14 @@ fn whole_body_ticks_do_not_allocate() {
             );
         }
         assert_eq!(n, 0, "{}: {n} heap allocations in 100 ticks", case.name);
+        if case.name.contains("48dof") || case.name.contains("96dof") {
+            // The joint-space solver of the vertex levels ran too.
+            assert!(
+                joint_space_levels > 0,
+                "{}: no level solved in joint space",
+                case.name
+            );
+        }
         if case.name.contains("conflicting") {
             assert!(
                 backend_levels > 0 && frozen_rows > 0,

@@ -266,3 +266,57 @@ fn regression_targets_1e9_m_away_fail_no_level() {
         check(far_chain(pull), 12).unwrap();
     }
 }
+
+/// The joint-space solver of the conflicting levels
+/// ([`HqpSettings::joint_space_vertex`]) gives the dense QP's answers: on
+/// the bench's conflicting chains, run in closed loop with it and, at the
+/// same configurations, without it, every level's residual agrees to 1e-8
+/// (relative) and `qdot` to 1e-5 rad/s, and it solved 50 levels or more in
+/// 100 ticks.
+#[test]
+fn the_joint_space_solver_gives_the_dense_qps_answers() {
+    for (n, levels) in [(48, 4), (48, 8), (60, 4)] {
+        let spec = ChainSpec {
+            n,
+            levels,
+            conflicting: true,
+            phase: 0.0,
+            pull: 0.3,
+            keep: levels,
+        };
+        let settings = HqpSettings::default();
+        let mut on = chain_with(&spec, settings);
+        let mut off = chain_with(&spec, settings.with_joint_space_vertex(false));
+        let (mut used, mut worst_qdot, mut worst_residual) = (0, 0.0f64, 0.0f64);
+        for tick in 0..100 {
+            off.q.copy_from_slice(&on.q);
+            let with = on.tick().to_vec();
+            let without = off.tick();
+            for (k, (a, b)) in with.iter().zip(without).enumerate() {
+                assert!(
+                    !matches!(a.status, LevelStatus::Failed(_) | LevelStatus::Skipped),
+                    "{n} DOF, tick {tick}, level {}: {:?}",
+                    k + 1,
+                    a.status
+                );
+                assert!(!b.joint_space);
+                used += usize::from(a.joint_space);
+                worst_residual =
+                    worst_residual.max((a.residual - b.residual).abs() / (1.0 + b.residual));
+            }
+            for (a, b) in on.qdot.iter().zip(&off.qdot) {
+                worst_qdot = worst_qdot.max((a - b).abs());
+            }
+        }
+        // (Measured: up to 1e-6 rad/s and 1.2e-9 at 48 DOF and 8 levels, where
+        // rounding in the damped levels below the vertex carries furthest.)
+        assert!(
+            worst_qdot <= 1e-5 && worst_residual <= 1e-8,
+            "{n} DOF, {levels} levels: qdot {worst_qdot:e} rad/s apart, residuals {worst_residual:e}"
+        );
+        assert!(
+            used >= 50,
+            "{n} DOF, {levels} levels: {used} levels in joint space"
+        );
+    }
+}

@@ -137,6 +137,7 @@ impl Hqp {
             names,
             qp: LevelQp::new(
                 n,
+                max_rows,
                 &rows,
                 backend,
                 QpSettings {
@@ -146,6 +147,8 @@ impl Hqp {
                     active_tolerance: settings.active_tolerance,
                     feasibility_tolerance: settings.feasibility_tolerance(),
                     verify: matches!(settings.backend, BackendKind::DenseActiveSet(_)),
+                    joint_space: settings.joint_space_vertex
+                        && matches!(settings.backend, BackendKind::DenseActiveSet(_)),
                 },
             ),
             shortcut: Shortcut::new(
@@ -631,7 +634,8 @@ impl Hqp {
             };
         }
 
-        let problem = LevelProblem::new(k, &self.m_k, rows, &self.residual, mu);
+        let problem = LevelProblem::new(k, &self.m_k, rows, &self.residual, mu)
+            .with_jacobian((!no_freedom).then(|| self.tasks.levels[k].a_slice()));
         let shortcut = self.settings.active_set_shortcut && !self.shortcut.paused(k, nz) && {
             let solved = self
                 .shortcut
@@ -650,6 +654,7 @@ impl Hqp {
         let mode = outcome.map_or(Mode::Hard, |o| o.mode);
         let info = &mut self.info[k];
         info.used_backend = !shortcut;
+        info.joint_space = !shortcut && self.qp.answered_in_joint_space();
         info.iterations = outcome.map_or(0, |o| o.iterations);
         let backend_status = match outcome.map(|o| o.status) {
             None | Some(QpStatus::Optimal) => LevelStatus::Optimal,

@@ -205,6 +205,10 @@ pub struct LevelInfo {
     /// found its optimum or the
     /// level had no freedom left to use.
     pub used_backend: bool,
+    /// The level's QP was solved in joint space, its joint bounds as
+    /// bounds ([`joint_space_vertex`](super::HqpSettings::joint_space_vertex)),
+    /// not by the backend's z-space QP (`used_backend` is also `true`).
+    pub joint_space: bool,
     /// Wall time of the level (task evaluation excluded).
     pub time: Duration,
     /// Rank this level removed from the nullspace.
@@ -237,6 +241,7 @@ impl LevelInfo {
             slack: 0.0,
             iterations: 0,
             used_backend: false,
+            joint_space: false,
             time: Duration::ZERO,
             rank: 0,
             free_directions: 0,
@@ -254,6 +259,7 @@ impl LevelInfo {
         self.slack = 0.0;
         self.iterations = 0;
         self.used_backend = false;
+        self.joint_space = false;
         self.time = Duration::ZERO;
         self.rank = 0;
         self.free_directions = 0;

@@ -16,6 +16,12 @@ use super::nullspace::Nullspace;
 use super::qp::{QpBackend, QpOutcome, QpStatus};
 use super::rows::{ConstraintStack, Mode, widen_inherited};
 use super::shortcut::LevelProblem;
+use super::vertex::{VertexProblem, VertexQp};
+
+/// The joint-space solver ([`super::vertex`]) takes a level from this many
+/// free directions on: below, the z-space QP is small enough (at 24 joints
+/// the joint-space steps cost more than the dense method's).
+pub(super) const JOINT_SPACE_MIN_FREE: usize = 32;
 
 /// One general row of a level's QP.
 #[derive(Debug, Clone, Copy, Default)]
@@ -43,6 +49,10 @@ pub(super) struct QpSettings {
     /// dense backend, whose answers are exact to rounding; not the
     /// interior-point and ADMM backends, exact only to their tolerances).
     pub(super) verify: bool,
+    /// Solve a whole-body level whose rows are all joint bounds in joint
+    /// space first ([`super::vertex`]), the z-space QP only if that gives
+    /// up (with the exact backend, whose answers it matches).
+    pub(super) joint_space: bool,
 }
 
 /// How the level's QP ended: the mode of the final solve, the backend's
@@ -79,6 +89,13 @@ pub(super) struct LevelQp {
     row_values: Vec<f64>,
     /// The tolerance the last QP's answer was checked against.
     last_check_tol: f64,
+    /// The joint-space solver, whether it gave the last QP's answer, and
+    /// that answer's multipliers and working set in the backend's layout.
+    vertex: VertexQp,
+    vertex_answer: bool,
+    vertex_multipliers: Vec<f64>,
+    vertex_set: Vec<i8>,
+    vertex_step: Vec<f64>,
 }
 
 impl LevelQp {
@@ -86,6 +103,7 @@ impl LevelQp {
     /// slots (one per level and mode).
     pub(super) fn new(
         n: usize,
+        max_rows: usize,
         stack: &ConstraintStack,
         mut backend: Box<dyn QpBackend>,
         settings: QpSettings,
@@ -122,6 +140,11 @@ impl LevelQp {
             cz2: vec![0.0; stack.len()],
             row_values: vec![0.0; max_m],
             last_check_tol: 0.0,
+            vertex: VertexQp::new(n, stack.active.len(), max_rows),
+            vertex_answer: false,
+            vertex_multipliers: vec![0.0; max_m + max_nx],
+            vertex_set: vec![0; max_m + max_nx],
+            vertex_step: vec![0.0; n],
         }
     }
 
@@ -242,6 +265,7 @@ impl LevelQp {
         stack: &ConstraintStack,
         basis: &Nullspace,
     ) -> QpOutcome {
+        self.vertex_answer = false;
         let settings = self.settings;
         let k = p.level;
         let nz = basis.free();
@@ -389,6 +413,11 @@ impl LevelQp {
                 iterations: 0,
             };
         }
+        if let Some(outcome) =
+            self.solve_in_joint_space(p, scale, mode, mq, stack, basis, check_tol)
+        {
+            return outcome;
+        }
         // Pass 2: the rows' coefficients, column-major mq x nx.
         let c = &mut self.buf.c[..mq * nx];
         // (Every entry of the first `nz` columns is written below; the
@@ -421,6 +450,9 @@ impl LevelQp {
             && (!settings.verify
                 || FallbackQp::is_feasible(&qp, &self.x[..nx], check_tol, &mut self.row_values))
         {
+            if mode == Mode::Hard && self.solves_in_joint_space(k, stack, basis) {
+                self.warm_joint_space(k, mq, nx, stack);
+            }
             return outcome;
         }
         // The backend gave up: the fallback tries again on the equilibrated
@@ -441,6 +473,144 @@ impl LevelQp {
                 outcome
             }
         }
+    }
+
+    /// The hard-mode QP of a whole-body level whose rows (`mq` of them, as
+    /// pass 1 of [`Self::solve_qp`] left them) are all joint bounds, in
+    /// joint space ([`super::vertex`]), when `Z` leaves out fewer
+    /// directions than it keeps. The answer stands only if its step `Z z`,
+    /// `z = Z^T d`, holds every row to `check_tol`; its multipliers and
+    /// working set then take the backend's place for freezing and the next
+    /// guess. `None`: not such a level, or the solver gave up.
+    #[allow(clippy::too_many_arguments)]
+    fn solve_in_joint_space(
+        &mut self,
+        p: &LevelProblem<'_>,
+        scale: f64,
+        mode: Mode,
+        mq: usize,
+        stack: &ConstraintStack,
+        basis: &Nullspace,
+        check_tol: f64,
+    ) -> Option<QpOutcome> {
+        let (nz, k) = (basis.free(), p.level);
+        let jacobian = p.jacobian?;
+        if mode != Mode::Hard || !self.solves_in_joint_space(k, stack, basis) {
+            return None;
+        }
+        let (vlo, vhi) = self.vertex.bounds_mut();
+        for (q, row) in self.rows[..mq].iter().enumerate() {
+            let j = stack.joint_of(row.source)?;
+            (vlo[j], vhi[j]) = (self.buf.lo[q], self.buf.hi[q]);
+        }
+        let exchanges = self.vertex.solve(&VertexProblem {
+            level: k,
+            basis: basis.basis(),
+            free: nz,
+            jacobian,
+            rows: p.rows,
+            residual: p.residual,
+            scale,
+            damping: self.settings.damping,
+            rank_tolerance: self.settings.rank_tolerance,
+            tolerance: 0.1 * check_tol,
+        })?;
+        // z = Z^T d, and the step Z z checked against every row.
+        let d = self.vertex.step();
+        for (j, x) in self.x[..nz].iter_mut().enumerate() {
+            *x = dot(basis.column(j), d);
+        }
+        basis.step_into(&self.x, &mut self.vertex_step);
+        let within = |v: f64, lo: f64, hi: f64| {
+            v >= lo - check_tol * (1.0 + lo.abs().min(f64::MAX))
+                && v <= hi + check_tol * (1.0 + hi.abs().min(f64::MAX))
+        };
+        let mut holds = true;
+        for (q, row) in self.rows[..mq].iter().enumerate() {
+            let j = stack.joint_of(row.source)?;
+            holds &= within(self.vertex_step[j], self.buf.lo[q], self.buf.hi[q]);
+        }
+        if !holds {
+            return None;
+        }
+        let multipliers = &mut self.vertex_multipliers[..mq + nz];
+        let set = &mut self.vertex_set[..mq + nz];
+        multipliers.fill(0.0);
+        set.fill(0);
+        for (q, row) in self.rows[..mq].iter().enumerate() {
+            let j = stack.joint_of(row.source)?;
+            (multipliers[q], set[q]) = self.vertex.joint_answer(j);
+        }
+        self.vertex_answer = true;
+        self.last_shape = (mq, nz);
+        self.last_check_tol = check_tol;
+        Some(QpOutcome {
+            status: QpStatus::Optimal,
+            iterations: exchanges + 1,
+        })
+    }
+
+    /// Whether the last QP's answer is the joint-space solver's.
+    pub(super) fn answered_in_joint_space(&self) -> bool {
+        self.vertex_answer
+    }
+
+    /// Whether level `k`'s hard-mode QP goes to the joint-space solver
+    /// first: the exact backend, every row a joint bound, and a basis `Z`
+    /// of at least [`JOINT_SPACE_MIN_FREE`] columns that leaves out fewer
+    /// directions than it keeps (the solver's unknowns are the joints off
+    /// their bounds, its rows the directions left out).
+    pub(super) fn solves_in_joint_space(
+        &self,
+        k: usize,
+        stack: &ConstraintStack,
+        basis: &Nullspace,
+    ) -> bool {
+        let (n, nz) = (basis.dim(), basis.free());
+        self.settings.joint_space
+            && !basis.is_identity()
+            && nz >= JOINT_SPACE_MIN_FREE
+            && n - nz <= nz
+            && stack.active_joints(k).is_some()
+    }
+
+    /// The backend's working set of level `k`'s hard-mode QP (`mq` rows,
+    /// `nx` variables), as the joints at their bounds, for the joint-space
+    /// solver's next start.
+    fn warm_joint_space(&mut self, k: usize, mq: usize, nx: usize, stack: &ConstraintStack) {
+        let warm = self.vertex.warm_mut(k);
+        let Some(set) = self
+            .backend
+            .working_set(Mode::Hard.slot(k))
+            .filter(|set| set.len() == mq + nx)
+        else {
+            return;
+        };
+        for (row, &side) in self.rows[..mq].iter().zip(set) {
+            if let Some(j) = stack.joint_of(row.source) {
+                warm[j] = side;
+            }
+        }
+    }
+
+    /// The multipliers of the last hard-mode solve of level `k`: the
+    /// joint-space solver's, or the backend's.
+    fn multipliers(&self, k: usize) -> Option<&[f64]> {
+        if self.vertex_answer {
+            let (mq, nx) = self.last_shape;
+            return Some(&self.vertex_multipliers[..mq + nx]);
+        }
+        self.backend.multipliers(Mode::Hard.slot(k))
+    }
+
+    /// The working set of the last hard-mode solve of level `k`, as
+    /// [`Self::multipliers`].
+    fn working_set(&self, k: usize) -> Option<&[i8]> {
+        if self.vertex_answer {
+            let (mq, nx) = self.last_shape;
+            return Some(&self.vertex_set[..mq + nx]);
+        }
+        self.backend.working_set(Mode::Hard.slot(k))
     }
 
     /// Whether the backend's answers are exact to rounding (the dense
@@ -472,6 +642,7 @@ impl LevelQp {
     /// Forgets the backend's warm starts.
     pub(super) fn reset_warm_start(&mut self) {
         self.backend.reset_warm_start();
+        self.vertex.reset_warm_start();
     }
 
     /// The QPs the backend recorded ([`Hqp::take_qp_trace`](super::Hqp::take_qp_trace)).
@@ -499,8 +670,7 @@ impl LevelQp {
     ) -> bool {
         let (mq, nx) = self.last_shape;
         let Some(mult) = self
-            .backend
-            .multipliers(Mode::Hard.slot(k))
+            .multipliers(k)
             .filter(|m| m.len() == mq + nx && nx == nz)
         else {
             return false;
@@ -571,8 +741,7 @@ impl LevelQp {
         guess.clear();
         let (mq, nx) = self.last_shape;
         let reported = if from_qp {
-            self.backend
-                .working_set(Mode::Hard.slot(k))
+            self.working_set(k)
                 .filter(|set| set.len() == mq + nx && nx == nz)
         } else {
             None
@@ -721,6 +890,7 @@ mod tests {
         active_tolerance: 1e-7,
         feasibility_tolerance: 1e-9,
         verify: true,
+        joint_space: true,
     };
 
     /// The step of the level QP written out row by row.
@@ -733,7 +903,7 @@ mod tests {
 
     fn level_qp(c: &LevelCase) -> LevelQp {
         let backend = Box::new(DenseActiveSetBackend::new(DenseQpSettings::default()));
-        LevelQp::new(c.n, &c.stack, backend, SETTINGS)
+        LevelQp::new(c.n, c.rows, &c.stack, backend, SETTINGS)
     }
 
     #[test]

@@ -153,6 +153,7 @@ mod shortcut;
 mod task_stack;
 #[cfg(test)]
 pub(crate) mod test_support;
+mod vertex;
 #[cfg(test)]
 mod wide_tests;
 mod working_set;

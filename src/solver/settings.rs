@@ -139,6 +139,19 @@ pub struct HqpSettings {
     /// the bit. [`LevelInfo::frozen_rows`](super::LevelInfo::frozen_rows)
     /// counts them. Default `true`.
     pub freeze_blocking_rows: bool,
+    /// With the dense backend, solve a level whose rows are all plain joint
+    /// bounds in joint space first, with the bounds as bounds, when it
+    /// starts at a vertex of them (its previous working set leaves at most
+    /// a few directions free) and has at least 32 free directions, fewer
+    /// left out than kept: a conflicting level of a long chain, whose
+    /// joints sit at their velocity bounds. Its unknowns are then the few
+    /// joints off their bounds, not the whole remaining freedom. The answer
+    /// is the same optimum, up to rounding; one the joint-space solver
+    /// cannot certify goes to the dense QP as before.
+    /// [`LevelInfo::joint_space`](super::LevelInfo::joint_space) says which
+    /// levels it solved. Smaller levels are unchanged to the bit. Default
+    /// `true`.
+    pub joint_space_vertex: bool,
     /// What happens below a failed level. Default
     /// [`AfterFailure::SkipLower`].
     pub after_failure: AfterFailure,
@@ -156,6 +169,7 @@ impl Default for HqpSettings {
             backend: BackendKind::default(),
             active_set_shortcut: true,
             freeze_blocking_rows: true,
+            joint_space_vertex: true,
             after_failure: AfterFailure::SkipLower,
         }
     }
@@ -218,6 +232,12 @@ impl HqpSettings {
     /// Sets [`Self::freeze_blocking_rows`].
     pub fn with_freeze_blocking_rows(mut self, freeze_blocking_rows: bool) -> Self {
         self.freeze_blocking_rows = freeze_blocking_rows;
+        self
+    }
+
+    /// Sets [`Self::joint_space_vertex`].
+    pub fn with_joint_space_vertex(mut self, joint_space_vertex: bool) -> Self {
+        self.joint_space_vertex = joint_space_vertex;
         self
     }
 

@@ -110,6 +110,10 @@ pub(super) struct LevelProblem<'a> {
     pub(super) rows: usize,
     pub(super) residual: &'a [f64],
     pub(super) mu: f64,
+    /// `A_k` itself (column-major `rows x n`), for the joint-space solve of
+    /// a level at a vertex of its joint bounds; `None` when `M` was zeroed
+    /// as rounding noise.
+    pub(super) jacobian: Option<&'a [f64]>,
 }
 
 impl<'a> LevelProblem<'a> {
@@ -127,7 +131,13 @@ impl<'a> LevelProblem<'a> {
             rows,
             residual,
             mu,
+            jacobian: None,
         }
+    }
+
+    /// The same problem with `A_k` (column-major `rows x n`) at hand.
+    pub(super) fn with_jacobian(self, jacobian: Option<&'a [f64]>) -> Self {
+        Self { jacobian, ..self }
     }
 }
 
@@ -1438,13 +1448,7 @@ mod tests {
         let (z, set) = c.written_out(1.0, MU);
         let mut step = vec![0.0; c.n];
         c.basis.step_into(&z, &mut step);
-        let problem = LevelProblem {
-            level: 0,
-            m: &c.m,
-            rows: c.rows,
-            residual: &c.residual,
-            mu: MU,
-        };
+        let problem = LevelProblem::new(0, &c.m, c.rows, &c.residual, MU);
         (problem, step, set)
     }
 

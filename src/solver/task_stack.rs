@@ -344,6 +344,11 @@ fn weigh_rows_with<const D: usize>(
 }
 
 impl LevelTasks {
+    /// `A_k`, column-major `rows x n`.
+    pub(super) fn a_slice(&self) -> &[f64] {
+        &self.a[..self.rows * self.n]
+    }
+
     /// `A_k` as a matrix view (`rows x n`).
     pub(super) fn a(&self) -> MatRef<'_, f64> {
         MatRef::from_column_major_slice(&self.a, self.rows, self.n)

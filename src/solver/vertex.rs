@@ -1,0 +1,1060 @@
+// Dense matrix loops over explicit indices read best here.
+#![allow(clippy::needless_range_loop)]
+
+//! A level QP whose rows are all joint bounds, solved in joint space with
+//! the bounds as simple bounds: the cascade's whole-body levels at a vertex
+//! of their limits.
+//!
+//! The level QP in the remaining freedom `Z` (`n x r`, orthonormal),
+//!
+//! ```text
+//! min_z  1/2 s |A Z z + res|^2 + 1/2 delta |z|^2   s.t.  l <= (Z z)_J <= u,
+//! ```
+//!
+//! is, in the step `d = Z z` (`|z| = |d|` since `Z` is orthonormal),
+//!
+//! ```text
+//! min_d  1/2 s |A d + res|^2 + 1/2 delta |d|^2
+//!   s.t. Y^T d = 0,  d_B = 0,  l <= d_J <= u,
+//! ```
+//!
+//! with `B` the joints `Z` holds fixed (rows of `Z` within the rank
+//! tolerance of zero: joints frozen by the levels above) and `Y` (`n x p`)
+//! an orthonormal basis of what `Z` leaves out of the other joints. At a
+//! vertex most joints sit at a bound: a working set `W` fixes them, and its
+//! equality-constrained problem has only the free joints `F` as unknowns,
+//! tied by the `p` rows `Y_F^T d_F = -Y_W^T d_W`. On a 48-joint chain below a
+//! pose level that is about 8 unknowns and 6 rows, where the z-space QP has
+//! 42 unknowns and re-adds 40 dense rows.
+//!
+//! The working set is found by Goldfarb and Idnani's dual method, as the
+//! dense backend does in z-space, with the same warm start: the level's
+//! set of the previous tick (the joint-space solver's, or the dense
+//! backend's when that solved the level), each joint held at the wrong one
+//! of its two bounds moved to the other once (a loop whose joints sit at
+//! their velocity bounds swaps many sides from one tick to the next), then
+//! fixed joints with a multiplier of the wrong sign released until none is.
+//! From that dual feasible point the most violated bound is pushed to its
+//! value; a fixed joint whose multiplier reaches zero on the way leaves.
+//! Each step solves the set's equality-constrained problem afresh: its
+//! sizes are a few joints and rows.
+//!
+//! An answer is returned only when it is certified: every free joint within
+//! its bounds, every fixed joint's multiplier of the right sign (a KKT point
+//! of a strictly convex QP, so its optimum). Anything else (a level that
+//! does not start at a vertex, a set whose free joints cannot meet the rows
+//! `Y_F^T`, a factorisation that fails, too many steps) gives up, and the
+//! caller solves the z-space QP instead.
+
+use super::kernels::{axpy, cholesky, cholesky_solve, dot, gemv};
+
+/// A working set to start from may leave at most this many directions of
+/// the freedom off its bounds: a level further from a vertex goes to the
+/// z-space QP.
+const MAX_OFF_VERTEX: usize = 8;
+
+/// At most this many changes of the working set per solve.
+const MAX_STEPS: u32 = 400;
+
+/// A working set's free joints give `Y_F` a column that keeps at most this
+/// share of its norm outside the others' span: the set is degenerate.
+const DEPENDENT: f64 = 1e-8;
+
+/// A joint's state in a working set.
+const FREE: i8 = 0;
+const AT_LOWER: i8 = -1;
+const AT_UPPER: i8 = 1;
+/// Both bounds equal: fixed whatever its multiplier.
+const EQUAL: i8 = 2;
+
+/// The level's problem in joint space (see the module docs).
+#[derive(Debug, Clone, Copy)]
+pub(super) struct VertexProblem<'a> {
+    /// The level's index (its warm start).
+    pub(super) level: usize,
+    /// `Z`, column-major `n x r`.
+    pub(super) basis: &'a [f64],
+    pub(super) free: usize,
+    /// The level's task Jacobian `A_k`, column-major `rows x n`.
+    pub(super) jacobian: &'a [f64],
+    pub(super) rows: usize,
+    /// `res = A_k qdot_{k-1} - b_k`.
+    pub(super) residual: &'a [f64],
+    /// The objective's scale `s` and damping `delta`.
+    pub(super) scale: f64,
+    pub(super) damping: f64,
+    /// A row of `Z` this short (relative to a unit row) fixes its joint.
+    pub(super) rank_tolerance: f64,
+    /// The relative tolerance of a bound: a free joint within
+    /// `tol (1 + |b|)` of it is feasible.
+    pub(super) tolerance: f64,
+}
+
+/// The joint-space solver's buffers, sized at build.
+#[derive(Debug)]
+pub(super) struct VertexQp {
+    n: usize,
+    /// Per joint: the level's bounds on `d` (infinite where there is none).
+    lo: Vec<f64>,
+    hi: Vec<f64>,
+    /// Per level: each joint's state in the last accepted working set.
+    warm: Vec<Vec<i8>>,
+    /// Per joint: its state now, and whether `Z` leaves it free (`F_0`).
+    state: Vec<i8>,
+    var: Vec<bool>,
+    /// `Y` (`n x p`, rows of fixed joints zero; column-major in `y`,
+    /// row-major in `yr`), the squared norms of what `Y` does not yet span
+    /// of each unit vector, and a column scratch.
+    y: Vec<f64>,
+    yr: Vec<f64>,
+    p: usize,
+    nu: Vec<f64>,
+    w: Vec<f64>,
+    /// `F_0` as a list (`nv` joints), the working set's free joints (`nf`)
+    /// and fixed ones (`nw`), and `Y_F`, factorised in place.
+    vars: Vec<usize>,
+    nv: usize,
+    free: Vec<usize>,
+    nf: usize,
+    fixed: Vec<usize>,
+    nw: usize,
+    yf: Vec<f64>,
+    v0: Vec<f64>,
+    beta: Vec<f64>,
+    /// `Q^T A_F^T` (`|F| x rows`), and `A^T` (`n x rows`, its joints'
+    /// gradient entries outside `F_0` zero).
+    af: Vec<f64>,
+    at: Vec<f64>,
+    /// `[t; u]`, then `d_F`; the Gram matrix of the reduced problem and its
+    /// right-hand side.
+    x: Vec<f64>,
+    gram: Vec<f64>,
+    rhs: Vec<f64>,
+    /// `A d + res`, the step `d`, the gradient `s A^T (A d + res) + delta d`,
+    /// `mu` (the rows `Y^T`' multipliers) and each joint's bound multiplier.
+    rho: Vec<f64>,
+    d: Vec<f64>,
+    grad: Vec<f64>,
+    mu: Vec<f64>,
+    lambda: Vec<f64>,
+    /// The step and multipliers where a push starts.
+    d0: Vec<f64>,
+    lambda0: Vec<f64>,
+    /// A free joint's dependence on the fixed ones, and a scratch for it.
+    r: Vec<f64>,
+    mu0: Vec<f64>,
+}
+
+/// Why a working set has no equality-constrained solution here.
+struct Degenerate;
+
+impl VertexQp {
+    /// Buffers for `n` joints, `levels` levels and at most `max_rows` task
+    /// rows per level.
+    pub(super) fn new(n: usize, levels: usize, max_rows: usize) -> Self {
+        let m = max_rows.max(1);
+        let g = n.max(m);
+        Self {
+            n,
+            lo: vec![f64::NEG_INFINITY; n],
+            hi: vec![f64::INFINITY; n],
+            warm: vec![vec![FREE; n]; levels],
+            state: vec![FREE; n],
+            var: vec![false; n],
+            y: vec![0.0; n * n],
+            yr: vec![0.0; n * n],
+            p: 0,
+            nu: vec![0.0; n],
+            w: vec![0.0; n],
+            vars: vec![0; n],
+            nv: 0,
+            free: vec![0; n],
+            nf: 0,
+            fixed: vec![0; n],
+            nw: 0,
+            yf: vec![0.0; n * n],
+            v0: vec![0.0; n],
+            beta: vec![0.0; n],
+            af: vec![0.0; n * m],
+            at: vec![0.0; n * m],
+            x: vec![0.0; n],
+            gram: vec![0.0; g * g],
+            rhs: vec![0.0; g],
+            rho: vec![0.0; m],
+            d: vec![0.0; n],
+            grad: vec![0.0; n],
+            mu: vec![0.0; n],
+            lambda: vec![0.0; n],
+            d0: vec![0.0; n],
+            lambda0: vec![0.0; n],
+            r: vec![0.0; n],
+            mu0: vec![0.0; n],
+        }
+    }
+
+    /// The per-joint bounds on `d`, reset to none: the caller writes the
+    /// level's.
+    pub(super) fn bounds_mut(&mut self) -> (&mut [f64], &mut [f64]) {
+        self.lo.fill(f64::NEG_INFINITY);
+        self.hi.fill(f64::INFINITY);
+        (&mut self.lo, &mut self.hi)
+    }
+
+    /// Forgets every level's working set.
+    pub(super) fn reset_warm_start(&mut self) {
+        for w in &mut self.warm {
+            w.fill(FREE);
+        }
+    }
+
+    /// Level `k`'s working set for its next start, cleared: the caller
+    /// writes each joint's side (`-1` lower, `+1` upper, `0` free).
+    pub(super) fn warm_mut(&mut self, k: usize) -> &mut [i8] {
+        let warm = &mut self.warm[k];
+        warm.fill(FREE);
+        warm
+    }
+
+    /// The step `d` of the last certified solve.
+    pub(super) fn step(&self) -> &[f64] {
+        &self.d
+    }
+
+    /// Joint `j`'s bound multiplier in the last certified solve (the dense
+    /// QP's convention: `>= 0` at a lower bound, `<= 0` at an upper one,
+    /// zero if free) and its side: `-1` lower, `+1` upper, `0` free.
+    pub(super) fn joint_answer(&self, j: usize) -> (f64, i8) {
+        match self.state[j] {
+            FREE => (0.0, 0),
+            AT_LOWER => (self.lambda[j], -1),
+            AT_UPPER => (self.lambda[j], 1),
+            _ => (self.lambda[j], if self.lambda[j] >= 0.0 { -1 } else { 1 }),
+        }
+    }
+
+    /// Solves the level's problem (bounds from [`Self::bounds_mut`]):
+    /// `Some(steps)` with a certified optimum in [`Self::step`], or `None`
+    /// when it gives up (see the module docs).
+    pub(super) fn solve(&mut self, p: &VertexProblem<'_>) -> Option<u32> {
+        // Not at a vertex (the previous set leaves more than a few of the
+        // level's directions free): the z-space QP costs less.
+        let fixed = self.warm[p.level].iter().filter(|&&s| s != FREE).count();
+        if p.free > fixed + MAX_OFF_VERTEX {
+            return None;
+        }
+        if !self.complement(p) {
+            return None;
+        }
+        let n = self.n;
+        let rows = p.rows;
+        for (j, col) in p.jacobian[..rows * n].chunks_exact(rows.max(1)).enumerate() {
+            for (c, &v) in col.iter().enumerate() {
+                self.at[j + c * n] = if self.var[j] { v } else { 0.0 };
+            }
+        }
+        // The warm start, kept to the bounds that exist now.
+        for j in 0..n {
+            let (lo, hi) = (self.lo[j], self.hi[j]);
+            self.state[j] = if !self.var[j] {
+                FREE
+            } else if lo == hi {
+                EQUAL
+            } else {
+                match self.warm[p.level][j] {
+                    AT_LOWER if lo.is_finite() => AT_LOWER,
+                    AT_UPPER if hi.is_finite() => AT_UPPER,
+                    _ => FREE,
+                }
+            };
+        }
+        self.equality_solve(p).ok()?;
+        // A joint held at the wrong one of its bounds moves to the other,
+        // once (a loop whose joints sit at their velocity bounds swaps many
+        // sides from one tick to the next).
+        let mut flipped = false;
+        for j in 0..n {
+            let flip = match self.state[j] {
+                AT_LOWER => self.lambda[j] < 0.0 && self.hi[j].is_finite(),
+                AT_UPPER => self.lambda[j] > 0.0 && self.lo[j].is_finite(),
+                _ => false,
+            };
+            if flip {
+                self.state[j] = -self.state[j];
+                flipped = true;
+            }
+        }
+        if flipped {
+            self.equality_solve(p).ok()?;
+        }
+        // Dual feasible: the most wrong multiplier leaves, until none is
+        // (the empty set is).
+        let mut steps = 0;
+        while let Some(j) = self.most_wrong_sign() {
+            self.state[j] = FREE;
+            steps += 1;
+            self.equality_solve(p).ok()?;
+        }
+        // Goldfarb and Idnani's steps: the most violated bound is pushed to
+        // its value; a fixed joint whose multiplier reaches zero on the way
+        // leaves, and the push goes on from there.
+        while let Some((jp, side)) = self.most_violated(p) {
+            // The pushed joint's multiplier so far.
+            let mut pushed = 0.0;
+            loop {
+                steps += 1;
+                if steps > MAX_STEPS {
+                    return None;
+                }
+                if self.dependency(jp) {
+                    // The fixed joints hold `d_jp` already: a dual step
+                    // alone, until the multiplier of a fixed joint it
+                    // depends on reaches zero; that joint leaves (the point
+                    // stays, the factor is the new set's) and the push goes
+                    // on.
+                    self.lambda[jp] = pushed;
+                    let i = self.exchange(jp, side)?;
+                    self.state[i] = FREE;
+                    self.lambda[i] = 0.0;
+                    pushed = self.lambda[jp];
+                    self.d0[..n].copy_from_slice(&self.d[..n]);
+                    self.lambda0[..n].copy_from_slice(&self.lambda[..n]);
+                    self.equality_solve(p).ok()?;
+                    self.d[..n].copy_from_slice(&self.d0[..n]);
+                    self.lambda[..n].copy_from_slice(&self.lambda0[..n]);
+                    continue;
+                }
+                self.d0[..n].copy_from_slice(&self.d[..n]);
+                self.lambda0[..n].copy_from_slice(&self.lambda[..n]);
+                self.lambda0[jp] = pushed;
+                self.state[jp] = side;
+                self.equality_solve(p).ok()?;
+                // The first fixed joint whose multiplier turns on the way
+                // from the current point (t = 0) to the push's end (t = 1).
+                let (mut t, mut leaves) = (1.0, None);
+                for i in 0..n {
+                    let (l0, l1) = (self.lambda0[i], self.lambda[i]);
+                    let turns = match self.state[i] {
+                        AT_LOWER => l1 < 0.0,
+                        AT_UPPER => l1 > 0.0,
+                        _ => false,
+                    };
+                    if i != jp && turns {
+                        let ti = (l0 / (l0 - l1)).max(0.0);
+                        if ti < t {
+                            (t, leaves) = (ti, Some(i));
+                        }
+                    }
+                }
+                let Some(i) = leaves else {
+                    // The whole push: the joint is at its bound.
+                    break;
+                };
+                for j in 0..n {
+                    self.d[j] = self.d0[j] + t * (self.d[j] - self.d0[j]);
+                    self.lambda[j] = self.lambda0[j] + t * (self.lambda[j] - self.lambda0[j]);
+                }
+                pushed = self.lambda[jp];
+                self.state[i] = FREE;
+                self.lambda[i] = 0.0;
+                self.state[jp] = FREE;
+            }
+        }
+        // Certified: no free joint out of its bounds (above), no fixed one
+        // with a multiplier of the wrong sign.
+        if self.most_wrong_sign().is_some() {
+            return None;
+        }
+        self.warm[p.level].copy_from_slice(&self.state);
+        Some(steps)
+    }
+
+    /// Whether free joint `j` is fixed by the fixed ones through `Y`
+    /// (`d_j` a combination `r^T d_W` for every `d` in the freedom), with
+    /// the factor of the last [`Self::equality_solve`]: then `r` is in
+    /// `self.r`. That is when `j`'s unit vector has nothing outside the span
+    /// of `Y_F`'s columns (`Q_2^T e_j = 0`); `r = -Y_W R^{-1} Q_1^T e_j`.
+    fn dependency(&mut self, j: usize) -> bool {
+        let (n, nf, pc) = (self.n, self.nf, self.p);
+        let Some(f) = self.free[..nf].iter().position(|&i| i == j) else {
+            return false;
+        };
+        let e = &mut self.x[..nf];
+        e.fill(0.0);
+        e[f] = 1.0;
+        let yf = &self.yf[..nf * pc];
+        small_apply_qt(yf, nf, pc, &self.v0, &self.beta, e);
+        if dot(&e[pc..], &e[pc..]).sqrt() > DEPENDENT.sqrt() {
+            return false;
+        }
+        for i in (0..pc).rev() {
+            let s: f64 = (i + 1..pc).map(|c| yf[i + c * nf] * self.mu0[c]).sum();
+            self.mu0[i] = (e[i] - s) / yf[i + i * nf];
+        }
+        for i in 0..n {
+            self.r[i] = if self.state[i] == FREE {
+                0.0
+            } else {
+                -(0..pc)
+                    .map(|k| self.yr[i * pc + k] * self.mu0[k])
+                    .sum::<f64>()
+            };
+        }
+        true
+    }
+
+    /// The exchange that brings joint `j` (dependent on the fixed ones by
+    /// `self.r`, see [`Self::dependency`]) into the set at `side`: its
+    /// multiplier `theta` grows from zero with the side's sign while each
+    /// fixed joint's goes `lambda_i - theta r_i`, until the first reaches
+    /// zero. Applied to the current point (`lambda`); returns the joint that
+    /// leaves, `None` when none does (the bounds cannot all hold).
+    fn exchange(&mut self, j: usize, side: i8) -> Option<usize> {
+        let n = self.n;
+        // theta = sign * t, t >= 0.
+        let sign = if side == AT_LOWER { 1.0 } else { -1.0 };
+        let (mut t, mut leaves) = (f64::INFINITY, None);
+        for i in 0..n {
+            let rate = sign * self.r[i];
+            let ratio = match self.state[i] {
+                AT_LOWER if rate > 0.0 => self.lambda[i].max(0.0) / rate,
+                AT_UPPER if rate < 0.0 => self.lambda[i].min(0.0) / rate,
+                _ => continue,
+            };
+            if ratio < t {
+                (t, leaves) = (ratio, Some(i));
+            }
+        }
+        let i = leaves?;
+        for k in 0..n {
+            if self.state[k] != FREE {
+                self.lambda[k] -= sign * t * self.r[k];
+            }
+        }
+        self.lambda[j] = sign * t;
+        Some(i)
+    }
+
+    /// `F_0` (the joints `Z` leaves free) and an orthonormal basis `Y` of
+    /// what `Z` leaves out of them: pivoted Gram-Schmidt on the columns of
+    /// `I - Z Z^T`, each the unit vector with the most left outside the
+    /// columns taken, twice orthogonalised. `false` when `Z` holds more
+    /// than its joints leave room for (not orthonormal to the tolerance).
+    fn complement(&mut self, p: &VertexProblem<'_>) -> bool {
+        let (n, r) = (self.n, p.free);
+        let z = &p.basis[..n * r];
+        // Squared row norms of Z.
+        let rn = &mut self.w[..n];
+        rn.fill(0.0);
+        for col in z.chunks_exact(n) {
+            for (s, &v) in rn.iter_mut().zip(col) {
+                *s += v * v;
+            }
+        }
+        let fixed = p.rank_tolerance * p.rank_tolerance;
+        let mut vars = 0;
+        for j in 0..n {
+            self.var[j] = rn[j] > fixed;
+            self.nu[j] = if self.var[j] { 1.0 - rn[j] } else { 0.0 };
+            if self.var[j] {
+                self.vars[vars] = j;
+                vars += 1;
+            }
+            // A joint outside F_0 stays at zero.
+            (self.d[j], self.lambda[j], self.grad[j]) = (0.0, 0.0, 0.0);
+        }
+        self.nv = vars;
+        let Some(cols) = vars.checked_sub(r) else {
+            return false;
+        };
+        self.p = cols;
+        for k in 0..cols {
+            // The unit vector with the most outside span(Z, y_0..y_{k-1});
+            // their squares sum to p - k, so the largest is at least
+            // (p - k) / |F_0|.
+            let (mut best, mut norm) = (0, -1.0);
+            for j in 0..n {
+                if self.var[j] && self.nu[j] > norm {
+                    (best, norm) = (j, self.nu[j]);
+                }
+            }
+            // (A NaN fails the test.)
+            let enough = norm * vars as f64 >= 0.5 * (cols - k) as f64;
+            if !enough {
+                return false;
+            }
+            // v = e_best - Z Z[best, :]^T on F_0.
+            for c in 0..r {
+                self.rhs[c] = z[best + c * n];
+            }
+            let (done, rest) = self.y.split_at_mut(k * n);
+            let v = &mut rest[..n];
+            gemv(z, n, r, &self.rhs[..r], v);
+            for (j, vj) in v.iter_mut().enumerate() {
+                *vj = if self.var[j] { -*vj } else { 0.0 };
+            }
+            v[best] += 1.0;
+            for _ in 0..2 {
+                for col in done.chunks_exact(n) {
+                    let c = dot(col, v);
+                    axpy(-c, col, v);
+                }
+            }
+            let len = dot(v, v).sqrt();
+            if len.is_nan() || len <= 0.0 {
+                return false;
+            }
+            for vj in v.iter_mut() {
+                *vj /= len;
+            }
+            for j in 0..n {
+                self.nu[j] -= v[j] * v[j];
+            }
+            self.nu[best] = f64::NEG_INFINITY;
+        }
+        for k in 0..cols {
+            for j in 0..n {
+                self.yr[j * cols + k] = self.y[j + k * n];
+            }
+        }
+        true
+    }
+
+    /// The equality-constrained problem of the current working set: the
+    /// step `d` (fixed joints at their bounds, free ones from the reduced
+    /// problem), the gradient and every fixed joint's multiplier.
+    fn equality_solve(&mut self, p: &VertexProblem<'_>) -> Result<(), Degenerate> {
+        let pc = self.p;
+        let rows = p.rows;
+        let a = |j: usize| &p.jacobian[j * rows..(j + 1) * rows];
+        let (mut nf, mut nw) = (0, 0);
+        for &j in &self.vars[..self.nv] {
+            if self.state[j] == FREE {
+                self.free[nf] = j;
+                nf += 1;
+            } else {
+                self.fixed[nw] = j;
+                nw += 1;
+            }
+        }
+        (self.nf, self.nw) = (nf, nw);
+        if nf < pc {
+            return Err(Degenerate);
+        }
+        let q = nf - pc;
+        // The fixed joints at their bounds (free ones zero for now); then
+        // -Y^T d into x[..p] and A d + res into rho, whole columns at a time.
+        for &j in &self.free[..nf] {
+            self.d[j] = 0.0;
+        }
+        for &j in &self.fixed[..nw] {
+            self.d[j] = match self.state[j] {
+                AT_UPPER => self.hi[j],
+                _ => self.lo[j],
+            };
+        }
+        let n = self.n;
+        for (x, col) in self.x[..pc].iter_mut().zip(self.y.chunks_exact(n)) {
+            *x = -dot(col, &self.d);
+        }
+        let rho = &mut self.rho[..rows];
+        gemv(p.jacobian, rows, n, &self.d, rho);
+        for (r, &v) in rho.iter_mut().zip(&p.residual[..rows]) {
+            *r += v;
+        }
+        // Y_F = Q R, and t = R^{-T} (-Y_W^T d_W) (d_F = Q [t; u]).
+        for (f, &j) in self.free[..nf].iter().enumerate() {
+            for (k, &y) in self.yr[j * pc..(j + 1) * pc].iter().enumerate() {
+                self.yf[f + k * nf] = y;
+            }
+        }
+        if !small_qr(
+            &mut self.yf[..nf * pc],
+            nf,
+            pc,
+            DEPENDENT,
+            &mut self.v0,
+            &mut self.beta,
+        ) {
+            return Err(Degenerate);
+        }
+        let yf = &self.yf[..nf * pc];
+        for i in 0..pc {
+            let s: f64 = (0..i).map(|j| yf[j + i * nf] * self.x[j]).sum();
+            self.x[i] = (self.x[i] - s) / yf[i + i * nf];
+        }
+        // rho_0 = A_W d_W + res + (A_F Q_1) t, with Q^T A_F^T in `af`.
+        let rho = &mut self.rho[..rows];
+        for (f, &j) in self.free[..nf].iter().enumerate() {
+            for (c, &v) in a(j).iter().enumerate() {
+                self.af[f + c * nf] = v;
+            }
+        }
+        for c in 0..rows {
+            let col = &mut self.af[c * nf..(c + 1) * nf];
+            small_apply_qt(yf, nf, pc, &self.v0, &self.beta, col);
+            rho[c] += dot(&col[..pc], &self.x[..pc]);
+        }
+        // The reduced problem in u: (s B^T B + delta I) u = -s B^T rho_0,
+        // B = A_F Q_2 (rows x q); through the rows x rows system
+        // (s B B^T + delta I) w = rho_0, u = -s B^T w, when that is smaller.
+        let (s, delta) = (p.scale, p.damping);
+        let af = &self.af[..nf * rows];
+        let b = |c: usize, i: usize| af[pc + i + c * nf];
+        if q > 0 {
+            let size = q.min(rows);
+            let gram = &mut self.gram[..size * size];
+            let rhs = &mut self.rhs[..size];
+            if q <= rows {
+                for i in 0..q {
+                    for j in 0..=i {
+                        gram[i + j * q] = s * (0..rows).map(|c| b(c, i) * b(c, j)).sum::<f64>();
+                    }
+                    gram[i + i * q] += delta;
+                    rhs[i] = -s * (0..rows).map(|c| b(c, i) * rho[c]).sum::<f64>();
+                }
+                cholesky(gram, q, f64::EPSILON).map_err(|_| Degenerate)?;
+                cholesky_solve(gram, q, rhs);
+                self.x[pc..nf].copy_from_slice(rhs);
+            } else {
+                for c1 in 0..rows {
+                    for c2 in 0..=c1 {
+                        gram[c1 + c2 * rows] = s * dot(
+                            &af[pc + c1 * nf..(c1 + 1) * nf],
+                            &af[pc + c2 * nf..(c2 + 1) * nf],
+                        );
+                    }
+                    gram[c1 + c1 * rows] += delta;
+                }
+                rhs.copy_from_slice(rho);
+                cholesky(gram, rows, f64::EPSILON).map_err(|_| Degenerate)?;
+                cholesky_solve(gram, rows, rhs);
+                for i in 0..q {
+                    self.x[pc + i] = -s * (0..rows).map(|c| b(c, i) * rhs[c]).sum::<f64>();
+                }
+            }
+            // rho = rho_0 + B u = A d + res.
+            for c in 0..rows {
+                rho[c] += dot(&af[pc + c * nf..(c + 1) * nf], &self.x[pc..nf]);
+            }
+        }
+        // d_F = Q [t; u].
+        small_apply_q(yf, nf, pc, &self.v0, &self.beta, &mut self.x[..nf]);
+        for (f, &j) in self.free[..nf].iter().enumerate() {
+            self.d[j] = self.x[f];
+        }
+        // The gradient on F_0, then mu from Y_F mu = -g_F (least squares:
+        // R mu = -(Q^T g_F)[..p]), then each fixed joint's multiplier.
+        // grad = s A^T rho + delta d, a row of A (a column of `at`) at a
+        // time.
+        let grad = &mut self.grad[..n];
+        for (g, &d) in grad.iter_mut().zip(&self.d[..n]) {
+            *g = delta * d;
+        }
+        for (c, &r) in rho.iter().enumerate() {
+            axpy(s * r, &self.at[c * n..(c + 1) * n], grad);
+        }
+        for (f, &j) in self.free[..nf].iter().enumerate() {
+            self.x[f] = -self.grad[j];
+        }
+        small_apply_qt(yf, nf, pc, &self.v0, &self.beta, &mut self.x[..nf]);
+        for i in (0..pc).rev() {
+            let s: f64 = (i + 1..pc).map(|j| yf[i + j * nf] * self.mu[j]).sum();
+            self.mu[i] = (self.x[i] - s) / yf[i + i * nf];
+        }
+        // lambda = grad + Y mu on the fixed joints, zero elsewhere.
+        gemv(
+            &self.y[..n * pc],
+            n,
+            pc,
+            &self.mu[..pc],
+            &mut self.lambda[..n],
+        );
+        for j in 0..n {
+            self.lambda[j] = if self.state[j] == FREE {
+                0.0
+            } else {
+                self.lambda[j] + self.grad[j]
+            };
+        }
+        if self.free[..nf].iter().all(|&j| self.d[j].is_finite()) {
+            Ok(())
+        } else {
+            Err(Degenerate)
+        }
+    }
+
+    /// What rounds a multiplier: `1e-12` of the largest gradient entry.
+    fn dual_tolerance(&self) -> f64 {
+        let scale = self.grad[..self.n]
+            .iter()
+            .fold(0.0f64, |m, g| m.max(g.abs()));
+        1e-12 * (1.0 + scale)
+    }
+
+    /// The fixed joint whose multiplier has the most wrong sign, beyond
+    /// the rounding of the gradient.
+    fn most_wrong_sign(&self) -> Option<usize> {
+        let n = self.n;
+        let mut worst = (None, self.dual_tolerance());
+        for j in 0..n {
+            let wrong = match self.state[j] {
+                AT_LOWER => -self.lambda[j],
+                AT_UPPER => self.lambda[j],
+                _ => continue,
+            };
+            if wrong > worst.1 {
+                worst = (Some(j), wrong);
+            }
+        }
+        worst.0
+    }
+
+    /// The free joint furthest out of its bounds (relative to `1 + |b|`),
+    /// beyond the tolerance, and the side it is out at.
+    fn most_violated(&self, p: &VertexProblem<'_>) -> Option<(usize, i8)> {
+        let mut worst = (None, p.tolerance);
+        for j in 0..self.n {
+            if self.state[j] != FREE || !self.var[j] {
+                continue;
+            }
+            let (d, lo, hi) = (self.d[j], self.lo[j], self.hi[j]);
+            let below = (lo - d) / (1.0 + lo.abs());
+            let above = (d - hi) / (1.0 + hi.abs());
+            if below > worst.1 {
+                worst = (Some((j, AT_LOWER)), below);
+            }
+            if above > worst.1 {
+                worst = (Some((j, AT_UPPER)), above);
+            }
+        }
+        worst.0
+    }
+}
+
+/// Householder QR of the small column-major `m x w` `a` in place (plain
+/// loops: the sizes here are a few rows): `R` on and above the diagonal,
+/// each reflector's vector below it with its leading entry in `v0[k]` and
+/// its `2 / v^T v` in `beta[k]`. `false` when column `k` keeps at most
+/// `dependent` of its norm outside the span of the columns before it (or
+/// is not a number).
+fn small_qr(
+    a: &mut [f64],
+    m: usize,
+    w: usize,
+    dependent: f64,
+    v0: &mut [f64],
+    beta: &mut [f64],
+) -> bool {
+    for k in 0..w {
+        let (done, rest) = a[..m * w].split_at_mut((k + 1) * m);
+        let col = &mut done[k * m..];
+        let head: f64 = col[..k].iter().map(|v| v * v).sum();
+        let below: f64 = col[k + 1..].iter().map(|v| v * v).sum();
+        let x0 = col[k];
+        let tail = (x0 * x0 + below).sqrt();
+        if tail.is_nan() || tail <= dependent * (head + tail * tail).sqrt() {
+            return false;
+        }
+        let alpha = if x0 >= 0.0 { -tail } else { tail };
+        let lead = x0 - alpha;
+        let b = 2.0 / (lead * lead + below);
+        col[k] = alpha;
+        (v0[k], beta[k]) = (lead, b);
+        let v = &col[k + 1..];
+        for c in rest.chunks_exact_mut(m) {
+            reflect_tail(v, k, lead, b, c);
+        }
+    }
+    true
+}
+
+/// `x <- H_k x` for the reflector with leading entry `v0` at row `k` and
+/// `tail` below it (`2 / v^T v` is `beta`).
+#[inline(always)]
+fn reflect_tail(tail: &[f64], k: usize, v0: f64, beta: f64, x: &mut [f64]) {
+    let (head, below) = x.split_at_mut(k + 1);
+    let below = &mut below[..tail.len()];
+    let d = v0 * head[k]
+        + tail
+            .iter()
+            .zip(below.iter())
+            .map(|(v, x)| v * x)
+            .sum::<f64>();
+    let f = beta * d;
+    head[k] -= f * v0;
+    for (x, v) in below.iter_mut().zip(tail) {
+        *x -= f * v;
+    }
+}
+
+/// `x <- Q^T x` with [`small_qr`]'s factor.
+fn small_apply_qt(a: &[f64], m: usize, w: usize, v0: &[f64], beta: &[f64], x: &mut [f64]) {
+    for k in 0..w {
+        reflect_tail(&a[k * m + k + 1..(k + 1) * m], k, v0[k], beta[k], x);
+    }
+}
+
+/// `x <- Q x` with [`small_qr`]'s factor.
+fn small_apply_q(a: &[f64], m: usize, w: usize, v0: &[f64], beta: &[f64], x: &mut [f64]) {
+    for k in (0..w).rev() {
+        reflect_tail(&a[k * m + k + 1..(k + 1) * m], k, v0[k], beta[k], x);
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    //! The joint-space solver gives the z-space QP's optimum (the dense
+    //! backend's, on the same problem) wherever it answers, answers from a
+    //! warm start near the optimum's working set, and gives up (never
+    //! panics) on input it cannot certify.
+
+    use super::*;
+    use crate::solver::dense_qp::{DenseQp, DenseQpSettings, DenseQpSolver, DenseQpStatus};
+    use crate::solver::kernels::{householder_complement, householder_qr};
+    use crate::solver::test_support::Lcg;
+
+    /// A level below a 6-row level on `n` joints: `Z` (orthonormal, `n x
+    /// (n - 6)`), a 3-row task pulled far (most joints end at a bound), and
+    /// bounds around zero: some one-sided, some infinite, some equal.
+    struct Case {
+        n: usize,
+        free: usize,
+        z: Vec<f64>,
+        a: Vec<f64>,
+        res: Vec<f64>,
+        scale: f64,
+        lo: Vec<f64>,
+        hi: Vec<f64>,
+    }
+
+    const ROWS: usize = 3;
+    const DAMPING: f64 = 1e-6;
+
+    fn case(rng: &mut Lcg, n: usize, pull: f64) -> Case {
+        let above = 6;
+        let mut w: Vec<f64> = (0..n * above).map(|_| rng.range(-1.0, 1.0)).collect();
+        let (mut v0, mut beta) = (vec![0.0; above], vec![0.0; above]);
+        assert!(householder_qr(&mut w, n, above, 1e-12, &mut v0, &mut beta));
+        let free = n - above;
+        let mut z = vec![0.0; n * free];
+        householder_complement(&w, n, above, &v0, &beta, &mut z);
+        let a: Vec<f64> = (0..ROWS * n).map(|_| rng.range(-1.0, 1.0)).collect();
+        let res: Vec<f64> = (0..ROWS).map(|_| rng.range(-pull, pull)).collect();
+        // s = 1 / |A Z|_F^2, as the level QP scales.
+        let mut norm2 = 0.0;
+        for c in 0..free {
+            for r in 0..ROWS {
+                let v: f64 = (0..n).map(|j| a[r + j * ROWS] * z[j + c * n]).sum();
+                norm2 += v * v;
+            }
+        }
+        let (mut lo, mut hi) = (vec![0.0; n], vec![0.0; n]);
+        for j in 0..n {
+            let v = rng.range(0.05, 1.0);
+            (lo[j], hi[j]) = match j % 11 {
+                0 => (f64::NEG_INFINITY, v),
+                1 => (-v, f64::INFINITY),
+                2 => (0.0, 0.0),
+                3 => (f64::NEG_INFINITY, f64::INFINITY),
+                _ => (-v, rng.range(0.05, 1.0)),
+            };
+        }
+        Case {
+            n,
+            free,
+            z,
+            a,
+            res,
+            scale: 1.0 / norm2,
+            lo,
+            hi,
+        }
+    }
+
+    impl Case {
+        fn problem(&self) -> VertexProblem<'_> {
+            VertexProblem {
+                level: 0,
+                basis: &self.z,
+                free: self.free,
+                jacobian: &self.a,
+                rows: ROWS,
+                residual: &self.res,
+                scale: self.scale,
+                damping: DAMPING,
+                rank_tolerance: 1e-9,
+                tolerance: 1e-10,
+            }
+        }
+
+        /// The z-space QP by the dense backend: its step `Z z` and its
+        /// working set per joint.
+        fn dense(&self) -> (Vec<f64>, Vec<i8>) {
+            let (n, nz) = (self.n, self.free);
+            let mut m = vec![0.0; ROWS * nz];
+            for c in 0..nz {
+                for r in 0..ROWS {
+                    m[r + c * ROWS] = (0..n)
+                        .map(|j| self.a[r + j * ROWS] * self.z[j + c * n])
+                        .sum();
+                }
+            }
+            let mut h = vec![0.0; nz * nz];
+            let mut g = vec![0.0; nz];
+            for i in 0..nz {
+                for j in 0..nz {
+                    h[i + j * nz] = self.scale
+                        * (0..ROWS)
+                            .map(|r| m[r + i * ROWS] * m[r + j * ROWS])
+                            .sum::<f64>();
+                }
+                h[i + i * nz] += DAMPING;
+                g[i] = self.scale
+                    * (0..ROWS)
+                        .map(|r| m[r + i * ROWS] * self.res[r])
+                        .sum::<f64>();
+            }
+            // C = Z (one row per joint), column-major n x nz: Z itself.
+            let (xlo, xhi) = (vec![f64::NEG_INFINITY; nz], vec![f64::INFINITY; nz]);
+            let qp = DenseQp {
+                n: nz,
+                m: n,
+                h: &h,
+                g: &g,
+                c: &self.z,
+                lo: &self.lo,
+                hi: &self.hi,
+                xlo: &xlo,
+                xhi: &xhi,
+            };
+            let mut solver = DenseQpSolver::new(nz, n);
+            let mut x = vec![0.0; nz];
+            let info = solver
+                .solve(&qp, &DenseQpSettings::default(), &mut x)
+                .expect("a valid QP");
+            assert_eq!(info.status, DenseQpStatus::Optimal);
+            let mut d = vec![0.0; n];
+            for (c, &xc) in x.iter().enumerate() {
+                for j in 0..n {
+                    d[j] += self.z[j + c * n] * xc;
+                }
+            }
+            (d, solver.active_rows()[..n].to_vec())
+        }
+    }
+
+    fn solver_for(c: &Case) -> VertexQp {
+        let mut v = VertexQp::new(c.n, 1, ROWS);
+        let (lo, hi) = v.bounds_mut();
+        lo.copy_from_slice(&c.lo);
+        hi.copy_from_slice(&c.hi);
+        v
+    }
+
+    #[test]
+    fn it_gives_the_z_space_optimum_from_a_warm_start_near_it() {
+        let mut rng = Lcg(17);
+        let (mut answered, mut vertices, cases) = (0, 0, 120);
+        for t in 0..cases {
+            let n = 32 + t % 29;
+            let c = case(&mut rng, n, [10.0, 100.0, 1e4][t % 3]);
+            let (d_ref, set) = c.dense();
+            let mut v = solver_for(&c);
+            // The optimum's set, a few sides flipped and two joints
+            // dropped.
+            let warm = v.warm_mut(0);
+            let mut dropped = 0;
+            for j in 0..n {
+                warm[j] = match (set[j], j % 7) {
+                    (s, 0) => -s,
+                    (s, 1) if s != 0 && dropped < 2 => {
+                        dropped += 1;
+                        0
+                    }
+                    (s, _) => s,
+                };
+            }
+            let at_vertex = c.free <= warm.iter().filter(|&&s| s != 0).count() + MAX_OFF_VERTEX;
+            vertices += usize::from(at_vertex);
+            let Some(_) = v.solve(&c.problem()) else {
+                continue;
+            };
+            assert!(at_vertex, "case {t}: answered off a vertex");
+            answered += 1;
+            let d = v.step();
+            let scale = 1.0 + d_ref.iter().fold(0.0f64, |m, x| m.max(x.abs()));
+            for j in 0..n {
+                assert!(
+                    (d[j] - d_ref[j]).abs() <= 1e-9 * scale,
+                    "case {t}, joint {j}: {} against the dense QP's {}",
+                    d[j],
+                    d_ref[j]
+                );
+                let tol = 1e-10 * (1.0 + d[j].abs());
+                assert!(d[j] >= c.lo[j] - tol && d[j] <= c.hi[j] + tol, "case {t}");
+                // Multipliers of the right sign at each joint's bound.
+                let (lambda, side) = v.joint_answer(j);
+                match side {
+                    -1 if c.lo[j] != c.hi[j] => assert!(lambda >= 0.0, "case {t}"),
+                    1 if c.lo[j] != c.hi[j] => assert!(lambda <= 0.0, "case {t}"),
+                    _ => {}
+                }
+            }
+            // d is in the freedom: Z Z^T d = d.
+            let mut back = vec![0.0; n];
+            for col in c.z.chunks_exact(n) {
+                let zd: f64 = col.iter().zip(d).map(|(a, b)| a * b).sum();
+                for j in 0..n {
+                    back[j] += col[j] * zd;
+                }
+            }
+            for j in 0..n {
+                assert!((back[j] - d[j]).abs() <= 1e-10 * scale, "case {t}");
+            }
+        }
+        // Degenerate starts may give up (the dense QP takes those): most
+        // must not. Most cases end at a vertex.
+        assert!(
+            answered * 10 >= vertices * 9,
+            "{answered} of {vertices} answered"
+        );
+        assert!(vertices * 2 >= cases, "{vertices} of {cases} at a vertex");
+    }
+
+    #[test]
+    fn a_start_far_from_a_vertex_or_input_it_cannot_certify_gives_up() {
+        let mut rng = Lcg(3);
+        let c = case(&mut rng, 40, 100.0);
+        // No warm start: not at a vertex.
+        assert_eq!(solver_for(&c).solve(&c.problem()), None);
+        let (_, set) = c.dense();
+        let warm_solver = |c: &Case| {
+            let mut v = solver_for(c);
+            v.warm_mut(0).copy_from_slice(&set);
+            v
+        };
+        assert!(warm_solver(&c).solve(&c.problem()).is_some());
+        // A residual that is not a number.
+        let mut bad = case(&mut Lcg(3), 40, 100.0);
+        bad.res[1] = f64::NAN;
+        assert_eq!(warm_solver(&bad).solve(&bad.problem()), None);
+        // A basis that is not orthonormal (it claims more than its joints
+        // leave room for).
+        let mut bad = case(&mut Lcg(3), 40, 100.0);
+        for v in &mut bad.z {
+            *v *= 3.0;
+        }
+        assert_eq!(warm_solver(&bad).solve(&bad.problem()), None);
+        // Huge and tiny pulls: an answer, if any, holds its bounds.
+        for pull in [1e-300, 1e300] {
+            let c = case(&mut Lcg(5), 40, pull);
+            let mut v = warm_solver(&c);
+            if v.solve(&c.problem()).is_some() {
+                for j in 0..40 {
+                    let d = v.step()[j];
+                    assert!(d.is_finite() && d >= c.lo[j] - 1e-9 && d <= c.hi[j] + 1e-9);
+                }
+            }
+        }
+    }
+}
