@@ -87,6 +87,8 @@ pub(super) struct LevelQp {
     cz2: Vec<f64>,
     /// `C x` of the backend's answer, checked.
     row_values: Vec<f64>,
+    /// Each slack's weight in `H` (pass 1 of [`Self::solve_qp`]).
+    slack_weight: Vec<f64>,
     /// The tolerance the last QP's answer was checked against.
     last_check_tol: f64,
     /// The joint-space solver, whether it gave the last QP's answer, and
@@ -139,6 +141,7 @@ impl LevelQp {
             backend_x: vec![0.0; max_nx],
             cz2: vec![0.0; stack.len()],
             row_values: vec![0.0; max_m],
+            slack_weight: vec![0.0; max_nx],
             last_check_tol: 0.0,
             vertex: VertexQp::new(n, stack.active.len(), max_rows),
             vertex_answer: false,
@@ -269,60 +272,11 @@ impl LevelQp {
         let settings = self.settings;
         let k = p.level;
         let nz = basis.free();
-        let rows = p.rows;
         // The check of an answer, as strict as the hierarchy's hard-row check.
         let check_tol = settings.feasibility_tolerance * super::hqp::size_factor(basis.dim(), k);
         let active = stack.active[k];
         let slacks = stack.slacks[k][mode as usize];
         let nx = nz + slacks;
-        // H = [M^T M * scale + damping I, 0; 0, diag(rho * scale)]
-        let h = &mut self.buf.h[..nx * nx];
-        if nz >= WIDE_MIN_N {
-            // The product below writes `H`'s first `nz` rows of its first
-            // `nz` columns: zero the rest alone (a whole-body `H` is
-            // thousands of entries).
-            for col in h[..nz * nx].chunks_exact_mut(nx) {
-                col[nz..].fill(0.0);
-            }
-            h[nz * nx..].fill(0.0);
-        } else {
-            h.fill(0.0);
-        }
-        let res = &p.residual[..rows];
-        let g = &mut self.buf.g[..nx];
-        g.fill(0.0);
-        if nz >= WIDE_MIN_N {
-            // Whole-body: `M^T M` by faer's product, its lower triangle
-            // mirrored (the backends read a symmetric `H`).
-            let m = p.m.as_ref().submatrix(0, 0, rows, nz);
-            matmul(
-                MatMut::from_column_major_slice_with_stride_mut(h, nz, nz, nx),
-                Accum::Replace,
-                m.transpose(),
-                m,
-                scale,
-                Par::Seq,
-            );
-            for j in 0..nz {
-                for i in 0..j {
-                    h[i + j * nx] = h[j + i * nx];
-                }
-                h[j + j * nx] += settings.damping;
-                g[j] = scale * dot(&p.m.col_as_slice(j)[..rows], res);
-            }
-        } else {
-            for j in 0..nz {
-                let mj = &p.m.col_as_slice(j)[..rows];
-                for i in 0..=j {
-                    let v = scale * dot(&p.m.col_as_slice(i)[..rows], mj);
-                    h[i + j * nx] = v;
-                    h[j + i * nx] = v;
-                }
-                h[j + j * nx] += settings.damping;
-                // g = [M^T r * scale; 0]
-                g[j] = scale * dot(mj, res);
-            }
-        }
         let (xlo, xhi) = (&mut self.buf.xlo[..nx], &mut self.buf.xhi[..nx]);
         xlo[..nz].fill(f64::NEG_INFINITY);
         xhi[..nz].fill(f64::INFINITY);
@@ -381,7 +335,7 @@ impl LevelQp {
                 info.soft.unwrap_or(1.0) * scale
             };
             let col = nz + s;
-            h[col + col * nx] = weight;
+            self.slack_weight[s] = weight;
             // C Z z - w <= hi - shift ; C Z z + w >= lo - shift
             let (l, u) = (stack.lo[r] - shift, stack.hi[r] - shift);
             if u < f64::INFINITY {
@@ -418,6 +372,8 @@ impl LevelQp {
         {
             return outcome;
         }
+        // H = [M^T M * scale + damping I, 0; 0, diag(rho * scale)], g.
+        self.fill_objective(p, scale, nz, nx);
         // Pass 2: the rows' coefficients, column-major mq x nx.
         let c = &mut self.buf.c[..mq * nx];
         // (Every entry of the first `nz` columns is written below; the
@@ -472,6 +428,66 @@ impl LevelQp {
                 x.copy_from_slice(&self.backend_x[..nx]);
                 outcome
             }
+        }
+    }
+
+    /// The level QP's objective into the buffers: `H = [s M^T M + damping
+    /// I, 0; 0, diag(w)]` (`w` the slacks' weights pass 1 of
+    /// [`Self::solve_qp`] set) and `g = [s M^T r; 0]`, for `nz` free
+    /// directions and `nx` variables.
+    fn fill_objective(&mut self, p: &LevelProblem<'_>, scale: f64, nz: usize, nx: usize) {
+        let settings = self.settings;
+        let rows = p.rows;
+        let h = &mut self.buf.h[..nx * nx];
+        if nz >= WIDE_MIN_N {
+            // The product below writes `H`'s first `nz` rows of its first
+            // `nz` columns: zero the rest alone (a whole-body `H` is
+            // thousands of entries).
+            for col in h[..nz * nx].chunks_exact_mut(nx) {
+                col[nz..].fill(0.0);
+            }
+            h[nz * nx..].fill(0.0);
+        } else {
+            h.fill(0.0);
+        }
+        let res = &p.residual[..rows];
+        let g = &mut self.buf.g[..nx];
+        g.fill(0.0);
+        if nz >= WIDE_MIN_N {
+            // Whole-body: `M^T M` by faer's product, its lower triangle
+            // mirrored (the backends read a symmetric `H`).
+            let m = p.m.as_ref().submatrix(0, 0, rows, nz);
+            matmul(
+                MatMut::from_column_major_slice_with_stride_mut(h, nz, nz, nx),
+                Accum::Replace,
+                m.transpose(),
+                m,
+                scale,
+                Par::Seq,
+            );
+            for j in 0..nz {
+                for i in 0..j {
+                    h[i + j * nx] = h[j + i * nx];
+                }
+                h[j + j * nx] += settings.damping;
+                g[j] = scale * dot(&p.m.col_as_slice(j)[..rows], res);
+            }
+        } else {
+            for j in 0..nz {
+                let mj = &p.m.col_as_slice(j)[..rows];
+                for i in 0..=j {
+                    let v = scale * dot(&p.m.col_as_slice(i)[..rows], mj);
+                    h[i + j * nx] = v;
+                    h[j + i * nx] = v;
+                }
+                h[j + j * nx] += settings.damping;
+                // g = [M^T r * scale; 0]
+                g[j] = scale * dot(mj, res);
+            }
+        }
+        for (s, &weight) in self.slack_weight[..nx - nz].iter().enumerate() {
+            let col = nz + s;
+            h[col + col * nx] = weight;
         }
     }
 
@@ -578,7 +594,6 @@ impl LevelQp {
     /// `nx` variables), as the joints at their bounds, for the joint-space
     /// solver's next start.
     fn warm_joint_space(&mut self, k: usize, mq: usize, nx: usize, stack: &ConstraintStack) {
-        let warm = self.vertex.warm_mut(k);
         let Some(set) = self
             .backend
             .working_set(Mode::Hard.slot(k))
@@ -586,11 +601,13 @@ impl LevelQp {
         else {
             return;
         };
+        let next = self.vertex.next_set();
         for (row, &side) in self.rows[..mq].iter().zip(set) {
             if let Some(j) = stack.joint_of(row.source) {
-                warm[j] = side;
+                next[j] = side;
             }
         }
+        self.vertex.remember(k);
     }
 
     /// The multipliers of the last hard-mode solve of level `k`: the

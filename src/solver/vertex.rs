@@ -97,8 +97,14 @@ pub(super) struct VertexQp {
     /// Per joint: the level's bounds on `d` (infinite where there is none).
     lo: Vec<f64>,
     hi: Vec<f64>,
-    /// Per level: each joint's state in the last accepted working set.
+    /// Per level: each joint's state in the last working set, in the one
+    /// before it, and whether the sets alternate (the last is more like the
+    /// one before the previous than like the previous); a set being
+    /// remembered.
     warm: Vec<Vec<i8>>,
+    older: Vec<Vec<i8>>,
+    alternating: Vec<bool>,
+    next: Vec<i8>,
     /// Per joint: its state now, and whether `Z` leaves it free (`F_0`).
     state: Vec<i8>,
     var: Vec<bool>,
@@ -159,6 +165,9 @@ impl VertexQp {
             lo: vec![f64::NEG_INFINITY; n],
             hi: vec![f64::INFINITY; n],
             warm: vec![vec![FREE; n]; levels],
+            older: vec![vec![FREE; n]; levels],
+            alternating: vec![false; levels],
+            next: vec![FREE; n],
             state: vec![FREE; n],
             var: vec![false; n],
             y: vec![0.0; n * n],
@@ -202,17 +211,33 @@ impl VertexQp {
 
     /// Forgets every level's working set.
     pub(super) fn reset_warm_start(&mut self) {
-        for w in &mut self.warm {
+        for w in self.warm.iter_mut().chain(&mut self.older) {
             w.fill(FREE);
         }
+        self.alternating.fill(false);
     }
 
-    /// Level `k`'s working set for its next start, cleared: the caller
+    /// A working set to remember ([`Self::remember`]), cleared: the caller
     /// writes each joint's side (`-1` lower, `+1` upper, `0` free).
-    pub(super) fn warm_mut(&mut self, k: usize) -> &mut [i8] {
-        let warm = &mut self.warm[k];
-        warm.fill(FREE);
-        warm
+    pub(super) fn next_set(&mut self) -> &mut [i8] {
+        self.next.fill(FREE);
+        &mut self.next
+    }
+
+    /// Level `k`'s final working set ([`Self::next_set`]) for its next
+    /// start. As the dense backend does: while the sets alternate from one
+    /// tick to the next (a loop whose joints swap between their velocity
+    /// bounds), the next start is the set before the previous.
+    pub(super) fn remember(&mut self, k: usize) {
+        let common = |set: &[i8]| {
+            set.iter()
+                .zip(&self.next)
+                .filter(|(a, b)| **a != FREE && a == b)
+                .count()
+        };
+        self.alternating[k] = common(&self.older[k]) > common(&self.warm[k]);
+        std::mem::swap(&mut self.older[k], &mut self.warm[k]);
+        self.warm[k].copy_from_slice(&self.next);
     }
 
     /// The step `d` of the last certified solve.
@@ -238,7 +263,12 @@ impl VertexQp {
     pub(super) fn solve(&mut self, p: &VertexProblem<'_>) -> Option<u32> {
         // Not at a vertex (the previous set leaves more than a few of the
         // level's directions free): the z-space QP costs less.
-        let fixed = self.warm[p.level].iter().filter(|&&s| s != FREE).count();
+        let start = if self.alternating[p.level] {
+            &self.older[p.level]
+        } else {
+            &self.warm[p.level]
+        };
+        let fixed = start.iter().filter(|&&s| s != FREE).count();
         if p.free > fixed + MAX_OFF_VERTEX {
             return None;
         }
@@ -260,7 +290,12 @@ impl VertexQp {
             } else if lo == hi {
                 EQUAL
             } else {
-                match self.warm[p.level][j] {
+                let start = if self.alternating[p.level] {
+                    self.older[p.level][j]
+                } else {
+                    self.warm[p.level][j]
+                };
+                match start {
                     AT_LOWER if lo.is_finite() => AT_LOWER,
                     AT_UPPER if hi.is_finite() => AT_UPPER,
                     _ => FREE,
@@ -364,7 +399,8 @@ impl VertexQp {
         if self.most_wrong_sign().is_some() {
             return None;
         }
-        self.warm[p.level].copy_from_slice(&self.state);
+        self.next.copy_from_slice(&self.state);
+        self.remember(p.level);
         Some(steps)
     }
 
@@ -962,7 +998,7 @@ mod tests {
             let mut v = solver_for(&c);
             // The optimum's set, a few sides flipped and two joints
             // dropped.
-            let warm = v.warm_mut(0);
+            let warm = v.next_set();
             let mut dropped = 0;
             for j in 0..n {
                 warm[j] = match (set[j], j % 7) {
@@ -975,6 +1011,7 @@ mod tests {
                 };
             }
             let at_vertex = c.free <= warm.iter().filter(|&&s| s != 0).count() + MAX_OFF_VERTEX;
+            v.remember(0);
             vertices += usize::from(at_vertex);
             let Some(_) = v.solve(&c.problem()) else {
                 continue;
@@ -1030,7 +1067,8 @@ mod tests {
         let (_, set) = c.dense();
         let warm_solver = |c: &Case| {
             let mut v = solver_for(c);
-            v.warm_mut(0).copy_from_slice(&set);
+            v.next_set().copy_from_slice(&set);
+            v.remember(0);
             v
         };
         assert!(warm_solver(&c).solve(&c.problem()).is_some());
