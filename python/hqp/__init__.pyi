@@ -534,6 +534,7 @@ class HqpSettings:
         hard_row_tolerance: Optional[float] = None,
         active_set_shortcut: Optional[bool] = None,
         freeze_blocking_rows: Optional[bool] = None,
+        joint_space_vertex: Optional[bool] = None,
         after_failure: Optional[str] = None,
     ) -> None:
         """Raises SolveError for a value out of range. after_failure: 'skip_lower' or 'solve_lower'."""
@@ -582,6 +583,9 @@ class LevelInfo:
     def iterations(self) -> int: ...
     @property
     def used_backend(self) -> bool: ...
+    @property
+    def joint_space(self) -> bool:
+        """The level's QP was solved in joint space, its joint bounds as bounds."""
     @property
     def rank(self) -> int: ...
     @property

@@ -24,7 +24,7 @@ impl PyHqpSettings {
     /// The defaults, with any of the fields given. `after_failure`:
     /// `'skip_lower'` (default) or `'solve_lower'`.
     #[new]
-    #[pyo3(signature = (*, damping = None, rank_tolerance = None, rank_floor = None, relaxation_weight = None, active_tolerance = None, hard_row_tolerance = None, active_set_shortcut = None, freeze_blocking_rows = None, after_failure = None))]
+    #[pyo3(signature = (*, damping = None, rank_tolerance = None, rank_floor = None, relaxation_weight = None, active_tolerance = None, hard_row_tolerance = None, active_set_shortcut = None, freeze_blocking_rows = None, joint_space_vertex = None, after_failure = None))]
     #[allow(clippy::too_many_arguments)]
     fn new(
         damping: Option<f64>,
@@ -35,6 +35,7 @@ impl PyHqpSettings {
         hard_row_tolerance: Option<f64>,
         active_set_shortcut: Option<bool>,
         freeze_blocking_rows: Option<bool>,
+        joint_space_vertex: Option<bool>,
         after_failure: Option<&str>,
     ) -> PyResult<Self> {
         let mut s = HqpSettings::default();
@@ -61,6 +62,9 @@ impl PyHqpSettings {
         }
         if let Some(v) = freeze_blocking_rows {
             s = s.with_freeze_blocking_rows(v);
+        }
+        if let Some(v) = joint_space_vertex {
+            s = s.with_joint_space_vertex(v);
         }
         match after_failure {
             None | Some("skip_lower") => {}
@@ -214,6 +218,9 @@ pub(crate) struct PyLevelInfo {
     iterations: u32,
     /// Whether the level's QP went to the backend.
     used_backend: bool,
+    /// Whether the level's QP was solved in joint space, its joint bounds
+    /// as bounds (`HqpSettings(joint_space_vertex=...)`).
+    joint_space: bool,
     /// Rank the level removed from the nullspace.
     rank: usize,
     /// Directions the levels above left free for this level.
@@ -248,6 +255,7 @@ fn level_info(py: Python<'_>, i: &LevelInfo, culprit: Option<&str>) -> PyResult<
         slack: i.slack,
         iterations: i.iterations,
         used_backend: i.used_backend,
+        joint_space: i.joint_space,
         rank: i.rank,
         free_directions: i.free_directions,
         frozen_rows: i.frozen_rows,

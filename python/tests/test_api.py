@@ -419,3 +419,37 @@ def test_a_conflicting_level_freezes_its_blocking_rows_and_can_be_told_not_to():
 
     assert run(hqp.HqpSettings()) > 0
     assert run(hqp.HqpSettings(freeze_blocking_rows=False)) == 0
+
+
+def test_a_long_conflicting_chain_is_solved_in_joint_space_with_the_same_answer():
+    n = 48
+    model = hqp.Model.from_urdf_string(_chain_urdf(n))
+    q0 = 0.3 * np.sin(0.9 * np.arange(n))
+    state = hqp.KinematicState(model)
+    state.update(q0)
+    tip, middle = model.frame_id("tip"), model.frame_id("l24")
+
+    def build(settings):
+        b = hqp.HqpBuilder(model)
+        b.constraint(0, hqp.JointPositionLimit(model))
+        b.constraint(0, hqp.JointVelocityLimit(model))
+        b.task(0, hqp.FramePositionTask(tip, state.point_position(tip, [0.0, 0.0, 0.0]), gain=5.0))
+        pulled = state.point_position(middle, [0.0, 0.0, 0.0]) + np.array([0.0, 0.3, 0.0])
+        b.task(1, hqp.FramePositionTask(middle, pulled, gain=5.0))
+        b.task(2, hqp.PostureTask(np.full(n, 1.5), gain=5.0))
+        return b.build(settings)
+
+    on, off = build(hqp.HqpSettings()), build(hqp.HqpSettings(joint_space_vertex=False))
+    s = hqp.KinematicState(model)
+    q, used, worst = q0.copy(), 0, 0.0
+    for _ in range(40):
+        s.update(q)
+        a = on.solve(s, 0.002).copy()
+        used += sum(level.joint_space for level in on.info)
+        b = off.solve(s, 0.002)
+        assert not any(level.joint_space for level in off.info)
+        assert all(level.status.is_solved for level in on.info)
+        worst = max(worst, float(np.max(np.abs(a - b))))
+        q = model.integrate(q, a, 0.002)
+    assert used > 0
+    assert worst <= 1e-5, worst

@@ -352,8 +352,10 @@ impl CollisionConstraint {
         self.dropped
     }
 
-    /// Whether shapes `i < j` are a pair of this set.
-    #[inline]
+    /// Whether shapes `i < j` are a pair of this set. (Asked for every
+    /// pair of the broadphase: inlined always, as the compiler's own choice
+    /// moves with unrelated code.)
+    #[inline(always)]
     fn is_pair(&self, i: usize, j: usize) -> bool {
         match (i < self.robot, j < self.robot) {
             (true, true) => self.self_collision && self.filter.self_pair(i, j),

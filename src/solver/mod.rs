@@ -70,6 +70,22 @@
 //!   itself never enter a guessed set (with a slack they might prefer to be
 //!   violated), so such levels go to the backend whenever a soft row is at
 //!   its bound. [`HqpSettings::active_set_shortcut`] turns this off.
+//! * **Joint bounds as bounds.** A level whose rows are all plain joint
+//!   bounds, with 32 free directions or more and fewer left out of the
+//!   joint space than kept, whose previous working set leaves at most 8
+//!   directions off its bounds (a conflicting level of a long chain, its
+//!   joints at their velocity bounds), is solved in joint space before the
+//!   backend: in the step `d = Z z` the bounds are simple bounds, a working
+//!   set fixes joints, and its equality problem has only the joints off
+//!   their bounds as unknowns, tied by the rows `Y^T d = 0` of what `Z`
+//!   leaves out (about 7 unknowns and 6 rows below a 48-DOF chain's pose
+//!   level, where the z-space QP has 42 unknowns and 40 dense rows). The
+//!   method is the dense backend's (Goldfarb and Idnani, warm-started from
+//!   the level's previous set, or the one before it while the sets
+//!   alternate), and only a certified answer stands: free joints within
+//!   their bounds, multipliers of the right sign, the step `Z Z^T d` within
+//!   every row; anything else goes to the backend. See
+//!   [`HqpSettings::joint_space_vertex`] and `src/solver/vertex.rs`.
 //! * **Frozen rows.** After a level of 16 free directions or more, the
 //!   members of its final working set that no direction left to the
 //!   levels below can move join the nullspace, so those levels do not
