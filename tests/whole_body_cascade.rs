@@ -271,8 +271,10 @@ fn regression_targets_1e9_m_away_fail_no_level() {
 /// ([`HqpSettings::joint_space_vertex`]) gives the dense QP's answers: on
 /// the bench's conflicting chains, run in closed loop with it and, at the
 /// same configurations, without it, every level's residual agrees to 1e-8
-/// (relative) and `qdot` to 1e-5 rad/s, and it solved 50 levels or more in
-/// 100 ticks.
+/// (relative) and `qdot` to 1e-5 rad/s, every level freezes as many rows
+/// and leaves as many free directions below (the joint-space nullspace
+/// update after its levels against the z-space one), and it solved 50
+/// levels or more in 100 ticks.
 #[test]
 fn the_joint_space_solver_gives_the_dense_qps_answers() {
     for (n, levels) in [(48, 4), (48, 8), (60, 4)] {
@@ -287,7 +289,7 @@ fn the_joint_space_solver_gives_the_dense_qps_answers() {
         let settings = HqpSettings::default();
         let mut on = chain_with(&spec, settings);
         let mut off = chain_with(&spec, settings.with_joint_space_vertex(false));
-        let (mut used, mut worst_qdot, mut worst_residual) = (0, 0.0f64, 0.0f64);
+        let (mut used, mut unlike, mut worst_qdot, mut worst_residual) = (0, 0, 0.0f64, 0.0f64);
         for tick in 0..100 {
             off.q.copy_from_slice(&on.q);
             let with = on.tick().to_vec();
@@ -301,6 +303,10 @@ fn the_joint_space_solver_gives_the_dense_qps_answers() {
                 );
                 assert!(!b.joint_space);
                 used += usize::from(a.joint_space);
+                // The same rows frozen, the same freedom left below.
+                if (a.frozen_rows, a.free_directions) != (b.frozen_rows, b.free_directions) {
+                    unlike += 1;
+                }
                 worst_residual =
                     worst_residual.max((a.residual - b.residual).abs() / (1.0 + b.residual));
             }
@@ -317,6 +323,11 @@ fn the_joint_space_solver_gives_the_dense_qps_answers() {
         assert!(
             used >= 50,
             "{n} DOF, {levels} levels: {used} levels in joint space"
+        );
+        // Freezing decides alike in joint space and in z-space.
+        assert_eq!(
+            unlike, 0,
+            "{n} DOF, {levels} levels: {unlike} levels froze other rows or kept another freedom"
         );
     }
 }

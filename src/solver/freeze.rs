@@ -52,7 +52,7 @@ pub(super) const FREEZE_MIN_FREE: usize = WIDE_MIN_N;
 
 /// A row is frozen when its projected weight exceeds this share of the
 /// largest; a weight below minus this share means no certificate.
-const FREEZE_WEIGHT: f64 = 1e-6;
+pub(super) const FREEZE_WEIGHT: f64 = 1e-6;
 
 /// The rows frozen so far in a solve, one flag per row of the constraint
 /// stack.
@@ -92,7 +92,8 @@ impl FrozenRows {
         }
     }
 
-    fn insert(&mut self, r: usize) {
+    /// Freezes row `r`.
+    pub(super) fn insert(&mut self, r: usize) {
         self.flags[r] = true;
         self.any = true;
     }

@@ -17,6 +17,7 @@ use super::qp::{DenseActiveSetBackend, QpBackend, QpStatus};
 use super::rows::{ConstraintStack, Mode};
 use super::shortcut::{LevelProblem, SetCheck, Shortcut};
 use super::task_stack::TaskStack;
+use super::vertex::ShrinkProblem;
 use super::{AfterFailure, BackendKind, HqpSettings, SolveError};
 use crate::constraints::{Constraint, ConstraintContext};
 use crate::model::{FrameId, KinematicState, Model};
@@ -713,20 +714,44 @@ impl Hqp {
             if freeze {
                 self.find_blocking(k, rows, mu, shortcut);
             }
-            self.info[k].rank = self.nullspace.shrink(
-                &self.m_k,
-                rows,
-                self.settings.rank_tolerance,
-                self.settings.rank_floor,
-            );
-            if freeze {
-                self.info[k].frozen_rows = self.freezer.freeze(
+            // After a joint-space answer, the update in joint space: the
+            // frozen joints leave the variables.
+            let update = if freeze && self.info[k].joint_space {
+                let problem = ShrinkProblem {
+                    jacobian: self.tasks.levels[k].a_slice(),
+                    rows,
+                    rank_tolerance: self.settings.rank_tolerance,
+                    rank_floor: self.settings.rank_floor,
+                };
+                self.qp.shrink_in_joint_space(
+                    &problem,
+                    self.freezer.candidates(),
                     &self.rows,
                     &mut self.nullspace,
                     &mut self.shortcut.frozen,
+                )
+            } else {
+                None
+            };
+            if let Some(Some((rank, frozen))) = update {
+                (self.info[k].rank, self.info[k].frozen_rows) = (rank, frozen);
+            } else {
+                self.info[k].rank = self.nullspace.shrink(
+                    &self.m_k,
+                    rows,
                     self.settings.rank_tolerance,
                     self.settings.rank_floor,
                 );
+                // (No certificate in joint space: none in z-space either.)
+                if freeze && update.is_none() {
+                    self.info[k].frozen_rows = self.freezer.freeze(
+                        &self.rows,
+                        &mut self.nullspace,
+                        &mut self.shortcut.frozen,
+                        self.settings.rank_tolerance,
+                        self.settings.rank_floor,
+                    );
+                }
             }
         }
         status

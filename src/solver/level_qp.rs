@@ -11,12 +11,13 @@ use faer::{Accum, Mat, MatMut, Par};
 use super::dense_qp::DenseQp;
 use super::fallback_qp::FallbackQp;
 use super::freeze::Blocking;
+use super::freeze::FrozenRows;
 use super::kernels::{WIDE_MIN_N, dot, zeros_padded};
 use super::nullspace::Nullspace;
 use super::qp::{QpBackend, QpOutcome, QpStatus};
 use super::rows::{ConstraintStack, Mode, widen_inherited};
 use super::shortcut::LevelProblem;
-use super::vertex::{VertexProblem, VertexQp};
+use super::vertex::{JointSpaceUpdate, ShrinkProblem, VertexProblem, VertexQp};
 
 /// The joint-space solver ([`super::vertex`]) takes a level from this many
 /// free directions on: below, the z-space QP is small enough (at 24 joints
@@ -98,6 +99,10 @@ pub(super) struct LevelQp {
     vertex_multipliers: Vec<f64>,
     vertex_set: Vec<i8>,
     vertex_step: Vec<f64>,
+    /// The freezing candidates with their joints, and the new basis, of
+    /// [`Self::shrink_in_joint_space`].
+    vertex_candidates: Vec<(usize, Blocking)>,
+    vertex_basis: Vec<f64>,
 }
 
 impl LevelQp {
@@ -148,6 +153,8 @@ impl LevelQp {
             vertex_multipliers: vec![0.0; max_m + max_nx],
             vertex_set: vec![0; max_m + max_nx],
             vertex_step: vec![0.0; n],
+            vertex_candidates: Vec::with_capacity(n),
+            vertex_basis: vec![0.0; n * n],
         }
     }
 
@@ -564,6 +571,44 @@ impl LevelQp {
             status: QpStatus::Optimal,
             iterations: exchanges + 1,
         })
+    }
+
+    /// After a level the joint-space solver answered: the nullspace
+    /// update by the level's tasks and the freezing of `candidates`, in
+    /// joint space ([`VertexQp::shrink_and_freeze`]): `basis` replaced, the
+    /// frozen rows added to `frozen`, and `Some(Some((rank, frozen)))` with
+    /// the rank the tasks removed and the rows frozen; `Some(None)` when no row has a certificate (the
+    /// caller shrinks `basis` by the tasks, nothing frozen); `None`
+    /// (nothing changed) when the last answer was not the joint-space
+    /// solver's, a candidate is not a plain joint bound, or the joint-space
+    /// update gives up.
+    pub(super) fn shrink_in_joint_space(
+        &mut self,
+        p: &ShrinkProblem<'_>,
+        candidates: &[Blocking],
+        stack: &ConstraintStack,
+        basis: &mut Nullspace,
+        frozen: &mut FrozenRows,
+    ) -> Option<Option<(usize, usize)>> {
+        if !self.vertex_answer || candidates.len() > self.vertex_candidates.capacity() {
+            return None;
+        }
+        self.vertex_candidates.clear();
+        for b in candidates {
+            self.vertex_candidates.push((stack.joint_of(b.row)?, *b));
+        }
+        let update =
+            self.vertex
+                .shrink_and_freeze(p, &self.vertex_candidates, &mut self.vertex_basis)?;
+        let JointSpaceUpdate::Frozen { rank, free } = update else {
+            return Some(None);
+        };
+        basis.replace(&self.vertex_basis, free);
+        let picked = self.vertex.picked();
+        for &i in picked {
+            frozen.insert(self.vertex_candidates[i].1.row);
+        }
+        Some(Some((rank, picked.len())))
     }
 
     /// Whether the last QP's answer is the joint-space solver's.

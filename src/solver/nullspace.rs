@@ -89,6 +89,17 @@ impl Nullspace {
         z
     }
 
+    /// `Z` set to the orthonormal `n x free` columns of `basis`
+    /// (column-major).
+    pub(super) fn replace(&mut self, basis: &[f64], free: usize) {
+        let n = self.n;
+        self.basis[..n * free].copy_from_slice(&basis[..n * free]);
+        self.offset = 0;
+        self.free = free;
+        self.identity = false;
+        self.unit_columns = false;
+    }
+
     /// `Z = I`.
     pub(super) fn reset(&mut self) {
         self.free = self.n;

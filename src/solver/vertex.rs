@@ -46,6 +46,7 @@
 //! `Y_F^T`, a factorisation that fails, too many steps) gives up, and the
 //! caller solves the z-space QP instead.
 
+use super::freeze::{Blocking, FREEZE_WEIGHT};
 use super::kernels::{axpy, cholesky, cholesky_solve, dot, gemv};
 
 /// A working set to start from may leave at most this many directions of
@@ -149,6 +150,38 @@ pub(super) struct VertexQp {
     /// A free joint's dependence on the fixed ones, and a scratch for it.
     r: Vec<f64>,
     mu0: Vec<f64>,
+    /// The nullspace update's scratch ([`Self::shrink_and_freeze`]): two
+    /// matrices of up to `n x (n + rows)`, a square one, norms, each
+    /// joint's candidate (plus one, zero if none), and the candidates
+    /// frozen.
+    sv: Vec<f64>,
+    cb: Vec<f64>,
+    sq: Vec<f64>,
+    norms: Vec<f64>,
+    mark: Vec<usize>,
+    picked: Vec<usize>,
+}
+
+/// What [`VertexQp::shrink_and_freeze`] did.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub(super) enum JointSpaceUpdate {
+    /// Rows were frozen: the new basis (`free` columns) is written; the
+    /// tasks removed `rank`.
+    Frozen { rank: usize, free: usize },
+    /// No row has a certificate: nothing is frozen, and the basis is the
+    /// caller's to shrink by the level's tasks.
+    NothingFrozen,
+}
+
+/// The nullspace update after a level the joint-space solver answered
+/// ([`VertexQp::shrink_and_freeze`]).
+#[derive(Debug, Clone, Copy)]
+pub(super) struct ShrinkProblem<'a> {
+    /// The level's task Jacobian `A_k`, column-major `rows x n`.
+    pub(super) jacobian: &'a [f64],
+    pub(super) rows: usize,
+    pub(super) rank_tolerance: f64,
+    pub(super) rank_floor: f64,
 }
 
 /// Why a working set has no equality-constrained solution here.
@@ -198,6 +231,12 @@ impl VertexQp {
             lambda0: vec![0.0; n],
             r: vec![0.0; n],
             mu0: vec![0.0; n],
+            sv: vec![0.0; n * (n + m)],
+            cb: vec![0.0; n * (n + m)],
+            sq: vec![0.0; (n + m) * (n + m)],
+            norms: vec![0.0; n + m],
+            mark: vec![0; n],
+            picked: Vec::with_capacity(n),
         }
     }
 
@@ -402,6 +441,196 @@ impl VertexQp {
         self.next.copy_from_slice(&self.state);
         self.remember(p.level);
         Some(steps)
+    }
+
+    /// After a certified [`Self::solve`] of a level: the nullspace the
+    /// levels below work in, in joint space, as `Nullspace::shrink` by the
+    /// level's tasks and then `Freezer::freeze` would give it, for its
+    /// candidates (`candidates`, each with its joint).
+    ///
+    /// With `C = [Y, Q_A]` (`Q_A` an orthonormal basis of the part of
+    /// `A_k^T` outside `Y`, ranked as the nullspace's pivoted QR ranks
+    /// `A_k Z`: the same norms), the shrunk nullspace is `{d : d_B = 0,
+    /// C^T d = 0}`. Weights on the candidates' normals that sum them to
+    /// zero there are `omega = S C_W c` with `C_R c = 0` (`W` the
+    /// candidates, `R` the other joints of `F_0`): the multipliers are
+    /// projected onto that space, and the rows are certified and picked as
+    /// `freeze` does. The picked joints join `B`; the new basis is an
+    /// orthonormal basis of the null space of `C`'s rows at the joints
+    /// left, into `basis` (column-major `n x free`), and the picked
+    /// candidates are in [`Self::picked`]; when none has a certificate the
+    /// basis is left to the caller. `None` when a factor finds no room or
+    /// the basis does not check out (`C^T Z_new` above `1e-9`): the caller
+    /// updates the nullspace in z-space instead.
+    pub(super) fn shrink_and_freeze(
+        &mut self,
+        p: &ShrinkProblem<'_>,
+        candidates: &[(usize, Blocking)],
+        basis: &mut [f64],
+    ) -> Option<JointSpaceUpdate> {
+        let (n, pc, rows) = (self.n, self.p, p.rows);
+        // A_k^T on F_0, its part in Y taken out (twice).
+        for c in 0..rows {
+            let col = &mut self.sv[c * n..(c + 1) * n];
+            for j in 0..n {
+                col[j] = if self.var[j] {
+                    p.jacobian[c + j * rows]
+                } else {
+                    0.0
+                };
+            }
+            for _ in 0..2 {
+                for y in self.y[..n * pc].chunks_exact(n) {
+                    let d = dot(y, col);
+                    axpy(-d, y, col);
+                }
+            }
+        }
+        self.cb[..n * pc].copy_from_slice(&self.y[..n * pc]);
+        let rank = span_and_complement(
+            &mut self.sv,
+            n,
+            rows,
+            p.rank_tolerance,
+            p.rank_floor,
+            &mut self.cb[n * pc..],
+            &mut self.norms,
+            false,
+        )?;
+        let mc = pc + rank;
+        // The candidates' joints; the rows of C at the other joints of F_0
+        // as columns (mc x rest).
+        self.mark.fill(0);
+        for (i, (j, _)) in candidates.iter().enumerate() {
+            if !self.var[*j] || self.mark[*j] != 0 {
+                return None;
+            }
+            self.mark[*j] = i + 1;
+        }
+        let w = candidates.len();
+        let mut rest = 0;
+        for &j in &self.vars[..self.nv] {
+            if self.mark[j] == 0 {
+                for c in 0..mc {
+                    self.sv[c + rest * mc] = self.cb[j + c * n];
+                }
+                rest += 1;
+            }
+        }
+        // N = null(C_R) (mc x nn), the last columns of a completed basis.
+        let rr = span_and_complement(
+            &mut self.sv,
+            mc,
+            rest,
+            1e-9,
+            0.0,
+            &mut self.sq,
+            &mut self.norms,
+            true,
+        )?;
+        let nn = mc - rr;
+        // U = S C_W N (w x nn), then the weights' projection onto range(U).
+        let null = &self.sq[rr * mc..mc * mc];
+        for c in 0..nn {
+            let nc = &null[c * mc..(c + 1) * mc];
+            for (i, (j, b)) in candidates.iter().enumerate() {
+                let row: f64 = (0..mc).map(|k| self.cb[j + k * n] * nc[k]).sum();
+                self.sv[i + c * w] = b.side * row;
+            }
+        }
+        let ru = span_and_complement(
+            &mut self.sv,
+            w,
+            nn,
+            1e-12,
+            0.0,
+            &mut self.sq[mc * mc..],
+            &mut self.norms,
+            false,
+        )?;
+        let qu = &self.sq[mc * mc..mc * mc + w * ru];
+        let weights = &mut self.x[..w];
+        weights.fill(0.0);
+        for col in qu.chunks_exact(w.max(1)) {
+            let c: f64 = col
+                .iter()
+                .zip(candidates)
+                .map(|(q, (_, b))| q * b.weight)
+                .sum();
+            for (x, q) in weights.iter_mut().zip(col) {
+                *x += c * q;
+            }
+        }
+        let largest = weights.iter().fold(0.0f64, |a, &x| a.max(x.abs()));
+        let floor = FREEZE_WEIGHT * largest;
+        let certificate = weights
+            .iter()
+            .zip(candidates)
+            .all(|(&x, (_, b))| b.equality || x >= -floor);
+        self.picked.clear();
+        if !(largest.is_nan() || largest <= 0.0 || !certificate) {
+            for (i, (&x, (_, b))) in weights.iter().zip(candidates).enumerate() {
+                if b.equality || x > floor {
+                    self.picked.push(i);
+                }
+            }
+        }
+        // Nothing frozen: the tasks' update alone, which the nullspace's
+        // own blocked update does for less than a completed basis of the
+        // joints left.
+        if self.picked.is_empty() {
+            return Some(JointSpaceUpdate::NothingFrozen);
+        }
+        // The joints left, and null(C_{left}^T): the rows of C there as a
+        // matrix (left x mc), its column span completed.
+        for &i in &self.picked {
+            self.mark[candidates[i].0] = usize::MAX;
+        }
+        let mut left = 0;
+        for &j in &self.vars[..self.nv] {
+            if self.mark[j] != usize::MAX {
+                self.free[left] = j;
+                left += 1;
+            }
+        }
+        for c in 0..mc {
+            for (f, &j) in self.free[..left].iter().enumerate() {
+                self.sv[f + c * left] = self.cb[j + c * n];
+            }
+        }
+        let rc = span_and_complement(
+            &mut self.sv,
+            left,
+            mc,
+            1e-9,
+            0.0,
+            &mut self.sq,
+            &mut self.norms,
+            true,
+        )?;
+        let free = left - rc;
+        let out = &mut basis[..n * free];
+        out.fill(0.0);
+        for c in 0..free {
+            let q = &self.sq[(rc + c) * left..(rc + c + 1) * left];
+            for (f, &j) in self.free[..left].iter().enumerate() {
+                out[j + c * n] = q[f];
+            }
+        }
+        // The check: C^T Z_new = 0.
+        for zc in out.chunks_exact(n) {
+            for cc in self.cb[..n * mc].chunks_exact(n) {
+                if dot(cc, zc).abs() > 1e-9 {
+                    return None;
+                }
+            }
+        }
+        Some(JointSpaceUpdate::Frozen { rank, free })
+    }
+
+    /// The candidates [`Self::shrink_and_freeze`] froze (their indices).
+    pub(super) fn picked(&self) -> &[usize] {
+        &self.picked
     }
 
     /// Whether free joint `j` is fixed by the fixed ones through `Y`
@@ -767,6 +996,129 @@ impl VertexQp {
     }
 }
 
+/// An orthonormal basis of the span of the `count` columns of `v`
+/// (column-major `len x count`, destroyed) by pivoted Gram-Schmidt, twice
+/// orthogonalised, stopped once the largest column left is at most
+/// `max(tol * first, floor)` (`first` the largest column's norm), into
+/// `q`'s first columns; then, when `complete`, the unit vectors of
+/// `R^len` with the most left outside complete it to an orthonormal basis
+/// of `R^len` (`q`: `len x len`). Returns the rank. `None` when a number
+/// is not finite or the completion finds no room (rounding beyond the
+/// tolerance).
+#[allow(clippy::too_many_arguments)]
+fn span_and_complement(
+    v: &mut [f64],
+    len: usize,
+    count: usize,
+    tol: f64,
+    floor: f64,
+    q: &mut [f64],
+    norms: &mut [f64],
+    complete: bool,
+) -> Option<usize> {
+    let v = &mut v[..len * count];
+    for (c, col) in v.chunks_exact(len.max(1)).enumerate().take(count) {
+        norms[c] = dot(col, col);
+        if !norms[c].is_finite() {
+            return None;
+        }
+    }
+    let mut rank = 0;
+    let mut threshold = floor;
+    let mut taken = 0usize;
+    while taken < count && rank < len {
+        let (mut best, mut norm) = (0, -1.0);
+        for c in 0..count {
+            if norms[c] > norm {
+                (best, norm) = (c, norms[c]);
+            }
+        }
+        // The norm afresh (the downdated ones drift).
+        let col = &v[best * len..(best + 1) * len];
+        let fresh = dot(col, col).sqrt();
+        if fresh.is_nan() {
+            return None;
+        }
+        if rank == 0 {
+            threshold = (tol * fresh).max(floor);
+        }
+        if fresh <= threshold {
+            break;
+        }
+        let (done, rest) = q.split_at_mut(rank * len);
+        let out = &mut rest[..len];
+        out.copy_from_slice(col);
+        for _ in 0..2 {
+            for prev in done.chunks_exact(len) {
+                let c = dot(prev, out);
+                axpy(-c, prev, out);
+            }
+        }
+        let l = dot(out, out).sqrt();
+        if l.is_nan() || l <= threshold {
+            break;
+        }
+        for x in out.iter_mut() {
+            *x /= l;
+        }
+        norms[best] = f64::NEG_INFINITY;
+        // The other columns' norms outside the span so far.
+        for c in 0..count {
+            if norms[c] > f64::NEG_INFINITY {
+                let col = &mut v[c * len..(c + 1) * len];
+                let d = dot(out, col);
+                axpy(-d, out, col);
+                norms[c] = dot(col, col);
+            }
+        }
+        rank += 1;
+        taken += 1;
+    }
+    if !complete {
+        return Some(rank);
+    }
+    // Complete with unit vectors: e_j's part outside the span is
+    // 1 - |q_j|^2 (rows of the basis so far).
+    for j in 0..len {
+        norms[j] = 1.0
+            - (0..rank)
+                .map(|c| q[j + c * len] * q[j + c * len])
+                .sum::<f64>();
+    }
+    for k in rank..len {
+        let (mut best, mut norm) = (0, -1.0);
+        for j in 0..len {
+            if norms[j] > norm {
+                (best, norm) = (j, norms[j]);
+            }
+        }
+        // Their squares sum to len - k: the largest is at least 1 / len.
+        let enough = norm * len as f64 >= 0.5;
+        if !enough {
+            return None;
+        }
+        let (done, rest) = q.split_at_mut(k * len);
+        let out = &mut rest[..len];
+        out.fill(0.0);
+        out[best] = 1.0;
+        for _ in 0..2 {
+            for prev in done.chunks_exact(len) {
+                let c = dot(prev, out);
+                axpy(-c, prev, out);
+            }
+        }
+        let l = dot(out, out).sqrt();
+        for x in out.iter_mut() {
+            *x /= l;
+        }
+        for j in 0..len {
+            norms[j] -= out[j] * out[j];
+        }
+        norms[best] = f64::NEG_INFINITY;
+    }
+    Some(rank)
+}
+
 /// Householder QR of the small column-major `m x w` `a` in place (plain
 /// loops: the sizes here are a few rows): `R` on and above the diagonal,
 /// each reflector's vector below it with its leading entry in `v0[k]` and
@@ -1056,6 +1408,63 @@ mod tests {
             "{answered} of {vertices} answered"
         );
         assert!(vertices * 2 >= cases, "{vertices} of {cases} at a vertex");
+    }
+
+    #[test]
+    fn the_span_and_its_complement_are_orthonormal_and_ranked() {
+        let mut rng = Lcg(11);
+        for t in 0..50 {
+            let len = 5 + t % 9;
+            let rank = 1 + t % len.min(4);
+            let count = rank + t % 3;
+            // `rank` random columns, then combinations of them.
+            let mut v = vec![0.0; len * count];
+            for c in 0..rank {
+                for i in 0..len {
+                    v[i + c * len] = rng.range(-1.0, 1.0);
+                }
+            }
+            for c in rank..count {
+                for i in 0..len {
+                    v[i + c * len] = v[i] * 0.5 - v[i + (rank - 1) * len] * 2.0;
+                }
+            }
+            let original = v.clone();
+            let (mut q, mut norms) = (vec![0.0; len * len], vec![0.0; len + count]);
+            let found =
+                span_and_complement(&mut v, len, count, 1e-9, 0.0, &mut q, &mut norms, true);
+            assert_eq!(found, Some(rank), "case {t}");
+            for a in 0..len {
+                for b in 0..len {
+                    let d: f64 = (0..len).map(|i| q[i + a * len] * q[i + b * len]).sum();
+                    let want = if a == b { 1.0 } else { 0.0 };
+                    assert!(
+                        (d - want).abs() < 1e-12,
+                        "case {t}: q^T q at ({a}, {b}) is {d}"
+                    );
+                }
+            }
+            // Every column lies in the span, none outside: the complement
+            // is orthogonal to all of them.
+            for col in original.chunks_exact(len) {
+                for c in rank..len {
+                    let d: f64 = (0..len).map(|i| q[i + c * len] * col[i]).sum();
+                    assert!(d.abs() < 1e-12, "case {t}");
+                }
+            }
+        }
+        // A number that is not finite, in the pivot or in another column.
+        for bad in [
+            [1.0, f64::NAN, 0.0, 0.0, 1.0, 0.0],
+            [1.0, 0.0, 0.0, 0.0, f64::INFINITY, 0.0],
+        ] {
+            let mut bad = bad.to_vec();
+            let (mut q, mut norms) = (vec![0.0; 9], vec![0.0; 5]);
+            assert_eq!(
+                span_and_complement(&mut bad, 3, 2, 1e-9, 0.0, &mut q, &mut norms, true),
+                None
+            );
+        }
     }
 
     #[test]
