@@ -314,8 +314,9 @@ fn the_joint_space_solver_gives_the_dense_qps_answers() {
                 worst_qdot = worst_qdot.max((a - b).abs());
             }
         }
-        // (Measured: up to 1e-6 rad/s and 1.2e-9 at 48 DOF and 8 levels, where
-        // rounding in the damped levels below the vertex carries furthest.)
+        // (Measured: up to 8.4e-7 rad/s and 1.0e-9 at 48 DOF and 8 levels,
+        // where rounding in the damped levels below the vertex carries
+        // furthest.)
         assert!(
             worst_qdot <= 1e-5 && worst_residual <= 1e-8,
             "{n} DOF, {levels} levels: qdot {worst_qdot:e} rad/s apart, residuals {worst_residual:e}"

@@ -717,19 +717,7 @@ impl Hqp {
             // After a joint-space answer, the update in joint space: the
             // frozen joints leave the variables.
             let update = if freeze && self.info[k].joint_space {
-                let problem = ShrinkProblem {
-                    jacobian: self.tasks.levels[k].a_slice(),
-                    rows,
-                    rank_tolerance: self.settings.rank_tolerance,
-                    rank_floor: self.settings.rank_floor,
-                };
-                self.qp.shrink_in_joint_space(
-                    &problem,
-                    self.freezer.candidates(),
-                    &self.rows,
-                    &mut self.nullspace,
-                    &mut self.shortcut.frozen,
-                )
+                self.shrink_in_joint_space(k, rows)
             } else {
                 None
             };
@@ -755,6 +743,26 @@ impl Hqp {
             }
         }
         status
+    }
+
+    /// The nullspace update and freezing after level `k` in joint space
+    /// ([`LevelQp::shrink_in_joint_space`]; out of line, so that the
+    /// levels it does not apply to keep a small `solve_level`).
+    #[inline(never)]
+    fn shrink_in_joint_space(&mut self, k: usize, rows: usize) -> Option<Option<(usize, usize)>> {
+        let problem = ShrinkProblem {
+            jacobian: self.tasks.levels[k].a_slice(),
+            rows,
+            rank_tolerance: self.settings.rank_tolerance,
+            rank_floor: self.settings.rank_floor,
+        };
+        self.qp.shrink_in_joint_space(
+            &problem,
+            self.freezer.candidates(),
+            &self.rows,
+            &mut self.nullspace,
+            &mut self.shortcut.frozen,
+        )
     }
 
     /// The candidates for freezing after level `k`: its final working set

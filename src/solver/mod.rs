@@ -84,8 +84,12 @@
 //!   the level's previous set, or the one before it while the sets
 //!   alternate), and only a certified answer stands: free joints within
 //!   their bounds, multipliers of the right sign, the step `Z Z^T d` within
-//!   every row; anything else goes to the backend. See
-//!   [`HqpSettings::joint_space_vertex`] and `src/solver/vertex.rs`.
+//!   every row; anything else goes to the backend. After such a level the
+//!   nullspace update and the freezing below are done in joint space too:
+//!   the frozen joints leave the variables, and the new basis is the null
+//!   space of what is left out at the joints left (about 10 x 9 at 48 DOF,
+//!   where the z-space update factors 42 x 40), with the same certificate.
+//!   See [`HqpSettings::joint_space_vertex`] and `src/solver/vertex.rs`.
 //! * **Frozen rows.** After a level of 16 free directions or more, the
 //!   members of its final working set that no direction left to the
 //!   levels below can move join the nullspace, so those levels do not

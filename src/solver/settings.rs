@@ -145,9 +145,11 @@ pub struct HqpSettings {
     /// a few directions free) and has at least 32 free directions, fewer
     /// left out than kept: a conflicting level of a long chain, whose
     /// joints sit at their velocity bounds. Its unknowns are then the few
-    /// joints off their bounds, not the whole remaining freedom. The answer
-    /// is the same optimum, up to rounding; one the joint-space solver
-    /// cannot certify goes to the dense QP as before.
+    /// joints off their bounds, not the whole remaining freedom; after it,
+    /// the nullspace update and freezing (with the same certificate) are
+    /// done in joint space too. The answer is the same optimum, up to
+    /// rounding; one the joint-space solver cannot certify goes to the
+    /// dense QP as before.
     /// [`LevelInfo::joint_space`](super::LevelInfo::joint_space) says which
     /// levels it solved. Smaller levels are unchanged to the bit. Default
     /// `true`.
