@@ -314,7 +314,7 @@ fn the_joint_space_solver_gives_the_dense_qps_answers() {
                 worst_qdot = worst_qdot.max((a - b).abs());
             }
         }
-        // (Measured: up to 8.4e-7 rad/s and 1.0e-9 at 48 DOF and 8 levels,
+        // (Measured: up to 6.7e-7 rad/s and 8.1e-10 at 48 DOF and 8 levels,
         // where rounding in the damped levels below the vertex carries
         // furthest.)
         assert!(

@@ -353,6 +353,21 @@ pub(crate) fn householder_apply_qt(
     }
 }
 
+/// `x <- Q x` with [`householder_qr`]'s factor (the reflectors in the
+/// reverse order of [`householder_apply_qt`]).
+pub(crate) fn householder_apply_q(
+    a: &[f64],
+    n: usize,
+    w: usize,
+    v0: &[f64],
+    beta: &[f64],
+    x: &mut [f64],
+) {
+    for k in (0..w).rev() {
+        reflect(&a[k * n + k + 1..(k + 1) * n], k, v0[k], beta[k], x);
+    }
+}
+
 /// In-place Cholesky `A = L L^T` of the `n x n` column-major `a` (lower
 /// triangle read and overwritten with `L`; the strict upper triangle is left
 /// alone). Fails with the column `j` whose pivot `d_j` is not above

@@ -47,7 +47,10 @@
 //! caller solves the z-space QP instead.
 
 use super::freeze::{Blocking, FREEZE_WEIGHT};
-use super::kernels::{axpy, cholesky, cholesky_solve, dot, gemv};
+use super::kernels::{
+    axpy, cholesky, cholesky_solve, dot, gemv, householder_apply_q, householder_apply_qt,
+    householder_qr,
+};
 
 /// A working set to start from may leave at most this many directions of
 /// the freedom off its bounds: a level further from a vertex goes to the
@@ -647,7 +650,7 @@ impl VertexQp {
         e.fill(0.0);
         e[f] = 1.0;
         let yf = &self.yf[..nf * pc];
-        small_apply_qt(yf, nf, pc, &self.v0, &self.beta, e);
+        householder_apply_qt(yf, nf, pc, &self.v0, &self.beta, e);
         if dot(&e[pc..], &e[pc..]).sqrt() > DEPENDENT.sqrt() {
             return false;
         }
@@ -832,7 +835,7 @@ impl VertexQp {
                 self.yf[f + k * nf] = y;
             }
         }
-        if !small_qr(
+        if !householder_qr(
             &mut self.yf[..nf * pc],
             nf,
             pc,
@@ -856,7 +859,7 @@ impl VertexQp {
         }
         for c in 0..rows {
             let col = &mut self.af[c * nf..(c + 1) * nf];
-            small_apply_qt(yf, nf, pc, &self.v0, &self.beta, col);
+            householder_apply_qt(yf, nf, pc, &self.v0, &self.beta, col);
             rho[c] += dot(&col[..pc], &self.x[..pc]);
         }
         // The reduced problem in u: (s B^T B + delta I) u = -s B^T rho_0,
@@ -903,7 +906,7 @@ impl VertexQp {
             }
         }
         // d_F = Q [t; u].
-        small_apply_q(yf, nf, pc, &self.v0, &self.beta, &mut self.x[..nf]);
+        householder_apply_q(yf, nf, pc, &self.v0, &self.beta, &mut self.x[..nf]);
         for (f, &j) in self.free[..nf].iter().enumerate() {
             self.d[j] = self.x[f];
         }
@@ -921,7 +924,7 @@ impl VertexQp {
         for (f, &j) in self.free[..nf].iter().enumerate() {
             self.x[f] = -self.grad[j];
         }
-        small_apply_qt(yf, nf, pc, &self.v0, &self.beta, &mut self.x[..nf]);
+        householder_apply_qt(yf, nf, pc, &self.v0, &self.beta, &mut self.x[..nf]);
         for i in (0..pc).rev() {
             let s: f64 = (i + 1..pc).map(|j| yf[i + j * nf] * self.mu[j]).sum();
             self.mu[i] = (self.x[i] - s) / yf[i + i * nf];
@@ -1117,76 +1120,6 @@ fn span_and_complement(
         norms[best] = f64::NEG_INFINITY;
     }
     Some(rank)
-}
-
-/// Householder QR of the small column-major `m x w` `a` in place (plain
-/// loops: the sizes here are a few rows): `R` on and above the diagonal,
-/// each reflector's vector below it with its leading entry in `v0[k]` and
-/// its `2 / v^T v` in `beta[k]`. `false` when column `k` keeps at most
-/// `dependent` of its norm outside the span of the columns before it (or
-/// is not a number).
-fn small_qr(
-    a: &mut [f64],
-    m: usize,
-    w: usize,
-    dependent: f64,
-    v0: &mut [f64],
-    beta: &mut [f64],
-) -> bool {
-    for k in 0..w {
-        let (done, rest) = a[..m * w].split_at_mut((k + 1) * m);
-        let col = &mut done[k * m..];
-        let head: f64 = col[..k].iter().map(|v| v * v).sum();
-        let below: f64 = col[k + 1..].iter().map(|v| v * v).sum();
-        let x0 = col[k];
-        let tail = (x0 * x0 + below).sqrt();
-        if tail.is_nan() || tail <= dependent * (head + tail * tail).sqrt() {
-            return false;
-        }
-        let alpha = if x0 >= 0.0 { -tail } else { tail };
-        let lead = x0 - alpha;
-        let b = 2.0 / (lead * lead + below);
-        col[k] = alpha;
-        (v0[k], beta[k]) = (lead, b);
-        let v = &col[k + 1..];
-        for c in rest.chunks_exact_mut(m) {
-            reflect_tail(v, k, lead, b, c);
-        }
-    }
-    true
-}
-
-/// `x <- H_k x` for the reflector with leading entry `v0` at row `k` and
-/// `tail` below it (`2 / v^T v` is `beta`).
-#[inline(always)]
-fn reflect_tail(tail: &[f64], k: usize, v0: f64, beta: f64, x: &mut [f64]) {
-    let (head, below) = x.split_at_mut(k + 1);
-    let below = &mut below[..tail.len()];
-    let d = v0 * head[k]
-        + tail
-            .iter()
-            .zip(below.iter())
-            .map(|(v, x)| v * x)
-            .sum::<f64>();
-    let f = beta * d;
-    head[k] -= f * v0;
-    for (x, v) in below.iter_mut().zip(tail) {
-        *x -= f * v;
-    }
-}
-
-/// `x <- Q^T x` with [`small_qr`]'s factor.
-fn small_apply_qt(a: &[f64], m: usize, w: usize, v0: &[f64], beta: &[f64], x: &mut [f64]) {
-    for k in 0..w {
-        reflect_tail(&a[k * m + k + 1..(k + 1) * m], k, v0[k], beta[k], x);
-    }
-}
-
-/// `x <- Q x` with [`small_qr`]'s factor.
-fn small_apply_q(a: &[f64], m: usize, w: usize, v0: &[f64], beta: &[f64], x: &mut [f64]) {
-    for k in (0..w).rev() {
-        reflect_tail(&a[k * m + k + 1..(k + 1) * m], k, v0[k], beta[k], x);
-    }
 }
 
 #[cfg(test)]
