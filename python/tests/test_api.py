@@ -387,25 +387,31 @@ def _chain_urdf(n):
     return xml
 
 
+def _conflicting_chain(model, state, middle_name, settings):
+    """The chain's tip held, a middle frame pulled 0.3 m sideways and a
+    posture far away, with hard limits: the joints end at their velocity
+    bounds."""
+    n = model.nv
+    tip, middle = model.frame_id("tip"), model.frame_id(middle_name)
+    b = hqp.HqpBuilder(model)
+    b.constraint(0, hqp.JointPositionLimit(model))
+    b.constraint(0, hqp.JointVelocityLimit(model))
+    b.task(0, hqp.FramePositionTask(tip, state.point_position(tip, [0.0, 0.0, 0.0]), gain=5.0))
+    pulled = state.point_position(middle, [0.0, 0.0, 0.0]) + np.array([0.0, 0.3, 0.0])
+    b.task(1, hqp.FramePositionTask(middle, pulled, gain=5.0))
+    b.task(2, hqp.PostureTask(np.full(n, 1.5), gain=5.0))
+    return b.build(settings)
+
+
 def test_a_conflicting_level_freezes_its_blocking_rows_and_can_be_told_not_to():
     n = 24
     model = hqp.Model.from_urdf_string(_chain_urdf(n))
     q0 = 0.3 * np.sin(0.9 * np.arange(n))
     state = hqp.KinematicState(model)
     state.update(q0)
-    tip, middle = model.frame_id("tip"), model.frame_id("l12")
 
     def run(settings):
-        b = hqp.HqpBuilder(model)
-        b.constraint(0, hqp.JointPositionLimit(model))
-        b.constraint(0, hqp.JointVelocityLimit(model))
-        b.task(0, hqp.FramePositionTask(tip, state.point_position(tip, [0.0, 0.0, 0.0]), gain=5.0))
-        # Pulled 0.3 m sideways, and a posture far away: the joints end at
-        # their velocity bounds.
-        pulled = state.point_position(middle, [0.0, 0.0, 0.0]) + np.array([0.0, 0.3, 0.0])
-        b.task(1, hqp.FramePositionTask(middle, pulled, gain=5.0))
-        b.task(2, hqp.PostureTask(np.full(n, 1.5), gain=5.0))
-        solver = b.build(settings)
+        solver = _conflicting_chain(model, state, "l12", settings)
         s = hqp.KinematicState(model)
         q, frozen = q0.copy(), 0
         for _ in range(40):
@@ -427,19 +433,8 @@ def test_a_long_conflicting_chain_is_solved_in_joint_space_with_the_same_answer(
     q0 = 0.3 * np.sin(0.9 * np.arange(n))
     state = hqp.KinematicState(model)
     state.update(q0)
-    tip, middle = model.frame_id("tip"), model.frame_id("l24")
-
-    def build(settings):
-        b = hqp.HqpBuilder(model)
-        b.constraint(0, hqp.JointPositionLimit(model))
-        b.constraint(0, hqp.JointVelocityLimit(model))
-        b.task(0, hqp.FramePositionTask(tip, state.point_position(tip, [0.0, 0.0, 0.0]), gain=5.0))
-        pulled = state.point_position(middle, [0.0, 0.0, 0.0]) + np.array([0.0, 0.3, 0.0])
-        b.task(1, hqp.FramePositionTask(middle, pulled, gain=5.0))
-        b.task(2, hqp.PostureTask(np.full(n, 1.5), gain=5.0))
-        return b.build(settings)
-
-    on, off = build(hqp.HqpSettings()), build(hqp.HqpSettings(joint_space_vertex=False))
+    on = _conflicting_chain(model, state, "l24", hqp.HqpSettings())
+    off = _conflicting_chain(model, state, "l24", hqp.HqpSettings(joint_space_vertex=False))
     s = hqp.KinematicState(model)
     q, used, worst = q0.copy(), 0, 0.0
     for _ in range(40):

@@ -158,9 +158,7 @@ impl FallbackQp {
     /// column (each row's products added in the order of its columns).
     pub(super) fn is_feasible(qp: &DenseQp<'_>, x: &[f64], tol: f64, values: &mut [f64]) -> bool {
         let (n, m) = (qp.n, qp.m);
-        let within = |v: f64, lo: f64, hi: f64| {
-            v >= lo - tol * (1.0 + finite(lo)) && v <= hi + tol * (1.0 + finite(hi))
-        };
+        let within = |v: f64, lo: f64, hi: f64| within(v, lo, hi, tol);
         let values = &mut values[..m];
         values.fill(0.0);
         for (column, &xj) in qp.c[..m * n].chunks_exact(m.max(1)).zip(x) {
@@ -534,6 +532,13 @@ fn row_norm(qp: &DenseQp<'_>, i: usize) -> f64 {
 /// The largest `||C_i||` of `qp`'s general rows (box rows have norm 1).
 fn max_row_norm(qp: &DenseQp<'_>) -> f64 {
     (0..qp.m).map(|i| row_norm(qp, i)).fold(0.0, f64::max)
+}
+
+/// Whether `v` is within `[lo, hi]` to `tol * (1 + |b|)` for the bound `b`
+/// it is checked against (the check of [`FallbackQp::is_feasible`]).
+#[inline]
+pub(super) fn within(v: f64, lo: f64, hi: f64, tol: f64) -> bool {
+    v >= lo - tol * (1.0 + finite(lo)) && v <= hi + tol * (1.0 + finite(hi))
 }
 
 fn finite(b: f64) -> f64 {

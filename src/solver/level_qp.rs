@@ -9,7 +9,7 @@ use faer::linalg::matmul::matmul;
 use faer::{Accum, Mat, MatMut, Par};
 
 use super::dense_qp::DenseQp;
-use super::fallback_qp::FallbackQp;
+use super::fallback_qp::{FallbackQp, within};
 use super::freeze::Blocking;
 use super::freeze::FrozenRows;
 use super::kernels::{WIDE_MIN_N, dot, zeros_padded};
@@ -199,7 +199,11 @@ impl LevelQp {
                 iterations += outcome.iterations;
             }
         }
-        if !matches!(
+        if self.vertex_answer {
+            // The joint-space answer's step, formed (by the same
+            // `step_into`) when it was checked.
+            step.copy_from_slice(&self.vertex_step);
+        } else if !matches!(
             outcome.status,
             QpStatus::Infeasible | QpStatus::NumericalError
         ) {
@@ -544,14 +548,15 @@ impl LevelQp {
             *x = dot(basis.column(j), d);
         }
         basis.step_into(&self.x, &mut self.vertex_step);
-        let within = |v: f64, lo: f64, hi: f64| {
-            v >= lo - check_tol * (1.0 + lo.abs().min(f64::MAX))
-                && v <= hi + check_tol * (1.0 + hi.abs().min(f64::MAX))
-        };
         let mut holds = true;
         for (q, row) in self.rows[..mq].iter().enumerate() {
             let j = stack.joint_of(row.source)?;
-            holds &= within(self.vertex_step[j], self.buf.lo[q], self.buf.hi[q]);
+            holds &= within(
+                self.vertex_step[j],
+                self.buf.lo[q],
+                self.buf.hi[q],
+                check_tol,
+            );
         }
         if !holds {
             return None;
