@@ -484,6 +484,7 @@ impl Hqp {
         // 3. The cascade: qdot = 0, Z = I, then level by level.
         self.nullspace.reset();
         self.shortcut.frozen.clear();
+        self.qp.begin_cascade();
         self.qdot.fill(0.0);
         self.rows.begin_cascade();
         let mut stopped = false;
@@ -637,13 +638,19 @@ impl Hqp {
 
         let problem = LevelProblem::new(k, &self.m_k, rows, &self.residual, mu)
             .with_jacobian((!no_freedom).then(|| self.tasks.levels[k].a_slice()));
-        let shortcut = self.settings.active_set_shortcut && !self.shortcut.paused(k, nz) && {
-            let solved = self
-                .shortcut
-                .solve(&problem, &self.rows, &self.nullspace, &mut self.step);
-            self.shortcut.record(k, nz, solved);
-            solved
-        };
+        // A level the joint-space solver starts from the vertex the level
+        // above just ended at skips the shortcut: that descent costs a
+        // fraction of the shortcut's in z-space.
+        let shortcut = self.settings.active_set_shortcut
+            && !self.qp.starts_from_above(k, &self.rows, &self.nullspace)
+            && !self.shortcut.paused(k, nz)
+            && {
+                let solved =
+                    self.shortcut
+                        .solve(&problem, &self.rows, &self.nullspace, &mut self.step);
+                self.shortcut.record(k, nz, solved);
+                solved
+            };
         let outcome = if shortcut {
             None
         } else {

@@ -706,6 +706,24 @@ impl LevelQp {
         true
     }
 
+    /// Whether level `k`'s hard-mode QP goes to the joint-space solver,
+    /// which starts it from the vertex the level above just ended at
+    /// ([`VertexQp::starts_from_above`]).
+    pub(super) fn starts_from_above(
+        &self,
+        k: usize,
+        stack: &ConstraintStack,
+        basis: &Nullspace,
+    ) -> bool {
+        self.vertex.starts_from_above(k, basis.free())
+            && self.solves_in_joint_space(k, stack, basis)
+    }
+
+    /// A new cascade (see [`VertexQp::begin_cascade`]).
+    pub(super) fn begin_cascade(&mut self) {
+        self.vertex.begin_cascade();
+    }
+
     /// Forgets the backend's warm starts.
     pub(super) fn reset_warm_start(&mut self) {
         self.backend.reset_warm_start();

@@ -39,6 +39,15 @@
 //! Each step solves the set's equality-constrained problem afresh: its
 //! sizes are a few joints and rows.
 //!
+//! A level whose level above was just solved here (or its set remembered)
+//! starts instead from that level's answer, `d = 0`, which is feasible
+//! here, with the joints the level above ended at their bounds held: a
+//! primal active-set descent (the shortcut's, in joint space). Its dual
+//! start would have to release every multiplier of the wrong sign first,
+//! and on a 48-joint chain that took 40 to 150 steps where the descent
+//! takes a few. At a degenerate vertex (more joints at bounds than
+//! directions) held joints are freed until the free ones span `Y`.
+//!
 //! An answer is returned only when it is certified: every free joint within
 //! its bounds, every fixed joint's multiplier of the right sign (a KKT point
 //! of a strictly convex QP, so its optimum). Anything else (a level that
@@ -108,6 +117,8 @@ pub(super) struct VertexQp {
     warm: Vec<Vec<i8>>,
     older: Vec<Vec<i8>>,
     alternating: Vec<bool>,
+    /// The level whose set was remembered last in this cascade.
+    last: Option<usize>,
     next: Vec<i8>,
     /// Per joint: its state now, and whether `Z` leaves it free (`F_0`).
     state: Vec<i8>,
@@ -203,6 +214,7 @@ impl VertexQp {
             warm: vec![vec![FREE; n]; levels],
             older: vec![vec![FREE; n]; levels],
             alternating: vec![false; levels],
+            last: None,
             next: vec![FREE; n],
             state: vec![FREE; n],
             var: vec![false; n],
@@ -251,6 +263,18 @@ impl VertexQp {
         (&mut self.lo, &mut self.hi)
     }
 
+    /// Whether [`Self::solve`] of level `k` with `free` directions starts
+    /// from the vertex the level above just ended at: its set was the last
+    /// remembered in this cascade, and it is near a vertex of this level.
+    pub(super) fn starts_from_above(&self, k: usize, free: usize) -> bool {
+        k > 0 && self.last == Some(k - 1) && near_vertex(&self.warm[k - 1], free)
+    }
+
+    /// A new cascade: no level's set is this cascade's yet.
+    pub(super) fn begin_cascade(&mut self) {
+        self.last = None;
+    }
+
     /// Forgets every level's working set.
     pub(super) fn reset_warm_start(&mut self) {
         for w in self.warm.iter_mut().chain(&mut self.older) {
@@ -280,6 +304,7 @@ impl VertexQp {
         self.alternating[k] = common(&self.older[k]) > common(&self.warm[k]);
         std::mem::swap(&mut self.older[k], &mut self.warm[k]);
         self.warm[k].copy_from_slice(&self.next);
+        self.last = Some(k);
     }
 
     /// The step `d` of the last certified solve.
@@ -303,18 +328,19 @@ impl VertexQp {
     /// `Some(steps)` with a certified optimum in [`Self::step`], or `None`
     /// when it gives up (see the module docs).
     pub(super) fn solve(&mut self, p: &VertexProblem<'_>) -> Option<u32> {
-        // Not at a vertex (the previous set leaves more than a few of the
-        // level's directions free): the z-space QP costs less.
-        let start = if self.alternating[p.level] {
-            &self.older[p.level]
-        } else {
-            &self.warm[p.level]
-        };
-        let fixed = start.iter().filter(|&&s| s != FREE).count();
-        if p.free > fixed + MAX_OFF_VERTEX {
-            return None;
-        }
-        if !self.complement(p) {
+        let k = p.level;
+        // The starts: the vertex the level above just ended at, then the
+        // level's own set. Neither near a vertex: the z-space QP costs less.
+        let above = self.starts_from_above(k, p.free);
+        let own = near_vertex(
+            if self.alternating[k] {
+                &self.older[k]
+            } else {
+                &self.warm[k]
+            },
+            p.free,
+        );
+        if !(above || own) || !self.complement(p) {
             return None;
         }
         let n = self.n;
@@ -323,6 +349,16 @@ impl VertexQp {
             for (c, &v) in col.iter().enumerate() {
                 self.at[j + c * n] = if self.var[j] { v } else { 0.0 };
             }
+        }
+        if above {
+            if let Some(steps) = self.descend_from_above(p) {
+                self.next.copy_from_slice(&self.state);
+                self.remember(k);
+                return Some(steps);
+            }
+        }
+        if !own {
+            return None;
         }
         // The warm start, kept to the bounds that exist now.
         for j in 0..n {
@@ -444,6 +480,165 @@ impl VertexQp {
         self.next.copy_from_slice(&self.state);
         self.remember(p.level);
         Some(steps)
+    }
+
+    /// Primal active-set steps from `d = 0`, the level above's answer
+    /// (feasible for this level's bounds), with the joints the level above
+    /// ended at their bounds held there: at a vertex the levels above leave
+    /// no room to move off, this level's optimum is that vertex or a few
+    /// exchanges from it. Each step solves the set's equality problem and
+    /// moves towards its minimiser, stopping at the first free joint that
+    /// reaches a bound (which joins); once the minimiser is feasible, the
+    /// fixed joint with the most wrong multiplier leaves. `None` when the
+    /// start is not a vertex of this level or a set has no equality
+    /// solution (the caller starts from the level's own set instead).
+    fn descend_from_above(&mut self, p: &VertexProblem<'_>) -> Option<u32> {
+        let n = self.n;
+        let above = p.level - 1;
+        // The start: a joint of the level above's set is held only where
+        // its bound on that side is zero here (to the tolerance), and
+        // `d = 0` must be within every bound.
+        let at = |b: f64| b.abs() <= p.tolerance * (1.0 + b.abs());
+        for j in 0..n {
+            let (lo, hi) = (self.lo[j], self.hi[j]);
+            if self.var[j]
+                && !(lo <= p.tolerance * (1.0 + lo.abs()) && hi >= -p.tolerance * (1.0 + hi.abs()))
+            {
+                return None;
+            }
+            self.state[j] = if !self.var[j] {
+                FREE
+            } else if lo == hi {
+                EQUAL
+            } else {
+                match self.warm[above][j] {
+                    AT_LOWER if at(lo) => AT_LOWER,
+                    AT_UPPER if at(hi) => AT_UPPER,
+                    _ => FREE,
+                }
+            };
+            self.d0[j] = 0.0;
+        }
+        // At a degenerate vertex (more joints at their bounds than the
+        // level has directions) the free joints' rows of `Y` leave part of
+        // it unspanned: held joints are freed, the one with the most
+        // outside the span first, until they span it.
+        if !self.span_by_free_joints() {
+            return None;
+        }
+        let mut steps = 0;
+        loop {
+            self.equality_solve(p).ok()?;
+            // From the current point (d0) towards the set's minimiser (d):
+            // the first free joint to cross a bound by more than the
+            // tolerance, and the fraction of the way.
+            let (mut t, mut block) = (1.0, None);
+            for j in 0..n {
+                if self.state[j] != FREE || !self.var[j] {
+                    continue;
+                }
+                let (d, c, lo, hi) = (self.d[j], self.d0[j], self.lo[j], self.hi[j]);
+                let (side, bound) = if d - hi > p.tolerance * (1.0 + hi.abs()) {
+                    (AT_UPPER, hi)
+                } else if lo - d > p.tolerance * (1.0 + lo.abs()) {
+                    (AT_LOWER, lo)
+                } else {
+                    continue;
+                };
+                let tj = ((bound - c) / (d - c)).clamp(0.0, 1.0);
+                if tj < t {
+                    (t, block) = (tj, Some((j, side)));
+                }
+            }
+            if let Some((j, side)) = block {
+                for i in 0..n {
+                    self.d0[i] += t * (self.d[i] - self.d0[i]);
+                }
+                self.state[j] = side;
+            } else {
+                // The minimiser is feasible: an optimum if no fixed joint
+                // has a multiplier of the wrong sign.
+                let Some(j) = self.most_wrong_sign() else {
+                    return Some(steps);
+                };
+                self.d0[..n].copy_from_slice(&self.d[..n]);
+                self.state[j] = FREE;
+            }
+            steps += 1;
+            if steps > MAX_STEPS {
+                return None;
+            }
+        }
+    }
+
+    /// Frees held joints (not those with equal bounds) until the free
+    /// joints' rows of `Y` span `R^p`: Gram-Schmidt on the free rows, then
+    /// the held joint whose row has the most outside their span, each in
+    /// turn. `false` when no held row adds to the span.
+    fn span_by_free_joints(&mut self) -> bool {
+        let (n, pc) = (self.n, self.p);
+        // An orthonormal basis of the span so far, column-major in `gram`
+        // (`pc x rank`), and a residual in `rhs`.
+        let mut rank = 0;
+        let add = |gram: &mut [f64], rank: usize, v: &mut [f64]| -> f64 {
+            for _ in 0..2 {
+                for c in 0..rank {
+                    let col = &gram[c * pc..(c + 1) * pc];
+                    let a = dot(col, v);
+                    axpy(-a, col, v);
+                }
+            }
+            dot(v, v).sqrt()
+        };
+        for j in 0..n {
+            if rank == pc {
+                return true;
+            }
+            if !self.var[j] || self.state[j] != FREE {
+                continue;
+            }
+            let v = &mut self.rhs[..pc];
+            v.copy_from_slice(&self.yr[j * pc..(j + 1) * pc]);
+            let len = add(&mut self.gram, rank, v);
+            if len > DEPENDENT.sqrt() {
+                for (g, &x) in self.gram[rank * pc..(rank + 1) * pc]
+                    .iter_mut()
+                    .zip(v.iter())
+                {
+                    *g = x / len;
+                }
+                rank += 1;
+            }
+        }
+        while rank < pc {
+            let (mut best, mut most) = (None, DEPENDENT.sqrt());
+            for j in 0..n {
+                if !self.var[j] || !matches!(self.state[j], AT_LOWER | AT_UPPER) {
+                    continue;
+                }
+                let v = &mut self.rhs[..pc];
+                v.copy_from_slice(&self.yr[j * pc..(j + 1) * pc]);
+                let len = add(&mut self.gram, rank, v);
+                if len > most {
+                    (best, most) = (Some(j), len);
+                }
+            }
+            let Some(j) = best else {
+                return false;
+            };
+            self.state[j] = FREE;
+            let v = &mut self.rhs[..pc];
+            v.copy_from_slice(&self.yr[j * pc..(j + 1) * pc]);
+            let len = add(&mut self.gram, rank, v);
+            for (g, &x) in self.gram[rank * pc..(rank + 1) * pc]
+                .iter_mut()
+                .zip(v.iter())
+            {
+                *g = x / len;
+            }
+            rank += 1;
+        }
+        true
     }
 
     /// After a certified [`Self::solve`] of a level: the nullspace the
@@ -791,87 +986,114 @@ impl VertexQp {
     /// step `d` (fixed joints at their bounds, free ones from the reduced
     /// problem), the gradient and every fixed joint's multiplier.
     fn equality_solve(&mut self, p: &VertexProblem<'_>) -> Result<(), Degenerate> {
-        let pc = self.p;
-        let rows = p.rows;
+        // Every buffer as a local slice: its address and length are loaded
+        // once, not at each access through `self`.
+        let Self {
+            n,
+            lo,
+            hi,
+            state,
+            vars,
+            nv,
+            free,
+            nf: nf_out,
+            fixed,
+            nw: nw_out,
+            y,
+            yr,
+            p: pc,
+            yf,
+            v0,
+            beta,
+            af,
+            at,
+            x,
+            gram,
+            rhs,
+            rho,
+            d,
+            grad,
+            mu,
+            lambda,
+            ..
+        } = self;
+        let (n, pc, rows) = (*n, *pc, p.rows);
+        let (state, lo, hi) = (&state[..n], &lo[..n], &hi[..n]);
+        let (d, grad, lambda) = (&mut d[..n], &mut grad[..n], &mut lambda[..n]);
         let a = |j: usize| &p.jacobian[j * rows..(j + 1) * rows];
         let (mut nf, mut nw) = (0, 0);
-        for &j in &self.vars[..self.nv] {
-            if self.state[j] == FREE {
-                self.free[nf] = j;
+        for &j in &vars[..*nv] {
+            if state[j] == FREE {
+                free[nf] = j;
                 nf += 1;
             } else {
-                self.fixed[nw] = j;
+                fixed[nw] = j;
                 nw += 1;
             }
         }
-        (self.nf, self.nw) = (nf, nw);
+        (*nf_out, *nw_out) = (nf, nw);
         if nf < pc {
             return Err(Degenerate);
         }
         let q = nf - pc;
+        let (free, fixed) = (&free[..nf], &fixed[..nw]);
         // The fixed joints at their bounds (free ones zero for now); then
         // -Y^T d into x[..p] and A d + res into rho, whole columns at a time.
-        for &j in &self.free[..nf] {
-            self.d[j] = 0.0;
+        for &j in free {
+            d[j] = 0.0;
         }
-        for &j in &self.fixed[..nw] {
-            self.d[j] = match self.state[j] {
-                AT_UPPER => self.hi[j],
-                _ => self.lo[j],
+        for &j in fixed {
+            d[j] = match state[j] {
+                AT_UPPER => hi[j],
+                _ => lo[j],
             };
         }
-        let n = self.n;
-        for (x, col) in self.x[..pc].iter_mut().zip(self.y.chunks_exact(n)) {
-            *x = -dot(col, &self.d);
+        let x = &mut x[..nf];
+        for (x, col) in x[..pc].iter_mut().zip(y.chunks_exact(n)) {
+            *x = -dot(col, d);
         }
-        let rho = &mut self.rho[..rows];
-        gemv(p.jacobian, rows, n, &self.d, rho);
+        let rho = &mut rho[..rows];
+        gemv(p.jacobian, rows, n, d, rho);
         for (r, &v) in rho.iter_mut().zip(&p.residual[..rows]) {
             *r += v;
         }
         // Y_F = Q R, and t = R^{-T} (-Y_W^T d_W) (d_F = Q [t; u]).
-        for (f, &j) in self.free[..nf].iter().enumerate() {
-            for (k, &y) in self.yr[j * pc..(j + 1) * pc].iter().enumerate() {
-                self.yf[f + k * nf] = y;
+        let yf = &mut yf[..nf * pc];
+        for (f, &j) in free.iter().enumerate() {
+            for (k, &y) in yr[j * pc..(j + 1) * pc].iter().enumerate() {
+                yf[f + k * nf] = y;
             }
         }
-        if !householder_qr(
-            &mut self.yf[..nf * pc],
-            nf,
-            pc,
-            DEPENDENT,
-            &mut self.v0,
-            &mut self.beta,
-        ) {
+        if !householder_qr(yf, nf, pc, DEPENDENT, v0, beta) {
             return Err(Degenerate);
         }
-        let yf = &self.yf[..nf * pc];
+        let yf = &*yf;
+        let (v0, beta) = (&v0[..pc], &beta[..pc]);
         for i in 0..pc {
-            let s: f64 = (0..i).map(|j| yf[j + i * nf] * self.x[j]).sum();
-            self.x[i] = (self.x[i] - s) / yf[i + i * nf];
+            let s: f64 = (0..i).map(|j| yf[j + i * nf] * x[j]).sum();
+            x[i] = (x[i] - s) / yf[i + i * nf];
         }
         // rho_0 = A_W d_W + res + (A_F Q_1) t, with Q^T A_F^T in `af`.
-        let rho = &mut self.rho[..rows];
-        for (f, &j) in self.free[..nf].iter().enumerate() {
+        let af = &mut af[..nf * rows];
+        for (f, &j) in free.iter().enumerate() {
             for (c, &v) in a(j).iter().enumerate() {
-                self.af[f + c * nf] = v;
+                af[f + c * nf] = v;
             }
         }
-        for c in 0..rows {
-            let col = &mut self.af[c * nf..(c + 1) * nf];
-            householder_apply_qt(yf, nf, pc, &self.v0, &self.beta, col);
-            rho[c] += dot(&col[..pc], &self.x[..pc]);
+        for (c, col) in af.chunks_exact_mut(nf.max(1)).enumerate().take(rows) {
+            householder_apply_qt(yf, nf, pc, v0, beta, col);
+            rho[c] += dot(&col[..pc], &x[..pc]);
         }
         // The reduced problem in u: (s B^T B + delta I) u = -s B^T rho_0,
         // B = A_F Q_2 (rows x q); through the rows x rows system
         // (s B B^T + delta I) w = rho_0, u = -s B^T w, when that is smaller.
         let (s, delta) = (p.scale, p.damping);
-        let af = &self.af[..nf * rows];
+        let af = &*af;
         let b = |c: usize, i: usize| af[pc + i + c * nf];
         if q > 0 {
             let size = q.min(rows);
-            let gram = &mut self.gram[..size * size];
-            let rhs = &mut self.rhs[..size];
+            let gram = &mut gram[..size * size];
+            let rhs = &mut rhs[..size];
             if q <= rows {
                 for i in 0..q {
                     for j in 0..=i {
@@ -882,7 +1104,7 @@ impl VertexQp {
                 }
                 cholesky(gram, q, f64::EPSILON).map_err(|_| Degenerate)?;
                 cholesky_solve(gram, q, rhs);
-                self.x[pc..nf].copy_from_slice(rhs);
+                x[pc..nf].copy_from_slice(rhs);
             } else {
                 for c1 in 0..rows {
                     for c2 in 0..=c1 {
@@ -897,54 +1119,48 @@ impl VertexQp {
                 cholesky(gram, rows, f64::EPSILON).map_err(|_| Degenerate)?;
                 cholesky_solve(gram, rows, rhs);
                 for i in 0..q {
-                    self.x[pc + i] = -s * (0..rows).map(|c| b(c, i) * rhs[c]).sum::<f64>();
+                    x[pc + i] = -s * (0..rows).map(|c| b(c, i) * rhs[c]).sum::<f64>();
                 }
             }
             // rho = rho_0 + B u = A d + res.
             for c in 0..rows {
-                rho[c] += dot(&af[pc + c * nf..(c + 1) * nf], &self.x[pc..nf]);
+                rho[c] += dot(&af[pc + c * nf..(c + 1) * nf], &x[pc..nf]);
             }
         }
         // d_F = Q [t; u].
-        householder_apply_q(yf, nf, pc, &self.v0, &self.beta, &mut self.x[..nf]);
-        for (f, &j) in self.free[..nf].iter().enumerate() {
-            self.d[j] = self.x[f];
+        householder_apply_q(yf, nf, pc, v0, beta, x);
+        for (f, &j) in free.iter().enumerate() {
+            d[j] = x[f];
         }
         // The gradient on F_0, then mu from Y_F mu = -g_F (least squares:
         // R mu = -(Q^T g_F)[..p]), then each fixed joint's multiplier.
         // grad = s A^T rho + delta d, a row of A (a column of `at`) at a
         // time.
-        let grad = &mut self.grad[..n];
-        for (g, &d) in grad.iter_mut().zip(&self.d[..n]) {
+        for (g, &d) in grad.iter_mut().zip(d.iter()) {
             *g = delta * d;
         }
         for (c, &r) in rho.iter().enumerate() {
-            axpy(s * r, &self.at[c * n..(c + 1) * n], grad);
+            axpy(s * r, &at[c * n..(c + 1) * n], grad);
         }
-        for (f, &j) in self.free[..nf].iter().enumerate() {
-            self.x[f] = -self.grad[j];
+        for (f, &j) in free.iter().enumerate() {
+            x[f] = -grad[j];
         }
-        householder_apply_qt(yf, nf, pc, &self.v0, &self.beta, &mut self.x[..nf]);
+        householder_apply_qt(yf, nf, pc, v0, beta, x);
+        let mu = &mut mu[..pc];
         for i in (0..pc).rev() {
-            let s: f64 = (i + 1..pc).map(|j| yf[i + j * nf] * self.mu[j]).sum();
-            self.mu[i] = (self.x[i] - s) / yf[i + i * nf];
+            let s: f64 = (i + 1..pc).map(|j| yf[i + j * nf] * mu[j]).sum();
+            mu[i] = (x[i] - s) / yf[i + i * nf];
         }
         // lambda = grad + Y mu on the fixed joints, zero elsewhere.
-        gemv(
-            &self.y[..n * pc],
-            n,
-            pc,
-            &self.mu[..pc],
-            &mut self.lambda[..n],
-        );
+        gemv(&y[..n * pc], n, pc, mu, lambda);
         for j in 0..n {
-            self.lambda[j] = if self.state[j] == FREE {
+            lambda[j] = if state[j] == FREE {
                 0.0
             } else {
-                self.lambda[j] + self.grad[j]
+                lambda[j] + grad[j]
             };
         }
-        if self.free[..nf].iter().all(|&j| self.d[j].is_finite()) {
+        if free.iter().all(|&j| d[j].is_finite()) {
             Ok(())
         } else {
             Err(Degenerate)
@@ -997,6 +1213,12 @@ impl VertexQp {
         }
         worst.0
     }
+}
+
+/// Whether a working set (each joint's state) leaves at most
+/// [`MAX_OFF_VERTEX`] of a level's `free` directions off its bounds.
+fn near_vertex(set: &[i8], free: usize) -> bool {
+    free <= set.iter().filter(|&&s| s != FREE).count() + MAX_OFF_VERTEX
 }
 
 /// An orthonormal basis of the span of the `count` columns of `v`
@@ -1194,8 +1416,12 @@ mod tests {
 
     impl Case {
         fn problem(&self) -> VertexProblem<'_> {
+            self.problem_at(0)
+        }
+
+        fn problem_at(&self, level: usize) -> VertexProblem<'_> {
             VertexProblem {
-                level: 0,
+                level,
                 basis: &self.z,
                 free: self.free,
                 jacobian: &self.a,
@@ -1272,6 +1498,43 @@ mod tests {
         v
     }
 
+    /// `v`'s answer is the dense QP's (`d_ref`) to `1e-9` of its largest
+    /// entry, within the bounds, with multipliers of the right sign, and
+    /// in the freedom.
+    fn assert_is_the_dense_optimum(t: usize, c: &Case, v: &VertexQp, d_ref: &[f64]) {
+        let n = c.n;
+        let d = v.step();
+        let scale = 1.0 + d_ref.iter().fold(0.0f64, |m, x| m.max(x.abs()));
+        for j in 0..n {
+            assert!(
+                (d[j] - d_ref[j]).abs() <= 1e-9 * scale,
+                "case {t}, joint {j}: {} against the dense QP's {}",
+                d[j],
+                d_ref[j]
+            );
+            let tol = 1e-10 * (1.0 + d[j].abs());
+            assert!(d[j] >= c.lo[j] - tol && d[j] <= c.hi[j] + tol, "case {t}");
+            // Multipliers of the right sign at each joint's bound.
+            let (lambda, side) = v.joint_answer(j);
+            match side {
+                -1 if c.lo[j] != c.hi[j] => assert!(lambda >= 0.0, "case {t}"),
+                1 if c.lo[j] != c.hi[j] => assert!(lambda <= 0.0, "case {t}"),
+                _ => {}
+            }
+        }
+        // d is in the freedom: Z Z^T d = d.
+        let mut back = vec![0.0; n];
+        for col in c.z.chunks_exact(n) {
+            let zd: f64 = col.iter().zip(d).map(|(a, b)| a * b).sum();
+            for j in 0..n {
+                back[j] += col[j] * zd;
+            }
+        }
+        for j in 0..n {
+            assert!((back[j] - d[j]).abs() <= 1e-10 * scale, "case {t}");
+        }
+    }
+
     #[test]
     fn it_gives_the_z_space_optimum_from_a_warm_start_near_it() {
         let mut rng = Lcg(17);
@@ -1303,36 +1566,7 @@ mod tests {
             };
             assert!(at_vertex, "case {t}: answered off a vertex");
             answered += 1;
-            let d = v.step();
-            let scale = 1.0 + d_ref.iter().fold(0.0f64, |m, x| m.max(x.abs()));
-            for j in 0..n {
-                assert!(
-                    (d[j] - d_ref[j]).abs() <= 1e-9 * scale,
-                    "case {t}, joint {j}: {} against the dense QP's {}",
-                    d[j],
-                    d_ref[j]
-                );
-                let tol = 1e-10 * (1.0 + d[j].abs());
-                assert!(d[j] >= c.lo[j] - tol && d[j] <= c.hi[j] + tol, "case {t}");
-                // Multipliers of the right sign at each joint's bound.
-                let (lambda, side) = v.joint_answer(j);
-                match side {
-                    -1 if c.lo[j] != c.hi[j] => assert!(lambda >= 0.0, "case {t}"),
-                    1 if c.lo[j] != c.hi[j] => assert!(lambda <= 0.0, "case {t}"),
-                    _ => {}
-                }
-            }
-            // d is in the freedom: Z Z^T d = d.
-            let mut back = vec![0.0; n];
-            for col in c.z.chunks_exact(n) {
-                let zd: f64 = col.iter().zip(d).map(|(a, b)| a * b).sum();
-                for j in 0..n {
-                    back[j] += col[j] * zd;
-                }
-            }
-            for j in 0..n {
-                assert!((back[j] - d[j]).abs() <= 1e-10 * scale, "case {t}");
-            }
+            assert_is_the_dense_optimum(t, &c, &v, &d_ref);
         }
         // Degenerate starts may give up (the dense QP takes those): most
         // must not. Most cases end at a vertex.
@@ -1341,6 +1575,76 @@ mod tests {
             "{answered} of {vertices} answered"
         );
         assert!(vertices * 2 >= cases, "{vertices} of {cases} at a vertex");
+    }
+
+    /// A level whose start is the vertex the level above ended at: `d = 0`
+    /// feasible, the joints of the above's set with a zero bound on their
+    /// side, as many as the level's directions give or more (a degenerate
+    /// vertex), and a pull that moves the optimum off it.
+    #[test]
+    fn it_descends_from_the_level_aboves_vertex_to_the_z_space_optimum() {
+        let mut rng = Lcg(29);
+        let (mut answered, mut degenerate, cases) = (0, 0, 120);
+        for t in 0..cases {
+            let n = 32 + t % 29;
+            let mut c = case(&mut rng, n, [1.0, 10.0, 100.0][t % 3]);
+            // The above's vertex: a bound of each of its joints moved to
+            // zero (equal bounds stay, infinite ones do not take part).
+            // Joints with equal bounds are held too.
+            let equal = (0..n).filter(|&j| c.lo[j] == c.hi[j]).count();
+            let held = c.free - 6 + t % 10;
+            let mut v = VertexQp::new(n, 2, ROWS);
+            let above = v.next_set();
+            let mut count = 0;
+            for j in 0..n {
+                if count == held || c.lo[j] == c.hi[j] {
+                    continue;
+                }
+                let lower = rng.range(0.0, 1.0) < 0.5;
+                match (lower, c.lo[j].is_finite(), c.hi[j].is_finite()) {
+                    (true, true, _) | (false, true, false) => {
+                        c.lo[j] = 0.0;
+                        above[j] = AT_LOWER;
+                    }
+                    (_, _, true) => {
+                        c.hi[j] = 0.0;
+                        above[j] = AT_UPPER;
+                    }
+                    _ => continue,
+                }
+                count += 1;
+            }
+            v.remember(0);
+            let (lo, hi) = v.bounds_mut();
+            lo.copy_from_slice(&c.lo);
+            hi.copy_from_slice(&c.hi);
+            assert!(v.starts_from_above(1, c.free), "case {t}");
+            let (d_ref, _) = c.dense();
+            // No set of its own: only the descent can answer.
+            let Some(_) = v.solve(&c.problem_at(1)) else {
+                continue;
+            };
+            answered += 1;
+            degenerate += usize::from(count + equal > c.free);
+            assert_is_the_dense_optimum(t, &c, &v, &d_ref);
+        }
+        assert!(answered * 10 >= cases * 9, "{answered} of {cases} answered");
+        assert!(
+            degenerate * 3 >= cases,
+            "{degenerate} degenerate starts answered"
+        );
+        // A start that is not this level's vertex (`d = 0` outside a bound)
+        // is not descended from.
+        let mut c = case(&mut Lcg(31), 40, 10.0);
+        c.lo[5] = 0.1;
+        c.hi[5] = 0.5;
+        let mut v = VertexQp::new(40, 2, ROWS);
+        v.next_set()[5] = AT_LOWER;
+        v.remember(0);
+        let (lo, hi) = v.bounds_mut();
+        lo.copy_from_slice(&c.lo);
+        hi.copy_from_slice(&c.hi);
+        assert_eq!(v.solve(&c.problem_at(1)), None);
     }
 
     #[test]
