@@ -1151,16 +1151,20 @@ impl VertexQp {
             let s: f64 = (i + 1..pc).map(|j| yf[i + j * nf] * mu[j]).sum();
             mu[i] = (x[i] - s) / yf[i + i * nf];
         }
-        // lambda = grad + Y mu on the fixed joints, zero elsewhere.
+        // lambda = grad + Y mu on the fixed joints, zero elsewhere. A
+        // multiplier that is not a number (a residual that is not) would
+        // pass every sign test: the set has no solution.
         gemv(&y[..n * pc], n, pc, mu, lambda);
+        let mut nan = 0.0;
         for j in 0..n {
             lambda[j] = if state[j] == FREE {
                 0.0
             } else {
                 lambda[j] + grad[j]
             };
+            nan += lambda[j] * 0.0;
         }
-        if free.iter().all(|&j| d[j].is_finite()) {
+        if nan == 0.0 && free.iter().all(|&j| d[j].is_finite()) {
             Ok(())
         } else {
             Err(Degenerate)
@@ -1577,6 +1581,47 @@ mod tests {
         assert!(vertices * 2 >= cases, "{vertices} of {cases} at a vertex");
     }
 
+    /// A level whose start is the vertex the level above ended at: a bound
+    /// of each of `free - 6 + t % 10` joints moved to zero and held there in
+    /// the level above's set (equal bounds stay as they are, infinite ones
+    /// take no part). The case and that set.
+    fn above_vertex_case(rng: &mut Lcg, n: usize, pull: f64, t: usize) -> (Case, Vec<i8>) {
+        let mut c = case(rng, n, pull);
+        let held = c.free - 6 + t % 10;
+        let mut above = vec![FREE; n];
+        let mut count = 0;
+        for j in 0..n {
+            if count == held || c.lo[j] == c.hi[j] {
+                continue;
+            }
+            let lower = rng.range(0.0, 1.0) < 0.5;
+            match (lower, c.lo[j].is_finite(), c.hi[j].is_finite()) {
+                (true, true, _) | (false, true, false) => {
+                    c.lo[j] = 0.0;
+                    above[j] = AT_LOWER;
+                }
+                (_, _, true) => {
+                    c.hi[j] = 0.0;
+                    above[j] = AT_UPPER;
+                }
+                _ => continue,
+            }
+            count += 1;
+        }
+        (c, above)
+    }
+
+    /// A solver for level 1 of `c` whose level 0 just ended with `above`.
+    fn solver_below(c: &Case, above: &[i8]) -> VertexQp {
+        let mut v = VertexQp::new(c.n, 2, ROWS);
+        v.next_set().copy_from_slice(above);
+        v.remember(0);
+        let (lo, hi) = v.bounds_mut();
+        lo.copy_from_slice(&c.lo);
+        hi.copy_from_slice(&c.hi);
+        v
+    }
+
     /// A level whose start is the vertex the level above ended at: `d = 0`
     /// feasible, the joints of the above's set with a zero bound on their
     /// side, as many as the level's directions give or more (a degenerate
@@ -1587,37 +1632,8 @@ mod tests {
         let (mut answered, mut degenerate, cases) = (0, 0, 120);
         for t in 0..cases {
             let n = 32 + t % 29;
-            let mut c = case(&mut rng, n, [1.0, 10.0, 100.0][t % 3]);
-            // The above's vertex: a bound of each of its joints moved to
-            // zero (equal bounds stay, infinite ones do not take part).
-            // Joints with equal bounds are held too.
-            let equal = (0..n).filter(|&j| c.lo[j] == c.hi[j]).count();
-            let held = c.free - 6 + t % 10;
-            let mut v = VertexQp::new(n, 2, ROWS);
-            let above = v.next_set();
-            let mut count = 0;
-            for j in 0..n {
-                if count == held || c.lo[j] == c.hi[j] {
-                    continue;
-                }
-                let lower = rng.range(0.0, 1.0) < 0.5;
-                match (lower, c.lo[j].is_finite(), c.hi[j].is_finite()) {
-                    (true, true, _) | (false, true, false) => {
-                        c.lo[j] = 0.0;
-                        above[j] = AT_LOWER;
-                    }
-                    (_, _, true) => {
-                        c.hi[j] = 0.0;
-                        above[j] = AT_UPPER;
-                    }
-                    _ => continue,
-                }
-                count += 1;
-            }
-            v.remember(0);
-            let (lo, hi) = v.bounds_mut();
-            lo.copy_from_slice(&c.lo);
-            hi.copy_from_slice(&c.hi);
+            let (c, above) = above_vertex_case(&mut rng, n, [1.0, 10.0, 100.0][t % 3], t);
+            let mut v = solver_below(&c, &above);
             assert!(v.starts_from_above(1, c.free), "case {t}");
             let (d_ref, _) = c.dense();
             // No set of its own: only the descent can answer.
@@ -1625,7 +1641,10 @@ mod tests {
                 continue;
             };
             answered += 1;
-            degenerate += usize::from(count + equal > c.free);
+            // Joints with equal bounds are held too.
+            let held = above.iter().filter(|&&s| s != FREE).count();
+            let equal = (0..n).filter(|&j| c.lo[j] == c.hi[j]).count();
+            degenerate += usize::from(held + equal > c.free);
             assert_is_the_dense_optimum(t, &c, &v, &d_ref);
         }
         assert!(answered * 10 >= cases * 9, "{answered} of {cases} answered");
@@ -1729,16 +1748,46 @@ mod tests {
             *v *= 3.0;
         }
         assert_eq!(warm_solver(&bad).solve(&bad.problem()), None);
-        // Huge and tiny pulls: an answer, if any, holds its bounds.
+        // Huge and tiny pulls: an answer, if any, holds its bounds; at
+        // level 0 and from the vertex of the level above.
         for pull in [1e-300, 1e300] {
             let c = case(&mut Lcg(5), 40, pull);
             let mut v = warm_solver(&c);
             if v.solve(&c.problem()).is_some() {
-                for j in 0..40 {
-                    let d = v.step()[j];
-                    assert!(d.is_finite() && d >= c.lo[j] - 1e-9 && d <= c.hi[j] + 1e-9);
-                }
+                assert_within_bounds(&c, &v);
             }
+            let (c, above) = above_vertex_case(&mut Lcg(5), 40, pull, 3);
+            let mut v = solver_below(&c, &above);
+            if v.solve(&c.problem_at(1)).is_some() {
+                assert_within_bounds(&c, &v);
+            }
+        }
+        // From the vertex of the level above: it answers the clean case,
+        // and gives up on a residual or a bound that is not a number, or a
+        // basis that is not orthonormal.
+        let (c, above) = above_vertex_case(&mut Lcg(7), 44, 10.0, 5);
+        assert!(solver_below(&c, &above).solve(&c.problem_at(1)).is_some());
+        let mut bad = above_vertex_case(&mut Lcg(7), 44, 10.0, 5).0;
+        bad.res[0] = f64::NAN;
+        assert_eq!(solver_below(&bad, &above).solve(&bad.problem_at(1)), None);
+        let mut bad = above_vertex_case(&mut Lcg(7), 44, 10.0, 5).0;
+        let j = (0..44)
+            .find(|&j| above[j] == AT_LOWER)
+            .expect("a held joint");
+        bad.lo[j] = f64::NAN;
+        assert_eq!(solver_below(&bad, &above).solve(&bad.problem_at(1)), None);
+        let mut bad = above_vertex_case(&mut Lcg(7), 44, 10.0, 5).0;
+        for v in &mut bad.z {
+            *v *= 3.0;
+        }
+        assert_eq!(solver_below(&bad, &above).solve(&bad.problem_at(1)), None);
+    }
+
+    /// `v`'s step is finite and within `c`'s bounds.
+    fn assert_within_bounds(c: &Case, v: &VertexQp) {
+        for j in 0..c.n {
+            let d = v.step()[j];
+            assert!(d.is_finite() && d >= c.lo[j] - 1e-9 && d <= c.hi[j] + 1e-9);
         }
     }
 }
