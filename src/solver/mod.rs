@@ -84,7 +84,13 @@
 //!   the level's previous set, or the one before it while the sets
 //!   alternate), and only a certified answer stands: free joints within
 //!   their bounds, multipliers of the right sign, the step `Z Z^T d` within
-//!   every row; anything else goes to the backend. After such a level the
+//!   every row; anything else goes to the backend. A level below one
+//!   solved this way in the same tick starts instead from that level's
+//!   answer, with its joints at their bounds held: a primal descent in
+//!   joint space (at a degenerate vertex, held joints are freed until the
+//!   free ones span `Y`), which takes a few steps where the dual start
+//!   released most of the vertex and pushed it back; such a level skips
+//!   the active-set shortcut. After such a level the
 //!   nullspace update and the freezing below are done in joint space too:
 //!   the frozen joints leave the variables, and the new basis is the null
 //!   space of what is left out at the joints left (about 10 x 9 at 48 DOF,

@@ -141,8 +141,9 @@ pub struct HqpSettings {
     pub freeze_blocking_rows: bool,
     /// With the dense backend, solve a level whose rows are all plain joint
     /// bounds in joint space first, with the bounds as bounds, when it
-    /// starts at a vertex of them (its previous working set leaves at most
-    /// a few directions free) and has at least 32 free directions, fewer
+    /// starts at a vertex of them (its previous working set, or the one the
+    /// level above just ended with, leaves at most a few directions free)
+    /// and has at least 32 free directions, fewer
     /// left out than kept: a conflicting level of a long chain, whose
     /// joints sit at their velocity bounds. Its unknowns are then the few
     /// joints off their bounds, not the whole remaining freedom; after it,
