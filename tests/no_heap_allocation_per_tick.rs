@@ -330,7 +330,7 @@ fn whole_body_ticks_do_not_allocate() {
     for mut case in cases {
         case.tick();
         let (mut backend_levels, mut frozen_rows, mut widest_backend) = (0, 0, 0);
-        let mut joint_space_levels = 0;
+        let (mut joint_space_levels, mut below_joint_space) = (0, 0);
         let n = allocations_in(|| {
             for _ in 0..100 {
                 let info = case.tick();
@@ -340,6 +340,7 @@ fn whole_body_ticks_do_not_allocate() {
                     joint_space_levels += usize::from(level.joint_space);
                 }
                 frozen_rows += info.iter().map(|l| l.frozen_rows).sum::<usize>();
+                below_joint_space += info.iter().filter(|l| l.joint_space_descent).count();
             }
         });
         if case.name.contains("96dof") {
@@ -353,8 +354,8 @@ fn whole_body_ticks_do_not_allocate() {
         if case.name.contains("48dof") || case.name.contains("96dof") {
             // The joint-space solver of the vertex levels ran too.
             assert!(
-                joint_space_levels > 0,
-                "{}: no level solved in joint space",
+                joint_space_levels > 0 && below_joint_space > 0,
+                "{}: {joint_space_levels} levels solved in joint space, {below_joint_space} from the vertex of the level above",
                 case.name
             );
         }

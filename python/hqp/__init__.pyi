@@ -587,6 +587,9 @@ class LevelInfo:
     def joint_space(self) -> bool:
         """The level's QP was solved in joint space, its joint bounds as bounds."""
     @property
+    def joint_space_descent(self) -> bool:
+        """That joint-space solve started from the vertex the level above ended at."""
+    @property
     def rank(self) -> int: ...
     @property
     def free_directions(self) -> int: ...

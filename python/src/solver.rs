@@ -221,6 +221,9 @@ pub(crate) struct PyLevelInfo {
     /// Whether the level's QP was solved in joint space, its joint bounds
     /// as bounds (`HqpSettings(joint_space_vertex=...)`).
     joint_space: bool,
+    /// Whether that joint-space solve started from the vertex the level
+    /// above ended at, not from the level's own previous set.
+    joint_space_descent: bool,
     /// Rank the level removed from the nullspace.
     rank: usize,
     /// Directions the levels above left free for this level.
@@ -256,6 +259,7 @@ fn level_info(py: Python<'_>, i: &LevelInfo, culprit: Option<&str>) -> PyResult<
         iterations: i.iterations,
         used_backend: i.used_backend,
         joint_space: i.joint_space,
+        joint_space_descent: i.joint_space_descent,
         rank: i.rank,
         free_directions: i.free_directions,
         frozen_rows: i.frozen_rows,

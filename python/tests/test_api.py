@@ -436,15 +436,19 @@ def test_a_long_conflicting_chain_is_solved_in_joint_space_with_the_same_answer(
     on = _conflicting_chain(model, state, "l24", hqp.HqpSettings())
     off = _conflicting_chain(model, state, "l24", hqp.HqpSettings(joint_space_vertex=False))
     s = hqp.KinematicState(model)
-    q, used, worst = q0.copy(), 0, 0.0
+    q, used, descended, worst = q0.copy(), 0, 0, 0.0
     for _ in range(40):
         s.update(q)
         a = on.solve(s, 0.002).copy()
         used += sum(level.joint_space for level in on.info)
+        descended += sum(level.joint_space_descent for level in on.info)
+        assert all(level.joint_space or not level.joint_space_descent for level in on.info)
         b = off.solve(s, 0.002)
         assert not any(level.joint_space for level in off.info)
         assert all(level.status.is_solved for level in on.info)
         worst = max(worst, float(np.max(np.abs(a - b))))
         q = model.integrate(q, a, 0.002)
     assert used > 0
+    # Some level started from the vertex the level above ended at.
+    assert descended > 0
     assert worst <= 1e-5, worst

@@ -663,6 +663,7 @@ impl Hqp {
         let info = &mut self.info[k];
         info.used_backend = !shortcut;
         info.joint_space = !shortcut && self.qp.answered_in_joint_space();
+        info.joint_space_descent = info.joint_space && self.qp.descended_in_joint_space();
         info.iterations = outcome.map_or(0, |o| o.iterations);
         let backend_status = match outcome.map(|o| o.status) {
             None | Some(QpStatus::Optimal) => LevelStatus::Optimal,

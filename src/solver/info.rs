@@ -209,6 +209,11 @@ pub struct LevelInfo {
     /// bounds ([`joint_space_vertex`](super::HqpSettings::joint_space_vertex)),
     /// not by the backend's z-space QP (`used_backend` is also `true`).
     pub joint_space: bool,
+    /// With `joint_space`: the joint-space solver started from the vertex
+    /// the level above ended at in the same solve (a primal descent from
+    /// its answer with its joints at their bounds held), not from the
+    /// level's own previous working set.
+    pub joint_space_descent: bool,
     /// Wall time of the level (task evaluation excluded).
     pub time: Duration,
     /// Rank this level removed from the nullspace.
@@ -242,6 +247,7 @@ impl LevelInfo {
             iterations: 0,
             used_backend: false,
             joint_space: false,
+            joint_space_descent: false,
             time: Duration::ZERO,
             rank: 0,
             free_directions: 0,
@@ -260,6 +266,7 @@ impl LevelInfo {
         self.iterations = 0;
         self.used_backend = false;
         self.joint_space = false;
+        self.joint_space_descent = false;
         self.time = Duration::ZERO;
         self.rank = 0;
         self.free_directions = 0;

@@ -616,6 +616,12 @@ impl LevelQp {
         Some(Some((rank, picked.len())))
     }
 
+    /// Whether the last hard-mode QP answered in joint space started from
+    /// the vertex of the level above ([`VertexQp::descended`]).
+    pub(super) fn descended_in_joint_space(&self) -> bool {
+        self.vertex_answer && self.vertex.descended()
+    }
+
     /// Whether the last QP's answer is the joint-space solver's.
     pub(super) fn answered_in_joint_space(&self) -> bool {
         self.vertex_answer

@@ -117,8 +117,11 @@ pub(super) struct VertexQp {
     warm: Vec<Vec<i8>>,
     older: Vec<Vec<i8>>,
     alternating: Vec<bool>,
-    /// The level whose set was remembered last in this cascade.
+    /// The level whose set was remembered last in this cascade, and
+    /// whether the last certified solve descended from the level above's
+    /// vertex.
     last: Option<usize>,
+    descended: bool,
     next: Vec<i8>,
     /// Per joint: its state now, and whether `Z` leaves it free (`F_0`).
     state: Vec<i8>,
@@ -215,6 +218,7 @@ impl VertexQp {
             older: vec![vec![FREE; n]; levels],
             alternating: vec![false; levels],
             last: None,
+            descended: false,
             next: vec![FREE; n],
             state: vec![FREE; n],
             var: vec![false; n],
@@ -268,6 +272,12 @@ impl VertexQp {
     /// remembered in this cascade, and it is near a vertex of this level.
     pub(super) fn starts_from_above(&self, k: usize, free: usize) -> bool {
         k > 0 && self.last == Some(k - 1) && near_vertex(&self.warm[k - 1], free)
+    }
+
+    /// Whether the last certified [`Self::solve`] descended from the level
+    /// above's vertex.
+    pub(super) fn descended(&self) -> bool {
+        self.descended
     }
 
     /// A new cascade: no level's set is this cascade's yet.
@@ -350,10 +360,12 @@ impl VertexQp {
                 self.at[j + c * n] = if self.var[j] { v } else { 0.0 };
             }
         }
+        self.descended = false;
         if above {
             if let Some(steps) = self.descend_from_above(p) {
                 self.next.copy_from_slice(&self.state);
                 self.remember(k);
+                self.descended = true;
                 return Some(steps);
             }
         }
