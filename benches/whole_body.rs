@@ -51,8 +51,10 @@ fn case(name: &str) -> Option<Box<dyn FnMut()>> {
 #[derive(Debug, Default, Clone)]
 struct Stats {
     backend: Vec<usize>,
-    /// Per level: the ticks its QP was solved in joint space.
+    /// Per level: the ticks its QP was solved in joint space, and of
+    /// those the ticks it started from the level above's vertex.
     joint_space: Vec<usize>,
+    descents: Vec<usize>,
     iterations: Vec<u64>,
     statuses: Vec<std::collections::BTreeMap<String, usize>>,
     /// Per level: the sum over ticks of its active rows, of the rows that
@@ -101,6 +103,7 @@ fn case_with_stats(
             let mut s = stats.borrow_mut();
             s.backend.resize(info.len(), 0);
             s.joint_space.resize(info.len(), 0);
+            s.descents.resize(info.len(), 0);
             s.iterations.resize(info.len(), 0);
             s.statuses.resize(info.len(), Default::default());
             s.active.resize(info.len(), 0);
@@ -119,6 +122,7 @@ fn case_with_stats(
                 s.last_active[k] = now.to_vec();
                 s.backend[k] += usize::from(level.used_backend);
                 s.joint_space[k] += usize::from(level.joint_space);
+                s.descents[k] += usize::from(level.joint_space_descent);
                 s.iterations[k] += u64::from(level.iterations);
                 *s.statuses[k]
                     .entry(format!("{:?}", level.status))
@@ -264,11 +268,13 @@ fn main() {
             let s = stats.borrow();
             for k in 0..s.backend.len() {
                 println!(
-                    "level {}: backend {} of {ticks} ticks ({} in joint space), {:.1} iterations \
-                     per tick, {:.1} active rows ({:.1} changed) per tick; {:?}",
+                    "level {}: backend {} of {ticks} ticks ({} in joint space, {} from the level \
+                     above's vertex), {:.1} iterations per tick, {:.1} active rows ({:.1} changed) \
+                     per tick; {:?}",
                     k + 1,
                     s.backend[k],
                     s.joint_space[k],
+                    s.descents[k],
                     s.iterations[k] as f64 / ticks.max(1) as f64,
                     s.active[k] as f64 / ticks.max(1) as f64,
                     s.changed[k] as f64 / ticks.max(1) as f64,
