@@ -588,66 +588,57 @@ impl VertexQp {
     /// the held joint whose row has the most outside their span, each in
     /// turn. `false` when no held row adds to the span.
     fn span_by_free_joints(&mut self) -> bool {
-        let (n, pc) = (self.n, self.p);
+        let pc = self.p;
         // An orthonormal basis of the span so far, column-major in `gram`
-        // (`pc x rank`), and a residual in `rhs`.
-        let mut rank = 0;
-        let add = |gram: &mut [f64], rank: usize, v: &mut [f64]| -> f64 {
+        // (`pc x rank`); joint `j`'s row of `Y` with the span taken out
+        // (twice) in `rhs`, and its norm.
+        let outside = |s: &mut Self, rank: usize, j: usize| -> f64 {
+            let (gram, v) = (&s.gram, &mut s.rhs[..pc]);
+            v.copy_from_slice(&s.yr[j * pc..(j + 1) * pc]);
             for _ in 0..2 {
-                for c in 0..rank {
-                    let col = &gram[c * pc..(c + 1) * pc];
-                    let a = dot(col, v);
-                    axpy(-a, col, v);
+                for col in gram[..rank * pc].chunks_exact(pc) {
+                    axpy(-dot(col, v), col, v);
                 }
             }
             dot(v, v).sqrt()
         };
-        for j in 0..n {
+        let join = |s: &mut Self, rank: usize, len: f64| {
+            for (g, &x) in s.gram[rank * pc..(rank + 1) * pc]
+                .iter_mut()
+                .zip(&s.rhs[..pc])
+            {
+                *g = x / len;
+            }
+        };
+        let mut rank = 0;
+        for j in 0..self.n {
             if rank == pc {
                 return true;
             }
-            if !self.var[j] || self.state[j] != FREE {
-                continue;
-            }
-            let v = &mut self.rhs[..pc];
-            v.copy_from_slice(&self.yr[j * pc..(j + 1) * pc]);
-            let len = add(&mut self.gram, rank, v);
-            if len > DEPENDENT.sqrt() {
-                for (g, &x) in self.gram[rank * pc..(rank + 1) * pc]
-                    .iter_mut()
-                    .zip(v.iter())
-                {
-                    *g = x / len;
+            if self.var[j] && self.state[j] == FREE {
+                let len = outside(self, rank, j);
+                if len > DEPENDENT.sqrt() {
+                    join(self, rank, len);
+                    rank += 1;
                 }
-                rank += 1;
             }
         }
         while rank < pc {
             let (mut best, mut most) = (None, DEPENDENT.sqrt());
-            for j in 0..n {
-                if !self.var[j] || !matches!(self.state[j], AT_LOWER | AT_UPPER) {
-                    continue;
-                }
-                let v = &mut self.rhs[..pc];
-                v.copy_from_slice(&self.yr[j * pc..(j + 1) * pc]);
-                let len = add(&mut self.gram, rank, v);
-                if len > most {
-                    (best, most) = (Some(j), len);
+            for j in 0..self.n {
+                if self.var[j] && matches!(self.state[j], AT_LOWER | AT_UPPER) {
+                    let len = outside(self, rank, j);
+                    if len > most {
+                        (best, most) = (Some(j), len);
+                    }
                 }
             }
             let Some(j) = best else {
                 return false;
             };
             self.state[j] = FREE;
-            let v = &mut self.rhs[..pc];
-            v.copy_from_slice(&self.yr[j * pc..(j + 1) * pc]);
-            let len = add(&mut self.gram, rank, v);
-            for (g, &x) in self.gram[rank * pc..(rank + 1) * pc]
-                .iter_mut()
-                .zip(v.iter())
-            {
-                *g = x / len;
-            }
+            let len = outside(self, rank, j);
+            join(self, rank, len);
             rank += 1;
         }
         true
