@@ -641,10 +641,12 @@ impl Hqp {
         // A level the joint-space solver starts from the vertex the level
         // above just ended at skips the shortcut: that descent costs a
         // fraction of the shortcut's in z-space.
-        let shortcut = self.settings.active_set_shortcut
-            && !self.qp.starts_from_above(k, &self.rows, &self.nullspace)
-            && !self.shortcut.paused(k, nz)
-            && {
+        let from_above = self.qp.starts_from_above(k, &self.rows, &self.nullspace);
+        if from_above {
+            self.shortcut.skip();
+        }
+        let shortcut =
+            self.settings.active_set_shortcut && !from_above && !self.shortcut.paused(k, nz) && {
                 let solved =
                     self.shortcut
                         .solve(&problem, &self.rows, &self.nullspace, &mut self.step);

@@ -373,6 +373,13 @@ impl Shortcut {
         true
     }
 
+    /// The shortcut is not tried on this level: as for [`Self::paused`],
+    /// no factor of its Hessian is this tick's.
+    #[inline(always)]
+    pub(super) fn skip(&mut self) {
+        self.factored = None;
+    }
+
     /// Records whether level `k`'s shortcut (of `free` free directions)
     /// succeeded, for [`Self::paused`].
     #[inline(always)]
