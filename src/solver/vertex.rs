@@ -55,6 +55,7 @@
 //! `Y_F^T`, a factorisation that fails, too many steps) gives up, and the
 //! caller solves the z-space QP instead.
 
+use super::fallback_qp::within;
 use super::freeze::{Blocking, FREEZE_WEIGHT};
 use super::kernels::{
     axpy, cholesky, cholesky_solve, dot, gemv, householder_apply_q, householder_apply_qt,
@@ -374,23 +375,12 @@ impl VertexQp {
         }
         // The warm start, kept to the bounds that exist now.
         for j in 0..n {
-            let (lo, hi) = (self.lo[j], self.hi[j]);
-            self.state[j] = if !self.var[j] {
-                FREE
-            } else if lo == hi {
-                EQUAL
+            let side = if self.alternating[k] {
+                self.older[k][j]
             } else {
-                let start = if self.alternating[p.level] {
-                    self.older[p.level][j]
-                } else {
-                    self.warm[p.level][j]
-                };
-                match start {
-                    AT_LOWER if lo.is_finite() => AT_LOWER,
-                    AT_UPPER if hi.is_finite() => AT_UPPER,
-                    _ => FREE,
-                }
+                self.warm[k][j]
             };
+            self.state[j] = self.start_state(j, side, f64::is_finite);
         }
         self.equality_solve(p).ok()?;
         // A joint held at the wrong one of its bounds moves to the other,
@@ -494,6 +484,24 @@ impl VertexQp {
         Some(steps)
     }
 
+    /// Joint `j`'s state at the start of a solve from a remembered `side`:
+    /// free outside `F_0`, fixed where its bounds are equal, held at the
+    /// side's bound if `holds` it, else free.
+    fn start_state(&self, j: usize, side: i8, holds: impl Fn(f64) -> bool) -> i8 {
+        let (lo, hi) = (self.lo[j], self.hi[j]);
+        if !self.var[j] {
+            FREE
+        } else if lo == hi {
+            EQUAL
+        } else {
+            match side {
+                AT_LOWER if holds(lo) => AT_LOWER,
+                AT_UPPER if holds(hi) => AT_UPPER,
+                _ => FREE,
+            }
+        }
+    }
+
     /// Primal active-set steps from `d = 0`, the level above's answer
     /// (feasible for this level's bounds), with the joints the level above
     /// ended at their bounds held there: at a vertex the levels above leave
@@ -512,23 +520,10 @@ impl VertexQp {
         // `d = 0` must be within every bound.
         let at = |b: f64| b.abs() <= p.tolerance * (1.0 + b.abs());
         for j in 0..n {
-            let (lo, hi) = (self.lo[j], self.hi[j]);
-            if self.var[j]
-                && !(lo <= p.tolerance * (1.0 + lo.abs()) && hi >= -p.tolerance * (1.0 + hi.abs()))
-            {
+            if self.var[j] && !within(0.0, self.lo[j], self.hi[j], p.tolerance) {
                 return None;
             }
-            self.state[j] = if !self.var[j] {
-                FREE
-            } else if lo == hi {
-                EQUAL
-            } else {
-                match self.warm[above][j] {
-                    AT_LOWER if at(lo) => AT_LOWER,
-                    AT_UPPER if at(hi) => AT_UPPER,
-                    _ => FREE,
-                }
-            };
+            self.state[j] = self.start_state(j, self.warm[above][j], at);
             self.d0[j] = 0.0;
         }
         // At a degenerate vertex (more joints at their bounds than the
