@@ -15,7 +15,8 @@
 //!
 //! **What a run did**: with `HQP_STATS=1` as well, a run prints per level
 //! how often the QP backend ran and its iterations, and a fingerprint of
-//! every tick's `qdot` bits (chain, humanoid and UR5 cases): two builds
+//! every tick's `qdot` bits (the trial's; the Panda scene's `q`; the
+//! 1000-sphere case has none): two builds
 //! that print the same fingerprint ran the same closed loop to the bit,
 //! which is how a speed change that should move no digit is checked.
 
@@ -68,16 +69,15 @@ struct Stats {
     fingerprint: u64,
 }
 
-fn case_with_stats(
-    name: &str,
-    stats: Option<std::rc::Rc<std::cell::RefCell<Stats>>>,
-) -> Option<Box<dyn FnMut()>> {
+fn case_with_stats(name: &str, stats: SharedStats) -> Option<Box<dyn FnMut()>> {
     let settings = HqpSettings::default();
     match name {
-        "panda_collision" => return Some(panda_ticks(true, panda::TARGETS)),
-        "panda_no_collision" => return Some(panda_ticks(false, panda::TARGETS)),
-        "panda_free_collision" => return Some(panda_ticks(true, panda::FREE_TARGETS)),
-        "panda_free_no_collision" => return Some(panda_ticks(false, panda::FREE_TARGETS)),
+        "panda_collision" => return Some(panda_ticks(true, panda::TARGETS, stats)),
+        "panda_no_collision" => return Some(panda_ticks(false, panda::TARGETS, stats)),
+        "panda_free_collision" => return Some(panda_ticks(true, panda::FREE_TARGETS, stats)),
+        "panda_free_no_collision" => {
+            return Some(panda_ticks(false, panda::FREE_TARGETS, stats));
+        }
         "spheres_1000_collision" => return Some(spheres_1000_ticks()),
         _ => {}
     }
@@ -85,9 +85,9 @@ fn case_with_stats(
         "humanoid_g1" => whole_body::humanoid(settings),
         "ur5_reach" => whole_body::ur5(settings),
         #[cfg(feature = "trial")]
-        "trial_paper" => return Some(trial_ticks(hqp::trial::Formulation::Paper)),
+        "trial_paper" => return Some(trial_ticks(hqp::trial::Formulation::Paper, stats)),
         #[cfg(feature = "trial")]
-        "trial_robust" => return Some(trial_ticks(hqp::trial::Formulation::Robust)),
+        "trial_robust" => return Some(trial_ticks(hqp::trial::Formulation::Robust, stats)),
         _ => whole_body::chain_cases()
             .into_iter()
             .find(|&(n, levels, conflicting)| chain_name(n, levels, conflicting) == name)
@@ -128,13 +128,20 @@ fn case_with_stats(
                     .entry(format!("{:?}", level.status))
                     .or_default() += 1;
             }
-            for v in &case.qdot {
-                // FNV-1a over the bits.
-                s.fingerprint = (s.fingerprint ^ v.to_bits()).wrapping_mul(0x100_0000_01b3);
-            }
+            fold_fingerprint(&mut s, &case.qdot);
         }
     }))
 }
+
+/// Folds `values`' bits into the run's fingerprint (FNV-1a).
+fn fold_fingerprint(s: &mut Stats, values: &[f64]) {
+    for v in values {
+        s.fingerprint = (s.fingerprint ^ v.to_bits()).wrapping_mul(0x100_0000_01b3);
+    }
+}
+
+/// The statistics a case without per-level records keeps: its fingerprint.
+type SharedStats = Option<std::rc::Rc<std::cell::RefCell<Stats>>>;
 
 fn restart(case: &mut Case, start: &[f64]) {
     case.q.copy_from_slice(start);
@@ -176,7 +183,7 @@ fn names() -> Vec<String> {
 /// formulation: `paper`, the seed paper's two levels, or `robust`, three),
 /// replaying the states of a reference run in order, as `hqp/trial` does.
 #[cfg(feature = "trial")]
-fn trial_ticks(formulation: hqp::trial::Formulation) -> Box<dyn FnMut()> {
+fn trial_ticks(formulation: hqp::trial::Formulation, stats: SharedStats) -> Box<dyn FnMut()> {
     use hqp::model::KinematicState;
     use hqp::solver::BackendKind;
     use hqp::trial;
@@ -190,6 +197,9 @@ fn trial_ticks(formulation: hqp::trial::Formulation) -> Box<dyn FnMut()> {
         k += 1;
         state.update(black_box(q)).expect("valid q");
         tr.control(&state, *target, &mut qdot).expect("tick");
+        if let Some(stats) = &stats {
+            fold_fingerprint(&mut stats.borrow_mut(), &qdot);
+        }
     })
 }
 
@@ -198,7 +208,7 @@ fn trial_ticks(formulation: hqp::trial::Formulation) -> Box<dyn FnMut()> {
 /// the scene's targets (through the table, into the robot: rows bind) or to
 /// free-space ones (no row near its bound). The run restarts after its
 /// three targets.
-fn panda_ticks(with_rows: bool, targets: [[f64; 3]; 3]) -> Box<dyn FnMut()> {
+fn panda_ticks(with_rows: bool, targets: [[f64; 3]; 3], stats: SharedStats) -> Box<dyn FnMut()> {
     let scene = panda::load().expect("Panda scene");
     let mut run = panda::Run::with_targets(&scene, with_rows, targets).expect("run");
     Box::new(move || {
@@ -207,6 +217,9 @@ fn panda_ticks(with_rows: bool, targets: [[f64; 3]; 3]) -> Box<dyn FnMut()> {
         }
         run.tick().expect("tick");
         black_box(&run.q);
+        if let Some(stats) = &stats {
+            fold_fingerprint(&mut stats.borrow_mut(), &run.q);
+        }
     })
 }
 
