@@ -386,13 +386,43 @@ pub(crate) fn cholesky(a: &mut [f64], n: usize, pivot_tol: f64) -> Result<(), us
 #[inline(always)]
 fn cholesky_plain(a: &mut [f64], n: usize, pivot_tol: f64) -> Result<(), usize> {
     match n {
-        2 => cholesky_sized(a, 2, pivot_tol),
-        3 => cholesky_sized(a, 3, pivot_tol),
-        4 => cholesky_sized(a, 4, pivot_tol),
-        5 => cholesky_sized(a, 5, pivot_tol),
-        6 => cholesky_sized(a, 6, pivot_tol),
+        2 => cholesky_fixed::<2>(a, pivot_tol),
+        3 => cholesky_fixed::<3>(a, pivot_tol),
+        4 => cholesky_fixed::<4>(a, pivot_tol),
+        5 => cholesky_fixed::<5>(a, pivot_tol),
+        6 => cholesky_fixed::<6>(a, pivot_tol),
         _ => cholesky_sized(a, n, pivot_tol),
     }
+}
+
+/// [`cholesky_sized`] for an arm's sizes, `N` known to the compiler: the
+/// same terms in the same order (`y + (-l) x` is `y - l x`, exactly), so
+/// the same bits, without the four-term grouping a larger matrix needs.
+#[inline(always)]
+fn cholesky_fixed<const N: usize>(a: &mut [f64], pivot_tol: f64) -> Result<(), usize> {
+    let a = &mut a[..N * N];
+    for jc in 0..N {
+        let ajj = a[jc + jc * N];
+        for k in 0..jc {
+            let ljk = a[jc + k * N];
+            if ljk != 0.0 {
+                for i in jc..N {
+                    a[i + jc * N] -= ljk * a[i + k * N];
+                }
+            }
+        }
+        let djj = a[jc + jc * N];
+        if !(ajj > 0.0 && djj > pivot_tol * ajj) {
+            return Err(jc);
+        }
+        let ljj = djj.sqrt();
+        a[jc + jc * N] = ljj;
+        let inv = 1.0 / ljj;
+        for i in jc + 1..N {
+            a[i + jc * N] *= inv;
+        }
+    }
+    Ok(())
 }
 
 /// [`cholesky_plain`] for one size.
@@ -814,7 +844,20 @@ mod tests {
             // Positive definite, or not (a negative shift).
             let shift = if case % 4 == 0 { -0.5 } else { 1e-3 };
             let b: Vec<f64> = (0..n * n).map(|_| rng.range(-1.0, 1.0)).collect();
-            let a = gram_plus_shift(&b, n, shift);
+            let mut a = gram_plus_shift(&b, n, shift);
+            if case % 3 == 1 {
+                // Exact zeros off the diagonal (a factor with zero entries,
+                // whose terms both skip), diagonally dominant.
+                for i in 0..n {
+                    a[i + i * n] += n as f64;
+                    for j in 0..i {
+                        if rng.range(0.0, 1.0) < 0.5 {
+                            a[i + j * n] = 0.0;
+                            a[j + i * n] = 0.0;
+                        }
+                    }
+                }
+            }
             let (mut sized, mut general) = (a.clone(), a);
             let tol = 4.0 * f64::EPSILON;
             let r = cholesky(&mut sized, n, tol);
