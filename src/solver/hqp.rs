@@ -616,6 +616,7 @@ impl Hqp {
             // would turn noise into motion.
             self.m_k.fill(0.0);
             self.residual.fill(0.0);
+            self.tasks.levels[k].uniform_selection = None;
         }
         let scale = if no_freedom || norm2 <= f64::MIN_POSITIVE {
             1.0
@@ -637,7 +638,8 @@ impl Hqp {
         }
 
         let problem = LevelProblem::new(k, &self.m_k, rows, &self.residual, mu)
-            .with_jacobian((!no_freedom).then(|| self.tasks.levels[k].a_slice()));
+            .with_jacobian((!no_freedom).then(|| self.tasks.levels[k].a_slice()))
+            .with_uniform_selection(&self.tasks.levels[k]);
         // A level the joint-space solver starts from the vertex the level
         // above just ended at skips the shortcut: that descent costs a
         // fraction of the shortcut's in z-space.
@@ -796,7 +798,8 @@ impl Hqp {
             // QP's final set, at the values the level started from (those
             // the shortcut's KKT system is relative to).
             self.rows.swap_values();
-            let problem = LevelProblem::new(k, &self.m_k, rows, &self.residual, mu);
+            let problem = LevelProblem::new(k, &self.m_k, rows, &self.residual, mu)
+                .with_uniform_selection(&self.tasks.levels[k]);
             self.shortcut.qp_blocking_candidates(
                 &problem,
                 &self.rows,
@@ -889,7 +892,8 @@ impl Hqp {
         self.qdot.copy_from_slice(&self.qdot_before);
         self.rows.restore_values();
         for _ in 0..POLISH_STEPS {
-            let problem = LevelProblem::new(k, &self.m_k, rows, &self.residual, mu);
+            let problem = LevelProblem::new(k, &self.m_k, rows, &self.residual, mu)
+                .with_uniform_selection(&self.tasks.levels[k]);
             let check =
                 self.shortcut
                     .check_guess(&problem, &self.rows, &self.nullspace, &mut self.step);

@@ -33,10 +33,11 @@ use faer::{Accum, Mat, MatMut, MatRef, Par};
 use super::freeze::{Blocking, FrozenRows};
 use super::kernels::{
     WIDE_MIN_N, axpy, cholesky, cholesky_solve, dot, householder_complement, householder_qr, norm2,
-    wide,
+    wide, wide_if,
 };
 use super::nullspace::Nullspace;
 use super::rows::ConstraintStack;
+use super::task_stack::LevelTasks;
 use super::working_set::SetFactor;
 
 /// A Cholesky pivot must exceed this times its diagonal entry.
@@ -114,6 +115,12 @@ pub(super) struct LevelProblem<'a> {
     /// a level at a vertex of its joint bounds; `None` when `M` was zeroed
     /// as rounding noise.
     pub(super) jacobian: Option<&'a [f64]>,
+    /// `Some((s, U))` when `M^T M = s (I - Z_U^T Z_U)` up to the rounding
+    /// of `Z`'s orthonormality, `Z_U` the rows of `Z` at the joints `U`: a
+    /// posture with one weight (`s = a^2`) that leaves the joints `U` (a
+    /// floating base) out. The Hessian is then formed from the few rows
+    /// `Z_U` instead of the product ([`LevelTasks::uniform_selection`]).
+    pub(super) uniform: Option<(f64, &'a [usize])>,
 }
 
 impl<'a> LevelProblem<'a> {
@@ -132,7 +139,20 @@ impl<'a> LevelProblem<'a> {
             residual,
             mu,
             jacobian: None,
+            uniform: None,
         }
+    }
+
+    /// With the structure of a uniform selection `level` (see
+    /// [`Self::uniform`]), where it leaves out fewer joints than it
+    /// selects.
+    pub(super) fn with_uniform_selection(mut self, level: &'a LevelTasks) -> Self {
+        let unselected = level.unselected();
+        self.uniform = level
+            .gram_scale()
+            .filter(|_| 2 * unselected.len() < level.n())
+            .map(|s| (s, unselected));
+        self
     }
 
     /// The same problem with `A_k` (column-major `rows x n`) at hand.
@@ -304,7 +324,7 @@ impl Shortcut {
         let nz = basis.free();
         self.clear_set(nz);
         self.factored = None;
-        if !self.factor(p, nz) {
+        if !self.factor(p, basis) {
             return false;
         }
         self.factored = Some(k);
@@ -885,7 +905,8 @@ impl Shortcut {
     /// * `rows <= free`: `G = M M^T + mu I` (`rows x rows`), and
     ///   `z_u = -M^T G^{-1} r`;
     /// * otherwise `G = H` itself (`free x free`).
-    fn factor(&mut self, p: &LevelProblem<'_>, nz: usize) -> bool {
+    fn factor(&mut self, p: &LevelProblem<'_>, basis: &Nullspace) -> bool {
+        let nz = basis.free();
         let rows = p.rows;
         let mu = p.mu;
         let res = &p.residual[..rows];
@@ -933,13 +954,15 @@ impl Shortcut {
             }
         } else {
             let g = &mut self.gram[..nz * nz];
-            let gemm = use_gemm(nz * nz * rows, nz);
-            if gemm {
+            let gemm = p.uniform.is_none() && use_gemm(nz * nz * rows, nz);
+            if let Some((s, unselected)) = p.uniform {
+                uniform_gram(g, s, unselected, basis, &mut self.block);
+            } else if gemm {
                 gram_product(g, p.m.as_ref().submatrix(0, 0, rows, nz).transpose());
             }
             for b in 0..nz {
                 let cb = &p.m.col_as_slice(b)[..rows];
-                if !gemm {
+                if !gemm && p.uniform.is_none() {
                     for a in b..nz {
                         g[a + b * nz] = dot(&p.m.col_as_slice(a)[..rows], cb);
                     }
@@ -1259,7 +1282,7 @@ impl Shortcut {
     ) -> SetCheck {
         let k = p.level;
         self.clear_set(basis.free());
-        if !self.factor(p, basis.free()) {
+        if !self.factor(p, basis) {
             return SetCheck::Refused;
         }
         for i in 0..self.guesses[k].len() {
@@ -1372,6 +1395,38 @@ fn gram_lower_fixed<const D: usize>(m: &Mat<f64>, nz: usize, g: &mut [f64]) {
     for (b, column) in acc.iter().enumerate() {
         g[b * D + b..(b + 1) * D].copy_from_slice(&column[b..]);
     }
+}
+
+/// The lower triangle of `M^T M = s (I - Z_U^T Z_U)` into the column-major
+/// `g` (`free x free`) for a uniform selection that leaves out the joints
+/// `U` (see [`LevelProblem::uniform`]): `|U| free^2 / 2` multiply-adds
+/// instead of the product's `rows free^2 / 2`, and none for a posture over
+/// every joint (a diagonal `G`, whose Cholesky skips every zero). `rows`:
+/// scratch for `Z_U` (`|U| x free`, row by row).
+fn uniform_gram(g: &mut [f64], s: f64, unselected: &[usize], basis: &Nullspace, rows: &mut [f64]) {
+    let (n, nz) = (basis.dim(), basis.free());
+    let z = basis.basis();
+    for (i, &j) in unselected.iter().enumerate() {
+        for (c, v) in rows[i * nz..(i + 1) * nz].iter_mut().enumerate() {
+            *v = z[j + c * n];
+        }
+    }
+    let rows = &rows[..unselected.len() * nz];
+    wide_if(
+        nz >= WIDE_MIN_N,
+        #[inline(always)]
+        || {
+            for b in 0..nz {
+                // Column b: s e_b - s sum_j Z[j, b] Z[j, b..].
+                let col = &mut g[b + b * nz..(b + 1) * nz];
+                col.fill(0.0);
+                col[0] = s;
+                for row in rows.chunks_exact(nz) {
+                    axpy(-s * row[b], &row[b..], col);
+                }
+            }
+        },
+    );
 }
 
 /// `G = A A^T` into the column-major `g` (`rows(A)` squared entries), with
@@ -1510,6 +1565,71 @@ mod tests {
         );
     }
 
+    /// A posture-like level, `M = a S Z` with `S` selecting every joint but
+    /// those of `U` (none, or a few, as a floating base): its Hessian formed
+    /// from the rows `Z_U` ([`uniform_gram`]) is `M^T M` to rounding, and
+    /// the shortcut's step with it is the QP's optimum whenever accepted.
+    #[test]
+    fn a_uniform_selection_gives_the_hessian_of_the_product() {
+        let mut rng = Lcg(31);
+        let (mut accepted, mut with_u) = (0, 0);
+        for t in 0..240 {
+            let n = [8, 17, 35][t % 3];
+            let left_out = [0, 1, 3, 6][(t / 3) % 4].min(n / 2 - 1);
+            let a = [1.0, 0.3, 7.0][(t / 12) % 3];
+            let mut c = case(&mut rng, n, n, 1 + t % 6, t % 2 == 1);
+            // U: `left_out` distinct joints.
+            let mut unselected: Vec<usize> = Vec::new();
+            while unselected.len() < left_out {
+                let j = (rng.range(0.0, n as f64) as usize).min(n - 1);
+                if !unselected.contains(&j) {
+                    unselected.push(j);
+                }
+            }
+            unselected.sort_unstable();
+            let nz = c.basis.free();
+            for col in 0..nz {
+                let z = c.basis.column(col);
+                for r in 0..n {
+                    c.m[(r, col)] = if unselected.contains(&r) {
+                        0.0
+                    } else {
+                        a * z[r]
+                    };
+                }
+            }
+            let mut g = vec![f64::NAN; nz * nz];
+            uniform_gram(&mut g, a * a, &unselected, &c.basis, &mut vec![0.0; n * n]);
+            for b in 0..nz {
+                for r in b..nz {
+                    let product = dot(&c.m.col_as_slice(r)[..n], &c.m.col_as_slice(b)[..n]);
+                    let formed = g[r + b * nz];
+                    assert!(
+                        (formed - product).abs() <= 1e-13 * a * a,
+                        "case {t}: G[{r}, {b}] = {formed} against {product}"
+                    );
+                }
+            }
+            let (_, step_qp, set) = problem_and_optimum(&c);
+            let mut problem = LevelProblem::new(0, &c.m, c.rows, &c.residual, MU);
+            problem.uniform = Some((a * a, &unselected));
+            let mut shortcut = Shortcut::new(c.n, c.rows, c.stack.len(), 1, 1e-9);
+            // The QP's own working set, which the shortcut accepts when the
+            // rows are in general position.
+            shortcut.guesses[0] = set;
+            let mut step = vec![0.0; n];
+            if shortcut.solve(&problem, &c.stack, &c.basis, &mut step) {
+                accepted += 1;
+                with_u += usize::from(left_out > 0);
+                assert_is_the_optimum(&step, &step_qp, t);
+            }
+        }
+        assert!(
+            accepted > 120 && with_u > 80,
+            "{accepted} accepted, {with_u} with U"
+        );
+    }
+
     /// A level below one that ended at a vertex: joints at a bound where
     /// the level starts (`qdot = 0`), at times more of them than its free
     /// directions (a degenerate vertex). The descent from that vertex gives
@@ -1551,7 +1671,7 @@ mod tests {
             degenerate += usize::from(above.len() > nz);
             let mut shortcut = Shortcut::new(n, rows, c.stack.len(), 1, 1e-9);
             shortcut.clear_set(nz);
-            assert!(shortcut.factor(&problem, nz), "case {t}");
+            assert!(shortcut.factor(&problem, &c.basis), "case {t}");
             shortcut.morph_into(&problem, &c.stack, &c.basis, &above);
             let mut step = vec![0.0; n];
             tried += 1;

@@ -47,6 +47,18 @@ pub(super) struct LevelTasks {
     row_sums: Vec<f64>,
     /// `A_k` is a row selection this tick ([`LevelTasks::detect_selection`]).
     pub(super) selection: bool,
+    /// `Some(a)` when this tick's selection is uniform: every nonzero row
+    /// of `A_k` is `a e_j^T`, one `a`, each joint `j` at most once (a
+    /// posture, whose floating base may be left free). Then `(A_k Z)^T
+    /// (A_k Z) = a^2 (Z^T Z - Z_U^T Z_U) = a^2 (I - Z_U^T Z_U)` for an
+    /// orthonormal `Z`, `Z_U` its rows at the joints no row selects
+    /// ([`LevelTasks::unselected`]).
+    pub(super) uniform_selection: Option<f64>,
+    /// The joints no row of a uniform selection selects (the first
+    /// `unselected_count`), and scratch: the joints selected.
+    unselected: Vec<usize>,
+    unselected_count: usize,
+    seen: Vec<bool>,
 }
 
 /// From this many entries of `A_k` on, a level is checked for a row
@@ -389,6 +401,10 @@ impl LevelTasks {
             column_sum: vec![0.0; rows],
             row_sums: vec![0.0; rows],
             selection: false,
+            uniform_selection: None,
+            unselected: vec![0; n],
+            unselected_count: 0,
+            seen: vec![false; n],
         }
     }
 
@@ -405,6 +421,7 @@ impl LevelTasks {
     /// its first columns.
     fn detect_selection(&mut self) {
         let (rows, n) = (self.rows, self.n);
+        self.uniform_selection = None;
         if rows * n < SELECTION_MIN_ENTRIES {
             self.selection = false;
             return;
@@ -451,6 +468,48 @@ impl LevelTasks {
                 self.a[r + j * rows]
             };
         }
+        self.uniform_selection = self.uniform_selection();
+    }
+
+    /// `Some(s)` when `(A_k Z)^T (A_k Z) = s (I - Z_U^T Z_U)` for every
+    /// orthonormal `Z` (`s = a^2`, see [`Self::uniform_selection`]).
+    pub(super) fn gram_scale(&self) -> Option<f64> {
+        self.uniform_selection.map(|a| a * a)
+    }
+
+    /// Joints (columns of `A_k`).
+    pub(super) fn n(&self) -> usize {
+        self.n
+    }
+
+    /// The joints `U` no row of a uniform selection selects (see
+    /// [`Self::uniform_selection`]).
+    pub(super) fn unselected(&self) -> &[usize] {
+        &self.unselected[..self.unselected_count]
+    }
+
+    /// `Some(a)` when the selection found is uniform (see
+    /// [`Self::uniform_selection`]), with the joints it leaves out.
+    fn uniform_selection(&mut self) -> Option<f64> {
+        let rows = self.rows;
+        let mut a = None;
+        self.seen.fill(false);
+        for (&j, &c) in self.selected[..rows].iter().zip(&self.coefficient[..rows]) {
+            if c == 0.0 {
+                continue;
+            }
+            if *a.get_or_insert(c) != c || std::mem::replace(&mut self.seen[j], true) {
+                return None;
+            }
+        }
+        self.unselected_count = 0;
+        for (j, &seen) in self.seen.iter().enumerate() {
+            if !seen {
+                self.unselected[self.unselected_count] = j;
+                self.unselected_count += 1;
+            }
+        }
+        a
     }
 
     /// `out = A_k Z` for a level whose [`Self::selection`] holds: row `r` is `a_r Z[j_r, :]` (`z`: column-major, `n` rows,
@@ -478,6 +537,7 @@ impl LevelTasks {
         self.error.fill(0.0);
         self.a_norm = 0.0;
         self.selection = false;
+        self.uniform_selection = None;
     }
 }
 
@@ -499,6 +559,50 @@ mod tests {
         }
         level.detect_selection();
         level
+    }
+
+    /// A posture (rows `a e_j^T`, one `a`, each joint once, zero rows for
+    /// a free base) is a uniform selection, with the joints it leaves out;
+    /// two weights, a joint twice, or a general row is not.
+    #[test]
+    fn a_posture_is_a_uniform_selection() {
+        let n = 20;
+        // Rows 0..6 zero (a floating base left free), then one per joint.
+        let posture = |r: usize, j: usize| if r >= 6 && r == j { 0.5 } else { 0.0 };
+        let level_of = |entry: &dyn Fn(usize, usize) -> f64| level(n, n, entry);
+        let p = level_of(&posture);
+        assert_eq!(p.uniform_selection, Some(0.5));
+        assert_eq!(p.unselected(), &[0, 1, 2, 3, 4, 5]);
+        assert_eq!(p.gram_scale(), Some(0.25));
+        // Every joint, in another order.
+        let permuted = level_of(&|r, j| if j == (r * 7) % n { 2.0 } else { 0.0 });
+        assert_eq!(permuted.uniform_selection, Some(2.0));
+        assert!(permuted.unselected().is_empty());
+        // Two weights.
+        let two = level_of(&|r, j| {
+            if r == j {
+                if r < 3 { 1.0 } else { 2.0 }
+            } else {
+                0.0
+            }
+        });
+        assert!(two.selection && two.uniform_selection.is_none());
+        // A joint selected twice (its other column left out).
+        let twice = level_of(&|r, j| if j == r.min(n - 2) { 1.0 } else { 0.0 });
+        assert!(twice.selection && twice.uniform_selection.is_none());
+        // A general row.
+        let general = level_of(&|r, j| {
+            if r == j || (r == 3 && j == 4) {
+                1.0
+            } else {
+                0.0
+            }
+        });
+        assert!(!general.selection && general.uniform_selection.is_none());
+        // A cleared level.
+        let mut cleared = level_of(&posture);
+        cleared.clear();
+        assert!(cleared.uniform_selection.is_none());
     }
 
     #[test]
