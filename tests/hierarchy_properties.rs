@@ -930,3 +930,71 @@ fn freezing_is_exercised_and_changes_no_solution() {
     }
     assert!(engaged >= 50, "{engaged} of 400 froze a row");
 }
+
+/// Found by a local run with `PROPTEST_RNG_SEED=1225 PROPTEST_CASES=20000`
+/// (2026-12-25, failed on 6d200a4 as well): property (g) on seed
+/// 12468567068172459092, n 6, rows [1, 5], tightness 1. At the fourth tick
+/// (factor 1.5) the shortcut accepted a 3-row set in 5 free directions and
+/// `qdot[1]` differed from the QP path's by 2.3e-9 against the test's
+/// 1.0e-9. The refinement of the accepted minimiser did not run: its
+/// estimate of the solve's error, `eps cond(S) max(1, ||z_u|| / ||z||)`,
+/// took `cond(S)` from the ratio of `L`'s diagonal entries (166 here) and
+/// came to 1.3e-12, below the 1e-10 that calls for the step. With the
+/// LINPACK-style estimate of `||S^{-1}||` the step runs and the two paths
+/// agree.
+#[test]
+fn regression_a_weak_set_is_refined_when_its_diagonal_looks_benign() {
+    shortcut_and_qp_agree_tick_by_tick(12468567068172459092, 6, &[1, 5], 1.0).unwrap();
+}
+
+/// Found by a local run with `PROPTEST_RNG_SEED=77 PROPTEST_CASES=20000`
+/// (2026-12-25, failed on 6d200a4 as well): property (h) on seed
+/// 16676828462781227204, n 7, rows [1, 2, 4], tightness 1. The first tick
+/// went to the QP at every level, the second certified last tick's sets by
+/// the shortcut, and `qdot[0]` moved by 3.3e-9: on level 3 (3 rows in 4
+/// free directions) the error estimate was 6.1e-11 and the refinement did
+/// not run (the same cause as the case above).
+#[test]
+fn regression_a_repeated_tick_refines_a_weak_set() {
+    let (n, rows) = (7, [1usize, 2, 4]);
+    let p = problem(16676828462781227204, n, &rows);
+    let state = KinematicState::new(Arc::new(common::serial_chain(n)));
+    let mut hqp = repeated_tick_hierarchy(&p, &state);
+    let (mut first, mut second) = (vec![0.0; n], vec![0.0; n]);
+    let s1: Vec<_> = hqp
+        .solve(&state, DT, &mut first)
+        .unwrap()
+        .iter()
+        .map(|l| l.status)
+        .collect();
+    let s2: Vec<_> = hqp
+        .solve(&state, DT, &mut second)
+        .unwrap()
+        .iter()
+        .map(|l| l.status)
+        .collect();
+    assert_eq!(s1, s2);
+    assert_eq!(
+        qdot_mismatch(&second, &first),
+        None,
+        "{first:?} then {second:?}"
+    );
+}
+
+/// Found by a local run with `PROPTEST_RNG_SEED=1225 PROPTEST_CASES=20000`
+/// (2026-12-25, fails on 6d200a4 as well; not fixed yet, see issue 22):
+/// property (g') on seed 7811286275959194198, n 20, rows [1, 5, 2, 4],
+/// tightness 1. Not a freezing fault: with freezing off, the dense
+/// backend's warm start gives the last level (`InfeasibleRelaxed`) a
+/// different answer at the second tick (factor 1.0 then 0.8: `qdot[0]`
+/// -0.0040863 against -0.0037002, the levels above unchanged to 1e-16).
+/// The same tick solved cold (`DenseQpSettings::with_warm_start(false)`),
+/// by Clarabel, or as the first tick of a new hierarchy gives -0.0037002,
+/// as the default settings do.
+#[test]
+#[ignore = "known: the dense backend's warm start misses a relaxed level's optimum (issue 22)"]
+fn known_a_warm_started_relaxed_level_keeps_its_optimum() {
+    let on = HqpSettings::default();
+    let settings = [on, on.with_freeze_blocking_rows(false)];
+    agree_tick_by_tick(7811286275959194198, 20, &[1, 5, 2, 4], 1.0, settings).unwrap();
+}

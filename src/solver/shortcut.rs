@@ -1074,7 +1074,7 @@ impl Shortcut {
 
     /// Whether the accepted set's minimiser in `z` needs
     /// [`Self::refine_stationarity`] ([`REFINE_ABOVE`]).
-    fn needs_refinement(&self, nz: usize) -> bool {
+    fn needs_refinement(&mut self, nz: usize) -> bool {
         let (zu2, z2) = (
             dot(&self.z_u[..nz], &self.z_u[..nz]),
             dot(&self.z[..nz], &self.z[..nz]),

@@ -186,23 +186,41 @@ impl SetFactor {
         kept
     }
 
-    /// `(max_i L_ii / min_i L_ii)^2` of the factor `S = L L^T`: a lower
-    /// bound on the condition number of `S` (that of a triangular matrix is
-    /// at least the ratio of its extreme diagonal entries), which can be
-    /// far below it. `1` for an empty set.
-    pub(super) fn condition_estimate(&self) -> f64 {
-        let cap = self.cap;
-        let (mut lo, mut hi) = (f64::INFINITY, 0.0f64);
-        for a in 0..self.len() {
-            let d = self.l[a * cap + a];
+    /// A lower bound on the condition number of `S = L L^T` (`1` for an
+    /// empty set): the larger of `(max_i L_ii / min_i L_ii)^2` (that of a
+    /// triangular matrix is at least the ratio of its extreme diagonal
+    /// entries) and `max_i S_ii ||S^{-1} b|| / ||b||` for a right-hand side
+    /// `b` of entries `+-1`, each sign chosen as the forward solve reaches
+    /// it so that the solution grows (the LINPACK estimator's heuristic).
+    /// The diagonal ratio alone can be far below the condition number: a
+    /// 3-row set of a weak 5-DOF level had 166 for it where the solve lost
+    /// seven digits. Two triangular solves; `row` is their scratch.
+    pub(super) fn condition_estimate(&mut self) -> f64 {
+        let (w, cap) = (self.len(), self.cap);
+        if w == 0 {
+            return 1.0;
+        }
+        let l = &self.l;
+        let (mut lo, mut hi, mut s_max) = (f64::INFINITY, 0.0f64, 0.0f64);
+        for a in 0..w {
+            let d = l[a * cap + a];
             lo = lo.min(d);
             hi = hi.max(d);
+            s_max = s_max.max(l[a * cap..=a * cap + a].iter().map(|v| v * v).sum());
         }
-        if self.len() == 0 {
-            1.0
-        } else {
-            (hi / lo) * (hi / lo)
+        // L y = b, then L^T x = y, in place.
+        let x = &mut self.row[..w];
+        for i in 0..w {
+            let sum: f64 = (0..i).map(|j| l[i * cap + j] * x[j]).sum();
+            let b = if sum > 0.0 { -1.0 } else { 1.0 };
+            x[i] = (b - sum) / l[i * cap + i];
         }
+        for i in (0..w).rev() {
+            let sum: f64 = (i + 1..w).map(|j| l[j * cap + i] * x[j]).sum();
+            x[i] = (x[i] - sum) / l[i * cap + i];
+        }
+        let inverse = x.iter().map(|v| v * v).sum::<f64>().sqrt() / (w as f64).sqrt();
+        ((hi / lo) * (hi / lo)).max(s_max * inverse)
     }
 
     /// Removes member `i`; the members after it move up by one.
@@ -283,6 +301,77 @@ mod tests {
             x[k] = (x[k] - s) / a[k + k * n];
         }
         x
+    }
+
+    /// [`SetFactor::condition_estimate`] is a lower bound on `cond_2(S)`
+    /// (the eigenvalues of `S` formed from scratch), never below the ratio
+    /// of `L`'s diagonal, and close to `cond_2(S)` on sets of nearly
+    /// dependent normals with `H = I`, whose diagonal can look benign.
+    #[test]
+    fn the_condition_estimate_is_a_lower_bound_that_sees_weak_sets() {
+        let mut rng = Lcg(5);
+        let mut within_100 = 0;
+        for case in 0..200 {
+            let dim = 4 + case % 5;
+            // (Sizes and entries that keep cond(S) below 1e12, where the
+            // eigenvalues formed here are accurate.)
+            let w = if case % 2 == 0 {
+                2 + case % (dim - 1)
+            } else {
+                2 + case % 3
+            };
+            let mut set = SetFactor::new(dim);
+            set.clear(dim);
+            let mut c_all = Vec::new();
+            let base: Vec<f64> = (0..dim).map(|_| rng.range(-1.0, 1.0)).collect();
+            let spread = 10f64.powf(-rng.range(0.0, 5.0));
+            let big = 10f64.powf(rng.range(0.5, 1.5));
+            for r in 0..w {
+                let c: Vec<f64> = if case % 2 == 0 {
+                    // A common direction plus small independent parts.
+                    base.iter()
+                        .map(|b| b + spread * rng.range(-1.0, 1.0))
+                        .collect()
+                } else {
+                    // Row r of a unit lower triangular L with large entries:
+                    // S = L L^T, whose factor's diagonal is all ones.
+                    (0..dim)
+                        .map(|j| match j.cmp(&r) {
+                            std::cmp::Ordering::Less => big * rng.range(-1.0, 1.0),
+                            std::cmp::Ordering::Equal => 1.0,
+                            std::cmp::Ordering::Greater => 0.0,
+                        })
+                        .collect()
+                };
+                assert!(set.push(r, 1.0, &c, &c), "case {case}");
+                c_all.push(c);
+            }
+            let s = faer::Mat::from_fn(w, w, |a, b| {
+                c_all[a]
+                    .iter()
+                    .zip(&c_all[b])
+                    .map(|(x, y)| x * y)
+                    .sum::<f64>()
+            });
+            let eig = s
+                .self_adjoint_eigenvalues(faer::Side::Lower)
+                .expect("eigenvalues");
+            let (lo, hi) = eig
+                .iter()
+                .fold((f64::INFINITY, 0.0f64), |(l, h), &v| (l.min(v), h.max(v)));
+            let cond = hi / lo;
+            let cap = set.cap;
+            let diag = (0..w).map(|a| set.l[a * cap + a]);
+            let (dlo, dhi) = diag.fold((f64::INFINITY, 0.0f64), |(l, h), d| (l.min(d), h.max(d)));
+            let estimate = set.condition_estimate();
+            assert!(
+                estimate <= cond * (1.0 + 1e-6),
+                "case {case}: {estimate} above {cond}"
+            );
+            assert!(estimate >= (dhi / dlo).powi(2), "case {case}");
+            within_100 += usize::from(estimate * 100.0 >= cond);
+        }
+        assert!(within_100 >= 180, "{within_100} of 200 within a factor 100");
     }
 
     #[test]
