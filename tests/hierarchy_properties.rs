@@ -982,18 +982,21 @@ fn regression_a_repeated_tick_refines_a_weak_set() {
 }
 
 /// Found by a local run with `PROPTEST_RNG_SEED=1225 PROPTEST_CASES=20000`
-/// (2026-12-25, fails on 6d200a4 as well; not fixed yet, see issue 22):
-/// property (g') on seed 7811286275959194198, n 20, rows [1, 5, 2, 4],
-/// tightness 1. Not a freezing fault: with freezing off, the dense
-/// backend's warm start gives the last level (`InfeasibleRelaxed`) a
-/// different answer at the second tick (factor 1.0 then 0.8: `qdot[0]`
-/// -0.0040863 against -0.0037002, the levels above unchanged to 1e-16).
-/// The same tick solved cold (`DenseQpSettings::with_warm_start(false)`),
-/// by Clarabel, or as the first tick of a new hierarchy gives -0.0037002,
-/// as the default settings do.
+/// (2026-12-25, failed on 6d200a4 as well): property (g') on seed
+/// 7811286275959194198, n 20, rows [1, 5, 2, 4], tightness 1. Not a
+/// freezing fault: with freezing off, the dense backend's warm start gave
+/// the last level (`InfeasibleRelaxed`) another answer at the second tick
+/// (factor 1.0 then 0.8: `qdot[0]` -0.0040863 against -0.0037002, the
+/// levels above unchanged to 1e-16), which the tick solved cold, by
+/// Clarabel, or as a new hierarchy's first did not. Its QP (15 variables,
+/// 3 of them slacks of weight 1e6, 46 rows): the warm start re-added the
+/// previous set and formed `x = x_unc + J_1 w` at once; every member sat on
+/// its bound, but `H x + g - N u` was 1.1e3 against multipliers of 1e6, and
+/// the objective 2.6e-5 above the cold start's. The refinement now checks
+/// the stationarity of a warm start's KKT point too
+/// (`DenseQpSolver::refine`), and the two agree to 4e-14.
 #[test]
-#[ignore = "known: the dense backend's warm start misses a relaxed level's optimum (issue 22)"]
-fn known_a_warm_started_relaxed_level_keeps_its_optimum() {
+fn regression_a_warm_started_relaxed_level_keeps_its_optimum() {
     let on = HqpSettings::default();
     let settings = [on, on.with_freeze_blocking_rows(false)];
     agree_tick_by_tick(7811286275959194198, 20, &[1, 5, 2, 4], 1.0, settings).unwrap();

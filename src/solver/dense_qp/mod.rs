@@ -466,6 +466,10 @@ pub struct DenseQpSolver {
     /// Whether the working set's KKT point was refined at the current `x`
     /// (see [`DenseQpSolver::refine`]): once per set and point.
     refined: bool,
+    /// Scratch of the stationarity step ([`DenseQpSolver::refine`]): the
+    /// residual `H x + g - N u` and the step (`n` each), the general rows'
+    /// multipliers (`m`).
+    kkt: Vec<f64>,
     /// Whether `cx` is `C x` at the current `x`.
     cx_current: bool,
     /// Whether `j` holds `L^{-T}` (or its updates) for this solve.

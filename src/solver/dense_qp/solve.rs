@@ -8,7 +8,7 @@ use super::*;
 use faer::linalg::triangular_inverse::invert_lower_triangular;
 use faer::{MatMut, MatRef, Par};
 
-use crate::solver::kernels::{axpy, dot, gemv, gemv_columns, norm2, wide_if};
+use crate::solver::kernels::{axpy, dot, gemv, gemv_columns, gemv_t, norm2, wide_if};
 
 /// From this size on, `J = L^{-T}` is formed by faer's blocked triangular
 /// inverse (at 96 variables about a third cheaper than the substitutions;
@@ -45,6 +45,7 @@ impl DenseQpSolver {
             pinned: vec![false; nc],
             any_pinned: false,
             refined: false,
+            kkt: vec![0.0; 2 * max_n + max_m],
             cx_current: false,
             j_ready: false,
             x_scale: 0.0,
@@ -589,7 +590,8 @@ impl DenseQpSolver {
     /// Done once per working set and point, and only while a residual
     /// exceeds [`REFINE_TOL`] at the scale of `x` itself, for at most
     /// [`REFINE_STEPS`] steps, each of which must halve the largest
-    /// residual. Returns whether `x` moved.
+    /// residual; then the same for stationarity
+    /// ([`Self::refine_stationarity`]). Returns whether `x` moved.
     pub(super) fn refine(&mut self, qp: &DenseQp<'_>, x: &mut [f64]) -> bool {
         if self.refined {
             return false;
@@ -665,8 +667,99 @@ impl DenseQpSolver {
                 }
             }
         }
+        moved |= self.refine_stationarity(qp, x);
         if moved {
             self.unpin();
+        }
+        moved
+    }
+
+    /// The stationarity half of [`Self::refine`]: with the residual
+    /// `r = H x + g - N u` of the working set's KKT system, `x -= J_2 J_2^T r`
+    /// and `u += R^{-1} J_1^T r` zero it and keep every member on its bound
+    /// (`N^T J_2 = 0`), once `r` exceeds [`REFINE_TOL`] of the largest
+    /// magnitude of its parts. The primal half puts the members back on
+    /// their bounds and trusts stationarity, which every step keeps in exact
+    /// arithmetic; on a relaxed level (slacks of weight 1e6, a weak
+    /// direction, `cond(H)` near 1e12) a warm start ended with every member
+    /// on its bound while `H x + g - N u` was 1e-3 of the multipliers, 2.6e-5
+    /// above the optimum in objective. A step that would turn an inequality's
+    /// multiplier negative is not taken (the set is then not optimal at the
+    /// refined point, which the dual loop's tests would not see). At most
+    /// [`REFINE_STEPS`] steps, each of which must halve the largest residual.
+    /// Returns whether `x` moved.
+    #[inline(always)]
+    fn refine_stationarity(&mut self, qp: &DenseQp<'_>, x: &mut [f64]) -> bool {
+        let (n, m, q) = (qp.n, qp.m, self.q);
+        let mut moved = false;
+        let mut last = f64::INFINITY;
+        for _ in 0..REFINE_STEPS {
+            let (r, rest) = self.kkt.split_at_mut(n);
+            let (dx, lambda) = rest.split_at_mut(n);
+            // r = H x + g - N u (`N u = C^T lambda` and the bounds' share),
+            // against the largest magnitude of its parts.
+            gemv(qp.h, n, n, x, r);
+            let mut scale = 0.0f64;
+            for (ri, &gi) in r.iter_mut().zip(&qp.g[..n]) {
+                scale = scale.max(ri.abs()).max(gi.abs());
+                *ri += gi;
+            }
+            let lambda = &mut lambda[..m];
+            lambda.fill(0.0);
+            for k in 0..q {
+                let (p, su) = (self.ws_con[k], self.ws_sign[k] * self.u[k]);
+                if p < m {
+                    lambda[p] = su;
+                } else {
+                    scale = scale.max(su.abs());
+                    r[p - m] -= su;
+                }
+            }
+            gemv_t(qp.c, m, n, lambda, &mut dx[..n]);
+            for (ri, &t) in r.iter_mut().zip(&dx[..n]) {
+                scale = scale.max(t.abs());
+                *ri -= t;
+            }
+            let largest = r.iter().fold(0.0f64, |a, v| a.max(v.abs()));
+            // (A NaN makes `worst` NaN: no step.)
+            let worst = largest / (REFINE_TOL * scale);
+            if !(worst > 1.0 && worst <= 0.5 * last) {
+                break;
+            }
+            last = worst;
+            // a = J^T r: x -= J_2 a_2, u += R^{-1} a_1.
+            let a = &mut self.w[..n];
+            for (k, ak) in a.iter_mut().enumerate() {
+                *ak = dot(&self.j[k * n..(k + 1) * n], r);
+            }
+            let dx = &mut dx[..n];
+            dx.fill(0.0);
+            for k in q..n {
+                axpy(-a[k], &self.j[k * n..(k + 1) * n], dx);
+            }
+            if !dx.iter().all(|v| v.is_finite()) {
+                break;
+            }
+            for i in (0..q).rev() {
+                let mut acc = a[i];
+                for k in i + 1..q {
+                    acc -= self.r[i + k * n] * a[k];
+                }
+                a[i] = acc / self.r[i + i * n];
+            }
+            // A multiplier the step would turn negative says the set is not
+            // optimal at its refined point: the dual loop's sign tests did
+            // not see it, so the step is not taken.
+            let signs = (0..q).all(|k| self.ws_eq[k] || self.u[k] + a[k] >= 0.0);
+            if !signs || !a[..q].iter().all(|v| v.is_finite()) {
+                break;
+            }
+            axpy(1.0, dx, x);
+            for (u, a) in self.u[..q].iter_mut().zip(&a[..q]) {
+                *u += a;
+            }
+            self.cx_current = false;
+            moved = true;
         }
         moved
     }
