@@ -1082,7 +1082,18 @@ impl Shortcut {
         let cancellation = if zu2 > z2 { (zu2 / z2).sqrt() } else { 1.0 };
         // (A zero `z` gives an infinite ratio: refined, as it should be
         // when `z_u` is not zero too.)
-        f64::EPSILON * self.set.condition_estimate() * cancellation > REFINE_ABOVE
+        // An arm-sized level is held to the 1e-9 agreement with the QP path:
+        // its sets get the solves' estimate. A whole-body level keeps the
+        // diagonal's: the refinement's cost grows with its directions (the
+        // solves' estimate called for it often enough to cost the 96-DOF
+        // chain with 8 conflicting levels 19% per tick), and its answers are
+        // held to 1e-8 of the QP's.
+        let condition = if nz < WIDE_MIN_N {
+            self.set.condition_estimate()
+        } else {
+            self.set.diagonal_condition_estimate()
+        };
+        f64::EPSILON * condition * cancellation > REFINE_ABOVE
     }
 
     /// One Newton step on the accepted set's minimiser `z` in the set's

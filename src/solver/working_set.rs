@@ -186,10 +186,28 @@ impl SetFactor {
         kept
     }
 
+    /// `(max_i L_ii / min_i L_ii)^2` of the factor `S = L L^T`: a lower
+    /// bound on the condition number of `S` (that of a triangular matrix is
+    /// at least the ratio of its extreme diagonal entries), which can be
+    /// far below it. `1` for an empty set.
+    pub(super) fn diagonal_condition_estimate(&self) -> f64 {
+        let cap = self.cap;
+        let (mut lo, mut hi) = (f64::INFINITY, 0.0f64);
+        for a in 0..self.len() {
+            let d = self.l[a * cap + a];
+            lo = lo.min(d);
+            hi = hi.max(d);
+        }
+        if self.len() == 0 {
+            1.0
+        } else {
+            (hi / lo) * (hi / lo)
+        }
+    }
+
     /// A lower bound on the condition number of `S = L L^T` (`1` for an
-    /// empty set): the larger of `(max_i L_ii / min_i L_ii)^2` (that of a
-    /// triangular matrix is at least the ratio of its extreme diagonal
-    /// entries) and `max_i S_ii ||S^{-1} b|| / ||b||` for a right-hand side
+    /// empty set): the larger of [`Self::diagonal_condition_estimate`] and
+    /// `max_i S_ii ||S^{-1} b|| / ||b||` for a right-hand side
     /// `b` of entries `+-1`, each sign chosen as the forward solve reaches
     /// it so that the solution grows (the LINPACK estimator's heuristic).
     /// The diagonal ratio alone can be far below the condition number: a
@@ -200,12 +218,10 @@ impl SetFactor {
         if w == 0 {
             return 1.0;
         }
+        let diagonal = self.diagonal_condition_estimate();
         let l = &self.l;
-        let (mut lo, mut hi, mut s_max) = (f64::INFINITY, 0.0f64, 0.0f64);
+        let mut s_max = 0.0f64;
         for a in 0..w {
-            let d = l[a * cap + a];
-            lo = lo.min(d);
-            hi = hi.max(d);
             s_max = s_max.max(l[a * cap..=a * cap + a].iter().map(|v| v * v).sum());
         }
         // L y = b, then L^T x = y, in place.
@@ -220,7 +236,7 @@ impl SetFactor {
             x[i] = (x[i] - sum) / l[i * cap + i];
         }
         let inverse = x.iter().map(|v| v * v).sum::<f64>().sqrt() / (w as f64).sqrt();
-        ((hi / lo) * (hi / lo)).max(s_max * inverse)
+        diagonal.max(s_max * inverse)
     }
 
     /// Removes member `i`; the members after it move up by one.
