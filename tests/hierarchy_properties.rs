@@ -516,6 +516,20 @@ proptest! {
         shortcut_and_qp_agree_tick_by_tick(seed, n, &rows, tightness)?;
     }
 
+    /// (g'') The same at whole-body sizes (16 to 30 joints), where the
+    /// shortcut judges its sets' accuracy by the cheaper diagonal estimate
+    /// of `cond(S)` (`Shortcut::needs_refinement`): still the QP's `qdot`
+    /// to `1e-9 (1 + ||qdot||)`, tick by tick.
+    #[test]
+    fn whole_body_working_set_guesses_give_the_qp_solution(
+        seed in any::<u64>(),
+        n in prop::sample::select(vec![16usize, 20, 30]),
+        rows in prop::collection::vec(1usize..8, 1..5),
+        tightness in prop::sample::select(vec![0.05, 0.3, 1.0]),
+    ) {
+        shortcut_and_qp_agree_tick_by_tick(seed, n, &rows, tightness)?;
+    }
+
     /// (g') The same with and without freezing the rows that block a level
     /// ([`HqpSettings::freeze_blocking_rows`]), on levels wide enough to
     /// freeze (16 free directions or more).

@@ -1086,8 +1086,9 @@ impl Shortcut {
         // its sets get the solves' estimate. A whole-body level keeps the
         // diagonal's: the refinement's cost grows with its directions (the
         // solves' estimate called for it often enough to cost the 96-DOF
-        // chain with 8 conflicting levels 19% per tick), and its answers are
-        // held to 1e-8 of the QP's.
+        // chain with 8 conflicting levels 19% per tick); property (g'') of
+        // `tests/hierarchy_properties.rs` holds its answers to the same 1e-9
+        // on random hierarchies of 16 to 30 joints.
         let condition = if nz < WIDE_MIN_N {
             self.set.condition_estimate()
         } else {
