@@ -182,7 +182,8 @@ pub(super) struct Shortcut {
     /// refinement residual.
     normal: Vec<f64>,
     normal_u: Vec<f64>,
-    /// `M U` for a set staged all at once (`rows x w`).
+    /// `M U` for a set staged all at once (`rows x w`); also the rows
+    /// `Z_U` of a uniform selection's Hessian ([`uniform_gram`]).
     block: Vec<f64>,
     targets: Vec<f64>,
     nu: Vec<f64>,
