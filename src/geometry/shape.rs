@@ -445,7 +445,7 @@ impl Shape {
     }
 
     /// The shape's core at the configuration of `state` (see
-    /// [`solid`](super::solid)).
+    /// [`solid`]).
     fn core(&self, state: &KinematicState) -> Result<Core<'_>, GeometryError> {
         let solid_pose = |frame: FrameId, origin: &Isometry3<f64>| -> Result<_, GeometryError> {
             Ok(state.frame_pose(frame)? * origin)
@@ -905,7 +905,7 @@ pub(crate) fn separation_between(
 }
 
 /// The separation of a pair with a box, cylinder or hull (GJK/EPA on the
-/// cores, see [`solid`](super::solid)).
+/// cores, see [`solid`]).
 fn solid_separation(
     a: &Shape,
     b: &Shape,

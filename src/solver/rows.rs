@@ -341,9 +341,10 @@ impl ConstraintStack {
     }
 
     /// A constraint that says its rows are joint bounds
-    /// ([`Constraint::joint_bounds`]) is solved as bounds on `qdot_i`: its
-    /// rows must be `e_i^T`, a unit diagonal and nothing else (exactly: an
-    /// entry off the diagonal of `1e-300` fails; a signed zero is a zero).
+    /// ([`Constraint::joint_bounds`](crate::constraints::Constraint::joint_bounds))
+    /// is solved as bounds on `qdot_i`: its rows must be `e_i^T`, a unit
+    /// diagonal and nothing else (exactly: an entry off the diagonal of
+    /// `1e-300` fails; a signed zero is a zero).
     /// Column by column, contiguous: with the diagonal entry set aside
     /// (zeroed, then put back), the sum of the column's magnitudes is zero
     /// only if every other entry is (a NaN makes it NaN). `||C_r||^2 = 1`

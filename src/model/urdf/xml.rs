@@ -18,7 +18,7 @@
 //!   transmission, unknown or namespaced elements) is skipped unread;
 //! * a repeated element keeps its first copy (urdfdom), with a warning;
 //! * defaults follow the URDF specification and urdfdom (see
-//!   [`RawJoint`](super::raw::RawJoint));
+//!   [`RawJoint`]);
 //! * numbers are strict: every token must parse and be finite, and a vector
 //!   has exactly its number of entries (urdfdom refuses "1 abc 2 3", "nan"
 //!   and "inf"; urdf-rs accepts them);
