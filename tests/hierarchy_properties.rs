@@ -224,6 +224,35 @@ fn problem_with_distance(seed: u64, n: usize, level_rows: &[usize], level: usize
     p
 }
 
+/// [`problem`] with its task errors times `10^error_exp` and `g` general
+/// rows that are one random direction plus `10^-spread_exp` of noise each,
+/// with bounds of 1e-3 to 1e-1 (nearly dependent rows that bind).
+fn weak_rows_problem(
+    seed: u64,
+    n: usize,
+    level_rows: &[usize],
+    spread_exp: f64,
+    g: usize,
+    error_exp: f64,
+) -> Problem {
+    let mut p = problem(seed, n, level_rows);
+    for t in &mut p.levels {
+        for e in t.error.iter_mut() {
+            *e *= 10f64.powf(error_exp);
+        }
+    }
+    let mut rng = Lcg(seed ^ 0x5eed);
+    let base: Vec<f64> = (0..n).map(|_| rng.range(-1.0, 1.0)).collect();
+    let spread = 10f64.powf(-spread_exp);
+    p.rows = ConstantRows {
+        a: Mat::from_fn(g, n, |_, j| base[j] + spread * rng.range(-1.0, 1.0)),
+        lower: (0..g).map(|_| rng.range(-0.1, -0.001)).collect(),
+        upper: (0..g).map(|_| rng.range(0.001, 0.1)).collect(),
+        kind: ConstraintKind::Hard,
+    };
+    p
+}
+
 fn velocity_box(n: usize, bound: f64) -> ConstantRows {
     ConstantRows {
         a: Mat::identity(n, n),
@@ -278,7 +307,18 @@ fn agree_tick_by_tick(
     tightness: f64,
     settings: [HqpSettings; 2],
 ) -> Result<usize, TestCaseError> {
-    let mut p = problem(seed, n, rows);
+    agree_on(problem(seed, n, rows), rows, tightness, settings)
+}
+
+/// [`agree_tick_by_tick`] on a given problem (`rows`: its levels' row
+/// counts).
+fn agree_on(
+    mut p: Problem,
+    rows: &[usize],
+    tightness: f64,
+    settings: [HqpSettings; 2],
+) -> Result<usize, TestCaseError> {
+    let n = p.n;
     p.bound *= tightness;
     let soft = ConstantRows {
         kind: ConstraintKind::Soft { weight: 10.0 },
@@ -528,6 +568,26 @@ proptest! {
         tightness in prop::sample::select(vec![0.05, 0.3, 1.0]),
     ) {
         shortcut_and_qp_agree_tick_by_tick(seed, n, &rows, tightness)?;
+    }
+
+    /// (g''') The same at whole-body sizes with weak working sets: the
+    /// general rows (2 to 5, tight) share one direction up to a spread of
+    /// 1e-1 to 1e-6, and the task errors are scaled up to 1e4, so that an
+    /// accepted set's solve can lose digits to `cond(S)` and to
+    /// cancellation in `z = z_u + U nu`. Fails when the shortcut skips its
+    /// refinement at 16 free directions or more.
+    #[test]
+    fn whole_body_weak_sets_give_the_qp_solution(
+        seed in any::<u64>(),
+        n in prop::sample::select(vec![16usize, 20, 30]),
+        rows in prop::collection::vec(1usize..8, 1..4),
+        tightness in prop::sample::select(vec![0.05, 0.3, 1.0]),
+        spread_exp in 1.0f64..6.0,
+        g in 2usize..6,
+        error_exp in 0.0f64..4.0,
+    ) {
+        let p = weak_rows_problem(seed, n, &rows, spread_exp, g, error_exp);
+        agree_on(p, &rows, tightness, [dense(true), dense(false)])?;
     }
 
     /// (g') The same with and without freezing the rows that block a level
@@ -1014,4 +1074,18 @@ fn regression_a_warm_started_relaxed_level_keeps_its_optimum() {
     let on = HqpSettings::default();
     let settings = [on, on.with_freeze_blocking_rows(false)];
     agree_tick_by_tick(7811286275959194198, 20, &[1, 5, 2, 4], 1.0, settings).unwrap();
+}
+
+/// Found when property (g''') was written (2026-12-25), with the shortcut's
+/// refinement switched off at 16 free directions or more: 30 joints,
+/// levels of 3, 2 and 3 rows, two general rows that share one direction up
+/// to 10% noise and task errors 105 times property (g)'s. The shortcut's
+/// unrefined answer missed the QP's `qdot[22]` by 4.8e-9 on the last tick
+/// (factor 0.1), against the test's 1e-9 of `||qdot||`; with the
+/// refinement the diagonal estimate calls for there, the two paths agree.
+#[test]
+fn regression_a_weak_whole_body_set_is_refined() {
+    let rows = [3, 2, 3];
+    let p = weak_rows_problem(9942190302064010133, 30, &rows, 1.0, 2, 2.020251504792934);
+    agree_on(p, &rows, 1.0, [dense(true), dense(false)]).unwrap();
 }
