@@ -140,7 +140,8 @@ fn fold_fingerprint(s: &mut Stats, values: &[f64]) {
     }
 }
 
-/// The statistics a case without per-level records keeps: its fingerprint.
+/// A run's statistics, shared with its tick closure (`None` unless
+/// `HQP_STATS` is set).
 type SharedStats = Option<std::rc::Rc<std::cell::RefCell<Stats>>>;
 
 fn restart(case: &mut Case, start: &[f64]) {

@@ -468,7 +468,7 @@ impl LevelTasks {
                 self.a[r + j * rows]
             };
         }
-        self.uniform_selection = self.uniform_selection();
+        self.uniform_selection = self.find_uniform_selection();
     }
 
     /// `Some(s)` when `(A_k Z)^T (A_k Z) = s (I - Z_U^T Z_U)` for every
@@ -490,7 +490,7 @@ impl LevelTasks {
 
     /// `Some(a)` when the selection found is uniform (see
     /// [`Self::uniform_selection`]), with the joints it leaves out.
-    fn uniform_selection(&mut self) -> Option<f64> {
+    fn find_uniform_selection(&mut self) -> Option<f64> {
         let rows = self.rows;
         let mut a = None;
         self.seen.fill(false);

@@ -506,26 +506,13 @@ impl DenseQpSolver {
         if n >= WIDE_MIN_N {
             self.working_set_substitutions_wide(q, x);
         } else {
-            // Forward substitution with R^T (lower triangular).
-            for i in 0..q {
-                let mut acc = self.w[i];
-                for k in 0..i {
-                    acc -= self.r[k + i * n] * self.w[k];
-                }
-                self.w[i] = acc / self.r[i + i * n];
-            }
+            r_transpose_solve(&self.r, n, &mut self.w[..q]);
             x.copy_from_slice(&self.x_unc[..n]);
             for k in 0..q {
                 axpy(self.w[k], &self.j[k * n..(k + 1) * n], x);
             }
-            // Back substitution u = R^{-1} w.
-            for i in (0..q).rev() {
-                let mut acc = self.w[i];
-                for k in i + 1..q {
-                    acc -= self.r[i + k * n] * self.u[k];
-                }
-                self.u[i] = acc / self.r[i + i * n];
-            }
+            self.u[..q].copy_from_slice(&self.w[..q]);
+            r_solve(&self.r, n, &mut self.u[..q]);
         }
         self.refined = false;
         self.cx_current = false;
@@ -636,13 +623,7 @@ impl DenseQpSolver {
             last = worst;
             // w <- R^{-T} w, then the correction J_1 w into z (free between
             // steps: every caller recomputes the directions after this).
-            for i in 0..q {
-                let mut acc = self.w[i];
-                for k in 0..i {
-                    acc -= self.r[k + i * n] * self.w[k];
-                }
-                self.w[i] = acc / self.r[i + i * n];
-            }
+            r_transpose_solve(&self.r, n, &mut self.w[..q]);
             let dx = &mut self.z[..n];
             dx.fill(0.0);
             for k in 0..q {
@@ -654,13 +635,9 @@ impl DenseQpSolver {
             axpy(1.0, dx, x);
             self.cx_current = false;
             moved = true;
-            // u += R^{-1} w (back substitution in place).
-            for i in (0..q).rev() {
-                let mut acc = self.w[i];
-                for k in i + 1..q {
-                    acc -= self.r[i + k * n] * self.w[k];
-                }
-                self.w[i] = acc / self.r[i + i * n];
+            // u += R^{-1} w.
+            r_solve(&self.r, n, &mut self.w[..q]);
+            for i in 0..q {
                 let v = self.u[i] + self.w[i];
                 if v.is_finite() {
                     self.u[i] = if self.ws_eq[i] { v } else { v.max(0.0) };
@@ -740,13 +717,7 @@ impl DenseQpSolver {
             if !dx.iter().all(|v| v.is_finite()) {
                 break;
             }
-            for i in (0..q).rev() {
-                let mut acc = a[i];
-                for k in i + 1..q {
-                    acc -= self.r[i + k * n] * a[k];
-                }
-                a[i] = acc / self.r[i + i * n];
-            }
+            r_solve(&self.r, n, &mut a[..q]);
             // A multiplier the step would turn negative says the set is not
             // optimal at its refined point: the dual loop's sign tests did
             // not see it, so the step is not taken.
@@ -995,4 +966,29 @@ pub(super) fn objective(qp: &DenseQp<'_>, x: &[f64]) -> f64 {
         quad += x[jc] * dot(&qp.h[jc * n..(jc + 1) * n], x);
     }
     0.5 * quad + dot(qp.g, x)
+}
+
+/// `v <- R^{-T} v` for the working set's upper triangular `R` (column-major,
+/// leading dimension `n`, its first `v.len()` columns): forward
+/// substitution, row by row.
+fn r_transpose_solve(r: &[f64], n: usize, v: &mut [f64]) {
+    for i in 0..v.len() {
+        let mut acc = v[i];
+        for k in 0..i {
+            acc -= r[k + i * n] * v[k];
+        }
+        v[i] = acc / r[i + i * n];
+    }
+}
+
+/// `v <- R^{-1} v` for the same `R` as [`r_transpose_solve`]: back
+/// substitution, row by row.
+fn r_solve(r: &[f64], n: usize, v: &mut [f64]) {
+    for i in (0..v.len()).rev() {
+        let mut acc = v[i];
+        for k in i + 1..v.len() {
+            acc -= r[i + k * n] * v[k];
+        }
+        v[i] = acc / r[i + i * n];
+    }
 }
