@@ -206,7 +206,7 @@ impl KinematicState {
     ) -> Result<(), ModelError> {
         self.model.frame(frame)?;
         self.check_shape(&out, 6)?;
-        out.fill(0.0);
+        zero_columns::<6>(&mut out);
         let pose = &self.poses[frame.index];
         let p = pose.translation.vector;
         let to_local = pose.rotation.inverse().to_rotation_matrix();
@@ -241,7 +241,7 @@ impl KinematicState {
         self.model.frame(a)?;
         self.model.frame(b)?;
         self.check_shape(&out, 6)?;
-        out.fill(0.0);
+        zero_columns::<6>(&mut out);
         let p = self.poses[a.index].translation.vector;
         let rotate: Matrix3<f64> = match axes {
             RelativeAxes::Frame => self.poses[a.index]
@@ -293,7 +293,7 @@ impl KinematicState {
     ) -> Result<(), ModelError> {
         self.model.frame(frame)?;
         self.check_shape(&out, 3)?;
-        out.fill(0.0);
+        zero_columns::<3>(&mut out);
         let p = (self.poses[frame.index] * Point3::from(*point_in_frame)).coords;
         self.walk_up(frame.index, |j| {
             self.columns(j, &p, |c, lin, _| {
@@ -366,7 +366,7 @@ impl KinematicState {
         if model.total_mass <= 0.0 {
             return Err(ModelError::Massless);
         }
-        out.fill(0.0);
+        zero_columns::<3>(&mut out);
         for &(f, inertial) in &model.inertials {
             if inertial.mass == 0.0 {
                 continue;
@@ -477,6 +477,23 @@ impl KinematicState {
             });
         }
         Ok(())
+    }
+}
+
+/// `out <- 0` for an output of `R` rows: a fixed-size store per column
+/// where the columns are contiguous (the general fill calls `memset` once
+/// per column, which costs more than a six-row column's two stores).
+fn zero_columns<const R: usize>(out: &mut MatMut<'_, f64>) {
+    for j in 0..out.ncols() {
+        match out
+            .as_mut()
+            .col_mut(j)
+            .try_as_col_major_mut()
+            .map(|c| <&mut [f64; R]>::try_from(c.as_slice_mut()))
+        {
+            Some(Ok(col)) => *col = [0.0; R],
+            _ => out.as_mut().col_mut(j).fill(0.0),
+        }
     }
 }
 

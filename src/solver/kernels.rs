@@ -103,6 +103,21 @@ pub(crate) fn zeros_padded(rows: usize, cols: usize) -> Mat<f64> {
     m
 }
 
+/// `x <- 0`, at most [`ZERO_CHUNK`] entries per fill: one large fill
+/// becomes a `rep stosb`, which callgrind counts per byte (and which
+/// saves nothing at a level's few kilobytes); a fill per column of a
+/// strided block costs a call per column.
+#[inline]
+pub(crate) fn zero(x: &mut [f64]) {
+    for chunk in x.chunks_mut(ZERO_CHUNK) {
+        chunk.fill(0.0);
+    }
+}
+
+/// Entries per fill in [`zero`]: 1 KiB, half of glibc's threshold for
+/// `rep stosb`.
+pub(crate) const ZERO_CHUNK: usize = 128;
+
 /// `y <- y + alpha x`.
 #[inline(always)]
 pub(crate) fn axpy(alpha: f64, x: &[f64], y: &mut [f64]) {

@@ -4,7 +4,9 @@
 use faer::linalg::matmul::matmul;
 use faer::{Accum, Mat, MatMut, MatRef, Par};
 
-use super::kernels::{WIDE_MIN_FLOPS, WIDE_MIN_N, axpy, dot, gemv, householder_vector, wide_if};
+use super::kernels::{
+    WIDE_MIN_FLOPS, WIDE_MIN_N, axpy, dot, gemv, householder_vector, wide, wide_if, zero,
+};
 
 /// An orthonormal basis `Z` (`n x free`) of the nullspace of the task
 /// Jacobians of the levels solved so far; `N = Z Z^T`. `Z_0 = I`.
@@ -53,6 +55,17 @@ pub(super) struct Nullspace {
 /// in the blocked form (whole-body levels); below it reflector by reflector,
 /// which costs less for an arm (and keeps its figures to the bit).
 const BLOCKED_MIN_FLOPS: usize = 1024;
+
+/// Whether `rank` reflectors of length `nz` are applied to the `keep`
+/// columns of `Q_2` in the blocked form: from [`BLOCKED_MIN_FLOPS`] on, and
+/// only when `keep >= rank`. Forming `T` costs about `rank^2 nz / 2`
+/// multiply-adds before the products; applying the reflectors one at a
+/// time costs `rank keep nz`, which is less once the level removes more
+/// directions than it keeps (a humanoid's two feet: 12 of 18).
+#[inline]
+fn blocked(nz: usize, rank: usize, keep: usize) -> bool {
+    nz * rank * keep >= BLOCKED_MIN_FLOPS && keep >= rank
+}
 
 /// From this many entries on, `Q_2`'s start `[0; I]` is written a column at
 /// a time.
@@ -347,7 +360,7 @@ impl Nullspace {
         }
         let n = self.n;
         let keep = nz - rank;
-        let blocked = nz * rank * keep >= BLOCKED_MIN_FLOPS;
+        let blocked = blocked(nz, rank, keep);
         // Every column of the new basis mixes the old ones.
         self.unit_columns = false;
         if blocked && !self.identity {
@@ -627,8 +640,12 @@ impl Nullspace {
     /// its own index).
     #[inline(always)]
     fn form_q2(&mut self, nz: usize, rank: usize, keep: usize) {
-        if nz * rank * keep >= BLOCKED_MIN_FLOPS {
+        if blocked(nz, rank, keep) {
             self.form_q2_blocked(nz, rank, keep);
+            return;
+        }
+        if self.n >= WIDE_MIN_N {
+            self.form_q2_rows(nz, rank, keep);
             return;
         }
         // [0; I]; a column at a time when large (one large fill is a
@@ -654,7 +671,88 @@ impl Nullspace {
             }
         }
     }
+
+    /// [`Self::form_q2`] on a whole-body model, reflector by reflector:
+    /// `Q_2`'s columns in blocks of up to [`ROW_BLOCK`], each block kept
+    /// row-major (in `qr_g`) so that a pass over a reflector's entries
+    /// updates every column of the block at once (`d = Q^T v`, then
+    /// `Q -= beta v d^T`, the block's width known to the compiler), then
+    /// written into `qr_q`. A column at a time, each pass costs a dot
+    /// product's and an axpy's set-up for the few rows of a level's QR,
+    /// more than its arithmetic. Out of line (and dispatched to the wide
+    /// instructions itself), so that an arm's path stays as it was.
+    #[inline(never)]
+    fn form_q2_rows(&mut self, nz: usize, rank: usize, keep: usize) {
+        wide(
+            #[inline(always)]
+            || self.form_q2_rows_wide(nz, rank, keep),
+        );
+    }
+
+    /// [`Self::form_q2_rows`], inlined into its vectorised caller.
+    #[inline(always)]
+    fn form_q2_rows_wide(&mut self, nz: usize, rank: usize, keep: usize) {
+        let mut c0 = 0;
+        while c0 < keep {
+            let width = (keep - c0).min(ROW_BLOCK);
+            match width {
+                1 => self.q2_block::<1>(nz, rank, c0),
+                2 => self.q2_block::<2>(nz, rank, c0),
+                3 => self.q2_block::<3>(nz, rank, c0),
+                4 => self.q2_block::<4>(nz, rank, c0),
+                5 => self.q2_block::<5>(nz, rank, c0),
+                6 => self.q2_block::<6>(nz, rank, c0),
+                7 => self.q2_block::<7>(nz, rank, c0),
+                _ => self.q2_block::<ROW_BLOCK>(nz, rank, c0),
+            }
+            c0 += width;
+        }
+    }
+
+    /// Columns `c0..c0 + K` of `Q_2` ([`Self::form_q2_rows`]).
+    #[inline(always)]
+    fn q2_block<const K: usize>(&mut self, nz: usize, rank: usize, c0: usize) {
+        let g = &mut self.qr_g[..nz * K];
+        // The block of [0; I]: row rank + c0 + c has its one in column c.
+        zero(g);
+        for c in 0..K {
+            if rank + c0 + c < nz {
+                g[(rank + c0 + c) * K + c] = 1.0;
+            }
+        }
+        for h in (0..rank).rev() {
+            let v = &self.qr_v[h * nz + h..(h + 1) * nz];
+            let beta = self.qr_beta[h];
+            let block = &mut g[h * K..];
+            let mut d = [0.0; K];
+            for (row, &vi) in block.chunks_exact(K).zip(v) {
+                for (d, &x) in d.iter_mut().zip(row) {
+                    *d += vi * x;
+                }
+            }
+            for d in &mut d {
+                *d *= -beta;
+            }
+            for (row, &vi) in block.chunks_exact_mut(K).zip(v) {
+                for (x, &d) in row.iter_mut().zip(&d) {
+                    *x += d * vi;
+                }
+            }
+        }
+        for (c, col) in self.qr_q[c0 * nz..(c0 + K) * nz]
+            .chunks_exact_mut(nz)
+            .enumerate()
+        {
+            for (q, row) in col.iter_mut().zip(g.chunks_exact(K)) {
+                *q = row[c];
+            }
+        }
+    }
 }
+
+/// The widest block of `Q_2`'s columns [`Nullspace::form_q2_rows`] updates
+/// at once: two vector registers of four.
+const ROW_BLOCK: usize = 8;
 
 #[cfg(test)]
 mod tests {

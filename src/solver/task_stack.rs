@@ -6,7 +6,7 @@ use faer::{Mat, MatMut, MatRef};
 use super::SolveError;
 use super::builder::LevelSpec;
 use super::info::{ItemKind, LevelFailure};
-use super::kernels::{WIDE_MIN_N, axpy, norm2_scaled, wide};
+use super::kernels::{WIDE_MIN_N, axpy, norm2_scaled, wide, zero};
 use crate::tasks::TickContext;
 
 /// One level's tasks, stacked.
@@ -106,6 +106,9 @@ impl TaskStack {
         let w = &mut self.levels[k];
         let mut row = 0;
         let mut norm2 = 0.0;
+        // Every task's block of A_k zeroed at once (the tasks write only
+        // their nonzero entries; a switched-off task's rows stay zero).
+        zero(&mut w.a[..w.rows * n]);
         for (index, task) in spec.tasks.iter_mut().enumerate() {
             let dim = w.dims[index];
             let actual = task.dim();
@@ -122,9 +125,8 @@ impl TaskStack {
             // are then checked, weighted and summed up in one pass.
             let err = &mut w.error[row..row + dim];
             let rows = w.rows;
-            let mut jac =
+            let jac =
                 MatMut::from_column_major_slice_with_stride_mut(&mut w.a[row..], dim, n, rows);
-            jac.fill(0.0);
             if !w.enabled[index] {
                 // Switched off: zero rows (what a weight of 0 gives), and
                 // the task is not asked.
