@@ -724,18 +724,23 @@ impl Nullspace {
             let v = &self.qr_v[h * nz + h..(h + 1) * nz];
             let beta = self.qr_beta[h];
             let block = &mut g[h * K..];
+            // (Each chunk is K long: as an array, the compiler knows it.)
             let mut d = [0.0; K];
             for (row, &vi) in block.chunks_exact(K).zip(v) {
-                for (d, &x) in d.iter_mut().zip(row) {
-                    *d += vi * x;
+                if let Ok(row) = <&[f64; K]>::try_from(row) {
+                    for (d, &x) in d.iter_mut().zip(row) {
+                        *d += vi * x;
+                    }
                 }
             }
             for d in &mut d {
                 *d *= -beta;
             }
             for (row, &vi) in block.chunks_exact_mut(K).zip(v) {
-                for (x, &d) in row.iter_mut().zip(&d) {
-                    *x += d * vi;
+                if let Ok(row) = <&mut [f64; K]>::try_from(row) {
+                    for (x, &d) in row.iter_mut().zip(&d) {
+                        *x += d * vi;
+                    }
                 }
             }
         }

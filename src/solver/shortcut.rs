@@ -1419,6 +1419,13 @@ fn gram_lower_fixed<const D: usize>(m: &Mat<f64>, nz: usize, g: &mut [f64]) {
 fn uniform_gram(g: &mut [f64], s: f64, unselected: &[usize], basis: &Nullspace, rows: &mut [f64]) {
     let (n, nz) = (basis.dim(), basis.free());
     let z = basis.basis();
+    if n >= WIDE_MIN_N && (1..=UNSELECTED_LANES).contains(&unselected.len()) {
+        wide(
+            #[inline(always)]
+            || uniform_gram_lanes(g, s, unselected, z, n, nz, rows),
+        );
+        return;
+    }
     for (i, &j) in unselected.iter().enumerate() {
         for (c, v) in rows[i * nz..(i + 1) * nz].iter_mut().enumerate() {
             *v = z[j + c * n];
@@ -1474,6 +1481,50 @@ pub(super) enum SetCheck {
     /// The set cannot be checked (singular, unbounded target, a soft row
     /// of the level, or a set row missed beyond rounding).
     Refused,
+}
+
+/// The most joints a uniform selection may leave out for
+/// [`uniform_gram_lanes`]: two vector registers of four.
+const UNSELECTED_LANES: usize = 8;
+
+/// [`uniform_gram`] on a whole-body model whose selection leaves out one
+/// to [`UNSELECTED_LANES`] joints (a floating base): each column of
+/// `Z_U` gathered into eight lanes (zero-padded, in `lanes`), then each
+/// entry of the lower triangle is `s delta_ab - s <Z_U e_a, Z_U e_b>`, one
+/// short dot product of fixed width. (The general loops add `Z_U`'s rows
+/// one axpy at a time, whose set-up costs more than the few entries of each.)
+#[inline(always)]
+fn uniform_gram_lanes(
+    g: &mut [f64],
+    s: f64,
+    unselected: &[usize],
+    z: &[f64],
+    n: usize,
+    nz: usize,
+    lanes: &mut [f64],
+) {
+    const L: usize = UNSELECTED_LANES;
+    let lanes = &mut lanes[..nz * L];
+    for (c, lane) in lanes.chunks_exact_mut(L).enumerate() {
+        lane.fill(0.0);
+        for (v, &j) in lane.iter_mut().zip(unselected) {
+            *v = z[j + c * n];
+        }
+    }
+    let lanes = &*lanes;
+    for (b, lb) in lanes.chunks_exact(L).enumerate() {
+        let col = &mut g[b + b * nz..(b + 1) * nz];
+        for (gab, la) in col.iter_mut().zip(lanes[b * L..].chunks_exact(L)) {
+            let mut acc = [0.0; L];
+            for ((acc, &x), &y) in acc.iter_mut().zip(la).zip(lb) {
+                *acc = x * y;
+            }
+            let d =
+                ((acc[0] + acc[4]) + (acc[1] + acc[5])) + ((acc[2] + acc[6]) + (acc[3] + acc[7]));
+            *gab = -s * d;
+        }
+        col[0] += s;
+    }
 }
 
 /// `v <- H^{-1} v` with the factor `gram` of [`Shortcut::factor`]; in the

@@ -47,6 +47,10 @@ pub(super) struct LevelTasks {
     row_sums: Vec<f64>,
     /// `A_k` is a row selection this tick ([`LevelTasks::detect_selection`]).
     pub(super) selection: bool,
+    /// The selection is diagonal: a row per joint, and each nonzero row
+    /// `r` selects joint `r` (a posture), so `A_k Z` is `Z` with its rows
+    /// scaled ([`LevelTasks::select_rows_into`]).
+    diagonal: bool,
     /// `Some(a)` when this tick's selection is uniform: every nonzero row
     /// of `A_k` is `a e_j^T`, one `a`, each joint `j` at most once (a
     /// posture, whose floating base may be left free). Then `(A_k Z)^T
@@ -403,6 +407,7 @@ impl LevelTasks {
             column_sum: vec![0.0; rows],
             row_sums: vec![0.0; rows],
             selection: false,
+            diagonal: false,
             uniform_selection: None,
             unselected: vec![0; n],
             unselected_count: 0,
@@ -424,6 +429,7 @@ impl LevelTasks {
     fn detect_selection(&mut self) {
         let (rows, n) = (self.rows, self.n);
         self.uniform_selection = None;
+        self.diagonal = false;
         if rows * n < SELECTION_MIN_ENTRIES {
             self.selection = false;
             return;
@@ -460,6 +466,7 @@ impl LevelTasks {
         if !self.selection {
             return;
         }
+        self.diagonal = rows == n;
         for r in 0..rows {
             // The column sum of a row with one entry is that column.
             let j = self.column_sum[r] as usize;
@@ -467,6 +474,7 @@ impl LevelTasks {
             self.coefficient[r] = if self.count[r] == 0.0 {
                 0.0
             } else {
+                self.diagonal &= j == r;
                 self.a[r + j * rows]
             };
         }
@@ -520,6 +528,21 @@ impl LevelTasks {
     pub(super) fn select_rows_into(&self, z: &[f64], free: usize, out: &mut Mat<f64>) {
         let (rows, n) = (self.rows, self.n);
         let (column, coefficient) = (&self.selected[..rows], &self.coefficient[..rows]);
+        if self.diagonal {
+            // Row r of the product is a_r Z[r, :] (a zero row's a_r is
+            // zero: 0 + 0 z as below), column by column without the
+            // gather, which the compiler vectorises.
+            for c in 0..free {
+                let zc = &z[c * n..(c + 1) * n];
+                for (o, (&a, &zv)) in out.col_as_slice_mut(c)[..rows]
+                    .iter_mut()
+                    .zip(coefficient.iter().zip(zc))
+                {
+                    *o = 0.0 + a * zv;
+                }
+            }
+            return;
+        }
         for c in 0..free {
             let zc = &z[c * n..(c + 1) * n];
             for (o, (&j, &a)) in out.col_as_slice_mut(c)[..rows]
@@ -539,6 +562,7 @@ impl LevelTasks {
         self.error.fill(0.0);
         self.a_norm = 0.0;
         self.selection = false;
+        self.diagonal = false;
         self.uniform_selection = None;
     }
 }
@@ -612,13 +636,20 @@ mod tests {
         let mut rng = Lcg(7);
         for case in 0..200 {
             let n = 16 + case % 40;
-            let rows = 16 + (case * 7) % 50;
+            // Every fourth case a posture's shape: a row per joint, row r
+            // at joint r (the diagonal path of `select_rows_into`).
+            let diagonal = case % 4 == 3;
+            let rows = if diagonal { n } else { 16 + (case * 7) % 50 };
             // Each row: zero, or one entry (any sign, any scale) at a
             // random column.
             let picks: Vec<Option<(usize, f64)>> = (0..rows)
-                .map(|_| {
+                .map(|r| {
                     (rng.range(0.0, 1.0) > 0.2).then(|| {
-                        let j = (rng.range(0.0, n as f64) as usize).min(n - 1);
+                        let j = if diagonal {
+                            r
+                        } else {
+                            (rng.range(0.0, n as f64) as usize).min(n - 1)
+                        };
                         (j, rng.range(-2.0, 2.0) * 10f64.powf(rng.range(-8.0, 8.0)))
                     })
                 })
@@ -628,6 +659,7 @@ mod tests {
                 _ => 0.0,
             });
             assert!(level.selection, "case {case}");
+            assert!(!diagonal || level.diagonal, "case {case}");
             let free = 1 + case % n;
             let z: Vec<f64> = (0..n * free).map(|_| rng.range(-1.0, 1.0)).collect();
             let mut selected = zeros_padded(rows, free);
