@@ -105,3 +105,75 @@ fn random_chain_has_the_joint_kinds_it_was_built_with() {
     assert_eq!(model.frame_count(), 1 + 7 + 3 + 1);
     assert_eq!(model.frame_name(model.tip().unwrap()).unwrap(), "tool");
 }
+
+/// Every Jacobian writer overwrites its whole output: one filled with NaN,
+/// contiguous or a transposed (strided) view, ends with the same bits as a
+/// fresh zero matrix (the zeroing of the columns outside the frame's chain
+/// is exercised on both of its paths).
+#[test]
+fn jacobians_overwrite_a_dirty_output_contiguous_or_strided() {
+    use hqp::model::RelativeAxes;
+    let model = Arc::new(common::vs050());
+    let n = model.dof();
+    let mut state = KinematicState::new(model.clone());
+    let q: Vec<f64> = (0..model.nq()).map(|i| 0.3 - 0.1 * i as f64).collect();
+    state.update(&q).unwrap();
+    let names: Vec<String> = model.frame_names().map(str::to_owned).collect();
+    // A frame halfway up the chain: the later joints' columns are zero
+    // (and, relative to the tip, the shared joints' cancel).
+    let (mid, tip) = (
+        model.frame_id(&names[names.len() / 2]).unwrap(),
+        model.frame_id(names.last().unwrap()).unwrap(),
+    );
+    let point = Vector3::new(0.01, 0.02, 0.03);
+    type Writer<'a> = Box<dyn Fn(faer::MatMut<'_, f64>) + 'a>;
+    let writers: Vec<(&str, usize, Writer<'_>)> = vec![
+        (
+            "frame",
+            6,
+            Box::new(|out| {
+                state
+                    .frame_jacobian_into(mid, JacobianFrame::Local, out)
+                    .unwrap()
+            }),
+        ),
+        (
+            "relative",
+            6,
+            Box::new(|out| {
+                state
+                    .relative_frame_jacobian_into(mid, tip, RelativeAxes::Frame, out)
+                    .unwrap()
+            }),
+        ),
+        (
+            "point",
+            3,
+            Box::new(|out| state.point_jacobian_into(mid, &point, out).unwrap()),
+        ),
+    ];
+    for (name, rows, write) in &writers {
+        let mut fresh = Mat::<f64>::zeros(*rows, n);
+        write(fresh.as_mut());
+        let zero_columns = (0..n).filter(|&c| (0..*rows).all(|r| fresh[(r, c)] == 0.0));
+        assert!(zero_columns.count() > 0, "{name}: no column to zero");
+        let mut dirty = Mat::<f64>::from_fn(*rows, n, |_, _| f64::NAN);
+        write(dirty.as_mut());
+        let mut transposed = Mat::<f64>::from_fn(n, *rows, |_, _| f64::NAN);
+        write(transposed.as_mut().transpose_mut());
+        for r in 0..*rows {
+            for c in 0..n {
+                assert_eq!(
+                    dirty[(r, c)].to_bits(),
+                    fresh[(r, c)].to_bits(),
+                    "{name} ({r}, {c})"
+                );
+                assert_eq!(
+                    transposed[(c, r)].to_bits(),
+                    fresh[(r, c)].to_bits(),
+                    "{name}, strided ({r}, {c})"
+                );
+            }
+        }
+    }
+}

@@ -634,10 +634,11 @@ impl Nullspace {
     }
 
     /// `Q_2 = H_1 ... H_rank [0; I]` (`nz x keep`, in `qr_q`): the last
-    /// `nz - rank` columns of `Q`, in the blocked form from
-    /// [`BLOCKED_MIN_FLOPS`] on, else by applying the reflectors to
-    /// `[0; I]` in reverse order (each `H = I - beta v v^T`, `v` zero above
-    /// its own index).
+    /// `nz - rank` columns of `Q`, in the blocked form where [`blocked`]
+    /// says it pays, else by applying the reflectors to `[0; I]` in
+    /// reverse order (each `H = I - beta v v^T`, `v` zero above its own
+    /// index): on a whole-body model to a block of columns at a time
+    /// ([`Self::form_q2_rows`]), on an arm a column at a time.
     #[inline(always)]
     fn form_q2(&mut self, nz: usize, rank: usize, keep: usize) {
         if blocked(nz, rank, keep) {
@@ -802,9 +803,10 @@ mod tests {
         let mut rng = Lcg(7);
         for case in 0..240 {
             // Every fifth case a whole-body size, where `Q_2` is formed in
-            // the blocked form (`free x rank x kept >= BLOCKED_MIN_FLOPS`)
-            // and, from the second level on, `Z` is updated in place
-            // (`update_basis_blocked`).
+            // the blocked form (`blocked`: `free x rank x kept >=
+            // BLOCKED_MIN_FLOPS` and `kept >= rank`) and, from the second
+            // level on, `Z` is updated in place (`update_basis_blocked`),
+            // or a block of columns at a time (`form_q2_rows`).
             let n = if case % 5 == 4 {
                 30 + case % 31
             } else {
