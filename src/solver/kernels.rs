@@ -103,10 +103,10 @@ pub(crate) fn zeros_padded(rows: usize, cols: usize) -> Mat<f64> {
     m
 }
 
-/// `x <- 0`, at most [`ZERO_CHUNK`] entries per fill: one large fill
-/// becomes a `rep stosb`, which callgrind counts per byte (and which
-/// saves nothing at a level's few kilobytes); a fill per column of a
-/// strided block costs a call per column.
+/// `x <- 0`, at most [`ZERO_CHUNK`] entries per fill: glibc turns one
+/// large fill into a `rep stosb`, which callgrind counts per byte (the
+/// instruction counts these kernels are measured in); a fill per column
+/// of a strided block costs a call per column.
 #[inline]
 pub(crate) fn zero(x: &mut [f64]) {
     for chunk in x.chunks_mut(ZERO_CHUNK) {
