@@ -67,10 +67,6 @@ fn blocked(nz: usize, rank: usize, keep: usize) -> bool {
     nz * rank * keep >= BLOCKED_MIN_FLOPS && keep >= rank
 }
 
-/// From this many entries on, `Q_2`'s start `[0; I]` is written a column at
-/// a time.
-const LARGE_FILL: usize = 256;
-
 impl Nullspace {
     /// Storage for `n` joints and levels of at most `max_rows` task rows.
     pub(super) fn new(n: usize, max_rows: usize) -> Self {
@@ -420,11 +416,8 @@ impl Nullspace {
         let keep = nz - rank;
         let z = &mut self.qr_z[..n * keep];
         if self.identity {
-            // Z[:, live] Q_2 is Q_2 scattered to the live joints (zeroed a
-            // column at a time: one large fill is a `rep stos`).
-            for col in z.chunks_exact_mut(n) {
-                col.fill(0.0);
-            }
+            // Z[:, live] Q_2 is Q_2 scattered to the live joints.
+            zero(z);
             for c in 0..kept_live {
                 for (i, &j) in self.live[..live].iter().enumerate() {
                     z[j + c * n] = self.qr_q[i + c * live];
@@ -649,16 +642,9 @@ impl Nullspace {
             self.form_q2_rows(nz, rank, keep);
             return;
         }
-        // [0; I]; a column at a time when large (one large fill is a
-        // `rep stos`, which callgrind counts per byte).
+        // [0; I].
         let q2 = &mut self.qr_q[..nz * keep];
-        if q2.len() < LARGE_FILL {
-            q2.fill(0.0);
-        } else {
-            for col in q2.chunks_exact_mut(nz) {
-                col.fill(0.0);
-            }
-        }
+        zero(q2);
         for c in 0..keep {
             q2[rank + c + c * nz] = 1.0;
         }
