@@ -24,6 +24,23 @@ struct ScaledBox {
     scale: f64,
     /// Written at row 0, column 1 (an entry off the diagonal).
     coupling: f64,
+    /// Whether it says its rows are joint bounds (`false`: general rows).
+    claims_bounds: bool,
+    /// Calls whose `A` was handed over with an entry that is not `+0`
+    /// (`ConstraintRows` promises it zeroed).
+    dirty: usize,
+}
+
+impl ScaledBox {
+    fn new(n: usize, scale: f64, coupling: f64) -> Self {
+        Self {
+            n,
+            scale,
+            coupling,
+            claims_bounds: true,
+            dirty: 0,
+        }
+    }
 }
 
 impl Constraint for ScaledBox {
@@ -40,6 +57,16 @@ impl Constraint for ScaledBox {
             lower,
             upper,
         } = rows;
+        let zeroed = (0..a.ncols()).all(|j| (0..a.nrows()).all(|i| a[(i, j)].to_bits() == 0));
+        self.dirty += usize::from(!zeroed);
+        if self.scale.is_infinite() {
+            // A failing tick that wrote before it failed.
+            a[(0, 0)] = 1.0;
+            a[(1, 0)] = 3.0;
+            return Err(TaskError::Degenerate {
+                reason: "failing on purpose",
+            });
+        }
         for i in 0..self.n {
             a[(i, i)] = self.scale;
             lower[i] = -1.0;
@@ -56,7 +83,7 @@ impl Constraint for ScaledBox {
         ConstraintKind::Hard
     }
     fn joint_bounds(&self) -> Option<JointBounds> {
-        Some(JointBounds::Velocity)
+        self.claims_bounds.then_some(JointBounds::Velocity)
     }
     fn name(&self) -> &str {
         "scaled box"
@@ -117,14 +144,7 @@ fn a_constraint_at_an_absurd_level_is_an_error_at_build() {
     let model = chain(3);
     let mut b = HqpBuilder::new(&model);
     b.task(0, far_posture(3));
-    b.constraint(
-        HqpBuilder::MAX_LEVELS,
-        ScaledBox {
-            n: 3,
-            scale: 1.0,
-            coupling: 0.0,
-        },
-    );
+    b.constraint(HqpBuilder::MAX_LEVELS, ScaledBox::new(3, 1.0, 0.0));
     assert!(matches!(
         b.build(HqpSettings::default()),
         Err(SolveError::LevelOutOfRange {
@@ -169,14 +189,7 @@ fn joint_bounds_whose_rows_are_not_the_identity_fail_their_level() {
         (1.0, f64::NAN, false),
     ] {
         let mut b = HqpBuilder::new(&model);
-        b.constraint(
-            0,
-            ScaledBox {
-                n: 3,
-                scale,
-                coupling,
-            },
-        );
+        b.constraint(0, ScaledBox::new(3, scale, coupling));
         b.task(0, far_posture(3));
         let mut hqp = b.build(HqpSettings::default()).unwrap();
         let mut qdot = vec![f64::NAN; 3];
@@ -202,6 +215,53 @@ fn joint_bounds_whose_rows_are_not_the_identity_fail_their_level() {
     }
 }
 
+/// `ConstraintRows` hands `A` over zeroed on every call, whatever the tick
+/// before left in it: honest rows, rows refused (an entry off the diagonal,
+/// a wrong diagonal, a NaN), an error after writing, a tick switched off.
+/// For joint-bound rows and for general ones (the solver keeps the two
+/// differently: a joint-bound block is only cleared where it was checked).
+#[test]
+fn every_constraint_call_gets_a_zeroed_row_block() {
+    let model = chain(3);
+    let state = KinematicState::new(model.clone());
+    for claims_bounds in [true, false] {
+        let mut b = HqpBuilder::new(&model);
+        let mut general = ScaledBox::new(3, 1.0, 0.0);
+        general.claims_bounds = claims_bounds;
+        let handle = b.constraint(0, general);
+        b.task(0, far_posture(3));
+        let mut hqp = b.build(HqpSettings::default()).unwrap();
+        let mut calls = 0;
+        for (scale, coupling, on) in [
+            (1.0, 0.0, true),
+            (1.0, 0.5, true),
+            (1.0, 0.0, true),
+            (1.0, 0.0, true),
+            (2.0, 0.0, true),
+            (1.0, f64::NAN, true),
+            (f64::INFINITY, 0.0, true),
+            (1.0, 0.0, true),
+            (1.0, 0.7, false),
+            (1.0, 0.0, true),
+            (1.0, 1e-300, true),
+            (1.0, 0.0, true),
+        ] {
+            hqp.set_constraint_enabled(handle, on).unwrap();
+            let c = hqp.constraint_mut(handle).unwrap();
+            (c.scale, c.coupling) = (scale, coupling);
+            let mut qdot = vec![0.0; 3];
+            hqp.solve(&state, 0.01, &mut qdot).unwrap();
+            calls += usize::from(on);
+        }
+        let c = hqp.constraint_mut(handle).unwrap();
+        assert_eq!(
+            c.dirty, 0,
+            "joint bounds {claims_bounds}: {} of {calls} calls got a dirty A",
+            c.dirty
+        );
+    }
+}
+
 /// Joint-bound blocks are not rewritten from zero each tick (only their
 /// diagonal is cleared): a tick whose rows were refused must leave nothing
 /// behind, so the honest tick after it solves as a plain box again, and a
@@ -211,14 +271,7 @@ fn a_refused_joint_bound_tick_leaves_nothing_for_the_next() {
     let model = chain(3);
     let state = KinematicState::new(model.clone());
     let mut b = HqpBuilder::new(&model);
-    let handle = b.constraint(
-        0,
-        ScaledBox {
-            n: 3,
-            scale: 1.0,
-            coupling: 0.0,
-        },
-    );
+    let handle = b.constraint(0, ScaledBox::new(3, 1.0, 0.0));
     b.task(0, far_posture(3));
     let mut hqp = b.build(HqpSettings::default()).unwrap();
     let honest = (1.0, 0.0);

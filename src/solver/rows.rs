@@ -5,12 +5,12 @@
 //! level order, with its bounds this tick, the bounds kept after a level
 //! used slack, and the row values at the current `qdot`.
 
-use faer::Mat;
+use faer::MatMut;
 
 use super::SolveError;
 use super::builder::LevelSpec;
 use super::info::{ItemKind, LevelFailure};
-use super::kernels::{WIDE_MIN_FLOPS, abs_sum, dot, norm2, wide_if, zeros_padded};
+use super::kernels::{WIDE_MIN_FLOPS, abs_sum, dot, norm2, wide_if, zero};
 use crate::constraints::{ConstraintContext, ConstraintKind, ConstraintRows};
 
 /// One constraint row of the hierarchy.
@@ -97,7 +97,12 @@ pub(super) struct ConstraintStack {
     pub(super) clipped: Vec<usize>,
     clip_lo: Vec<f64>,
     clip_hi: Vec<f64>,
-    c_all: Mat<f64>,
+    /// Where each constraint writes its rows: the block of rows
+    /// `row..row + dim` is `blocks[row * n..(row + dim) * n]`, column-major
+    /// with stride `dim`, so that a block is one contiguous pass. A
+    /// joint-bound block is all zeros between ticks (its check zeroes the
+    /// diagonal it verified; a failed or inert block is zeroed whole).
+    blocks: Vec<f64>,
     /// This tick's bounds (after clipping).
     pub(super) lo: Vec<f64>,
     pub(super) hi: Vec<f64>,
@@ -220,7 +225,7 @@ impl ConstraintStack {
             clipped: vec![0; levels_n],
             clip_lo: vec![f64::NEG_INFINITY; n],
             clip_hi: vec![f64::INFINITY; n],
-            c_all: zeros_padded(total, n),
+            blocks: vec![0.0; total * n],
             lo: vec![0.0; total],
             hi: vec![0.0; total],
             relax_lo: vec![0.0; total],
@@ -271,17 +276,11 @@ impl ConstraintStack {
                     self.make_inert(row, dim);
                     continue;
                 }
-                if self.info[row].joint.is_some() {
-                    // A joint-bound block holds the identity (its check
-                    // passed) or zeros (made inert) from the tick before:
-                    // its diagonal alone makes it zero again.
-                    for i in 0..dim {
-                        self.c_all[(row + i, i)] = 0.0;
-                    }
-                } else {
-                    self.c_all.as_mut().submatrix_mut(row, 0, dim, n).fill(0.0);
+                let block = &mut self.blocks[row * n..(row + dim) * n];
+                if self.info[row].joint.is_none() {
+                    zero(block);
                 }
-                let a = self.c_all.as_mut().submatrix_mut(row, 0, dim, n);
+                let a = MatMut::from_column_major_slice_mut(block, dim, n);
                 let lower = &mut self.lo[row..row + dim];
                 let upper = &mut self.hi[row..row + dim];
                 lower.fill(f64::NEG_INFINITY);
@@ -314,21 +313,19 @@ impl ConstraintStack {
         c2.fill(0.0);
         // Row by row in the order of the columns, vectorised across the
         // rows (the same sums either way).
-        let c_all = &self.c_all;
+        let block = &self.blocks[row * n..(row + dim) * n];
         wide_if(
             dim * n >= WIDE_MIN_FLOPS,
             #[inline(always)]
             || {
-                for j in 0..n {
-                    let col = &c_all.col_as_slice(j)[row..row + dim];
+                for col in block.chunks_exact(dim) {
                     for (&v, s) in col.iter().zip(c2.iter_mut()) {
                         *s += v * v;
                     }
                 }
             },
         );
-        for j in 0..n {
-            let col = &self.c_all.col_as_slice(j)[row..row + dim];
+        for (j, col) in block.chunks_exact(dim).enumerate() {
             for (i, &v) in col.iter().enumerate() {
                 self.c_rows[(row + i) * n + j] = v;
             }
@@ -345,27 +342,25 @@ impl ConstraintStack {
     /// is solved as bounds on `qdot_i`: its rows must be `e_i^T`, a unit
     /// diagonal and nothing else (exactly: an entry off the diagonal of
     /// `1e-300` fails; a signed zero is a zero).
-    /// Column by column, contiguous: with the diagonal entry set aside
-    /// (zeroed, then put back), the sum of the column's magnitudes is zero
-    /// only if every other entry is (a NaN makes it NaN). `||C_r||^2 = 1`
-    /// for each row then.
+    /// The block is contiguous: its diagonal is read and zeroed, then one
+    /// sum of the magnitudes of the whole block is zero only if every
+    /// other entry is (a NaN makes it NaN). The block is left all zeros,
+    /// as the next tick's constraint expects it. `||C_r||^2 = 1` for each
+    /// row then.
     fn check_joint_rows(&mut self, row: usize, dim: usize) -> bool {
         debug_assert_eq!(dim, self.n, "joint bounds have a row per joint");
-        let c_all = &mut self.c_all;
-        let identity = wide_if(
-            dim * dim >= WIDE_MIN_FLOPS,
-            #[inline(always)]
-            || {
-                let mut ok = true;
-                for j in 0..dim {
-                    let col = &mut c_all.col_as_slice_mut(j)[row..row + dim];
-                    let diagonal = std::mem::replace(&mut col[j], 0.0);
-                    ok &= diagonal == 1.0 && abs_sum(col) == 0.0;
-                    col[j] = diagonal;
-                }
-                ok
-            },
-        );
+        let n = self.n;
+        let block = &mut self.blocks[row * n..(row + dim) * n];
+        let mut ok = true;
+        for i in 0..dim {
+            ok &= std::mem::replace(&mut block[i * (dim + 1)], 0.0) == 1.0;
+        }
+        let identity = ok
+            && wide_if(
+                dim * dim >= WIDE_MIN_FLOPS,
+                #[inline(always)]
+                || abs_sum(block) == 0.0,
+            );
         self.c2[row..row + dim].fill(1.0);
         identity
     }
@@ -379,7 +374,7 @@ impl ConstraintStack {
     /// Rows that constrain nothing: no coefficients, infinite bounds.
     fn make_inert(&mut self, row: usize, dim: usize) {
         let n = self.n;
-        self.c_all.as_mut().submatrix_mut(row, 0, dim, n).fill(0.0);
+        zero(&mut self.blocks[row * n..(row + dim) * n]);
         self.c_rows[row * n..(row + dim) * n].fill(0.0);
         self.c2[row..row + dim].fill(0.0);
         self.lo[row..row + dim].fill(f64::NEG_INFINITY);
