@@ -57,6 +57,150 @@ pub struct KinematicState {
     /// A point on each one-entry joint's axis (its frame origin), in the base
     /// frame.
     anchors: Vec<Vector3<f64>>,
+    /// Per frame, the shape of its origin; per joint, of its axis (see
+    /// [`Shapes`]).
+    shapes: Arc<Shapes>,
+}
+
+/// What [`KinematicState::update`] may leave out of a frame's products.
+/// Most URDF origins carry no rotation (`rpy="0 0 0"`) and most joints turn
+/// about a coordinate axis; the products with such an origin or a joint's
+/// quaternion skip their terms that multiply an exact zero, which gives the
+/// same values as the full products (a zero's sign aside).
+#[derive(Debug, PartialEq)]
+struct Shapes {
+    origins: Vec<OriginShape>,
+    axes: Vec<AxisShape>,
+}
+
+impl Shapes {
+    fn of(model: &Model) -> Self {
+        let origins = model
+            .frames
+            .iter()
+            .map(|f| {
+                let q = f.origin.rotation.quaternion();
+                if (q.w, q.i, q.j, q.k) != (1.0, 0.0, 0.0, 0.0) {
+                    OriginShape::General
+                } else if f.origin.translation.vector == Vector3::zeros() {
+                    OriginShape::Identity
+                } else {
+                    OriginShape::Translation
+                }
+            })
+            .collect();
+        let axes = model
+            .joints
+            .iter()
+            .map(|j| match (j.axis.x, j.axis.y, j.axis.z) {
+                (1.0, 0.0, 0.0) => AxisShape::X,
+                (0.0, 1.0, 0.0) => AxisShape::Y,
+                (0.0, 0.0, 1.0) => AxisShape::Z,
+                _ => AxisShape::General,
+            })
+            .collect();
+        Self { origins, axes }
+    }
+}
+
+/// A frame's `parent_from_frame` before the joint motion.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum OriginShape {
+    /// The identity.
+    Identity,
+    /// A translation alone.
+    Translation,
+    /// Anything else.
+    General,
+}
+
+/// A joint's axis in its frame.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum AxisShape {
+    /// `+x`, `+y` or `+z`.
+    X,
+    Y,
+    Z,
+    /// Anything else.
+    General,
+}
+
+/// `parent * origin` for an origin of shape `shape`.
+#[inline(always)]
+fn compose_origin(
+    parent: &Isometry3<f64>,
+    origin: &Isometry3<f64>,
+    shape: OriginShape,
+) -> Isometry3<f64> {
+    match shape {
+        OriginShape::Identity => *parent,
+        // (nalgebra's product: the shift, then the rotations' product,
+        // here with the identity.)
+        OriginShape::Translation => Isometry3::from_parts(
+            Translation3::from(
+                parent.translation.vector + parent.rotation * origin.translation.vector,
+            ),
+            parent.rotation,
+        ),
+        OriginShape::General => parent * origin,
+    }
+}
+
+/// `r * axis` for an axis of shape `shape`: nalgebra's `t = 2 v x a`,
+/// `t w + v x t + a` with the products by `a`'s zeros left out.
+#[inline(always)]
+fn rotate_axis(r: &UnitQuaternion<f64>, axis: &Vector3<f64>, shape: AxisShape) -> Vector3<f64> {
+    let (w, v) = (r.w, r.imag());
+    match shape {
+        AxisShape::X => {
+            let (ty, tz) = (v.z * 2.0, -v.y * 2.0);
+            Vector3::new(
+                (v.y * tz - v.z * ty) + 1.0,
+                ty * w - v.x * tz,
+                tz * w + v.x * ty,
+            )
+        }
+        AxisShape::Y => {
+            let (tx, tz) = (-v.z * 2.0, v.x * 2.0);
+            Vector3::new(
+                tx * w + v.y * tz,
+                (v.z * tx - v.x * tz) + 1.0,
+                tz * w - v.y * tx,
+            )
+        }
+        AxisShape::Z => {
+            let (tx, ty) = (v.y * 2.0, -v.x * 2.0);
+            Vector3::new(
+                tx * w - v.z * ty,
+                ty * w + v.z * tx,
+                (v.x * ty - v.y * tx) + 1.0,
+            )
+        }
+        AxisShape::General => r * axis,
+    }
+}
+
+/// `r * UnitQuaternion::from_axis_angle(axis, angle)` for an axis of shape
+/// `shape`: nalgebra's Hamilton product with the joint quaternion's two
+/// zero parts left out.
+#[inline(always)]
+fn turn(
+    r: &UnitQuaternion<f64>,
+    axis: &Vector3<f64>,
+    shape: AxisShape,
+    angle: f64,
+) -> UnitQuaternion<f64> {
+    let (s, c) = (angle / 2.0).sin_cos();
+    let (w, i, j, k) = (r.w, r.i, r.j, r.k);
+    let q = match shape {
+        AxisShape::X => Quaternion::new(w * c - i * s, w * s + i * c, j * c + k * s, k * c - j * s),
+        AxisShape::Y => Quaternion::new(w * c - j * s, i * c - k * s, w * s + j * c, i * s + k * c),
+        AxisShape::Z => Quaternion::new(w * c - k * s, i * c + j * s, j * c - i * s, w * s + k * c),
+        AxisShape::General => {
+            return r * UnitQuaternion::from_axis_angle(&Unit::new_unchecked(*axis), angle);
+        }
+    };
+    UnitQuaternion::new_unchecked(q)
 }
 
 impl KinematicState {
@@ -69,6 +213,7 @@ impl KinematicState {
             poses: vec![Isometry3::identity(); model.frames.len()],
             axes: vec![Vector3::zeros(); n],
             anchors: vec![Vector3::zeros(); n],
+            shapes: Arc::new(Shapes::of(&model)),
             model,
         };
         state.forward();
@@ -112,7 +257,8 @@ impl KinematicState {
                 self.poses[i] = Isometry3::identity();
                 continue;
             };
-            let joint_pose = self.poses[parent] * frame.origin;
+            let joint_pose =
+                compose_origin(&self.poses[parent], &frame.origin, self.shapes.origins[i]);
             let Some(j) = frame.joint else {
                 self.poses[i] = joint_pose;
                 continue;
@@ -125,7 +271,8 @@ impl KinematicState {
                         None => self.q[s],
                         Some(m) => m.multiplier * self.q[s] + m.offset,
                     };
-                    let axis = joint_pose.rotation * joint.axis;
+                    let shape = self.shapes.axes[j];
+                    let axis = rotate_axis(&joint_pose.rotation, &joint.axis, shape);
                     self.axes[j] = axis;
                     self.anchors[j] = joint_pose.translation.vector;
                     if joint.axis == Vector3::zeros() {
@@ -137,10 +284,9 @@ impl KinematicState {
                         )
                     } else {
                         // joint_pose * motion, with the motion's zero part left out.
-                        let unit = Unit::new_unchecked(joint.axis);
                         Isometry3::from_parts(
                             joint_pose.translation,
-                            joint_pose.rotation * UnitQuaternion::from_axis_angle(&unit, q),
+                            turn(&joint_pose.rotation, &joint.axis, shape, q),
                         )
                     }
                 }
@@ -502,5 +648,121 @@ fn add6(out: &mut MatMut<'_, f64>, c: usize, lin: &Vector3<f64>, ang: &Vector3<f
     let values = [lin.x, lin.y, lin.z, ang.x, ang.y, ang.z];
     for (o, v) in out.as_mut().col_mut(c).iter_mut().zip(values) {
         *o += sign * v;
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::solver::test_support::Lcg;
+
+    /// A rotation to test with: random, or (one draw in two) one with
+    /// exact zero parts (the identity, a quarter or half turn about an
+    /// axis, one part zero), as a model at its neutral configuration gives.
+    fn rotation(rng: &mut Lcg) -> UnitQuaternion<f64> {
+        let pick = rng.range(0.0, 8.0) as usize;
+        let k = 1 + (rng.range(0.0, 3.0) as usize).min(2);
+        let mut c = [0.0; 4];
+        match pick {
+            0 => c[0] = 1.0,
+            1 => (c[0], c[k]) = (0.5f64.sqrt(), -(0.5f64.sqrt())),
+            2 => c[k] = 1.0,
+            _ => {
+                for v in &mut c {
+                    *v = rng.range(-1.0, 1.0);
+                }
+                if pick == 3 {
+                    c[k] = 0.0;
+                }
+            }
+        }
+        UnitQuaternion::from_quaternion(Quaternion::new(c[0], c[1], c[2], c[3]))
+    }
+
+    fn angle(rng: &mut Lcg) -> f64 {
+        match rng.range(0.0, 8.0) as usize {
+            0 => 0.0,
+            1 => -0.0,
+            2 => std::f64::consts::PI,
+            3 => rng.range(-1e-300, 1e-300),
+            4 => rng.range(-1e9, 1e9),
+            _ => rng.range(-7.0, 7.0),
+        }
+    }
+
+    fn unit(shape: AxisShape) -> Vector3<f64> {
+        match shape {
+            AxisShape::X => Vector3::x(),
+            AxisShape::Y => Vector3::y(),
+            AxisShape::Z => Vector3::z(),
+            AxisShape::General => unreachable!("a coordinate axis"),
+        }
+    }
+
+    /// The products that leave out exact zeros give the values of
+    /// nalgebra's full products (`==`: a zero of either sign is a zero).
+    #[test]
+    fn the_shaped_products_equal_the_full_ones() {
+        let mut rng = Lcg(0x5eed);
+        for case in 0..20_000 {
+            let r = rotation(&mut rng);
+            let a = angle(&mut rng);
+            for shape in [AxisShape::X, AxisShape::Y, AxisShape::Z] {
+                let axis = unit(shape);
+                let full = r * UnitQuaternion::from_axis_angle(&Unit::new_unchecked(axis), a);
+                let shaped = turn(&r, &axis, shape, a);
+                assert_eq!(full.coords, shaped.coords, "case {case}: {shape:?} by {a}");
+                assert_eq!(
+                    r * axis,
+                    rotate_axis(&r, &axis, shape),
+                    "case {case}: {shape:?}"
+                );
+            }
+            let parent = Isometry3::from_parts(
+                Translation3::new(rng.range(-2.0, 2.0), rng.range(-2.0, 2.0), 0.0),
+                r,
+            );
+            let shift = Translation3::new(rng.range(-1.0, 1.0), 0.0, rng.range(-1e3, 1e3));
+            for (origin, shape) in [
+                (Isometry3::identity(), OriginShape::Identity),
+                (
+                    Isometry3::from_parts(shift, UnitQuaternion::identity()),
+                    OriginShape::Translation,
+                ),
+            ] {
+                let shaped = compose_origin(&parent, &origin, shape);
+                let full = parent * origin;
+                assert_eq!(full.translation, shaped.translation, "case {case}");
+                assert_eq!(full.rotation.coords, shaped.rotation.coords, "case {case}");
+            }
+        }
+    }
+
+    /// Origins and axes get the shapes their values say (and only those).
+    #[test]
+    fn shapes_follow_the_origins_and_axes() {
+        let urdf = r#"<robot name="r"><link name="a"/><link name="b"/><link name="c"/><link name="d"/>
+            <joint name="j1" type="revolute"><parent link="a"/><child link="b"/>
+              <axis xyz="0 0 1"/><limit lower="-1" upper="1" effort="1" velocity="1"/></joint>
+            <joint name="j2" type="revolute"><parent link="b"/><child link="c"/>
+              <origin xyz="0 0 0.5"/><axis xyz="0 -1 0"/><limit lower="-1" upper="1" effort="1" velocity="1"/></joint>
+            <joint name="j3" type="prismatic"><parent link="c"/><child link="d"/>
+              <origin xyz="0.1 0 0" rpy="0 0.2 0"/><axis xyz="1 0 0"/><limit lower="-1" upper="1" effort="1" velocity="1"/></joint>
+            </robot>"#;
+        let model = Model::from_urdf_str(urdf).unwrap();
+        let shapes = Shapes::of(&model);
+        let by_frame = |name: &str| {
+            let f = model.frame_id(name).unwrap().index;
+            (
+                shapes.origins[f],
+                model.frames[f].joint.map(|j| shapes.axes[j]),
+            )
+        };
+        assert_eq!(by_frame("b"), (OriginShape::Identity, Some(AxisShape::Z)));
+        assert_eq!(
+            by_frame("c"),
+            (OriginShape::Translation, Some(AxisShape::General))
+        );
+        assert_eq!(by_frame("d"), (OriginShape::General, Some(AxisShape::X)));
     }
 }
