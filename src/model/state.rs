@@ -62,15 +62,23 @@ pub struct KinematicState {
     shapes: Arc<Shapes>,
 }
 
-/// What [`KinematicState::update`] may leave out of a frame's products.
+/// What [`KinematicState`] takes from its model once, for every update
+/// and Jacobian after.
+///
 /// Most URDF origins carry no rotation (`rpy="0 0 0"`) and most joints turn
 /// about a coordinate axis; the products with such an origin or a joint's
 /// quaternion skip their terms that multiply an exact zero, which gives the
-/// same values as the full products (a zero's sign aside).
-#[derive(Debug, PartialEq)]
+/// same values as the full products (a zero's sign aside). A Jacobian
+/// visits the joints between its frame and the base, from one joint to the
+/// next above it instead of through every fixed frame between.
+#[derive(Debug)]
 struct Shapes {
     origins: Vec<OriginShape>,
     axes: Vec<AxisShape>,
+    /// Per frame, the nearest joint at or above it; per joint, the next
+    /// joint above it.
+    first_joint: Vec<Option<usize>>,
+    parent_joint: Vec<Option<usize>>,
 }
 
 impl Shapes {
@@ -99,7 +107,22 @@ impl Shapes {
                 _ => AxisShape::General,
             })
             .collect();
-        Self { origins, axes }
+        // (Parents precede their children.)
+        let mut first_joint: Vec<Option<usize>> = Vec::with_capacity(model.frames.len());
+        let mut parent_joint = vec![None; model.joints.len()];
+        for frame in &model.frames {
+            let up = frame.parent.and_then(|p| first_joint[p]);
+            if let Some(j) = frame.joint {
+                parent_joint[j] = up;
+            }
+            first_joint.push(frame.joint.or(up));
+        }
+        Self {
+            origins,
+            axes,
+            first_joint,
+            parent_joint,
+        }
     }
 }
 
@@ -555,18 +578,13 @@ impl KinematicState {
         Ok(())
     }
 
-    /// Calls `f` with each joint between `frame` and the base.
+    /// Calls `f` with each joint between `frame` and the base, from
+    /// `frame` up.
     fn walk_up(&self, frame: usize, mut f: impl FnMut(usize)) {
-        let frames = &self.model.frames;
-        let mut i = frame;
-        loop {
-            if let Some(j) = frames[i].joint {
-                f(j);
-            }
-            match frames[i].parent {
-                Some(parent) => i = parent,
-                None => break,
-            }
+        let mut at = self.shapes.first_joint[frame];
+        while let Some(j) = at {
+            f(j);
+            at = self.shapes.parent_joint[j];
         }
     }
 
