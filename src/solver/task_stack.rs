@@ -6,7 +6,7 @@ use faer::{Mat, MatMut, MatRef};
 use super::SolveError;
 use super::builder::LevelSpec;
 use super::info::{ItemKind, LevelFailure};
-use super::kernels::{WIDE_MIN_N, axpy, norm2_scaled, wide, zero};
+use super::kernels::{WIDE_MIN_N, abs_sum, axpy, norm2_scaled, wide, zero};
 use crate::tasks::TickContext;
 
 /// One level's tasks, stacked.
@@ -45,6 +45,11 @@ pub(super) struct LevelTasks {
     column_sum: Vec<f64>,
     /// Scratch: the squares of each row's weighted entries, summed.
     row_sums: Vec<f64>,
+    /// This tick's rows were found to be last tick's selection again
+    /// ([`weigh_same_selection`], which sets each row's entry aside in
+    /// `held`), so [`LevelTasks::detect_selection`] need not scan them.
+    same_selection: bool,
+    held: Vec<f64>,
     /// `A_k` is a row selection this tick ([`LevelTasks::detect_selection`]).
     pub(super) selection: bool,
     /// The selection is diagonal: a row per joint, and each nonzero row
@@ -182,27 +187,41 @@ impl TaskStack {
                 let sums = &mut w.row_sums[..dim];
                 sums.fill(0.0);
                 let a = &mut w.a;
-                wide(
-                    #[inline(always)]
-                    || match dim {
-                        // A pose's and a position's rows: their sums stay
-                        // in registers across the columns.
-                        6 => weigh_rows::<6>(a, rows, row, sqrt_weight, sums),
-                        3 => weigh_rows::<3>(a, rows, row, sqrt_weight, sums),
-                        _ => {
-                            for col in a.chunks_exact_mut(rows.max(1)) {
-                                for ((v, sw), s) in col[row..row + dim]
-                                    .iter_mut()
-                                    .zip(sqrt_weight.iter())
-                                    .zip(sums.iter_mut())
-                                {
-                                    *v *= sw;
-                                    *s += *v * *v;
+                // A level of one task that was a selection last tick (a
+                // posture) is checked against that selection first.
+                w.same_selection = dim == rows
+                    && w.selection
+                    && weigh_same_selection(
+                        &mut a[..rows * n],
+                        &w.selected[..rows],
+                        &w.count[..rows],
+                        &mut w.held[..rows],
+                        sqrt_weight,
+                        sums,
+                    );
+                if !w.same_selection {
+                    wide(
+                        #[inline(always)]
+                        || match dim {
+                            // A pose's and a position's rows: their sums stay
+                            // in registers across the columns.
+                            6 => weigh_rows::<6>(a, rows, row, sqrt_weight, sums),
+                            3 => weigh_rows::<3>(a, rows, row, sqrt_weight, sums),
+                            _ => {
+                                for col in a.chunks_exact_mut(rows.max(1)) {
+                                    for ((v, sw), s) in col[row..row + dim]
+                                        .iter_mut()
+                                        .zip(sqrt_weight.iter())
+                                        .zip(sums.iter_mut())
+                                    {
+                                        *v *= sw;
+                                        *s += *v * *v;
+                                    }
                                 }
                             }
-                        }
-                    },
-                );
+                        },
+                    );
+                }
                 norm2 += sums.iter().sum::<f64>();
             } else {
                 let a = &mut w.a;
@@ -300,6 +319,53 @@ fn weigh_rows_into_sum<const D: usize>(
     let mut sum = *norm2;
     weigh_rows_with::<D>(a, rows, row, sqrt_weight, |_, square| sum += square);
     *norm2 = sum;
+}
+
+/// For a level of one task whose `A_k` was a row selection last tick (a
+/// posture): whether the rows the task just wrote (`a`, unweighted) are
+/// that selection again. Each row's entry at last tick's column (`selected`,
+/// none where `count` is zero) is set aside in `held`, and one vectorised
+/// sum of the magnitudes of the whole block must then be zero (a NaN
+/// elsewhere makes it NaN). If so, only those entries are weighted, and
+/// `sums` gets each row's sum of squares as the dense loop adds it up (its
+/// square, the other entries adding `+0`): the same bits, in one pass over
+/// the block instead of a weighting pass and a scan. If not, `a` is left as
+/// the task wrote it.
+#[inline(always)]
+fn weigh_same_selection(
+    a: &mut [f64],
+    selected: &[usize],
+    count: &[f64],
+    held: &mut [f64],
+    sqrt_weight: &[f64],
+    sums: &mut [f64],
+) -> bool {
+    let rows = selected.len();
+    for r in 0..rows {
+        held[r] = if count[r] == 0.0 {
+            0.0
+        } else {
+            std::mem::replace(&mut a[r + selected[r] * rows], 0.0)
+        };
+    }
+    let same = wide(
+        #[inline(always)]
+        || abs_sum(a) == 0.0,
+    );
+    for r in 0..rows {
+        if count[r] != 0.0 {
+            let entry = &mut a[r + selected[r] * rows];
+            *entry = if same {
+                held[r] * sqrt_weight[r]
+            } else {
+                held[r]
+            };
+            if same {
+                sums[r] = *entry * *entry;
+            }
+        }
+    }
+    same
 }
 
 /// `out = A q - b` for `D` rows (`a` column-major, `D` per column): the
@@ -406,6 +472,8 @@ impl LevelTasks {
             count: vec![0.0; rows],
             column_sum: vec![0.0; rows],
             row_sums: vec![0.0; rows],
+            same_selection: false,
+            held: vec![0.0; rows],
             selection: false,
             diagonal: false,
             uniform_selection: None,
@@ -434,7 +502,42 @@ impl LevelTasks {
             self.selection = false;
             return;
         }
-        self.selection = wide(
+        if std::mem::take(&mut self.same_selection) {
+            // Last tick's counts and columns hold, but for the rows whose
+            // entry is a zero now (a weight of zero): those count none.
+            for r in 0..rows {
+                if self.count[r] != 0.0 && self.a[r + self.selected[r] * rows] == 0.0 {
+                    (self.count[r], self.selected[r]) = (0.0, 0);
+                }
+            }
+        } else if self.scan_selection() {
+            for r in 0..rows {
+                // The column sum of a row with one entry is that column.
+                self.selected[r] = self.column_sum[r] as usize;
+            }
+        } else {
+            self.selection = false;
+            return;
+        }
+        self.selection = true;
+        self.diagonal = rows == n;
+        for r in 0..rows {
+            let j = self.selected[r];
+            self.coefficient[r] = if self.count[r] == 0.0 {
+                0.0
+            } else {
+                self.diagonal &= j == r;
+                self.a[r + j * rows]
+            };
+        }
+        self.uniform_selection = self.find_uniform_selection();
+    }
+
+    /// Counts each row's nonzero entries and sums their columns
+    /// (`count`, `column_sum`): `false` as soon as a row has two.
+    fn scan_selection(&mut self) -> bool {
+        let (rows, n) = (self.rows, self.n);
+        wide(
             #[inline(always)]
             || {
                 let count = &mut self.count[..rows];
@@ -462,23 +565,7 @@ impl LevelTasks {
                 }
                 true
             },
-        );
-        if !self.selection {
-            return;
-        }
-        self.diagonal = rows == n;
-        for r in 0..rows {
-            // The column sum of a row with one entry is that column.
-            let j = self.column_sum[r] as usize;
-            self.selected[r] = j;
-            self.coefficient[r] = if self.count[r] == 0.0 {
-                0.0
-            } else {
-                self.diagonal &= j == r;
-                self.a[r + j * rows]
-            };
-        }
-        self.uniform_selection = self.find_uniform_selection();
+        )
     }
 
     /// `Some(s)` when `(A_k Z)^T (A_k Z) = s (I - Z_U^T Z_U)` for every
@@ -562,6 +649,7 @@ impl LevelTasks {
         self.error.fill(0.0);
         self.a_norm = 0.0;
         self.selection = false;
+        self.same_selection = false;
         self.diagonal = false;
         self.uniform_selection = None;
     }
@@ -801,6 +889,153 @@ mod tests {
             }
             assert_eq!(bits(&got), bits(&expected), "weights, {d} rows");
             assert_eq!(got_sum.to_bits(), expected_sum.to_bits(), "sum, {d} rows");
+        }
+    }
+
+    /// A task that writes given rows (every entry, signed zeros too) with
+    /// given per-row weights.
+    #[derive(Debug, Clone)]
+    struct Rows {
+        rows: usize,
+        /// Column-major, `rows x n`.
+        a: Vec<f64>,
+        weights: Vec<f64>,
+    }
+
+    impl crate::tasks::Task for Rows {
+        fn dim(&self) -> usize {
+            self.rows
+        }
+        fn evaluate(
+            &mut self,
+            _: &crate::model::KinematicState,
+            error: &mut [f64],
+            mut jacobian: MatMut<'_, f64>,
+        ) -> Result<(), crate::tasks::TaskError> {
+            for (r, e) in error.iter_mut().enumerate() {
+                *e = 0.1 * r as f64;
+            }
+            for j in 0..jacobian.ncols() {
+                for r in 0..self.rows {
+                    jacobian[(r, j)] = self.a[r + j * self.rows];
+                }
+            }
+            Ok(())
+        }
+        fn gain(&self) -> f64 {
+            1.0
+        }
+        fn weight(&self) -> f64 {
+            1.0
+        }
+        fn row_weight(&self, row: usize) -> f64 {
+            self.weights[row]
+        }
+        fn name(&self) -> &str {
+            "rows"
+        }
+    }
+
+    /// A level evaluated tick after tick (which checks each tick's rows
+    /// against the tick before's selection) ends each tick exactly as a
+    /// level evaluated once, from scratch: the same weighted rows, norm,
+    /// selection and coefficients to the bit, and the same failures,
+    /// whatever changes between ticks (new values, a weight of zero, an
+    /// entry zeroed or of either sign, moved, a second entry, a NaN, a zero
+    /// row filled, the task off for a tick).
+    #[test]
+    fn a_level_kept_across_ticks_equals_one_evaluated_afresh() {
+        let mut rng = Lcg(2212);
+        for case in 0..300 {
+            let n = 16 + case % 30;
+            let rows = if case % 3 == 0 {
+                n
+            } else {
+                10 + (case * 7) % 30
+            };
+            let model = std::sync::Arc::new(crate::solver::test_support::serial_chain(n));
+            let state = crate::model::KinematicState::new(model);
+            let context = TickContext {
+                state: &state,
+                dt: 0.002,
+                previous_qdot: &vec![0.0; n],
+                predicted: None,
+            };
+            let pick = |rng: &mut Lcg| (rng.range(0.0, n as f64) as usize).min(n - 1);
+            let mut columns: Vec<Option<usize>> = (0..rows)
+                .map(|r| {
+                    (rng.range(0.0, 1.0) > 0.1)
+                        .then(|| if case % 3 == 0 { r } else { pick(&mut rng) })
+                })
+                .collect();
+            let mut task = Rows {
+                rows,
+                a: vec![0.0; rows * n],
+                weights: vec![4.0; rows],
+            };
+            let spec = |task: &Rows| LevelSpec {
+                tasks: vec![Box::new(task.clone())],
+                constraints: Vec::new(),
+            };
+            let mut kept = TaskStack::new(n, &[spec(&task)]);
+            let mut kept_spec = spec(&task);
+            for tick in 0..12 {
+                let r = (rng.range(0.0, rows as f64) as usize).min(rows - 1);
+                let mut off = false;
+                match (rng.range(0.0, 10.0)) as usize {
+                    0 => task.weights[r] = 0.0,
+                    1 => task.weights[r] = rng.range(0.0, 9.0),
+                    2 => columns[r] = Some(pick(&mut rng)),
+                    3 => columns[r] = None,
+                    4 => off = true,
+                    _ => {}
+                }
+                task.a.fill(0.0);
+                for (r, c) in columns.iter().enumerate() {
+                    if let Some(c) = c {
+                        let v = rng.range(-2.0, 2.0);
+                        task.a[r + c * rows] = match (rng.range(0.0, 12.0)) as usize {
+                            0 => 0.0,
+                            1 => -0.0,
+                            2 => 1e-300 * v,
+                            _ => v,
+                        };
+                    } else if rng.range(0.0, 1.0) < 0.3 {
+                        task.a[r + pick(&mut rng) * rows] = -0.0;
+                    }
+                }
+                match (rng.range(0.0, 16.0)) as usize {
+                    0 => task.a[r + pick(&mut rng) * rows] = 0.5,
+                    1 => task.a[r + pick(&mut rng) * rows] = f64::NAN,
+                    _ => {}
+                }
+                let mut fresh = TaskStack::new(n, &[spec(&task)]);
+                let mut fresh_spec = spec(&task);
+                kept_spec.tasks[0] = Box::new(task.clone());
+                kept.levels[0].enabled[0] = !off;
+                fresh.levels[0].enabled[0] = !off;
+                let got = kept.evaluate(0, &mut kept_spec, &context).unwrap();
+                let want = fresh.evaluate(0, &mut fresh_spec, &context).unwrap();
+                let at = format!("case {case}, tick {tick}");
+                assert_eq!(got, want, "{at}");
+                let (g, w) = (&kept.levels[0], &fresh.levels[0]);
+                let bits = |v: &[f64]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+                assert_eq!(bits(g.a_slice()), bits(w.a_slice()), "{at}: A");
+                assert_eq!(bits(&g.b), bits(&w.b), "{at}: b");
+                assert_eq!(g.a_norm.to_bits(), w.a_norm.to_bits(), "{at}: norm");
+                assert_eq!(
+                    (g.selection, g.diagonal, g.uniform_selection),
+                    (w.selection, w.diagonal, w.uniform_selection),
+                    "{at}"
+                );
+                if w.selection {
+                    assert_eq!(g.selected, w.selected, "{at}");
+                    assert_eq!(bits(&g.coefficient), bits(&w.coefficient), "{at}");
+                }
+                if w.uniform_selection.is_some() {
+                    assert_eq!(g.unselected(), w.unselected(), "{at}");
+                }
+            }
         }
     }
 }
