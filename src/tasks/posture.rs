@@ -121,8 +121,9 @@ impl Task for PostureTask {
                 actual: self.target.len(),
             });
         }
+        // (The Jacobian comes zeroed, see `Task::evaluate`: its unit
+        // entries are all there is to write.)
         error.fill(0.0);
-        jacobian.fill(0.0);
         for joint in state.model().joints() {
             if joint.mimic.is_some() || joint.kind.dimensions() != (1, 1) {
                 continue;
