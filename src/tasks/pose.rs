@@ -1,4 +1,4 @@
-use faer::{Mat, MatMut};
+use faer::MatMut;
 use nalgebra::{Isometry3, Matrix6, Vector6};
 
 use super::se3::{se3_log, se3_right_jacobian_inverse};
@@ -161,7 +161,7 @@ fn pose_error(
     pose: &Isometry3<f64>,
     target: &Isometry3<f64>,
     axes: PoseAxes,
-    body_jacobian: &Mat<f64>,
+    body_jacobian: &[f64],
     error: &mut [f64],
     mut jacobian: MatMut<'_, f64>,
 ) {
@@ -177,23 +177,39 @@ fn pose_error(
         e = m * e;
     }
     error[..6].copy_from_slice(e.as_slice());
-    for j in 0..body_jacobian.ncols() {
-        // (Slices: the element-wise indexing of the matrix types checks
-        // bounds on every entry.)
-        let col = &body_jacobian.col_as_slice(j)[..6];
+    for (j, col) in body_jacobian.chunks_exact(6).enumerate() {
         if col.iter().all(|v| *v == 0.0) {
             continue;
         }
-        let out = map * Vector6::from_column_slice(col);
+        let out = map_column(map.as_slice(), col);
         match jacobian.as_mut().col_mut(j).try_as_col_major_mut() {
-            Some(dst) => dst.as_slice_mut()[..6].copy_from_slice(out.as_slice()),
+            Some(dst) => dst.as_slice_mut()[..6].copy_from_slice(&out),
             None => {
-                for r in 0..6 {
-                    jacobian[(r, j)] = out[r];
+                for (r, v) in out.into_iter().enumerate() {
+                    jacobian[(r, j)] = v;
                 }
             }
         }
     }
+}
+
+/// `map v` for a column-major 6 x 6 `map = [[A, B], [0, D]]` whose lower
+/// left block is exact zeros (`J_r^-1` of SE(3) is, and so is its product
+/// with `blockdiag(R, R)`): nalgebra's product, a sum over the columns in
+/// order, with the three products by those zeros left out of rows 3-5 (the
+/// same values, a zero's sign aside).
+#[inline(always)]
+fn map_column(m: &[f64], v: &[f64]) -> [f64; 6] {
+    let mut out = [0.0; 6];
+    for (i, o) in out.iter_mut().enumerate() {
+        let first = if i < 3 { 0 } else { 3 };
+        let mut y = m[i + 6 * first] * v[first];
+        for k in first + 1..6 {
+            y += m[i + 6 * k] * v[k];
+        }
+        *o = y;
+    }
+    out
 }
 
 /// The pose (position and orientation) of a frame: one SE(3) task.
@@ -220,7 +236,7 @@ pub struct FramePoseTask {
     axes: PoseAxes,
     gains: TaskGains,
     rows: PoseRows,
-    local: Mat<f64>,
+    local: Vec<f64>,
 }
 
 pose_setters!(FramePoseTask);
@@ -240,7 +256,7 @@ impl FramePoseTask {
             axes: PoseAxes::default(),
             gains: TaskGains::default(),
             rows: PoseRows::default(),
-            local: Mat::zeros(6, 0),
+            local: Vec::new(),
         })
     }
 
@@ -277,7 +293,7 @@ impl Task for FramePoseTask {
 
     fn prepare(&mut self, model: &Model) -> Result<(), TaskError> {
         check_frames(model, &[self.frame])?;
-        self.local = Mat::zeros(6, model.nv());
+        self.local = vec![0.0; 6 * model.nv()];
         Ok(())
     }
 
@@ -287,9 +303,14 @@ impl Task for FramePoseTask {
         error: &mut [f64],
         jacobian: MatMut<'_, f64>,
     ) -> Result<(), TaskError> {
-        check_scratch(SCRATCH, state.dof(), self.local.ncols())?;
+        check_scratch(SCRATCH, state.dof(), self.local.len() / 6)?;
         let pose = *state.frame_pose(self.frame)?;
-        state.frame_jacobian_into(self.frame, JacobianFrame::Local, self.local.as_mut())?;
+        let nv = state.dof();
+        state.frame_jacobian_into(
+            self.frame,
+            JacobianFrame::Local,
+            MatMut::from_column_major_slice_mut(&mut self.local, 6, nv),
+        )?;
         pose_error(&pose, &self.target, self.axes, &self.local, error, jacobian);
         Ok(())
     }
@@ -319,7 +340,7 @@ pub struct RelativeFramePoseTask {
     axes: PoseAxes,
     gains: TaskGains,
     rows: PoseRows,
-    relative: Mat<f64>,
+    relative: Vec<f64>,
 }
 
 pose_setters!(RelativeFramePoseTask);
@@ -345,7 +366,7 @@ impl RelativeFramePoseTask {
             axes: PoseAxes::default(),
             gains: TaskGains::default(),
             rows: PoseRows::default(),
-            relative: Mat::zeros(6, 0),
+            relative: Vec::new(),
         })
     }
 
@@ -382,7 +403,7 @@ impl Task for RelativeFramePoseTask {
 
     fn prepare(&mut self, model: &Model) -> Result<(), TaskError> {
         check_frames(model, &[self.a, self.b])?;
-        self.relative = Mat::zeros(6, model.nv());
+        self.relative = vec![0.0; 6 * model.nv()];
         Ok(())
     }
 
@@ -392,13 +413,13 @@ impl Task for RelativeFramePoseTask {
         error: &mut [f64],
         jacobian: MatMut<'_, f64>,
     ) -> Result<(), TaskError> {
-        check_scratch(SCRATCH, state.dof(), self.relative.ncols())?;
+        check_scratch(SCRATCH, state.dof(), self.relative.len() / 6)?;
         let pose = state.relative_pose(self.a, self.b)?;
         state.relative_frame_jacobian_into(
             self.a,
             self.b,
             RelativeAxes::Frame,
-            self.relative.as_mut(),
+            MatMut::from_column_major_slice_mut(&mut self.relative, 6, state.dof()),
         )?;
         pose_error(
             &pose,
@@ -415,5 +436,47 @@ impl Task for RelativeFramePoseTask {
 
     fn name(&self) -> &str {
         "relative frame pose"
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::solver::test_support::Lcg;
+
+    /// `map_column` gives nalgebra's product (`==`: a zero of either sign
+    /// is a zero) for maps shaped as `J_r^-1` of SE(3), in either axes, on
+    /// columns with exact zeros and signed zeros among them.
+    #[test]
+    fn the_block_product_equals_the_full_one() {
+        let mut rng = Lcg(0xb10c);
+        let draw = |rng: &mut Lcg| match rng.range(0.0, 8.0) as usize {
+            0 => 0.0,
+            1 => -0.0,
+            2 => rng.range(-1e-300, 1e-300),
+            3 => rng.range(-1e150, 1e150),
+            _ => rng.range(-3.0, 3.0),
+        };
+        for case in 0..20_000 {
+            let xi = Vector6::from_fn(|_, _| rng.range(-1.5, 1.5));
+            let mut map = se3_right_jacobian_inverse(&xi);
+            if case % 2 == 1 {
+                let r = nalgebra::UnitQuaternion::from_scaled_axis(nalgebra::Vector3::new(
+                    rng.range(-3.0, 3.0),
+                    rng.range(-3.0, 3.0),
+                    rng.range(-3.0, 3.0),
+                ))
+                .to_rotation_matrix()
+                .into_inner();
+                let mut m = Matrix6::zeros();
+                m.fixed_view_mut::<3, 3>(0, 0).copy_from(&r);
+                m.fixed_view_mut::<3, 3>(3, 3).copy_from(&r);
+                map = m * map;
+            }
+            let v = Vector6::from_fn(|_, _| draw(&mut rng));
+            let full = map * v;
+            let block = map_column(map.as_slice(), v.as_slice());
+            assert_eq!(full.as_slice(), &block[..], "case {case}");
+        }
     }
 }
