@@ -5,7 +5,7 @@ use faer::linalg::matmul::matmul;
 use faer::{Accum, Mat, MatMut, MatRef, Par};
 
 use super::kernels::{
-    WIDE_MIN_FLOPS, WIDE_MIN_N, axpy, dot, gemv, householder_vector, wide, wide_if, zero,
+    WIDE_MIN_FLOPS, WIDE_MIN_N, axpy, cholesky, dot, gemv, householder_vector, wide, wide_if, zero,
 };
 
 /// An orthonormal basis `Z` (`n x free`) of the nullspace of the task
@@ -49,6 +49,90 @@ pub(super) struct Nullspace {
     /// The squared norms of `W`'s remaining columns (downdated), and each
     /// as it was last computed ([`Self::factor_w_wide`]).
     qr_norms: Vec<f64>,
+}
+
+/// Whether `M` (the first `rows` rows and `nz` columns of `m`,
+/// `rows >= nz`) certainly has the full column rank `nz` that
+/// [`Nullspace::factor_w`] would find: a cheaper proof for an arm's
+/// square or tall level (a pose task on six joints) than the pivoted QR,
+/// whose reflectors and `Q_2` are not needed when nothing is left. `false`
+/// means "not proven" (the QR then decides), never "rank deficient".
+///
+/// The QR's pivot at step `t` is the largest column norm of the trailing
+/// block `B_t` (`nz - t` by `rows - t`) of `W = M^T`, so it is at least
+/// `||B_t||_2 / sqrt(rows) >= sigma_min(M) / sqrt(rows)` (removing `t`
+/// directions leaves `||B_t||_2 >= sigma_{t+1}(W)`, Eckart and Young); its
+/// threshold is `max(tol * p_0, floor)` with `p_0 <= ||M||_F`. So the
+/// rank is `nz` once `sigma_min^2 > rows max(tol^2 ||M||_F^2, floor^2)`.
+/// `sigma_min^2 = lambda_min(M^T M) >= 1 / ||L^-1||_F^2` for the Cholesky
+/// factor `L` of `M^T M`; the test asks for 16 times the bound (a factor 4
+/// in `sigma`), less the rounding of the Gram product and the factor, and
+/// only for `M` of condition number below `1e4` and of norm well inside
+/// the range of `f64`, where the rounding of either method is far below
+/// that margin. (Out of line: the levels it does not apply to keep a small
+/// [`Nullspace::shrink`]; an arm's six or seven columns are instantiated
+/// with their size known.)
+#[inline(never)]
+fn full_rank_certified(
+    m: &Mat<f64>,
+    rows: usize,
+    nz: usize,
+    rank_tolerance: f64,
+    rank_floor: f64,
+) -> bool {
+    match nz {
+        6 => certify::<6>(m, rows, 6, rank_tolerance, rank_floor),
+        7 => certify::<7>(m, rows, 7, rank_tolerance, rank_floor),
+        _ => certify::<{ WIDE_MIN_N - 1 }>(m, rows, nz, rank_tolerance, rank_floor),
+    }
+}
+
+/// [`full_rank_certified`] for `nz <= N` columns.
+#[inline(always)]
+fn certify<const N: usize>(
+    m: &Mat<f64>,
+    rows: usize,
+    nz: usize,
+    rank_tolerance: f64,
+    rank_floor: f64,
+) -> bool {
+    let nz = nz.min(N);
+    let mut store = [[0.0f64; N]; N];
+    // G = M^T M, column-major `nz x nz` (the lower triangle).
+    let g = &mut store.as_flattened_mut()[..nz * nz];
+    let mut trace = 0.0;
+    for b in 0..nz {
+        let cb = &m.col_as_slice(b)[..rows];
+        for a in b..nz {
+            // (A plain sum: any order of it is within the slack below.)
+            let ca = &m.col_as_slice(a)[..rows];
+            g[a + b * nz] = ca.iter().zip(cb).map(|(x, y)| x * y).sum::<f64>();
+        }
+        trace += g[b + b * nz];
+    }
+    // (Not a number, infinite, or near the ends of the range: not proven.)
+    if !(trace > 1e-200 && trace < 1e200) || cholesky(g, nz, 0.0).is_err() {
+        return false;
+    }
+    // ||L^-1||_F^2, column by column of L^-1 (forward substitution of e_j;
+    // its entries above j are zero).
+    let mut x = [0.0f64; N];
+    let mut inv2 = 0.0;
+    for j in 0..nz {
+        for i in j..nz {
+            let mut v = if i == j { 1.0 } else { 0.0 };
+            for (p, &xp) in x.iter().enumerate().take(i).skip(j) {
+                v -= g[i + p * nz] * xp;
+            }
+            x[i] = v / g[i + i * nz];
+            inv2 += x[i] * x[i];
+        }
+    }
+    // The Gram product's and the factor's rounding, generously.
+    let slack = 8.0 * ((rows + nz) * (nz + 1)) as f64 * f64::EPSILON * trace;
+    let lower = 0.5 / inv2 - slack;
+    let needed = (rank_tolerance * rank_tolerance * trace).max(rank_floor * rank_floor);
+    lower >= 16.0 * rows as f64 * needed && lower >= 1e-8 * trace
 }
 
 /// From this many multiply-adds on (`free x rank x kept`), `Q_2` is formed
@@ -335,6 +419,18 @@ impl Nullspace {
         }
         if live < nz {
             return self.shrink_live(m, rows, live, rank_tolerance, rank_floor);
+        }
+        if rows >= nz
+            && nz < WIDE_MIN_N
+            && full_rank_certified(m, rows, nz, rank_tolerance, rank_floor)
+        {
+            // The QR would remove every direction (an arm's pose task on
+            // all of its joints): no basis is left to form.
+            self.unit_columns = false;
+            self.identity = false;
+            self.offset = 0;
+            self.free = 0;
+            return nz;
         }
         // W = M^T, column-major nz x rows: faer's transposing copy for a
         // whole-body level, an arm's few entries one by one (a column of M
@@ -782,6 +878,85 @@ mod tests {
             }
         }
         (p, rank)
+    }
+
+    /// The rank [`Nullspace::factor_w`] finds for `m` (`rows x nz`).
+    fn qr_rank(m: &Mat<f64>, rows: usize, nz: usize, tol: f64, floor: f64) -> usize {
+        let mut z = Nullspace::new(nz, rows);
+        for i in 0..nz {
+            for c in 0..rows {
+                z.qr_w[i + c * nz] = m[(c, i)];
+            }
+        }
+        z.factor_w(nz, rows, tol, floor)
+    }
+
+    /// Whenever [`full_rank_certified`] says an arm's square or tall level
+    /// has full rank, the pivoted QR finds full rank: over matrices whose
+    /// smallest singular value lies from a tenth to ten times the QR's
+    /// threshold (and beyond), exactly rank deficient ones, scales from
+    /// `1e-160` to `1e160`, tolerances and floors from the defaults to
+    /// large, and entries that are not finite. It also proves the
+    /// well-conditioned ones (a certificate that never fires saves nothing).
+    #[test]
+    fn a_full_rank_certificate_agrees_with_the_pivoted_qr() {
+        let mut rng = Lcg(2024);
+        let (mut certified, mut well_conditioned, mut proven_well) = (0, 0, 0);
+        for case in 0..6000 {
+            let nz = 1 + case % (WIDE_MIN_N - 1);
+            let rows = nz + (rng.range(0.0, 4.0) as usize);
+            let tol = [1e-9, 1e-6, 1e-3, 0.3][case % 4];
+            let floor = [1e-12, 0.0, 1e-6][case % 3];
+            let scale = 10f64.powf(rng.range(-160.0, 160.0) * f64::from(case % 5 == 0));
+            let poisoned = case % 97 == 0;
+            // M = U diag(s) V^T with chosen singular values.
+            let u = Mat::from_fn(rows, rows, |_, _| rng.range(-1.0, 1.0));
+            let v = Mat::from_fn(nz, nz, |_, _| rng.range(-1.0, 1.0));
+            let (u, v) = (u.qr().compute_Q(), v.qr().compute_Q());
+            let mut sv: Vec<f64> = (0..nz).map(|_| 10f64.powf(rng.range(-1.0, 1.0))).collect();
+            let kind = case % 7;
+            let norm = sv.iter().map(|s| s * s).sum::<f64>().sqrt();
+            let threshold = (tol * norm).max(floor / scale) * (rows as f64).sqrt();
+            match kind {
+                // Near the QR's threshold, on either side.
+                0..=2 => sv[0] = threshold * 10f64.powf(rng.range(-1.0, 1.0)),
+                // Exactly rank deficient (up to rounding).
+                3 => sv[0] = 0.0,
+                // Ill conditioned, above the threshold.
+                4 => sv[0] = norm * 10f64.powf(rng.range(-9.0, -3.0)),
+                // Singular values within a factor 100 (of order one): all
+                // proven at the defaults' order of tolerance and floor.
+                _ => {
+                    well_conditioned +=
+                        usize::from(tol <= 1e-6 && floor <= 1e-12 && scale == 1.0 && !poisoned)
+                }
+            }
+            let mut m = Mat::<f64>::zeros(rows, nz);
+            for c in 0..nz {
+                for r in 0..rows {
+                    m[(r, c)] = scale * (0..nz).map(|k| u[(r, k)] * sv[k] * v[(c, k)]).sum::<f64>();
+                }
+            }
+            if poisoned {
+                m[(case % rows, case % nz)] = [f64::NAN, f64::INFINITY][case % 2];
+            }
+            if full_rank_certified(&m, rows, nz, tol, floor) {
+                certified += 1;
+                proven_well += usize::from(
+                    kind >= 5 && tol <= 1e-6 && floor <= 1e-12 && scale == 1.0 && !poisoned,
+                );
+                assert_eq!(
+                    qr_rank(&m, rows, nz, tol, floor),
+                    nz,
+                    "case {case}: {rows} x {nz}, tol {tol}, floor {floor}, scale {scale}"
+                );
+            }
+        }
+        assert!(certified > 0);
+        assert!(
+            well_conditioned > 0 && proven_well == well_conditioned,
+            "{proven_well} of {well_conditioned}"
+        );
     }
 
     #[test]
