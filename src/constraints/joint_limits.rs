@@ -282,6 +282,20 @@ impl Constraint for JointAccelerationLimit {
 }
 
 /// Writes per-joint bounds `lower_i <= qdot_i <= upper_i` (A = I).
+/// Whether `c` is one of this module's joint limits, whose rows are the
+/// identity by construction ([`write_box`] writes the diagonal and nothing
+/// else): the solver then need not read a block it knows, and leaves it
+/// holding that identity between ticks.
+pub(crate) fn writes_identity_rows(c: &dyn Constraint) -> bool {
+    let any: &dyn std::any::Any = c;
+    any.is::<JointPositionLimit>()
+        || any.is::<JointVelocityLimit>()
+        || any.is::<JointAccelerationLimit>()
+}
+
+/// The rows `e_i^T` with bounds `bounds(i)`, one per joint: the diagonal of
+/// `rows.a` (which the solver hands over zeroed, or holding this same
+/// identity) and nothing else.
 fn write_box(rows: &mut ConstraintRows<'_>, bounds: impl Fn(usize) -> (f64, f64)) {
     for i in 0..rows.lower.len() {
         let (lo, hi) = bounds(i);
@@ -300,5 +314,98 @@ fn check_len(dof: usize, len: usize) -> Result<(), TaskError> {
             expected: dof,
             actual: len,
         })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use std::sync::Arc;
+
+    use faer::{Mat, MatMut};
+
+    use super::*;
+    use crate::model::KinematicState;
+
+    /// What the solver's trust in [`writes_identity_rows`] rests on: each
+    /// built-in joint limit writes exactly the identity, into a zeroed block
+    /// or one holding last tick's identity, whatever the state (limits
+    /// crossed, huge or not-a-number positions and velocities), and no
+    /// other constraint is trusted.
+    #[test]
+    fn the_built_in_joint_limits_write_the_identity_and_nothing_else() {
+        let model =
+            Arc::new(Model::from_urdf_str(include_str!("../../data/vs050.urdf")).expect("model"));
+        let n = model.dof();
+        let mut state = KinematicState::new(model.clone());
+        let mut limits: Vec<Box<dyn Constraint>> = vec![
+            Box::new(JointPositionLimit::from_model(&model)),
+            Box::new(
+                JointPositionLimit::from_model(&model)
+                    .soft(1.0)
+                    .expect("soft"),
+            ),
+            Box::new(JointVelocityLimit::from_model(&model).expect("velocity")),
+            Box::new(JointAccelerationLimit::new(&vec![3.0; n]).expect("acceleration")),
+        ];
+        for c in &mut limits {
+            c.prepare(&model).expect("prepare");
+            assert!(writes_identity_rows(c.as_ref()), "{}", c.name());
+        }
+        let configurations = [0.0, 0.3, -4.0, 1e300, f64::NAN, f64::INFINITY];
+        for (t, &x) in configurations.iter().enumerate() {
+            let q: Vec<f64> = (0..model.nq())
+                .map(|i| x * (1.0 + i as f64 / 7.0))
+                .collect();
+            // (A non-finite q is refused by the state; the last good one stays.)
+            let _ = state.update(&q);
+            let previous = vec![x; n];
+            let context = ConstraintContext {
+                state: &state,
+                dt: 0.002,
+                previous_qdot: &previous,
+            };
+            for c in &mut limits {
+                for start in [Mat::<f64>::zeros(n, n), Mat::<f64>::identity(n, n)] {
+                    let mut a = start;
+                    let (mut lower, mut upper) = (vec![0.0; n], vec![0.0; n]);
+                    let rows = ConstraintRows {
+                        a: MatMut::from(a.as_mut()),
+                        lower: &mut lower,
+                        upper: &mut upper,
+                    };
+                    c.evaluate(&context, rows).expect("evaluate");
+                    for i in 0..n {
+                        for j in 0..n {
+                            let want = if i == j { 1.0 } else { 0.0 };
+                            assert_eq!(a[(i, j)].to_bits(), f64::to_bits(want), "{} {t}", c.name());
+                        }
+                    }
+                }
+            }
+        }
+        #[derive(Debug)]
+        struct Mine;
+        impl Constraint for Mine {
+            fn dim(&self) -> usize {
+                1
+            }
+            fn evaluate(
+                &mut self,
+                _: &ConstraintContext<'_>,
+                _: ConstraintRows<'_>,
+            ) -> Result<(), TaskError> {
+                Ok(())
+            }
+            fn kind(&self) -> ConstraintKind {
+                ConstraintKind::Hard
+            }
+            fn joint_bounds(&self) -> Option<JointBounds> {
+                Some(JointBounds::Velocity)
+            }
+            fn name(&self) -> &str {
+                "mine"
+            }
+        }
+        assert!(!writes_identity_rows(&Mine));
     }
 }

@@ -30,6 +30,7 @@ pub use collision::{CollisionConstraint, CollisionPair, MAX_COLLISION_ROWS};
 pub use distance::DistanceConstraint;
 pub use image_dead_band::{DeadBandZone, ImageDeadBandConstraint};
 pub use insertion_depth::InsertionDepthConstraint;
+pub(crate) use joint_limits::writes_identity_rows;
 pub use joint_limits::{JointAccelerationLimit, JointPositionLimit, JointVelocityLimit};
 pub use keep_in_view::KeepInViewConstraint;
 

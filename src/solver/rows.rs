@@ -11,7 +11,8 @@ use super::SolveError;
 use super::builder::LevelSpec;
 use super::info::{ItemKind, LevelFailure};
 use super::kernels::{WIDE_MIN_FLOPS, abs_sum, dot, norm2, wide_if, zero};
-use crate::constraints::{ConstraintContext, ConstraintKind, ConstraintRows};
+
+use crate::constraints::{ConstraintContext, ConstraintKind, ConstraintRows, writes_identity_rows};
 
 /// One constraint row of the hierarchy.
 #[derive(Debug, Clone, Copy)]
@@ -101,8 +102,13 @@ pub(super) struct ConstraintStack {
     /// `row..row + dim` is `blocks[row * n..(row + dim) * n]`, column-major
     /// with stride `dim`, so that a block is one contiguous pass. A
     /// joint-bound block is all zeros between ticks (its check zeroes the
-    /// diagonal it verified; a failed or inert block is zeroed whole).
+    /// diagonal it verified; a failed or inert block is zeroed whole),
+    /// except a built-in joint limit's (`trusted`), which holds its identity.
     blocks: Vec<f64>,
+    /// Per level, whether each constraint is one of the crate's joint
+    /// limits ([`writes_identity_rows`]): rows known to be the identity,
+    /// never read back.
+    trusted: Vec<Vec<bool>>,
     /// This tick's bounds (after clipping).
     pub(super) lo: Vec<f64>,
     pub(super) hi: Vec<f64>,
@@ -208,8 +214,23 @@ impl ConstraintStack {
             next[j] += 1;
         }
         let enabled = ranges.iter().map(|r| vec![true; r.len()]).collect();
+        let trusted = levels
+            .iter()
+            .map(|level| {
+                level
+                    .constraints
+                    .iter()
+                    .map(|c| {
+                        c.joint_bounds().is_some()
+                            && c.dim() == n
+                            && writes_identity_rows(c.as_ref())
+                    })
+                    .collect()
+            })
+            .collect();
         Self {
             enabled,
+            trusted,
             n,
             info,
             ranges,
@@ -277,6 +298,7 @@ impl ConstraintStack {
                     continue;
                 }
                 let block = &mut self.blocks[row * n..(row + dim) * n];
+                let trusted = self.trusted[k][index];
                 if self.info[row].joint.is_none() {
                     zero(block);
                 }
@@ -287,7 +309,7 @@ impl ConstraintStack {
                 upper.fill(f64::INFINITY);
                 let failure = match c.evaluate(context, ConstraintRows { a, lower, upper }) {
                     Err(cause) => Some(LevelFailure::Constraint { index, cause }),
-                    Ok(()) if self.check_rows(row, dim) => None,
+                    Ok(()) if self.check_rows(row, dim, trusted) => None,
                     Ok(()) => Some(LevelFailure::InvalidConstraintRows { index }),
                 };
                 if let Some(failure) = failure {
@@ -303,9 +325,14 @@ impl ConstraintStack {
     /// and the row-major copy of general rows, or the exact check of joint
     /// bounds ([`Self::check_joint_rows`]); then the bounds (no NaN,
     /// `lower <= upper`). (A constraint's rows are all plain joint bounds or
-    /// none.)
-    fn check_rows(&mut self, row: usize, dim: usize) -> bool {
+    /// none.) The rows of a `trusted` constraint (a built-in joint limit)
+    /// are the identity as written: only its bounds are read.
+    fn check_rows(&mut self, row: usize, dim: usize, trusted: bool) -> bool {
         let n = self.n;
+        if trusted {
+            self.c2[row..row + dim].fill(1.0);
+            return self.check_bounds(row, dim);
+        }
         if self.info[row].joint.is_some() {
             return self.check_joint_rows(row, dim) && self.check_bounds(row, dim);
         }
