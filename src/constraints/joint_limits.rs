@@ -281,7 +281,6 @@ impl Constraint for JointAccelerationLimit {
     }
 }
 
-/// Writes per-joint bounds `lower_i <= qdot_i <= upper_i` (A = I).
 /// Whether `c` is one of this module's joint limits, whose rows are the
 /// identity by construction ([`write_box`] writes the diagonal and nothing
 /// else): the solver then need not read a block it knows, and leaves it
@@ -293,7 +292,8 @@ pub(crate) fn writes_identity_rows(c: &dyn Constraint) -> bool {
         || any.is::<JointAccelerationLimit>()
 }
 
-/// The rows `e_i^T` with bounds `bounds(i)`, one per joint: the diagonal of
+/// Writes per-joint bounds `lower_i <= qdot_i <= upper_i` (A = I): the rows
+/// `e_i^T` with bounds `bounds(i)`, one per joint, written as the diagonal of
 /// `rows.a` (which the solver hands over zeroed, or holding this same
 /// identity) and nothing else.
 fn write_box(rows: &mut ConstraintRows<'_>, bounds: impl Fn(usize) -> (f64, f64)) {

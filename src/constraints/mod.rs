@@ -118,7 +118,9 @@ impl JointBounds {
 /// Where a constraint writes its rows.
 #[derive(Debug)]
 pub struct ConstraintRows<'a> {
-    /// The row matrix `A`, `dim x dof` (zeroed before each call).
+    /// The row matrix `A`, `dim x dof` (zeroed before each call; the
+    /// crate's own joint limits, which write only its diagonal, may find
+    /// there the identity they wrote the tick before).
     pub a: MatMut<'a, f64>,
     /// Lower bounds (`dim`), `-inf` for none.
     pub lower: &'a mut [f64],
@@ -160,8 +162,9 @@ pub trait Constraint: std::fmt::Debug + Send + std::any::Any {
     /// the `dof x dof` identity), with what they bound: the solver then
     /// treats them as a box and resolves conflicts between hard joint bounds
     /// of one level by [`JointBounds`] precedence. `None` (the default) for
-    /// general rows. The solver checks the identity every tick: rows that
-    /// are not fail their level with
+    /// general rows. The solver checks the identity every tick (except for
+    /// the crate's own joint limits, whose rows are the identity by
+    /// construction): rows that are not fail their level with
     /// [`LevelFailure::InvalidConstraintRows`](crate::solver::LevelFailure::InvalidConstraintRows).
     fn joint_bounds(&self) -> Option<JointBounds> {
         None

@@ -11,7 +11,6 @@ use super::SolveError;
 use super::builder::LevelSpec;
 use super::info::{ItemKind, LevelFailure};
 use super::kernels::{WIDE_MIN_FLOPS, abs_sum, dot, norm2, wide_if, zero};
-
 use crate::constraints::{ConstraintContext, ConstraintKind, ConstraintRows, writes_identity_rows};
 
 /// One constraint row of the hierarchy.
