@@ -325,6 +325,7 @@ mod tests {
 
     use super::*;
     use crate::model::KinematicState;
+    use crate::solver::test_support::ConstantRows;
 
     /// What the solver's trust in [`writes_identity_rows`] rests on: each
     /// built-in joint limit writes exactly the identity, into a zeroed block
@@ -383,29 +384,14 @@ mod tests {
                 }
             }
         }
-        #[derive(Debug)]
-        struct Mine;
-        impl Constraint for Mine {
-            fn dim(&self) -> usize {
-                1
-            }
-            fn evaluate(
-                &mut self,
-                _: &ConstraintContext<'_>,
-                _: ConstraintRows<'_>,
-            ) -> Result<(), TaskError> {
-                Ok(())
-            }
-            fn kind(&self) -> ConstraintKind {
-                ConstraintKind::Hard
-            }
-            fn joint_bounds(&self) -> Option<JointBounds> {
-                Some(JointBounds::Velocity)
-            }
-            fn name(&self) -> &str {
-                "mine"
-            }
-        }
-        assert!(!writes_identity_rows(&Mine));
+        // Another constraint that says its rows are joint bounds (and
+        // writes the identity) is still read back.
+        let mine = ConstantRows::joint_box(
+            vec![-1.0; n],
+            vec![1.0; n],
+            ConstraintKind::Hard,
+            JointBounds::Velocity,
+        );
+        assert!(!writes_identity_rows(&mine));
     }
 }
