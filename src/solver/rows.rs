@@ -145,8 +145,10 @@ impl ConstraintStack {
     pub(super) fn new(n: usize, levels: &[LevelSpec]) -> Self {
         let mut info = Vec::new();
         let mut ranges = Vec::with_capacity(levels.len());
+        let mut trusted = Vec::with_capacity(levels.len());
         for (k, level) in levels.iter().enumerate() {
             let mut level_ranges = Vec::with_capacity(level.constraints.len());
+            let mut level_trusted = Vec::with_capacity(level.constraints.len());
             for (index, c) in level.constraints.iter().enumerate() {
                 let soft = match c.kind() {
                     ConstraintKind::Hard => None,
@@ -154,6 +156,7 @@ impl ConstraintStack {
                 };
                 let bounds = c.joint_bounds().filter(|_| c.dim() == n);
                 level_ranges.push((info.len(), c.dim()));
+                level_trusted.push(bounds.is_some() && writes_identity_rows(c.as_ref()));
                 info.extend((0..c.dim()).map(|i| RowInfo {
                     level: k,
                     soft,
@@ -164,6 +167,7 @@ impl ConstraintStack {
                 }));
             }
             ranges.push(level_ranges);
+            trusted.push(level_trusted);
         }
         let total = info.len();
         let count = |k: usize, keep: &dyn Fn(&RowInfo) -> bool| {
@@ -213,20 +217,6 @@ impl ConstraintStack {
             next[j] += 1;
         }
         let enabled = ranges.iter().map(|r| vec![true; r.len()]).collect();
-        let trusted = levels
-            .iter()
-            .map(|level| {
-                level
-                    .constraints
-                    .iter()
-                    .map(|c| {
-                        c.joint_bounds().is_some()
-                            && c.dim() == n
-                            && writes_identity_rows(c.as_ref())
-                    })
-                    .collect()
-            })
-            .collect();
         Self {
             enabled,
             trusted,
@@ -328,12 +318,10 @@ impl ConstraintStack {
     /// are the identity as written: only its bounds are read.
     fn check_rows(&mut self, row: usize, dim: usize, trusted: bool) -> bool {
         let n = self.n;
-        if trusted {
-            self.c2[row..row + dim].fill(1.0);
-            return self.check_bounds(row, dim);
-        }
         if self.info[row].joint.is_some() {
-            return self.check_joint_rows(row, dim) && self.check_bounds(row, dim);
+            // `||C_r||^2 = 1` for each row of the identity.
+            self.c2[row..row + dim].fill(1.0);
+            return (trusted || self.check_joint_rows(row, dim)) && self.check_bounds(row, dim);
         }
         let c2 = &mut self.c2[row..row + dim];
         c2.fill(0.0);
@@ -371,8 +359,7 @@ impl ConstraintStack {
     /// The block is contiguous: its diagonal is read and zeroed, then one
     /// sum of the magnitudes of the whole block is zero only if every
     /// other entry is (a NaN makes it NaN). The block is left all zeros,
-    /// as the next tick's constraint expects it. `||C_r||^2 = 1` for each
-    /// row then.
+    /// as the next tick's constraint expects it.
     fn check_joint_rows(&mut self, row: usize, dim: usize) -> bool {
         debug_assert_eq!(dim, self.n, "joint bounds have a row per joint");
         let n = self.n;
@@ -381,20 +368,18 @@ impl ConstraintStack {
         for i in 0..dim {
             ok &= std::mem::replace(&mut block[i * (dim + 1)], 0.0) == 1.0;
         }
-        let identity = ok
-            && wide_if(
-                dim * dim >= WIDE_MIN_FLOPS,
-                #[inline(always)]
-                || abs_sum(block) == 0.0,
-            );
-        self.c2[row..row + dim].fill(1.0);
-        identity
+        ok && wide_if(
+            dim * dim >= WIDE_MIN_FLOPS,
+            #[inline(always)]
+            || abs_sum(block) == 0.0,
+        )
     }
 
     /// The bounds of freshly written rows: no NaN, `lower <= upper`.
     fn check_bounds(&self, row: usize, dim: usize) -> bool {
-        (row..row + dim)
-            .all(|i| !self.lo[i].is_nan() && !self.hi[i].is_nan() && self.lo[i] <= self.hi[i])
+        let (lo, hi) = (&self.lo[row..row + dim], &self.hi[row..row + dim]);
+        // (`<=` is false when either side is not a number.)
+        lo.iter().zip(hi).all(|(l, h)| l <= h)
     }
 
     /// Rows that constrain nothing: no coefficients, infinite bounds.
